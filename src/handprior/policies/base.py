@@ -1,0 +1,41 @@
+"""The policy contract every policy adapter implements.
+
+A policy sees an observation in LeRobot's gym convention::
+
+    {"agent_pos": float32[28],                      # joint state q_t, radians, DESIGN layout
+     "pixels": {"cam_high": uint8[H, W, 3], ...},   # only the cameras rendered for this query
+     "task": str}                                    # the language instruction
+
+and returns an action chunk: a float array of shape ``(k, 28)`` of *absolute* joint position targets
+(radians). The runner executes the first ``steps_per_query`` rows, then queries again.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+Observation = Mapping[str, Any]
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What the evaluation engine runs."""
+
+    def reset(self) -> None:
+        """Start a new episode (clear any history)."""
+
+    def act(self, observation: Observation) -> np.ndarray:
+        """An action chunk ``(k, 28)`` of absolute joint targets for this observation."""
+
+
+@runtime_checkable
+class RepresentationPolicy(Policy, Protocol):
+    """A policy that also exposes its internal representations for the wrist-mask analysis."""
+
+    def representations(self, observation: Observation) -> dict[str, np.ndarray]:
+        """Named arrays for this observation, e.g. ``visual``, ``token``, ``action``.
+
+        Must not change the policy's state: the runner calls it on masked copies of an observation.
+        """
