@@ -51,6 +51,20 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 """MuJoCo joint names of the 28 dimensions, in layout order."""
 
+DEFAULT_LEFT_ARM = (0.1, 0.12, 0.0, 0.1, 0.0, 0.0, 0.0)
+"""Left arm of the default pose: arm relaxed by the body, elbow bent ~85°, forearm forward above the table."""
+
+
+def _default_pose() -> np.ndarray:
+    # The right arm is the mirror of the left (roll/yaw joints flip sign); hands open (all finger joints 0).
+    left = np.array(DEFAULT_LEFT_ARM)
+    right = left * np.array([1, -1, -1, 1, -1, 1, -1])
+    return np.concatenate([left, right, np.zeros(14)])
+
+
+DEFAULT_POSE: np.ndarray = _default_pose()
+"""The documented ``default`` start pose that ``reset()`` uses without a pose, radians, layout order."""
+
 _GROUP_SLICES: dict[tuple[Side, Group], slice] = {
     ("left", "arm"): slice(0, 7),
     ("right", "arm"): slice(7, 14),

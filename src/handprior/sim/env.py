@@ -1,0 +1,261 @@
+"""``handprior/G1PickApple-v0``: the G1-Dex3 PickApple task as a gymnasium environment.
+
+Action: 28 absolute joint-position targets (radians, layout of :mod:`handprior.embodiment`) held for one
+control step (1/:data:`~handprior.CONTROL_HZ` s), clipped to the joint limits.
+
+Observation (LeRobot's gym convention)::
+
+    {"agent_pos": float32[28],            # joint positions q_t, radians
+     "pixels": {camera: uint8[H, W, 3]},  # rendered cameras; empty on steps that do not render
+     "environment_state": float32[3]}     # privileged apple centre (world, metres): for scripted policies only
+
+``render_every`` decides which steps render: 1 renders every step; k renders the reset observation and every
+k-th step after it (a runner that queries its policy every k steps renders only at the queries); 0 never.
+
+``reset(seed=..., options={"pose": 28 floats or a pose name, "apple_location": "left"|"center"|"right"})``
+puts the robot exactly at the pose (qpos and position targets; a short settle) and reports
+``info["pose_error"]`` (max |q − pose|, radians). An infeasible pose raises
+:class:`~handprior.sim.feasibility.InfeasiblePoseError` naming the joint or the bodies.
+
+``info`` after each step: ``is_success``, ``stage``, ``apple_contact`` per hand; when the episode ends
+(terminated or truncated), ``info["episode_label"]`` holds the :class:`~handprior.sim.labels.EpisodeLabel`.
+The episode terminates on success or when the apple falls off the table; it is truncated after
+``max_episode_steps``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
+from handprior.embodiment import DEFAULT_POSE, DOF, embodiment_from_model
+from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
+from handprior.sim.labels import DECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
+from handprior.sim.scene import (
+    APPLE_LOCATIONS,
+    APPLE_RADIUS,
+    APPLE_REST_Z,
+    CAMERAS,
+    PLATE_RADIUS,
+    PLATE_XY,
+    TABLE_TOP,
+    SceneConfig,
+    apple_position,
+    build_model,
+    scene_index,
+)
+
+TASK = "pick up the apple and place it on the plate"
+SETTLE_STEPS = 10
+"""Physics steps after placing the robot and apple at reset, so contacts are established."""
+
+
+class PickAppleEnv(gym.Env):
+    """See the module docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
+
+    def __init__(
+        self,
+        cameras: Sequence[str] = CAMERAS,
+        image_size: tuple[int, int] = (128, 128),
+        render_every: int = 1,
+        apple_jitter: float = 0.0,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
+        poses: Mapping[str, Sequence[float]] | None = None,
+        decision_window: int = DECISION_WINDOW,
+        render_mode: str | None = None,
+    ) -> None:
+        unknown = [c for c in cameras if c not in CAMERAS]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}: available {list(CAMERAS)}")
+        self.cameras = tuple(cameras)
+        self.image_size = tuple(image_size)
+        self.render_every = int(render_every)
+        self.apple_jitter = float(apple_jitter)
+        self.max_episode_steps = int(max_episode_steps)
+        self.decision_window = int(decision_window)
+        self.render_mode = render_mode
+        self.poses = {"default": DEFAULT_POSE, **{k: np.asarray(v, float) for k, v in (poses or {}).items()}}
+        self.task = TASK
+
+        self.model = build_model(SceneConfig(image_size=self.image_size))
+        self.data = mujoco.MjData(self.model)
+        self.index = scene_index(self.model)
+        self.embodiment = embodiment_from_model(self.model)
+        self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
+        self._renderer: mujoco.Renderer | None = None
+
+        h, w = self.image_size
+        self.action_space = gym.spaces.Box(self.embodiment.lower, self.embodiment.upper, dtype=np.float64)
+        lower32, upper32 = (np.float32(x) for x in (self.embodiment.lower, self.embodiment.upper))
+        self.observation_space = gym.spaces.Dict(
+            {
+                "agent_pos": gym.spaces.Box(lower32, upper32, dtype=np.float32),
+                "pixels": gym.spaces.Dict(
+                    {c: gym.spaces.Box(0, 255, (h, w, 3), dtype=np.uint8) for c in self.cameras}
+                ),
+                "environment_state": gym.spaces.Box(-np.inf, np.inf, (3,), dtype=np.float32),
+            }
+        )
+        self._t = 0
+        self._labeller: Labeller | None = None
+        self.apple_location = "center"
+        self.pose = DEFAULT_POSE.copy()
+
+    # -- gymnasium API -------------------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        location = options.get("apple_location", "center")
+        if location not in APPLE_LOCATIONS:
+            raise ValueError(f"unknown apple_location {location!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
+        pose = self.resolve_pose(options.get("pose", "default"))
+        problems = pose_problems(self.model, self.index, pose, location, self.embodiment)
+        if problems:
+            raise InfeasiblePoseError("infeasible start pose: " + "; ".join(problems))
+
+        self.apple_location = location
+        self.pose = pose
+        apple = apple_position(location, self.np_random, self.apple_jitter)
+        mujoco.mj_resetData(self.model, self.data)
+        self._place(pose, apple)
+        for _ in range(SETTLE_STEPS):
+            mujoco.mj_step(self.model, self.data)
+        # The settle lets the apple's contacts form; the robot is put back exactly at the pose.
+        self.data.qpos[self.index.qpos] = pose
+        self.data.qvel[self.index.dof] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+        self._t = 0
+        self._labeller = Labeller(location, self.decision_window)
+        facts = self._facts()
+        self._labeller.update(facts)
+        info = {
+            "pose_error": float(np.max(np.abs(self.data.qpos[self.index.qpos] - pose))),
+            "apple_position": self.data.qpos[self.index.apple_qpos][:3].copy(),
+            "apple_location": location,
+            **self._step_info(facts),
+        }
+        return self._observation(render=self.render_every > 0), info
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (DOF,):
+            raise ValueError(f"action must have shape ({DOF},), got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError("action holds a non-finite value")
+        self.data.ctrl[:] = self.embodiment.clip(action)
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, self.data)
+        self._t += 1
+        facts = self._facts()
+        label = self._labeller.update(facts)
+        terminated = self._labeller.terminal
+        truncated = not terminated and self._t >= self.max_episode_steps
+        info = self._step_info(facts)
+        if terminated or truncated:
+            info["episode_label"] = self._labeller.finish()
+        render = self.render_every > 0 and self._t % self.render_every == 0
+        return self._observation(render=render), float(label.success), terminated, truncated, info
+
+    def render(self):
+        return self.render_camera(self.cameras[0] if self.cameras else "cam_high")
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- helpers -------------------------------------------------------------------------------------------
+
+    @property
+    def elapsed_steps(self) -> int:
+        return self._t
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        """Current q, radians, layout order."""
+        return self.data.qpos[self.index.qpos].copy()
+
+    def resolve_pose(self, pose: str | Sequence[float]) -> np.ndarray:
+        """A pose name known to this env, or 28 values, as an array (errors name what is wrong)."""
+        if isinstance(pose, str):
+            if pose not in self.poses:
+                raise KeyError(f"unknown pose {pose!r}: known poses are {', '.join(sorted(self.poses))}")
+            return np.asarray(self.poses[pose], dtype=float).copy()
+        values = np.asarray(pose, dtype=float)
+        if values.shape != (DOF,):
+            raise ValueError(f"a pose has {DOF} values, got shape {values.shape}")
+        return values.copy()
+
+    def render_camera(self, camera: str) -> np.ndarray:
+        """Render one camera at the current state, uint8 (H, W, 3)."""
+        if self._renderer is None:
+            h, w = self.image_size
+            self._renderer = mujoco.Renderer(self.model, h, w)
+            flags = self._renderer.scene.flags
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        self._renderer.update_scene(self.data, camera=camera)
+        return self._renderer.render().copy()
+
+    def move_apple(self, position: Sequence[float]) -> None:
+        """Teleport the apple (world frame, metres) at rest; used by tests and checks."""
+        adr = self.index.apple_qpos.start
+        self.data.qpos[adr : adr + 3] = position
+        self.data.qpos[adr + 3 : adr + 7] = [1.0, 0.0, 0.0, 0.0]
+        self.data.qvel[self.index.apple_dof] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def _place(self, pose: np.ndarray, apple: np.ndarray) -> None:
+        self.data.qpos[self.index.qpos] = pose
+        self.data.ctrl[:] = pose
+        self.move_apple(apple)
+
+    def _observation(self, render: bool) -> dict:
+        pixels = {c: self.render_camera(c) for c in self.cameras} if render else {}
+        return {
+            "agent_pos": self.data.qpos[self.index.qpos].astype(np.float32),
+            "pixels": pixels,
+            "environment_state": self.data.qpos[self.index.apple_qpos][:3].astype(np.float32),
+        }
+
+    def _facts(self) -> StepFacts:
+        idx, data = self.index, self.data
+        hand_contact = {"left": False, "right": False}
+        on_plate = on_table = False
+        for contact in data.contact[: data.ncon]:
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            if idx.apple_geom not in (g1, g2):
+                continue
+            other = g2 if g1 == idx.apple_geom else g1
+            if other == idx.plate_geom:
+                on_plate = True
+            elif other == idx.table_geom:
+                on_table = True
+            for side in ("left", "right"):
+                if other in idx.hand_geoms[side]:
+                    hand_contact[side] = True
+        apple = data.qpos[idx.apple_qpos][:3].copy()
+        over_plate = float(np.hypot(apple[0] - PLATE_XY[0], apple[1] - PLATE_XY[1])) <= PLATE_RADIUS
+        return StepFacts(
+            apple_position=apple,
+            site_position={s: data.site_xpos[idx.grasp_site[s]].copy() for s in ("left", "right")},
+            hand_contact=hand_contact,
+            apple_on_plate=on_plate and over_plate,
+            apple_on_support=on_plate or on_table,
+            lifted=apple[2] >= APPLE_REST_Z + LIFT_HEIGHT,
+            over_plate=over_plate,
+            off_table=apple[2] < TABLE_TOP - APPLE_RADIUS,
+        )
+
+    def _step_info(self, facts: StepFacts) -> dict:
+        label = self._labeller.label
+        return {"is_success": label.success, "stage": label.stage, "apple_contact": dict(facts.hand_contact)}

@@ -1,0 +1,168 @@
+"""Automatic episode labels: success, failure stage, which hand attempted, crossing, indecision.
+
+The labeller sees one :class:`StepFacts` per control step (what the physics says about the apple and the
+hands) and keeps the episode's label. It knows nothing about MuJoCo, so it can be tested on constructed facts.
+
+Stages, in order (an episode's ``stage`` is the furthest it reached; a success ends in ``done``):
+
+``reach``      no hand holds the apple yet; an episode in which nothing touches the apple ends here.
+``transport``  a hand holds the apple off the table (in contact, apple ≥ :data:`LIFT_HEIGHT` above rest).
+``release``    the held apple is over the plate (centre within the plate's radius).
+``lift``       the apple rests on the plate, touched by no hand.
+``done``       after that, the releasing hand's grasp site is ≥ :data:`ARM_LIFT_HEIGHT` above the apple
+               while the apple still rests on the plate: the paper's success criterion (grasp → transport
+               → release on the plate → arm lifted).
+
+The apple leaving the table (falling below the table top) ends the episode as a failure.
+
+``hand`` is the first hand to *attempt*: its grasp site within :data:`APPROACH_RADIUS` of the apple centre or
+touching the apple; both at the same step → ``bimanual``; never → ``none``. ``wrong_hand`` is an attempt by
+the hand contralateral to the apple's side (never for ``center``). ``bimanual_indecision``: within the decision
+window (the first :data:`DECISION_WINDOW` steps) both grasp sites come within :data:`INDECISION_RADIUS` of the
+apple and no hand takes hold of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+STAGES = ("reach", "transport", "release", "lift", "done")
+APPROACH_RADIUS = 0.06
+"""Grasp site to apple centre, metres, that counts as a hand's attempt."""
+INDECISION_RADIUS = 0.12
+"""Grasp site to apple centre, metres, within which both hands count as competing."""
+LIFT_HEIGHT = 0.02
+"""Apple height above its resting height, metres, that counts as held off the table."""
+ARM_LIFT_HEIGHT = 0.10
+"""Height of the releasing hand's grasp site above the apple centre, metres, that counts as the arm lifted."""
+DECISION_WINDOW = 120
+"""Control steps of the initial decision window (the paper's T)."""
+HANDS = ("left", "right")
+
+
+@dataclass(frozen=True)
+class StepFacts:
+    """What one control step's physics says, in world coordinates (metres).
+
+    Attributes:
+        apple_position: apple centre.
+        site_position: grasp-site position per hand.
+        hand_contact: whether any collision geom of the hand touches the apple.
+        apple_on_plate: the apple touches the plate and its centre lies within the plate's radius.
+        apple_on_support: the apple touches the table or the plate.
+        lifted: the apple is ≥ LIFT_HEIGHT above its resting height.
+        over_plate: the apple centre lies within the plate's radius (x–y).
+        off_table: the apple has fallen below the table top.
+    """
+
+    apple_position: np.ndarray
+    site_position: dict[str, np.ndarray]
+    hand_contact: dict[str, bool]
+    apple_on_plate: bool
+    apple_on_support: bool
+    lifted: bool
+    over_plate: bool
+    off_table: bool
+
+
+@dataclass
+class EpisodeLabel:
+    """The label of one episode (see the module docstring)."""
+
+    apple_location: str
+    success: bool = False
+    stage: str = "reach"
+    hand: str = "none"
+    wrong_hand: bool = False
+    bimanual_indecision: bool = False
+    first_attempt_step: int = -1
+    grasp_step: int = -1
+    success_step: int = -1
+    apple_dropped: bool = False
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Labeller:
+    """Accumulates :class:`StepFacts` into an :class:`EpisodeLabel`."""
+
+    apple_location: str
+    decision_window: int = DECISION_WINDOW
+    label: EpisodeLabel = field(init=False)
+    _t: int = field(init=False, default=0)
+    _releasing_hand: str = field(init=False, default="none")
+    _holding: str = field(init=False, default="none")
+    _competing: dict = field(init=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.label = EpisodeLabel(apple_location=self.apple_location)
+        self._competing = {h: False for h in HANDS}
+
+    @property
+    def terminal(self) -> bool:
+        """The episode cannot change its outcome any more (success, or the apple left the table)."""
+        return self.label.success or self.label.apple_dropped
+
+    def update(self, facts: StepFacts) -> EpisodeLabel:
+        lab = self.label
+        t = self._t
+        self._t += 1
+        dist = {h: float(np.linalg.norm(facts.site_position[h] - facts.apple_position)) for h in HANDS}
+
+        if lab.hand == "none":
+            attempting = [h for h in HANDS if facts.hand_contact[h] or dist[h] <= APPROACH_RADIUS]
+            if attempting:
+                lab.hand = attempting[0] if len(attempting) == 1 else "bimanual"
+                lab.first_attempt_step = t
+                contralateral = {"left": "right", "right": "left"}.get(self.apple_location)
+                lab.wrong_hand = lab.hand == contralateral
+
+        holders = [h for h in HANDS if facts.hand_contact[h]]
+        held = bool(holders) and facts.lifted and not facts.apple_on_support
+        if held:
+            self._holding = holders[0] if len(holders) == 1 else "bimanual"
+            if lab.grasp_step < 0:
+                lab.grasp_step = t
+
+        if t < self.decision_window:
+            for h in HANDS:
+                self._competing[h] |= dist[h] <= INDECISION_RADIUS
+            if t == self.decision_window - 1:
+                self._judge_indecision()
+
+        if facts.off_table:
+            lab.apple_dropped = True
+            return lab
+
+        stage = STAGES.index(lab.stage)
+        if stage == 0 and held:
+            stage = 1
+        if stage == 1 and held and facts.over_plate:
+            stage = 2
+            self._releasing_hand = self._holding
+        if stage == 2 and facts.apple_on_plate and not holders:
+            stage = 3
+        if stage == 3:
+            hand = self._releasing_hand
+            sites = HANDS if hand == "bimanual" else (hand,)
+            lifted_arm = all(facts.site_position[h][2] - facts.apple_position[2] >= ARM_LIFT_HEIGHT for h in sites)
+            if facts.apple_on_plate and not holders and lifted_arm:
+                stage = 4
+                lab.success = True
+                lab.success_step = t
+        lab.stage = STAGES[max(stage, STAGES.index(lab.stage))]
+        return lab
+
+    def finish(self) -> EpisodeLabel:
+        """The final label; an episode shorter than the decision window is judged on the steps it had."""
+        if self._t < self.decision_window:
+            self._judge_indecision()
+        return self.label
+
+    def _judge_indecision(self) -> None:
+        grasped_in_window = 0 <= self.label.grasp_step < self.decision_window
+        self.label.bimanual_indecision = all(self._competing.values()) and not grasped_in_window
