@@ -1,0 +1,226 @@
+"""A stand-in GR00T inference server for the client tests: a real ZMQ REP socket on 127.0.0.1.
+
+Written from the protocol description (msgpack maps, ndarrays as ``np.save`` bytes), independently of
+``handprior.policies.groot``, so the tests check the client against the wire format and not against itself::
+
+    python tests/groot_server.py --port 0 --mode ok            # prints "READY <port>" once listening
+
+Modes:
+    ok              N1.5 flat layout
+    n16             N1.6 nested layout (get_action data {"observation", "options"}, reply [action, info])
+    silent          receives requests and never answers
+    die_after=N     like ok, but exits right after answering its N-th get_action
+    malformed=KIND  get_action replies are broken: missing | columns | dtype | rows | notarray | garbage | error
+    pickle          get_action replies with a pickle whose loading would create ``--marker``
+    pickle_npy      get_action replies with an object ndarray whose loading (with pickle) would create ``--marker``
+    token=SECRET    like ok, but every request must carry api_token SECRET
+
+The action of group g is ``state_g + OFFSETS[g] + STEP * t`` for chunk row t, so a test can check that the
+client split the state and joined the groups in the right places. The server answers ``error`` replies, as
+GR00T's does, when a request lacks a camera of ``--video`` or carries one it does not know, or when a state
+group has the wrong shape or dtype. It exits by itself after ``--lifetime`` seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import pickle
+import sys
+import time
+
+import msgpack
+import numpy as np
+import zmq
+
+GROUPS = ("left_arm", "right_arm", "left_hand", "right_hand")
+OFFSETS = {"left_arm": 1.0, "right_arm": 2.0, "left_hand": 3.0, "right_hand": 4.0}
+STEP = 0.01
+HORIZON = 16
+LANGUAGE_KEY = "annotation.human.task_description"
+
+
+class _CreatesMarker:
+    """Unpickling this object opens (creates) the marker file: proof that a client unpickled it."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def pickled_reply(marker: str) -> bytes:
+    """A whole reply pickled, as servers with a pickle-based serializer send."""
+    return pickle.dumps({"action.left_arm": _CreatesMarker(marker)}, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def pickled_npy_reply(marker: str) -> bytes:
+    """A msgpack reply whose arrays are object ndarrays: np.load can read them only by unpickling."""
+    buffer = io.BytesIO()
+    np.save(buffer, np.array([_CreatesMarker(marker)], dtype=object), allow_pickle=True)
+    payload = {"__ndarray_class__": True, "as_npy": buffer.getvalue()}
+    return msgpack.packb({f"action.{group}": payload for group in GROUPS})
+
+
+def _encode(obj):
+    if isinstance(obj, np.ndarray):
+        buffer = io.BytesIO()
+        np.save(buffer, obj, allow_pickle=False)
+        return {"__ndarray_class__": True, "as_npy": buffer.getvalue()}
+    raise TypeError(type(obj).__name__)
+
+
+def _decode(obj):
+    if "__ndarray_class__" in obj:
+        return np.load(io.BytesIO(obj["as_npy"]), allow_pickle=False)
+    return obj
+
+
+def modality_config(nested: bool, cameras: list[str]) -> dict:
+    """GR00T's modality config for a G1 with Dex3 hands; N1.5 prefixes keys and sends JSON strings."""
+
+    def keys(prefix: str, names) -> list[str]:
+        return list(names) if nested else [f"{prefix}.{name}" for name in names]
+
+    configs = {
+        "video": {"delta_indices": [0], "modality_keys": keys("video", cameras)},
+        "state": {"delta_indices": [0], "modality_keys": keys("state", GROUPS)},
+        "action": {"delta_indices": list(range(HORIZON)), "modality_keys": keys("action", GROUPS)},
+        "language": {"delta_indices": [0], "modality_keys": [LANGUAGE_KEY]},
+    }
+    return {
+        name: {"__ModalityConfig_class__": True, "as_json": config if nested else json.dumps(config)}
+        for name, config in configs.items()
+    }
+
+
+def _check_observation(video: dict, state: dict, language, cameras: list[str], batched: bool) -> None:
+    lead = (1, 1) if batched else (1,)
+    if sorted(video) != sorted(cameras):
+        raise ValueError(f"expected cameras {sorted(cameras)}, got {sorted(video)}")
+    for name, image in video.items():
+        if image.dtype != np.uint8 or image.ndim != len(lead) + 3 or image.shape[: len(lead)] != lead:
+            raise ValueError(f"camera {name}: bad image {image.dtype} {image.shape}")
+    for group in GROUPS:
+        if state[group].dtype != np.float32 or state[group].shape != (*lead, 7):
+            raise ValueError(f"state {group}: bad array {state[group].dtype} {state[group].shape}")
+    if language != ([["pick the apple"]] if batched else ["pick the apple"]):
+        raise ValueError(f"unexpected task {language!r}")
+
+
+def _actions(state: dict) -> dict:
+    rows = STEP * np.arange(HORIZON, dtype=np.float32)[:, None]
+    return {group: (state[group].reshape(7) + OFFSETS[group] + rows).astype(np.float32) for group in GROUPS}
+
+
+def flat_action(data: dict, cameras: list[str]) -> dict:
+    video = {key.removeprefix("video."): value for key, value in data.items() if key.startswith("video.")}
+    state = {group: data[f"state.{group}"] for group in GROUPS}
+    _check_observation(video, state, data[LANGUAGE_KEY], cameras, batched=False)
+    return {f"action.{group}": chunk for group, chunk in _actions(state).items()}
+
+
+def nested_action(data: dict, cameras: list[str]) -> list:
+    observation = data["observation"]
+    _check_observation(observation["video"], observation["state"], observation["language"][LANGUAGE_KEY], cameras, True)
+    return [{group: chunk[None] for group, chunk in _actions(observation["state"]).items()}, {}]
+
+
+def malformed_reply(kind: str, data: dict, cameras: list[str]) -> bytes:
+    good = flat_action(data, cameras)
+    if kind == "missing":
+        del good["action.right_hand"]
+    elif kind == "columns":
+        good["action.left_hand"] = good["action.left_hand"][:, :6]
+    elif kind == "dtype":
+        good["action.right_arm"] = good["action.right_arm"].astype(np.int64)
+    elif kind == "rows":
+        good["action.left_arm"] = good["action.left_arm"][:8]
+    elif kind == "notarray":
+        good["action.left_arm"] = good["action.left_arm"].tolist()
+    elif kind == "garbage":
+        return b"\xc1 this is not msgpack"
+    elif kind == "error":
+        good = {"error": "CUDA out of memory"}
+    else:
+        raise SystemExit(f"unknown malformed kind {kind!r}")
+    return msgpack.packb(good, default=_encode)
+
+
+def serve(args: argparse.Namespace) -> None:
+    mode, _, argument = args.mode.partition("=")
+    nested = mode == "n16"
+    cameras = args.video.split(",")
+    context = zmq.Context()
+    socket = context.socket(zmq.REP)
+    socket.setsockopt(zmq.LINGER, 0)
+    if args.port:
+        socket.bind(f"tcp://127.0.0.1:{args.port}")
+    else:
+        socket.bind("tcp://127.0.0.1:*")
+    port = socket.getsockopt_string(zmq.LAST_ENDPOINT).rsplit(":", 1)[1]
+    print(f"READY {port}", flush=True)
+
+    answered_actions = 0
+    deadline = time.monotonic() + args.lifetime
+    while time.monotonic() < deadline:
+        if not socket.poll(50):
+            continue
+        request = msgpack.unpackb(socket.recv(), object_hook=_decode)
+        if mode == "silent":
+            continue
+        endpoint = request.get("endpoint")
+        if mode == "token" and request.get("api_token") != argument:
+            socket.send(msgpack.packb({"error": "Unauthorized: Invalid API token"}))
+            continue
+        try:
+            if endpoint == "ping":
+                reply = msgpack.packb({"status": "ok", "message": "Server is running"})
+            elif endpoint == "get_modality_config":
+                if args.no_modality_config:
+                    raise ValueError("Unknown endpoint: get_modality_config")
+                reply = msgpack.packb(modality_config(nested, cameras))
+            elif endpoint == "reset" and nested:
+                reply = msgpack.packb({})
+            elif endpoint == "get_action":
+                if mode == "malformed":
+                    reply = malformed_reply(argument, request["data"], cameras)
+                elif mode == "pickle":
+                    reply = pickled_reply(args.marker)
+                elif mode == "pickle_npy":
+                    reply = pickled_npy_reply(args.marker)
+                elif nested:
+                    reply = msgpack.packb(nested_action(request["data"], cameras), default=_encode)
+                else:
+                    reply = msgpack.packb(flat_action(request["data"], cameras), default=_encode)
+            else:
+                raise ValueError(f"Unknown endpoint: {endpoint}")
+        except (KeyError, ValueError) as exc:
+            reply = msgpack.packb({"error": f"{type(exc).__name__}: {exc}"})
+        socket.send(reply)
+        if endpoint == "get_action":
+            answered_actions += 1
+            if mode == "die_after" and answered_actions >= int(argument):
+                break
+    socket.close(linger=500)  # let a die_after server's last reply leave before it exits
+    context.term()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--port", type=int, default=0, help="port on 127.0.0.1; 0 picks a free one")
+    parser.add_argument("--mode", default="ok")
+    parser.add_argument("--video", default="cam_high,cam_left_wrist,cam_right_wrist", help="server camera names")
+    parser.add_argument("--no-modality-config", action="store_true", help="answer get_modality_config as unknown")
+    parser.add_argument("--marker", default="", help="file the pickle modes' payload creates when unpickled")
+    parser.add_argument("--lifetime", type=float, default=30.0, help="seconds before the server exits by itself")
+    args = parser.parse_args()
+    if args.mode.startswith("pickle") and not args.marker:
+        sys.exit("the pickle modes need --marker")
+    serve(args)
+
+
+if __name__ == "__main__":
+    main()

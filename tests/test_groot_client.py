@@ -1,0 +1,277 @@
+"""GrootPolicy against real ZMQ server subprocesses (tests/groot_server.py) on 127.0.0.1."""
+
+from __future__ import annotations
+
+import contextlib
+import pickle
+import re
+import selectors
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pytest
+
+from handprior.embodiment import group_slice
+from handprior.policies.base import Policy
+from handprior.policies.errors import PolicyError, PolicyProtocolError, PolicyTimeout
+from handprior.policies.groot import GrootConfig, GrootPolicy
+from handprior.policies.registry import make_policy, parse_policy_spec
+
+SERVER_SCRIPT = Path(__file__).with_name("groot_server.py")
+CAMERAS = ("cam_high", "cam_left_wrist", "cam_right_wrist")
+STATE = (np.arange(28) * 0.01 - 0.1).astype(np.float32)
+# Must match tests/groot_server.py: action_g[t] = state_g + OFFSET_g + STEP * t over a 16-step chunk.
+OFFSETS = {("left", "arm"): 1.0, ("right", "arm"): 2.0, ("left", "hand"): 3.0, ("right", "hand"): 4.0}
+STEP, HORIZON = 0.01, 16
+
+
+@dataclass
+class Server:
+    process: subprocess.Popen
+    port: int
+
+    @property
+    def address(self) -> str:
+        return f"tcp://127.0.0.1:{self.port}"
+
+
+@contextlib.contextmanager
+def groot_server(*args: str, port: int = 0) -> Iterator[Server]:
+    """Run tests/groot_server.py until the block ends (it also exits by itself after its lifetime)."""
+    process = subprocess.Popen(
+        [sys.executable, str(SERVER_SCRIPT), "--port", str(port), *args], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        with selectors.DefaultSelector() as selector:
+            selector.register(process.stdout, selectors.EVENT_READ)
+            if not selector.select(timeout=10):
+                raise RuntimeError(f"groot_server {args} did not start within 10 s")
+        line = process.stdout.readline()
+        if not line.startswith("READY "):
+            raise RuntimeError(f"groot_server {args} failed to start: {line!r}")
+        yield Server(process, int(line.split()[1]))
+    finally:
+        process.kill()
+        process.wait(timeout=10)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def observation(cameras=CAMERAS) -> dict:
+    return {
+        "agent_pos": STATE,
+        "pixels": {name: np.full((24, 32, 3), i, dtype=np.uint8) for i, name in enumerate(cameras)},
+        "task": "pick the apple",
+    }
+
+
+def expected_chunk() -> np.ndarray:
+    chunk = np.tile(STATE.astype(np.float64), (HORIZON, 1)) + STEP * np.arange(HORIZON)[:, None]
+    for (side, group), offset in OFFSETS.items():
+        chunk[:, group_slice(side, group)] += offset
+    return chunk
+
+
+def client(address: str, **config) -> GrootPolicy:
+    config.setdefault("timeout_s", 2.0)
+    return GrootPolicy(GrootConfig(address=address, **config))
+
+
+@pytest.fixture(scope="module")
+def ok_server() -> Iterator[Server]:
+    with groot_server("--mode", "ok", "--lifetime", "60") as server:
+        yield server
+
+
+@pytest.fixture(scope="module")
+def n16_server() -> Iterator[Server]:
+    with groot_server("--mode", "n16", "--lifetime", "60") as server:
+        yield server
+
+
+def test_flat_round_trip_splits_state_and_joins_actions(ok_server):
+    with client(ok_server.address) as policy:
+        assert isinstance(policy, Policy)
+        policy.reset()
+        chunk = policy.act(observation())
+    assert chunk.shape == (HORIZON, 28) and chunk.dtype == np.float64
+    np.testing.assert_allclose(chunk, expected_chunk(), atol=1e-5)
+
+
+def test_nested_round_trip(n16_server):
+    with client(n16_server.address, layout="n1.6") as policy:
+        policy.reset()
+        chunk = policy.act(observation())
+        again = policy.act(observation())
+    assert chunk.shape == (HORIZON, 28) and chunk.dtype == np.float64
+    np.testing.assert_allclose(chunk, expected_chunk(), atol=1e-5)
+    np.testing.assert_array_equal(chunk, again)
+
+
+@pytest.mark.parametrize("layout, prefix", [("n1.5", "video."), ("n1.6", "")])
+def test_modality_config_decoded(ok_server, n16_server, layout, prefix):
+    server = ok_server if layout == "n1.5" else n16_server
+    with client(server.address, layout=layout) as policy:
+        modality = policy.modality_config()
+        provenance = policy.provenance()
+    assert set(modality) == {"video", "state", "action", "language"}
+    assert modality["video"].modality_keys == tuple(prefix + c for c in CAMERAS)
+    assert modality["video"].bare_keys("video") == CAMERAS
+    assert modality["action"].delta_indices == tuple(range(HORIZON))
+    assert modality["language"].modality_keys == ("annotation.human.task_description",)
+    assert provenance["address"] == server.address and provenance["layout"] == layout
+    assert re.fullmatch(r"[0-9a-f]{64}", provenance["modality_config_sha256"])
+    assert provenance["modality_config"]["state"]["modality_keys"][0].endswith("left_arm")
+    assert provenance["api_token"] is False
+
+
+def test_ping(ok_server):
+    with client(ok_server.address) as policy:
+        assert 0 < policy.ping() < 2
+
+
+def test_modality_config_decides_which_cameras_are_sent():
+    # The server rejects cameras it does not expect; only the modality config tells the client to drop wrists.
+    with groot_server("--mode", "ok", "--video", "cam_high") as server, client(server.address) as policy:
+        np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+
+
+def test_server_without_modality_config_gets_the_mapped_cameras():
+    with groot_server("--mode", "ok", "--video", "cam_high", "--no-modality-config") as server:
+        with client(server.address) as policy:
+            assert policy.modality_config() is None
+            assert policy.provenance()["modality_config_sha256"] is None
+            with pytest.raises(PolicyProtocolError, match="server error: .*expected cameras"):
+                policy.act(observation())
+        with client(server.address, cameras={"cam_high": "cam_high"}) as policy:
+            np.testing.assert_allclose(policy.act(observation(["cam_high"])), expected_chunk(), atol=1e-5)
+
+
+def test_camera_mapping_to_server_names():
+    with groot_server("--mode", "ok", "--video", "rs_view,left_wrist") as server:
+        spec = parse_policy_spec(f"groot:{server.address}?cameras=cam_high=rs_view,cam_left_wrist=left_wrist&timeout=2")
+        with make_policy(spec) as policy:
+            np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+        with client(server.address) as policy:  # default mapping: no camera feeds rs_view
+            with pytest.raises(PolicyProtocolError, match=r"cameras=cam_high=rs_view"):
+                policy.act(observation())
+
+
+def test_silent_server_times_out_and_the_recreated_socket_reaches_a_fresh_server():
+    port = free_port()
+    with client(f"tcp://127.0.0.1:{port}", timeout_s=1.0) as policy:
+        with groot_server("--mode", "silent", "--lifetime", "10", port=port):
+            start = time.monotonic()
+            with pytest.raises(PolicyTimeout, match="did not answer"):
+                policy.act(observation())
+            assert time.monotonic() - start < 1.0 + 1.0
+        with groot_server("--mode", "ok", port=port):
+            np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+
+
+def test_server_that_dies_times_out():
+    with groot_server("--mode", "die_after=1") as server, client(server.address, timeout_s=1.0) as policy:
+        policy.act(observation())
+        server.process.wait(timeout=5)
+        start = time.monotonic()
+        with pytest.raises(PolicyTimeout):
+            policy.act(observation())
+        assert time.monotonic() - start < 1.0 + 1.0
+
+
+@pytest.mark.parametrize(
+    "kind, message",
+    [
+        ("missing", r"missing \['action.right_hand'\]"),
+        ("columns", r"action.left_hand has shape \(16, 6\)"),
+        ("dtype", r"action.right_arm has dtype int64"),
+        ("rows", r"different chunk lengths"),
+        ("notarray", r"action.left_arm is a list"),
+        ("garbage", r"not valid msgpack"),
+        ("error", r"server error: CUDA out of memory"),
+    ],
+)
+def test_malformed_reply_is_a_protocol_error(kind, message):
+    with groot_server("--mode", f"malformed={kind}") as server, client(server.address) as policy:
+        with pytest.raises(PolicyProtocolError, match=message):
+            policy.act(observation())
+
+
+@pytest.mark.parametrize("mode", ["pickle", "pickle_npy"])
+def test_pickled_payload_is_refused_and_never_executed(tmp_path, mode):
+    marker = tmp_path / "unpickled"
+    with groot_server("--mode", mode, "--marker", str(marker)) as server, client(server.address) as policy:
+        with pytest.raises(PolicyProtocolError, match="pickle"):
+            policy.act(observation())
+    assert not marker.exists()
+
+
+@pytest.mark.parametrize(
+    "load",
+    [
+        "pickle.loads(groot_server.pickled_reply(marker))",
+        "np.load(io.BytesIO(msgpack.unpackb(groot_server.pickled_npy_reply(marker))['action.left_arm']['as_npy']),"
+        " allow_pickle=True)",
+    ],
+    ids=["pickle", "pickle_npy"],
+)
+def test_pickle_payloads_are_live(tmp_path, load):
+    """Control for the refusal test: the payloads really do create the marker when a process unpickles them."""
+    marker = tmp_path / "unpickled"
+    code = (f"import io, pickle, sys, msgpack, numpy as np; sys.path.insert(0, {str(SERVER_SCRIPT.parent)!r}); "
+            f"import groot_server; marker = {str(marker)!r}; {load}")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=20)
+    assert marker.exists()
+
+
+def test_api_token_is_sent_and_checked(monkeypatch):
+    with groot_server("--mode", "token=s3cret") as server:
+        for token in (None, "wrong"):
+            with client(server.address, api_token=token) as policy:
+                with pytest.raises(PolicyProtocolError, match="Unauthorized"):
+                    policy.act(observation())
+        with client(server.address, api_token="s3cret") as policy:
+            np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+            assert policy.provenance()["api_token"] is True
+            assert "s3cret" not in repr(policy.provenance())
+        monkeypatch.setenv("HANDPRIOR_TEST_GROOT_TOKEN", "s3cret")
+        spec = parse_policy_spec(f"groot:{server.address}?token_env=HANDPRIOR_TEST_GROOT_TOKEN&timeout=2")
+        with make_policy(spec) as policy:
+            np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+
+
+def test_spec_is_picklable_and_builds_the_client_in_the_worker(ok_server):
+    spec = parse_policy_spec(f"A1=groot:{ok_server.address}?layout=n1.5&timeout=3&token=t")
+    spec = pickle.loads(pickle.dumps(spec))  # what a worker process receives
+    with make_policy(spec, seed=7) as policy:
+        assert isinstance(policy, GrootPolicy)
+        assert policy.config == GrootConfig(address=ok_server.address, layout="n1.5", timeout_s=3.0, api_token="t")
+
+
+def test_bad_observation_fails_before_any_request():
+    # Nothing listens on this port: a request would time out instead of failing at once.
+    with client(f"tcp://127.0.0.1:{free_port()}", timeout_s=5.0) as policy:
+        start = time.monotonic()
+        bad_state = dict(observation(), agent_pos=np.zeros(27, np.float32))
+        with pytest.raises(ValueError, match=r"agent_pos has shape \(27,\)"):
+            policy.act(bad_state)
+        bad_image = observation()
+        bad_image["pixels"]["cam_high"] = bad_image["pixels"]["cam_high"].astype(np.float32)
+        with pytest.raises(ValueError, match="cam_high"):
+            policy.act(bad_image)
+        assert time.monotonic() - start < 1.0
+
+
+def test_errors_share_the_policy_error_base():
+    assert issubclass(PolicyTimeout, PolicyError) and issubclass(PolicyProtocolError, PolicyError)
+    assert issubclass(PolicyTimeout, TimeoutError)
