@@ -51,8 +51,8 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 """MuJoCo joint names of the 28 dimensions, in layout order."""
 
-DEFAULT_LEFT_ARM = (0.1, 0.12, 0.0, 0.1, 0.0, 0.0, 0.0)
-"""Left arm of the default pose: arm relaxed by the body, elbow bent ~85°, forearm forward above the table."""
+DEFAULT_LEFT_ARM = (0.0, 0.12, 0.0, -0.2, 0.0, 0.0, 0.0)
+"""Left arm of the default pose: arm relaxed by the body, elbow bent ~100°, forearm forward above the table."""
 
 
 def _default_pose() -> np.ndarray:

@@ -32,19 +32,19 @@ CAMERAS: tuple[str, ...] = ("cam_high", "cam_left_wrist", "cam_right_wrist")
 WRIST_CAMERAS: tuple[str, ...] = ("cam_left_wrist", "cam_right_wrist")
 
 PELVIS_HEIGHT = 0.793
-TABLE_TOP = 0.70
+TABLE_TOP = 0.78
 """Height of the table surface, metres."""
 TABLE_CENTER_XY = (0.44, 0.0)
 TABLE_HALF_SIZE = (0.26, 0.45)
 APPLE_RADIUS = 0.035
 APPLE_MASS = 0.15
-PLATE_RADIUS = 0.075
+PLATE_RADIUS = 0.065
 PLATE_HALF_HEIGHT = 0.006
-PLATE_XY = (0.40, 0.0)
+PLATE_XY = (0.36, 0.0)
 APPLE_XY: dict[str, tuple[float, float]] = {
-    "left": (0.31, 0.17),
-    "center": (0.29, 0.0),
-    "right": (0.31, -0.17),
+    "left": (0.24, 0.10),
+    "center": (0.21, 0.0),
+    "right": (0.24, -0.10),
 }
 """Nominal apple centre (x, y) per location, world frame, metres; jitter is added per episode."""
 APPLE_REST_Z = TABLE_TOP + APPLE_RADIUS
