@@ -23,8 +23,12 @@ Observation = Mapping[str, Any]
 class Policy(Protocol):
     """What the evaluation engine runs."""
 
-    def reset(self) -> None:
-        """Start a new episode (clear any history)."""
+    def reset(self, seed: int | None = None) -> None:
+        """Start a new episode (clear any history).
+
+        A policy with randomness reseeds it from ``seed`` (the episode's seed), so an episode's result does not
+        depend on which worker ran it or in what order.
+        """
 
     def act(self, observation: Observation) -> np.ndarray:
         """An action chunk ``(k, 28)`` of absolute joint targets for this observation."""

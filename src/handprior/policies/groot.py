@@ -427,8 +427,11 @@ class GrootPolicy:
 
     # -- the Policy protocol --
 
-    def reset(self) -> None:
-        """Start an episode. N1.6 servers get a ``reset``; N1.5 servers keep no episode state."""
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode. N1.6 servers get a ``reset``; N1.5 servers keep no episode state.
+
+        ``seed`` is accepted for the policy contract; a remote server's sampling is its own.
+        """
         if self.config.layout == "n1.6":
             self._call("reset", {"options": None})
 

@@ -6,9 +6,14 @@ Grammar::
 
     scripted[?hand=left&variation=0.5]         the scripted expert                  default name: scripted
     builtin:CKPT_DIR                           a built-in policy checkpoint         default name: CKPT_DIR's basename
+    python:MODULE:FACTORY[?KEY=VALUE...]       your own policy class or factory     default name: FACTORY
     groot:tcp://HOST[:PORT][?OPTIONS]          a GR00T inference server (port 5555) default name: groot@HOST:PORT
 
 Scripted options (``hand``, ``variation``, ``chunk``, ``seed``) are interpreted by ``ScriptedExpert.from_spec``.
+
+``python:`` imports ``FACTORY`` (a class or function, dotted attributes allowed) from ``MODULE`` inside the worker
+and calls it with the options as string keyword arguments; it must return an object with ``reset()`` and
+``act(observation)`` (see :mod:`handprior.policies.base`). The module must be importable in the workers.
 
 GR00T options (see ``docs/groot.md``):
 
@@ -84,7 +89,7 @@ class PolicyKind:
             :func:`make_policy` only.
         target: normalizes and validates the target (raising ``ValueError``); ``None`` if the kind takes none.
         default_name: the policy name when the spec gives none, from the normalized target.
-        options: the option names the kind accepts.
+        options: the option names the kind accepts (``None``: any).
         check: ``"module:Attr.path"`` of a callable ``(spec) -> object`` that validates option values at parse
             time (raising ``ValueError``), or ``None``.
     """
@@ -92,7 +97,7 @@ class PolicyKind:
     factory: str
     target: Callable[[str], str] | None
     default_name: Callable[[str], str]
-    options: tuple[str, ...] = ()
+    options: tuple[str, ...] | None = ()
     check: str | None = None
 
 
@@ -101,6 +106,18 @@ def _checkpoint_dir(target: str) -> str:
     if not path:
         raise ValueError("builtin needs a checkpoint directory: builtin:CKPT_DIR")
     return path
+
+
+def _python_factory(target: str) -> str:
+    module, sep, attribute = target.partition(":")
+    if not sep or not module or not attribute or not all(p.isidentifier() for p in module.split(".") + attribute.split(".")):
+        raise ValueError(f"expected python:MODULE:FACTORY (e.g. python:mypkg.policies:MyPolicy), got {target!r}")
+    return target
+
+
+def build_python_policy(spec: "PolicySpec", **context: Any) -> Policy:
+    """Import and call the factory a ``python:MODULE:FACTORY`` spec names, with its options as keywords."""
+    return _resolve(spec.target)(**spec.options)
 
 
 def _groot_address(target: str) -> str:
@@ -127,6 +144,12 @@ POLICY_KINDS: dict[str, PolicyKind] = {
         factory="handprior.policies.builtin:BuiltinPolicy.from_spec",
         target=_checkpoint_dir,
         default_name=lambda target: os.path.basename(target),
+    ),
+    "python": PolicyKind(
+        factory="handprior.policies.registry:build_python_policy",
+        target=_python_factory,
+        default_name=lambda target: target.rpartition(":")[2].rpartition(".")[2],
+        options=None,
     ),
     "groot": PolicyKind(
         factory="handprior.policies.groot:GrootPolicy.from_spec",
@@ -156,7 +179,7 @@ def _parse_options(query: str, kind_name: str, kind: PolicyKind) -> dict[str, st
         key, sep, value = part.partition("=")
         if not key or not sep:
             raise ValueError(f"option {part!r} is not OPTION=VALUE")
-        if key not in kind.options:
+        if kind.options is not None and key not in kind.options:
             allowed = ", ".join(kind.options) if kind.options else "none"
             raise ValueError(f"{kind_name} has no option {key!r} (options: {allowed})")
         if key in options:
@@ -176,7 +199,7 @@ def parse_policy_spec(text: str) -> PolicySpec:
         if match is None or match["kind"] not in POLICY_KINDS:
             known = ", ".join(POLICY_KINDS)
             raise ValueError(f"unknown policy kind (expected one of {known}: scripted | builtin:CKPT_DIR | "
-                             f"groot:tcp://HOST:PORT)")
+                             f"groot:tcp://HOST:PORT | python:MODULE:FACTORY)")
         kind_name, raw_target, query = match["kind"], match["target"], match["query"]
         kind = POLICY_KINDS[kind_name]
         if kind.target is None:

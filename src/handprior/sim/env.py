@@ -174,6 +174,10 @@ class PickAppleEnv(gym.Env):
 
     # -- helpers -------------------------------------------------------------------------------------------
 
+    def episode_label(self):
+        """The :class:`~handprior.sim.labels.EpisodeLabel` of the episode so far (final once it has ended)."""
+        return self._labeller.finish()
+
     @property
     def elapsed_steps(self) -> int:
         return self._t
@@ -231,11 +235,11 @@ class PickAppleEnv(gym.Env):
         idx, data = self.index, self.data
         hand_contact = {"left": False, "right": False}
         on_plate = on_table = False
-        for contact in data.contact[: data.ncon]:
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            if idx.apple_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == idx.apple_geom else g1
+        # The (ncon, 2) geom array, not `for contact in data.contact`: building an MjContact per contact
+        # costs ~60 µs each, as much as two physics steps.
+        geoms = data.contact.geom[: data.ncon]
+        touching = geoms[(geoms == idx.apple_geom).any(axis=1)]
+        for other in (touching.sum(axis=1) - idx.apple_geom).tolist():
             if other == idx.plate_geom:
                 on_plate = True
             elif other == idx.table_geom:
@@ -254,6 +258,7 @@ class PickAppleEnv(gym.Env):
             lifted=apple[2] >= APPLE_REST_Z + LIFT_HEIGHT,
             over_plate=over_plate,
             off_table=apple[2] < TABLE_TOP - APPLE_RADIUS,
+            apple_speed=float(np.linalg.norm(data.qvel[idx.apple_dof][:3])),
         )
 
     def _step_info(self, facts: StepFacts) -> dict:

@@ -149,6 +149,7 @@ class ScriptedExpert:
         self.hand = hand
         self.chunk = int(chunk)
         self.variation = float(variation)
+        self._seed = int(seed)
         self._rng = np.random.default_rng(seed)
         spec = build_spec(SceneConfig())
         spec.delete(spec.body("apple"))
@@ -219,9 +220,12 @@ class ScriptedExpert:
         """The current phase (see the module docstring)."""
         return self._plan.phase if self._plan else None
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode; the variation is drawn from (the expert's seed, ``seed``) when ``seed`` is given."""
         self._plan = None
         self._start_pose = None
+        if seed is not None:
+            self._rng = np.random.default_rng([self._seed, seed])
 
     def act(self, observation) -> np.ndarray:
         q = np.asarray(observation["agent_pos"], dtype=float)

@@ -1,0 +1,154 @@
+"""``handprior eval``: closed-loop rollouts of policies × poses × apple locations × conditions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from handprior.cli import app
+from handprior.cli._common import err, fail, input_errors, progress
+
+
+def _split(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
+@app.command("eval")
+def eval_command(
+    policy: List[str] = typer.Option(
+        ..., "--policy", help="[NAME=]SPEC, repeatable. SPEC: scripted[?hand=left] | builtin:CKPT_DIR | "
+        "groot:tcp://HOST:PORT[?layout=n1.6&cameras=cam_high=rs_view&timeout=15]."
+    ),
+    poses: Path = typer.Option(..., "--poses", help="Pose-set file (handprior.poses/1), e.g. from `handprior poses build`."),
+    select: Optional[str] = typer.Option(None, "--select", help="Comma-separated pose names to evaluate (default: all)."),
+    locations: str = typer.Option("left,center,right", "--locations", help="Apple locations."),
+    episodes: int = typer.Option(20, "--episodes", min=1, help="Episodes per (policy, pose, location, condition)."),
+    mask: str = typer.Option("none", "--mask", help="Conditions: none and/or wrist masks left,right,both (comma-separated)."),
+    interventions: Optional[Path] = typer.Option(
+        None, "--interventions", help="Pose file of counterfactual poses (e.g. from `handprior poses swap`); each runs as a "
+        "condition of the base pose named in its provenance."
+    ),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (default: one per CPU core)."),
+    backend: str = typer.Option("local", "--backend", help="local (process pool) or ray."),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster address (default: start Ray locally)."),
+    seed: int = typer.Option(0, "--seed", help="Base seed of episode seeds and execution order."),
+    steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Control steps executed per policy query."),
+    max_steps: int = typer.Option(300, "--max-steps", min=1, help="Episode length limit in control steps (20 Hz)."),
+    image_size: int = typer.Option(128, "--image-size", min=16, help="Camera image height and width, pixels."),
+    cameras: str = typer.Option("cam_high,cam_left_wrist,cam_right_wrist", "--cameras", help="Cameras rendered for the policy."),
+    query_timeout: float = typer.Option(60.0, "--query-timeout", help="Seconds one policy query may take before the episode fails with `timeout`."),
+    representations: bool = typer.Option(
+        True, "--representations/--no-representations",
+        help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations.",
+    ),
+    out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it."),
+) -> None:
+    """Evaluate policies closed loop; every finished episode is committed to RUN_DIR at once.
+
+    Episode k of every cell shares its seed and apple placement, so conditions pair with their baseline
+    episode by episode. A policy that returns NaN, a wrong shape, raises or hangs fails that episode with a
+    recorded status; the run goes on and exits 0.
+    """
+    from rich.table import Table
+
+    from handprior.embodiment import load_embodiment
+    from handprior.evaluation.backends import BACKENDS, default_workers
+    from handprior.evaluation.engine import EvaluationPlan, poses_from_names, run_evaluation
+    from handprior.evaluation.grid import NO_CONDITION, PoseIntervention
+    from handprior.evaluation.rollout import RolloutSettings
+    from handprior.interventions.wrist_mask import MASKS
+    from handprior.policies.registry import parse_policy_specs
+    from handprior.poses.posefile import load_pose_set
+    from handprior.sim.scene import APPLE_LOCATIONS, CAMERAS
+
+    with input_errors():
+        specs = parse_policy_specs(policy)
+        embodiment = load_embodiment()
+        pose_set = load_pose_set(poses, embodiment)
+        names = _split(select) if select else list(pose_set)
+        chosen = poses_from_names(names, pose_set.values_by_name())
+        locs = tuple(_split(locations))
+        bad = [loc for loc in locs if loc not in APPLE_LOCATIONS]
+        if bad:
+            raise ValueError(f"--locations: unknown apple location(s) {', '.join(bad)} (use {', '.join(APPLE_LOCATIONS)})")
+        masks = tuple(_split(mask))
+        bad = [m for m in masks if m != NO_CONDITION and m not in MASKS]
+        if bad:
+            raise ValueError(f"--mask: unknown condition(s) {', '.join(bad)} (use none, {', '.join(MASKS)})")
+        cams = tuple(_split(cameras))
+        bad = [c for c in cams if c not in CAMERAS]
+        if bad:
+            raise ValueError(f"--cameras: unknown camera(s) {', '.join(bad)} (use {', '.join(CAMERAS)})")
+        if backend not in BACKENDS:
+            raise ValueError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
+        counterfactuals = ()
+        if interventions is not None:
+            counterfactuals = tuple(_interventions(load_pose_set(interventions, embodiment), pose_set, interventions))
+        plan = EvaluationPlan(
+            policies=tuple(specs),
+            poses=chosen,
+            locations=locs,
+            episodes=episodes,
+            masks=masks,
+            interventions=counterfactuals,
+            seed=seed,
+            settings=RolloutSettings(
+                steps_per_query=steps_per_query,
+                max_steps=max_steps,
+                cameras=cams,
+                image_size=(image_size, image_size),
+                query_timeout_s=query_timeout,
+                representations=representations,
+            ),
+            pose_set_hash=pose_set.content_hash(),
+        )
+    n_workers = workers or default_workers()
+    bar = progress()
+    task_ids: dict[str, int] = {}
+
+    def on_start(pending: int, skipped: int) -> None:
+        if skipped:
+            err.print(f"resuming {out}: {skipped} episodes already committed, {pending} to run")
+        task_ids["eval"] = bar.add_task("eval", total=pending, status="")
+        bar.start()
+
+    def on_result(task, result, summary) -> None:
+        tallies = " ".join(f"{name} {ok}/{n}" for name, (ok, n) in sorted(summary.success.items()))
+        faults = sum(v for k, v in summary.status.items() if k != "ok")
+        bar.update(task_ids["eval"], advance=1, status=f"success {tallies}" + (f" faults {faults}" if faults else ""))
+
+    from handprior.evaluation.engine import ManifestMismatch
+    from handprior.evaluation.store import StoreLockedError
+
+    try:
+        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result)
+    except (ManifestMismatch, StoreLockedError) as exc:
+        bar.stop()
+        fail(str(exc))
+    bar.stop()
+
+    table = Table(title=f"{out}: {summary.ran} episodes run, {summary.skipped} already there")
+    table.add_column("policy")
+    table.add_column("success (ok episodes)", justify="right")
+    for name, (ok, n) in sorted(summary.success.items()):
+        table.add_row(name, f"{ok}/{n}")
+    err.print(table)
+    faults = {k: v for k, v in summary.status.items() if k != "ok"}
+    if faults:
+        err.print("episodes that failed with a fault: " + ", ".join(f"{k} {v}" for k, v in sorted(faults.items())))
+    err.print(f"wrote {out}  (read it with: handprior metrics {out})")
+
+
+def _interventions(file_poses, base_poses, path: Path):
+    """Pose interventions from a pose file whose provenance names each pose's base pose."""
+    from handprior.evaluation.grid import PoseIntervention
+
+    for pose in file_poses.values():
+        base = pose.provenance.get("base")
+        if not base:
+            raise ValueError(f"{path}: pose {pose.name!r}: provenance has no 'base' pose to pair it with")
+        if base not in base_poses:
+            raise ValueError(f"{path}: pose {pose.name!r}: base pose {base!r} is not in the evaluated pose set")
+        yield PoseIntervention(name=pose.name, base=base, values=tuple(float(v) for v in pose.values))

@@ -1,0 +1,103 @@
+"""The condition grid: policies × poses × apple locations × conditions × episodes, paired by seed.
+
+Episode ``k`` of every cell gets the same seed — a function of the run's base seed, the apple location and
+``k`` only — so the apple placement (the env's seeded jitter) is identical across policies, poses and
+conditions, and any condition pairs with its baseline episode by episode. The execution order is shuffled
+with a seeded generator so slow drift (thermal throttling, a server warming up) cannot masquerade as an effect.
+
+Conditions: ``none`` (full observation), the wrist masks ``wrist_mask_left|right|both``, and pose
+interventions — named poses (e.g. ``teleop_default+swap[R3,R5]<-right_sim``) whose provenance names their
+base pose; such an episode is recorded under its base pose with the intervention's name as its condition.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+from handprior.interventions.wrist_mask import CONDITION_PREFIX, MASKS
+
+NO_CONDITION = "none"
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to run.
+
+    Attributes:
+        policy: the policy's name (its spec is looked up by name in the run's settings).
+        pose: the base pose's name (cell key).
+        pose_values: the 28 start joint positions actually used (radians).
+        apple_location: ``left``, ``center`` or ``right``.
+        condition: ``none``, ``wrist_mask_*`` or a pose intervention's name.
+        episode_index: k within the cell.
+        seed: the episode's seed (shared by episode k of every cell with this apple location).
+    """
+
+    policy: str
+    pose: str
+    pose_values: tuple[float, ...]
+    apple_location: str
+    condition: str
+    episode_index: int
+    seed: int
+
+    @property
+    def wrist_mask(self) -> str | None:
+        """The wrist mask of a masking condition, else ``None``."""
+        if self.condition.startswith(CONDITION_PREFIX):
+            return self.condition[len(CONDITION_PREFIX) :]
+        return None
+
+
+@dataclass(frozen=True)
+class PoseIntervention:
+    """A counterfactual start pose evaluated as a condition of its base pose."""
+
+    name: str
+    base: str
+    values: tuple[float, ...]
+
+
+def episode_seed(base_seed: int, apple_location: str, episode_index: int) -> int:
+    """The seed of episode ``episode_index`` with the apple at ``apple_location`` (stable across processes)."""
+    digest = hashlib.sha256(f"{base_seed}|{apple_location}|{episode_index}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def mask_condition(mask: str) -> str:
+    """The condition name of a wrist mask (``left`` → ``wrist_mask_left``)."""
+    if mask not in MASKS:
+        raise ValueError(f"unknown wrist mask {mask!r}: expected none or one of {', '.join(MASKS)}")
+    return CONDITION_PREFIX + mask
+
+
+def build_grid(
+    policies: Sequence[str],
+    poses: dict[str, Sequence[float]],
+    locations: Sequence[str],
+    episodes: int,
+    masks: Sequence[str] = (NO_CONDITION,),
+    interventions: Iterable[PoseIntervention] = (),
+    base_seed: int = 0,
+) -> list[EpisodeTask]:
+    """Every episode of the run, in a seeded shuffled order.
+
+    Masks apply to the base poses; each pose intervention runs without a mask for every policy and location.
+    """
+    conditions = [NO_CONDITION if m == NO_CONDITION else mask_condition(m) for m in masks]
+    starts: list[tuple[str, tuple[float, ...], str]] = [
+        (name, tuple(map(float, values)), c) for name, values in poses.items() for c in conditions
+    ]
+    starts += [(iv.base, tuple(map(float, iv.values)), iv.name) for iv in interventions]
+    tasks = [
+        EpisodeTask(policy, pose, values, location, condition, k, episode_seed(base_seed, location, k))
+        for policy in policies
+        for pose, values, condition in starts
+        for location in locations
+        for k in range(episodes)
+    ]
+    random.Random(base_seed).shuffle(tasks)
+    return tasks

@@ -1,0 +1,259 @@
+"""One closed-loop episode of any policy in the PickApple env, with faults turned into recorded outcomes.
+
+The runner queries the policy every ``steps_per_query`` control steps (the env renders only then) and executes
+that many rows of the returned chunk. A policy that returns a non-finite target in the rows to execute
+(``nan_action``), a chunk of the wrong shape (``bad_shape``), raises (``policy_error``) or takes longer than
+``query_timeout_s`` (``timeout``) ends its episode with that status and the reason; an infeasible start pose
+is ``infeasible_pose``. Nothing here raises for a policy's fault.
+
+For baseline episodes of policies that expose ``representations()``, every query is also run open loop on
+the same observation with the wrist images zero-filled (left, right, both); the full and masked
+representations are returned for the ``reps`` table.
+"""
+
+from __future__ import annotations
+
+import inspect
+import signal
+import threading
+import time
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from typing import Any, Iterator
+
+import numpy as np
+
+from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
+from handprior.embodiment import DOF
+from handprior.evaluation.grid import NO_CONDITION, EpisodeTask
+from handprior.interventions.wrist_mask import MASKS, WristMask, mask_observation
+from handprior.policies.errors import PolicyError, PolicyTimeout
+from handprior.sim.feasibility import InfeasiblePoseError
+from handprior.sim.scene import CAMERAS, WRIST_CAMERAS
+
+STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
+
+
+@dataclass(frozen=True)
+class RolloutSettings:
+    """How episodes are run; identical for every episode of a run (stored in the manifest).
+
+    Attributes:
+        steps_per_query: control steps executed from each action chunk (the chunk must have at least this many).
+        max_steps: episode length limit in control steps (at :data:`~handprior.CONTROL_HZ`).
+        cameras: cameras rendered for the policy.
+        image_size: (height, width) of every image, pixels.
+        apple_jitter: uniform ± jitter of the apple's x and y, metres (drawn from the episode's seed).
+        query_timeout_s: wall-clock limit of one policy query, seconds.
+        representations: run the open-loop wrist-masked pass on baseline episodes when the policy exposes
+            ``representations()``.
+    """
+
+    steps_per_query: int = 8
+    max_steps: int = MAX_EPISODE_STEPS
+    cameras: tuple[str, ...] = CAMERAS
+    image_size: tuple[int, int] = (128, 128)
+    apple_jitter: float = 0.015
+    query_timeout_s: float = 60.0
+    representations: bool = True
+
+    def as_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode produced: the episodes-table row, the steps and optional representation rows."""
+
+    row: dict[str, Any]
+    steps: dict[str, np.ndarray]
+    reps: dict[str, list] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class _QueryTimeout(Exception):
+    pass
+
+
+@contextmanager
+def _deadline(seconds: float) -> Iterator[None]:
+    """Raise :class:`_QueryTimeout` in this thread after ``seconds`` (main thread only; elsewhere a no-op).
+
+    SIGALRM interrupts Python code, sleeps and blocking calls that release the GIL; remote clients (GR00T)
+    additionally apply their own socket timeouts.
+    """
+    if threading.current_thread() is not threading.main_thread() or seconds <= 0:
+        yield
+        return
+
+    def expire(signum, frame):
+        raise _QueryTimeout()
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+class _EpisodeFault(Exception):
+    def __init__(self, status: str, reason: str):
+        super().__init__(reason)
+        self.status = status
+        self.reason = reason
+
+
+def _query(policy, observation, settings: RolloutSettings) -> np.ndarray:
+    """One policy query, validated: an array of at least ``steps_per_query`` rows of 28 finite targets."""
+    try:
+        with _deadline(settings.query_timeout_s):
+            chunk = policy.act(observation)
+    except (_QueryTimeout, PolicyTimeout) as exc:
+        detail = f": {exc}" if str(exc) else ""
+        raise _EpisodeFault("timeout", f"policy query exceeded {settings.query_timeout_s:g} s{detail}") from None
+    except PolicyError as exc:
+        raise _EpisodeFault("policy_error", f"{type(exc).__name__}: {exc}") from None
+    except Exception as exc:  # a user's policy may raise anything; the run must go on
+        raise _EpisodeFault("policy_error", f"{type(exc).__name__}: {exc}") from None
+    try:
+        chunk = np.asarray(chunk, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise _EpisodeFault("bad_shape", f"action chunk is not numeric: {exc}") from None
+    if chunk.ndim == 1 and chunk.shape[0] == DOF:
+        chunk = chunk[None]
+    k = settings.steps_per_query
+    if chunk.ndim != 2 or chunk.shape[1] != DOF or chunk.shape[0] < k:
+        raise _EpisodeFault("bad_shape", f"action chunk has shape {chunk.shape}, expected (≥{k}, {DOF})")
+    executed = chunk[:k]
+    if not np.all(np.isfinite(executed)):
+        row, col = np.argwhere(~np.isfinite(executed))[0]
+        raise _EpisodeFault("nan_action", f"non-finite target in row {row}, joint {col} of the action chunk")
+    return executed
+
+
+def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> None:
+    for mask, obs in [("none", observation)] + [(m, mask_observation(observation, m)) for m in MASKS]:
+        for name, value in policy.representations(obs).items():
+            rows["t"].append(t)
+            rows["mask"].append(mask)
+            rows["name"].append(name)
+            rows["values"].append(np.asarray(value, dtype=np.float32).ravel())
+
+
+def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings) -> EpisodeResult:
+    """Run ``task`` with ``policy`` in ``env`` (a :class:`~handprior.sim.env.PickAppleEnv` whose
+    ``render_every`` equals ``settings.steps_per_query``)."""
+    base_env = env
+    mask = task.wrist_mask
+    if mask is not None:
+        env = WristMask(base_env, mask)
+    started = time.perf_counter()
+    policy_time = 0.0
+    q_log: list[np.ndarray] = []
+    a_log: list[np.ndarray] = []
+    reps: dict[str, list] | None = None
+    wants_reps = (
+        settings.representations
+        and task.condition == NO_CONDITION
+        and callable(getattr(policy, "representations", None))
+        and any(c in settings.cameras for c in WRIST_CAMERAS)
+    )
+    if wants_reps:
+        reps = {"t": [], "mask": [], "name": [], "values": []}
+    status, error = "ok", ""
+    label = None
+    apple_start = None
+    try:
+        try:
+            obs, reset_info = env.reset(
+                seed=task.seed, options={"pose": list(task.pose_values), "apple_location": task.apple_location}
+            )
+            apple_start = [float(x) for x in reset_info["apple_position"]]
+        except InfeasiblePoseError as exc:
+            raise _EpisodeFault("infeasible_pose", str(exc)) from None
+        try:
+            _reset_policy(policy, task.seed)
+        except Exception as exc:
+            raise _EpisodeFault("policy_error", f"reset failed: {type(exc).__name__}: {exc}") from None
+        done = False
+        while not done:
+            t = base_env.elapsed_steps
+            tick = time.perf_counter()
+            obs = {**obs, "task": base_env.task}  # the policy contract's instruction
+            chunk = _query(policy, obs, settings)
+            if reps is not None:
+                try:
+                    _representation_rows(policy, obs, t, reps)
+                except Exception as exc:
+                    raise _EpisodeFault("policy_error", f"representations: {type(exc).__name__}: {exc}") from None
+            policy_time += time.perf_counter() - tick
+            for action in chunk:
+                q_log.append(base_env.joint_positions)
+                a_log.append(base_env.embodiment.clip(action))
+                obs, _, terminated, truncated, info = env.step(action)
+                if terminated or truncated or base_env.elapsed_steps >= settings.max_steps:
+                    done = True
+                    break
+    except _EpisodeFault as fault:
+        status, error = fault.status, fault.reason
+    if status != "infeasible_pose":
+        label = base_env.episode_label()
+    row = episode_row(task, status, error, len(q_log), apple_start, time.perf_counter() - started, policy_time)
+    if label is not None:
+        row.update(
+            success=bool(label.success),
+            stage=label.stage,
+            hand=label.hand,
+            wrong_hand=bool(label.wrong_hand),
+            bimanual_indecision=bool(label.bimanual_indecision),
+        )
+    empty = np.zeros((0, DOF), dtype=np.float32)
+    steps = {
+        "q": np.asarray(q_log, dtype=np.float32) if q_log else empty,
+        "a": np.asarray(a_log, dtype=np.float32) if a_log else empty,
+    }
+    return EpisodeResult(row=row, steps=steps, reps=reps if reps and reps["t"] else None)
+
+
+def episode_row(
+    task: EpisodeTask,
+    status: str,
+    error: str = "",
+    n_steps: int = 0,
+    apple_position: list[float] | None = None,
+    wall_time_s: float = 0.0,
+    policy_time_s: float = 0.0,
+) -> dict[str, Any]:
+    """The episodes-table fields of ``task`` that do not come from the episode label."""
+    return {
+        "policy": task.policy,
+        "pose": task.pose,
+        "pose_values": list(task.pose_values),
+        "apple_location": task.apple_location,
+        "condition": task.condition,
+        "full_observation": task.wrist_mask is None,
+        "episode_index": task.episode_index,
+        "seed": task.seed,
+        "apple_position": apple_position,
+        "status": status,
+        "error": error,
+        "n_steps": n_steps,
+        "control_hz": CONTROL_HZ,
+        "wall_time_s": wall_time_s,
+        "policy_time_s": policy_time_s,
+    }
+
+
+def failed_before_start(task: EpisodeTask, status: str, reason: str) -> EpisodeResult:
+    """The result of an episode that could not start (e.g. its policy could not be built)."""
+    empty = np.zeros((0, DOF), dtype=np.float32)
+    return EpisodeResult(row=episode_row(task, status, reason), steps={"q": empty, "a": empty})
+
+
+def _reset_policy(policy, seed: int) -> None:
+    if "seed" in inspect.signature(policy.reset).parameters:
+        policy.reset(seed=seed)
+    else:  # a policy written against a contract without the seed
+        policy.reset()

@@ -1,0 +1,104 @@
+"""What a worker process does: keep one env and one instance of each policy, and run episodes on request.
+
+Workers are single-threaded (DESIGN: ``LP_NUM_THREADS=1`` for the llvmpipe rasteriser, one torch thread), so
+N workers scale to N cores. State lives in module globals because both backends (a process pool and Ray)
+call plain functions in long-lived processes.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from handprior.evaluation.grid import EpisodeTask
+from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, failed_before_start, run_episode
+from handprior.policies.registry import PolicySpec
+
+SINGLE_THREAD_ENV = {"LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+
+
+@dataclass(frozen=True)
+class WorkerContext:
+    """Everything a worker needs besides the task: the run's settings and the policies by name."""
+
+    settings: RolloutSettings
+    policies: dict[str, PolicySpec]
+
+
+_context: WorkerContext | None = None
+_env = None
+_policies: dict[str, object] = {}
+_failed_policies: dict[str, str] = {}
+
+
+def make_single_threaded() -> None:
+    """Limit this process to one thread of rasterising, BLAS and torch work."""
+    for key, value in SINGLE_THREAD_ENV.items():
+        os.environ[key] = value
+    try:
+        import torch
+    except ImportError:
+        return
+    torch.set_num_threads(1)
+
+
+def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
+    """Process-pool initializer: remember the context; the env and policies are built on first use."""
+    global _context, _env
+    if single_threaded:
+        make_single_threaded()
+    if _context != context:
+        _close_all()
+        _context = context
+
+
+def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeResult:
+    """Run one episode in this process (building the env and the policy on first use)."""
+    global _env
+    if context is not None:
+        initialize(context)
+    settings = _context.settings
+    if _env is None:
+        from handprior.sim.env import PickAppleEnv
+
+        _env = PickAppleEnv(
+            cameras=settings.cameras,
+            image_size=settings.image_size,
+            render_every=settings.steps_per_query,
+            apple_jitter=settings.apple_jitter,
+            max_episode_steps=settings.max_steps,
+        )
+    policy = _policy(task.policy)
+    if policy is None:
+        return failed_before_start(task, "policy_error", _failed_policies[task.policy])
+    return run_episode(task, policy, _env, settings)
+
+
+def _policy(name: str):
+    if name in _policies:
+        return _policies[name]
+    if name in _failed_policies:
+        return None
+    from handprior.policies.registry import make_policy
+
+    spec = _context.policies[name]
+    try:
+        policy = make_policy(spec, chunk=_context.settings.steps_per_query)
+    except Exception as exc:  # a policy that cannot be built fails its episodes, not the run
+        _failed_policies[name] = f"could not build policy {spec}: {type(exc).__name__}: {exc}"
+        return None
+    _policies[name] = policy
+    return policy
+
+
+def _close_all() -> None:
+    global _env
+    for policy in _policies.values():
+        close = getattr(policy, "close", None)
+        if callable(close):
+            close()
+    _policies.clear()
+    _failed_policies.clear()
+    if _env is not None:
+        _env.close()
+        _env = None
