@@ -8,10 +8,11 @@ Stages, in order (an episode's ``stage`` is the furthest it reached; a success e
 ``reach``      no hand holds the apple yet; an episode in which nothing touches the apple ends here.
 ``transport``  a hand holds the apple off the table (in contact, apple ≥ :data:`LIFT_HEIGHT` above rest).
 ``release``    the held apple is over the plate (centre within the plate's radius).
-``lift``       the apple rests on the plate, touched by no hand.
+``lift``       the apple rests on the plate (touching it, centre within its radius, slower than
+               :data:`REST_SPEED`), touched by no hand.
 ``done``       after that, the releasing hand's grasp site is ≥ :data:`ARM_LIFT_HEIGHT` above the apple
                while the apple still rests on the plate: the paper's success criterion (grasp → transport
-               → release on the plate → arm lifted).
+               → release on the plate → arm lifted). An apple rolling across the plate does not rest on it.
 
 The apple leaving the table (falling below the table top) ends the episode as a failure.
 
@@ -37,6 +38,8 @@ LIFT_HEIGHT = 0.02
 """Apple height above its resting height, metres, that counts as held off the table."""
 ARM_LIFT_HEIGHT = 0.10
 """Height of the releasing hand's grasp site above the apple centre, metres, that counts as the arm lifted."""
+REST_SPEED = 0.05
+"""Apple speed, m/s, below which an apple touching the plate counts as resting on it."""
 DECISION_WINDOW = 120
 """Control steps of the initial decision window (the paper's T)."""
 HANDS = ("left", "right")
@@ -55,6 +58,7 @@ class StepFacts:
         lifted: the apple is ≥ LIFT_HEIGHT above its resting height.
         over_plate: the apple centre lies within the plate's radius (x–y).
         off_table: the apple has fallen below the table top.
+        apple_speed: linear speed of the apple centre, m/s.
     """
 
     apple_position: np.ndarray
@@ -65,6 +69,7 @@ class StepFacts:
     lifted: bool
     over_plate: bool
     off_table: bool
+    apple_speed: float = 0.0
 
 
 @dataclass
@@ -144,13 +149,14 @@ class Labeller:
         if stage == 1 and held and facts.over_plate:
             stage = 2
             self._releasing_hand = self._holding
-        if stage == 2 and facts.apple_on_plate and not holders:
+        resting = facts.apple_on_plate and facts.apple_speed <= REST_SPEED
+        if stage == 2 and resting and not holders:
             stage = 3
         if stage == 3:
             hand = self._releasing_hand
             sites = HANDS if hand == "bimanual" else (hand,)
             lifted_arm = all(facts.site_position[h][2] - facts.apple_position[2] >= ARM_LIFT_HEIGHT for h in sites)
-            if facts.apple_on_plate and not holders and lifted_arm:
+            if resting and not holders and lifted_arm:
                 stage = 4
                 lab.success = True
                 lab.success_step = t
