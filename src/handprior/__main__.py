@@ -1,0 +1,5 @@
+"""``python -m handprior``: the same command as ``handprior``."""
+
+from handprior.cli import main
+
+main()

@@ -1,0 +1,171 @@
+"""Cells, pose groups and the handprior.metrics/1 document, from arrays."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from handprior.embodiment import DOF, group_slice
+from handprior.metrics.cells import (
+    DIVERSIFIED_POSES,
+    EpisodeLabels,
+    MetricParams,
+    compute_metrics,
+    metrics_document,
+    pooled_sigma,
+)
+from handprior.metrics.handprior_score import RaggedSteps
+
+CELL_KEYS = {
+    "policy", "pose", "condition", "n_episodes", "n_excluded", "success_rate", "success_ci95", "mu_left",
+    "mu_center", "mu_right", "h_prior", "h_prior_ci95", "h_target", "h_target_ci95",
+    "right_hand_rate_left_target", "left_hand_rate_right_target", "wrong_hand_rate", "bimanual_indecision_rate",
+}
+PARAMS = MetricParams(window=20, n_boot=200)
+RIGHT = np.r_[group_slice("right", "arm"), group_slice("right", "hand")]
+LEFT = np.r_[group_slice("left", "arm"), group_slice("left", "hand")]
+
+
+def make_batch(rng, rows: list[dict], length: int = 25):
+    """Episodes from rows of label overrides; the apple's side moves twice as much (a target-following policy)."""
+    qs, actions = [], []
+    for row in rows:
+        q = rng.normal(size=(length, DOF))
+        delta = rng.normal(size=(length, DOF))
+        delta[:, RIGHT if row.get("apple_location", "left") == "right" else LEFT] *= 2.0
+        qs.append(q)
+        actions.append(q + delta)
+    defaults = dict(policy="A", pose="pose01", condition="none", apple_location="left", full_observation=True,
+                    ok=True, success=1.0, hand="left", wrong_hand=0.0, bimanual_indecision=0.0)
+    columns = {name: [row.get(name, default) for row in rows] for name, default in defaults.items()}
+    labels = EpisodeLabels(episode_index=[row.get("episode_index", i) for i, row in enumerate(rows)], **columns)
+    return labels, RaggedSteps.from_episodes(qs, actions)
+
+
+def grid(policies=("A",), poses=("pose01", "teleop_default"), locations=("left", "center", "right"), n=6):
+    return [
+        dict(policy=p, pose=s, apple_location=x, episode_index=k, hand=x if x != "center" else "right",
+             success=float(k % 2))
+        for p in policies for s in poses for x in locations for k in range(n)
+    ]
+
+
+def test_one_cell_per_policy_pose_condition_and_groups():
+    rng = np.random.default_rng(0)
+    rows = grid(policies=("A", "B"))
+    rows += [dict(r, condition="wrist_mask_right", full_observation=False) for r in grid(policies=("A",))]
+    labels, steps = make_batch(rng, rows)
+    result = compute_metrics(labels, steps, PARAMS)
+    keys = [(c.policy, c.pose, c.condition) for c in result.cells]
+    assert keys == sorted(set(keys)) and len(keys) == 6
+    cell = result.cells[0]
+    assert cell.stats.n_episodes == 18 and cell.stats.n_excluded == 0
+    assert cell.stats.h_target > 0.2  # the apple's side moves more
+    assert cell.stats.h_prior_ci95[0] <= cell.stats.h_prior <= cell.stats.h_prior_ci95[1]
+    assert float(cell.stats.success.value) == pytest.approx(0.5)
+    groups = {(g.policy, g.condition, g.group): g for g in result.groups}
+    assert set(groups) == {(p, c, g) for p, c in [("A", "none"), ("B", "none"), ("A", "wrist_mask_right")]
+                           for g in ("all", "diversified", "diagnostic")}
+    assert groups[("A", "none", "diversified")].poses == ("pose01",)
+    assert groups[("A", "none", "diagnostic")].poses == ("teleop_default",)
+    everything = groups[("A", "none", "all")].stats
+    per_pose = [c.stats for c in result.cells if (c.policy, c.condition) == ("A", "none")]
+    assert everything.n_episodes == 36
+    assert everything.h_prior == pytest.approx(np.mean([s.h_prior for s in per_pose]))
+    assert int(everything.success.k) == sum(int(s.success.k) for s in per_pose)
+
+
+def test_excluded_episodes_are_counted_and_leave_the_sigma_pool():
+    rng = np.random.default_rng(1)
+    rows = grid(n=4)
+    labels, steps = make_batch(rng, rows)
+    sigma = pooled_sigma(labels, steps, PARAMS)
+    # Add a failed episode with wild actions, and masked episodes: neither may change σ.
+    extra_rows = [dict(rows[0], episode_index=99, ok=False)] + [
+        dict(r, condition="wrist_mask_both", full_observation=False) for r in rows[:3]
+    ]
+    extra_labels, extra_steps = make_batch(rng, extra_rows)
+    extra_steps.a[:25] *= 1e6
+    extra_steps.a[:3] = np.nan
+    both = EpisodeLabels.concatenate([labels, extra_labels])
+    both_steps = RaggedSteps(
+        np.concatenate([steps.q, extra_steps.q]), np.concatenate([steps.a, extra_steps.a]),
+        np.concatenate([steps.lengths, extra_steps.lengths]),
+    )
+    result = compute_metrics(both, both_steps, PARAMS)
+    np.testing.assert_allclose(result.sigma, sigma, rtol=1e-12)
+    none_cell = next(c for c in result.cells if (c.pose, c.condition) == ("pose01", "none"))
+    assert none_cell.stats.n_excluded == 1 and none_cell.stats.n_episodes == 12
+    assert np.isfinite(none_cell.stats.h_prior)
+    masked = next(c for c in result.cells if c.condition == "wrist_mask_both")
+    assert masked.stats.n_episodes == 3
+
+
+def test_supplied_sigma_is_used():
+    rng = np.random.default_rng(2)
+    labels, steps = make_batch(rng, grid(n=3))
+    sigma = np.full(DOF, 0.5)
+    assert compute_metrics(labels, steps, PARAMS, sigma=sigma).sigma.tolist() == sigma.tolist()
+    with pytest.raises(ValueError, match="28"):
+        compute_metrics(labels, steps, PARAMS, sigma=np.ones(27))
+
+
+def test_document_schema_nulls_and_order_independence():
+    rng = np.random.default_rng(3)
+    rows = grid(poses=DIVERSIFIED_POSES[:2] + ("zero",), n=3)
+    rows += [dict(policy="A", pose="left_only", apple_location="left", episode_index=k, success=1.0) for k in range(3)]
+    labels, steps = make_batch(rng, rows)
+    labels = EpisodeLabels(**{**vars(labels), "bimanual_indecision": np.full(len(labels), np.nan)})
+    doc = metrics_document(compute_metrics(labels, steps, PARAMS), control_hz=20.0)
+    text = json.dumps(doc, allow_nan=False)
+    assert set(doc) == {"schema", "params", "sigma", "cells", "summary"}
+    assert doc["schema"] == "handprior.metrics/1"
+    assert doc["params"] == {"window": 20, "t0": 0, "lam": 1.0, "eps": 1e-8, "control_hz": 20.0}
+    assert len(doc["sigma"]) == DOF
+    for cell in doc["cells"]:
+        assert set(cell) == CELL_KEYS
+        assert cell["bimanual_indecision_rate"] is None
+    left_only = next(c for c in doc["cells"] if c["pose"] == "left_only")
+    assert left_only["mu_right"] is None and left_only["h_prior"] is None and left_only["h_prior_ci95"] is None
+    assert left_only["left_hand_rate_right_target"] is None and left_only["success_rate"] == 1.0
+    group_names = {g["group"]: g for g in doc["summary"]["groups"]}
+    assert group_names["diversified"]["poses"] == ["pose01", "pose02"]
+    assert sorted(group_names["diagnostic"]["poses"]) == ["left_only", "zero"]
+    # left_only has no right target: it does not enter the diagnostic H_prior, which equals zero's.
+    zero = next(c for c in doc["cells"] if c["pose"] == "zero")
+    assert group_names["diagnostic"]["h_prior"] == pytest.approx(zero["h_prior"])
+
+    shuffled = rng.permutation(len(labels))
+    offsets = steps.offsets
+    q = np.concatenate([steps.q[offsets[i] : offsets[i] + steps.lengths[i]] for i in shuffled])
+    a = np.concatenate([steps.a[offsets[i] : offsets[i] + steps.lengths[i]] for i in shuffled])
+    reordered = compute_metrics(labels.take(shuffled), RaggedSteps(q, a, steps.lengths[shuffled]), PARAMS)
+    again = json.loads(json.dumps(metrics_document(reordered, control_hz=20.0)))
+    assert_same_document(json.loads(text), again)
+
+
+def assert_same_document(mine, theirs) -> None:
+    """Equal structure and values, floats up to rounding (σ sums the pool in another order)."""
+    if isinstance(mine, dict):
+        assert mine.keys() == theirs.keys()
+        for key in mine:
+            assert_same_document(mine[key], theirs[key])
+    elif isinstance(mine, list):
+        assert len(mine) == len(theirs)
+        for a, b in zip(mine, theirs):
+            assert_same_document(a, b)
+    elif isinstance(mine, float):
+        assert theirs == pytest.approx(mine, rel=1e-9, abs=1e-12)
+    else:
+        assert theirs == mine
+
+
+def test_short_episodes_are_scored_and_listed():
+    rng = np.random.default_rng(4)
+    labels, steps = make_batch(rng, grid(n=2), length=10)
+    doc = metrics_document(compute_metrics(labels, steps, MetricParams(window=20, n_boot=50)), control_hz=None)
+    assert doc["params"]["control_hz"] is None
+    assert sum(item["n"] for item in doc["summary"]["short_episodes"]) == len(labels)
+    assert all(c["h_prior"] is not None for c in doc["cells"])
