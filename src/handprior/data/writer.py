@@ -58,8 +58,10 @@ WRIST_CAMERAS = ("cam_left_wrist", "cam_right_wrist")
 CAMERA_SETS: dict[str, tuple[str, ...]] = {
     "high": (HIGH_CAMERA,),
     "high,wrist": (HIGH_CAMERA, *WRIST_CAMERAS),
+    "none": (),
 }
-"""``--cameras`` values: the paper's H (head camera only) and W (head + both wrists)."""
+"""``--cameras`` values: the paper's H (head camera only) and W (head + both wrists); ``none`` writes a
+state/action-only dataset without videos (fast to collect, e.g. to derive poses from its first frames)."""
 
 REQUIRED_EPISODE_FIELDS = ("policy", "pose", "pose_values", "apple_location", "success", "hand", "seed")
 OPTIONAL_EPISODE_FIELDS = ("condition",)
@@ -81,7 +83,7 @@ def video_key(camera: str) -> str:
 
 
 def parse_cameras(spec: str) -> tuple[str, ...]:
-    """Camera names for ``--cameras high`` or ``--cameras high,wrist``."""
+    """Camera names for ``--cameras high``, ``--cameras high,wrist`` or ``--cameras none`` (no cameras)."""
     key = ",".join(part.strip() for part in spec.split(","))
     if key not in CAMERA_SETS:
         raise ValueError(f"--cameras {spec!r}: use one of {', '.join(CAMERA_SETS)}")
@@ -158,7 +160,7 @@ class DatasetSpec:
             "fps": _number(self.fps),
             "splits": {"train": f"0:{total_episodes}"},
             "data_path": DATA_PATH,
-            "video_path": VIDEO_PATH,
+            "video_path": VIDEO_PATH if self.cameras else None,  # LeRobot's value for a dataset without videos
             "features": self.features(),
         }
 
@@ -441,7 +443,7 @@ class DatasetWriter:
     Args:
         root: dataset directory (created if missing).
         fps: frames per second (the control rate for collect).
-        cameras: ``"high"``, ``"high,wrist"`` or a value of :data:`CAMERA_SETS`.
+        cameras: ``"high"``, ``"high,wrist"``, ``"none"`` or a value of :data:`CAMERA_SETS`.
         image_size: (height, width) in pixels of every camera.
         task: the language instruction of every episode.
     """

@@ -1,0 +1,105 @@
+"""Collection throughput of ``handprior collect`` with three cameras, on 2 workers and on 1 worker, in one run.
+
+Prints one JSON object: per worker count, the frames collected, the wall time and ``frames_per_second``
+(frames over the whole run, as a user sees it: the parent's feasibility check, worker start-up, demonstrations,
+encoding and commits) and ``steady_frames_per_second`` (frames committed after the first commit over the time
+since it: without start-up); ``speedup`` is the 2-worker rate over the 1-worker rate, both ways. Each
+measurement runs in a fresh interpreter (so neither inherits the other's mesh cache) with the thread limits a
+pool worker sets, so the in-process 1-worker run is single-threaded too. The machine's load average is recorded
+because other processes on a shared machine take cores from the measurement.
+
+Usage: ``python benchmarks/collect_throughput.py [--poses 2] [--episodes 2] [--image-size 128]``
+(the grid: that many of pose01…pose08 × apple left, right × that many episodes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+MENAGERIE = Path(__file__).resolve().parents[2] / "shared" / "assets" / "menagerie"
+
+
+def measure(workers: int, poses: int, episodes: int, image_size: int, out: Path) -> dict:
+    """One collection into ``out``; runs in the child interpreter."""
+    from handprior.data.collect import CollectConfig, collect_dataset
+    from handprior.poses.diversified import diversified_poses
+
+    chosen = dict(list(diversified_poses().items())[:poses])
+    config = CollectConfig(poses=chosen, locations=("left", "right"), episodes=episodes, out=out,
+                           cameras="high,wrist", image_size=(image_size, image_size), workers=workers)
+    started = time.monotonic()
+    first: dict = {}
+
+    def committed(episode, summary) -> None:
+        first.setdefault("at", time.monotonic())
+        first.setdefault("frames", summary.frames)
+
+    summary = collect_dataset(config, on_episode=committed)
+    after_first = time.monotonic() - first["at"]
+    return {
+        "workers": workers,
+        "episodes": summary.added,
+        "frames": summary.frames,
+        "retries": summary.retries,
+        "seconds": round(summary.seconds, 2),
+        "frames_per_second": round(summary.frames_per_second, 1),
+        "steady_frames_per_second": round((summary.frames - first["frames"]) / after_first, 1),
+        "first_commit_s": round(first["at"] - started, 2),
+    }
+
+
+def run_child(workers: int, args: argparse.Namespace, out: Path) -> dict:
+    from handprior.data.collect import SINGLE_THREAD_ENV
+
+    env = {**os.environ, **SINGLE_THREAD_ENV}
+    env.setdefault("MUJOCO_GL", "egl")
+    env.setdefault("MENAGERIE_ROOT", str(MENAGERIE))
+    command = [sys.executable, __file__, "--child-workers", str(workers), "--poses", str(args.poses),
+               "--episodes", str(args.episodes), "--image-size", str(args.image_size), "--child-out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, env=env, check=False)
+    if done.returncode:
+        raise SystemExit(f"measurement with {workers} workers failed:\n{done.stderr}")
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--poses", type=int, default=2, help="how many of pose01…pose08")
+    parser.add_argument("--episodes", type=int, default=2, help="episodes per (pose, location)")
+    parser.add_argument("--image-size", type=int, default=128, help="camera height and width, pixels")
+    parser.add_argument("--child-workers", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--child-out", type=Path, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child_workers is not None:
+        print(json.dumps(measure(args.child_workers, args.poses, args.episodes, args.image_size, args.child_out)))
+        return
+
+    load_before = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="collect_throughput-") as tmp:
+        runs = {f"workers_{n}": run_child(n, args, Path(tmp) / f"workers_{n}") for n in (2, 1)}
+    print(json.dumps({
+        "benchmark": "collect_throughput",
+        "cameras": ["cam_high", "cam_left_wrist", "cam_right_wrist"],
+        "image_size": args.image_size,
+        "grid": {"poses": args.poses, "locations": ["left", "right"], "episodes_per_cell": args.episodes},
+        **runs,
+        "speedup": round(runs["workers_2"]["frames_per_second"] / runs["workers_1"]["frames_per_second"], 2),
+        "steady_speedup": round(
+            runs["workers_2"]["steady_frames_per_second"] / runs["workers_1"]["steady_frames_per_second"], 2
+        ),
+        "cpu_count": os.cpu_count(),
+        "load_average_before_after": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
+        "python": platform.python_version(),
+    }, indent=1))
+
+
+if __name__ == "__main__":
+    main()

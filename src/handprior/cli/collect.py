@@ -1,0 +1,143 @@
+"""``handprior collect``: scripted-expert demonstrations from a pose set into a LeRobot v2.1 dataset.
+
+The work is :func:`handprior.data.collect.collect_dataset`; this module parses the flags, shows progress on
+stderr and prints where it wrote and what.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+
+from handprior.cli import app
+from handprior.cli._common import InputError, err, fail, input_errors, progress
+from handprior.data.collect import (
+    HAND_JITTER_SCALE,
+    CollectConfig,
+    CollectedEpisode,
+    CollectSummary,
+    collect_dataset,
+)
+from handprior.poses.posefile import load_pose_set
+
+out_console = Console()
+
+
+def _names(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
+@app.command()
+def collect(
+    poses: Path = typer.Option(..., "--poses", help="Pose-set file (schema handprior.poses/1)."),
+    select: Optional[str] = typer.Option(
+        None, "--select", help="Comma-separated pose names to collect from, in this order (default: every pose)."
+    ),
+    locations: str = typer.Option(
+        ..., "--locations", help="Comma-separated apple locations: any of left, center, right."
+    ),
+    episodes: int = typer.Option(..., "--episodes", min=1, help="Demonstrations per (pose, apple location)."),
+    out: Path = typer.Option(
+        ..., "--out", help="Dataset directory: created, or resumed if it holds a dataset (re-run to resume)."
+    ),
+    cameras: str = typer.Option(
+        "high,wrist", "--cameras",
+        help="high (head camera: the paper's H), high,wrist (head + both wrists: W) or none (state/action only).",
+    ),
+    workers: int = typer.Option(
+        os.cpu_count() or 1, "--workers", min=1,
+        help="Parallel worker processes (default: the CPU count); 1 runs in this process.",
+    ),
+    hand: str = typer.Option(
+        "auto", "--hand",
+        help="auto: the expert's hand rule (the apple's side; at the centre the nearer hand); "
+        "left / right: that hand for every location (the coupled two-pose set).",
+    ),
+    pose_jitter: float = typer.Option(
+        0.0, "--pose-jitter", min=0.0,
+        help=f"Teleop-like start-pose jitter: standard deviation in radians for the arm joints ({HAND_JITTER_SCALE:g}× "
+        "for the hand joints), clipped to the limits; infeasible draws are redrawn. 0: start exactly at the pose.",
+    ),
+    variation: float = typer.Option(
+        0.0, "--variation", min=0.0, max=1.0,
+        help="The expert's teleop-like variation, 0 (clean) to 1: uneven speed, detours, hesitation, joint noise.",
+    ),
+    seed: int = typer.Option(0, "--seed", help="Collection seed; each demonstration's seed derives from it."),
+    apple_jitter: float = typer.Option(
+        0.015, "--apple-jitter", min=0.0, help="Standard deviation of the apple's placement around its location, metres."
+    ),
+    image_size: int = typer.Option(128, "--image-size", min=2, help="Camera image height and width, pixels (even)."),
+    max_retries: int = typer.Option(
+        5, "--max-retries", min=0, help="Failed demonstrations redrawn per (pose, location, episode) before giving up."
+    ),
+) -> None:
+    """Collect scripted-expert demonstrations: every selected pose × apple location × --episodes, exactly.
+
+    A failed demonstration is retried with the next seed (at most --max-retries times, then an error). Writes a
+    LeRobot v2.1 dataset (docs/datasets.md); a crash or kill leaves it resumable by running the same command again.
+    """
+    with input_errors():
+        pose_set = load_pose_set(poses)
+        try:
+            chosen = pose_set.select(_names(select)) if select else pose_set
+        except KeyError as exc:
+            raise InputError(f"{poses}: {exc.args[0]}") from None
+        config = CollectConfig(
+            poses={name: pose.values for name, pose in chosen.items()},
+            locations=tuple(_names(locations)),
+            episodes=episodes,
+            out=out,
+            cameras=cameras,
+            image_size=(image_size, image_size),
+            workers=workers,
+            seed=seed,
+            hand=hand,
+            pose_jitter=pose_jitter,
+            variation=variation,
+            apple_jitter=apple_jitter,
+            max_retries=max_retries,
+        )
+        summary = _collect_with_progress(config)
+    _print_summary(summary, config)
+
+
+def _collect_with_progress(config: CollectConfig) -> CollectSummary:
+    with progress() as bar:
+        task = bar.add_task("collecting", total=None, status="checking the poses and the dataset")
+
+        def started(summary: CollectSummary) -> None:
+            if summary.skipped:
+                err.print(f"{summary.out}: {summary.skipped} episodes already there; resuming", highlight=False)
+            bar.update(task, total=summary.planned, status="0 frames/s · 0 retries")
+
+        def committed(episode: CollectedEpisode, summary: CollectSummary) -> None:
+            bar.update(
+                task, completed=summary.added,
+                status=f"{summary.frames_per_second:.0f} frames/s · {summary.retries} retries",
+            )
+
+        try:
+            return collect_dataset(config, on_episode=committed, on_start=started)
+        except BrokenProcessPool:
+            fail("a worker process died (out of memory or killed?); run the same command again to resume")
+        except KeyboardInterrupt:
+            err.print("interrupted; run the same command again to resume", highlight=False)
+            raise typer.Exit(130) from None
+
+
+def _print_summary(summary: CollectSummary, config: CollectConfig) -> None:
+    out_console.print(f"wrote {summary.out} (LeRobot v2.1)", highlight=False)
+    workers = f"{config.workers} worker{'s' if config.workers > 1 else ''}"
+    cameras = "no cameras" if config.cameras == "none" else f"cameras {config.cameras} at {config.image_size[0]} px"
+    out_console.print(
+        f"episodes: {summary.added} added, {summary.skipped} already there, {summary.total_episodes} in the dataset\n"
+        f"frames: {summary.frames} added, {summary.total_frames} in the dataset\n"
+        f"retries: {summary.retries}\n"
+        f"speed: {summary.frames_per_second:.1f} frames/s ({workers}, {cameras}, {summary.seconds:.1f} s)",
+        highlight=False,
+    )
