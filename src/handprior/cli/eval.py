@@ -142,13 +142,22 @@ def eval_command(
 
 
 def _interventions(file_poses, base_poses, path: Path):
-    """Pose interventions from a pose file whose provenance names each pose's base pose."""
+    """Pose interventions from a pose file (e.g. ``handprior poses swap``'s): every pose whose provenance names
+    a base pose. Other poses in the file (the swap's base and source) must equal the evaluated poses of the
+    same name."""
+    import numpy as np
+
     from handprior.evaluation.grid import PoseIntervention
 
     for pose in file_poses.values():
         base = pose.provenance.get("base")
         if not base:
-            raise ValueError(f"{path}: pose {pose.name!r}: provenance has no 'base' pose to pair it with")
+            same = pose.name in base_poses and np.array_equal(base_poses[pose.name].values, pose.values)
+            if not same:
+                raise ValueError(
+                    f"{path}: pose {pose.name!r} has no 'base' in its provenance and is not an evaluated pose"
+                )
+            continue
         if base not in base_poses:
             raise ValueError(f"{path}: pose {pose.name!r}: base pose {base!r} is not in the evaluated pose set")
         yield PoseIntervention(name=pose.name, base=base, values=tuple(float(v) for v in pose.values))

@@ -145,6 +145,9 @@ def save_pose_set(poses: PoseSet, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a pose file is ordinary shared data
     with os.fdopen(fd, "w") as f:
         json.dump(poses.as_json(), f, indent=1)
         f.write("\n")
