@@ -1,0 +1,165 @@
+"""Self-contained HTML: inline CSS, figures and videos as base64 data URIs, nothing fetched from anywhere.
+
+An inline script marks every ``<img>`` with ``data-decoded="yes"`` (or ``"no"``) once the page has loaded, and
+the ``<html>`` element with ``data-images-checked`` = the number of images, so a headless browser can tell
+that every figure decoded.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from dataclasses import dataclass, field
+
+CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; margin: 0; color: #1d1d1f;
+       background: #fafafa; line-height: 1.45; }
+header { background: #1f3b5c; color: #fff; padding: 18px 32px; }
+header h1 { margin: 0 0 4px 0; font-size: 24px; }
+header p { margin: 2px 0; font-size: 14px; opacity: 0.9; }
+nav { background: #e9eef4; padding: 8px 32px; font-size: 13px; border-bottom: 1px solid #cfd8e3; display: flex;
+      flex-wrap: wrap; gap: 4px 16px; }
+nav a { color: #1f3b5c; text-decoration: none; white-space: nowrap; }
+main { max-width: 1500px; margin: 0 auto; padding: 8px 32px 48px 32px; }
+section { background: #fff; border: 1px solid #dde3ea; border-radius: 6px; margin: 18px 0; padding: 6px 22px 16px; }
+h2 { font-size: 19px; color: #1f3b5c; border-bottom: 1px solid #e3e8ee; padding-bottom: 4px; }
+h3 { font-size: 15px; margin: 16px 0 6px 0; }
+p.note { color: #5c6670; font-size: 13px; }
+p.missing { color: #8a5a00; background: #fff7e6; border-left: 3px solid #f0ad4e; padding: 6px 10px; }
+figure { margin: 10px 0; }
+figure img { max-width: 100%; height: auto; border: 1px solid #eef1f4; }
+figcaption { font-size: 13px; color: #5c6670; }
+div.scroll { overflow-x: auto; max-width: 100%; }
+table { border-collapse: collapse; font-size: 13px; margin: 8px 0 12px 0; }
+caption { text-align: left; font-weight: 600; padding: 4px 0; white-space: nowrap; }
+th, td { border: 1px solid #dde3ea; padding: 3px 8px; text-align: right; white-space: nowrap; }
+th { background: #f1f4f8; white-space: normal; vertical-align: bottom; }
+td.key, th.key { text-align: left; }
+td.avg { background: #f7f7f2; font-weight: 600; }
+tr.rule td { border-top: 2px solid #8a99ab; }
+td[title] { cursor: help; text-decoration: underline dotted #9aa5b1; }
+details { margin: 8px 0; }
+summary { cursor: pointer; color: #1f3b5c; font-size: 14px; }
+pre { background: #f6f8fa; padding: 10px; font-size: 12px; overflow-x: auto; max-height: 420px; }
+ul.findings li { margin: 6px 0; }
+span.verdict { display: inline-block; min-width: 108px; font-size: 12px; font-weight: 600; padding: 1px 6px;
+               border-radius: 3px; margin-right: 8px; text-align: center; }
+span.reproduced { background: #d9f2dd; color: #1e6b2c; }
+span.not-reproduced { background: #fbdcdc; color: #9b1c1c; }
+span.noise-level { background: #fff0cc; color: #7a5200; }
+span.measured { background: #e3ecf7; color: #1f3b5c; }
+video { width: 320px; margin: 4px 8px 4px 0; image-rendering: pixelated; background: #000; }
+"""
+
+SCRIPT = """
+window.addEventListener("load", function () {
+  var images = document.images;
+  for (var i = 0; i < images.length; i++) {
+    images[i].setAttribute("data-decoded", images[i].complete && images[i].naturalWidth > 0 ? "yes" : "no");
+  }
+  document.documentElement.setAttribute("data-images-checked", String(images.length));
+});
+"""
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A table cell: its text, an optional tooltip and CSS class."""
+
+    text: str
+    title: str = ""
+    css: str = ""
+
+
+@dataclass(frozen=True)
+class Section:
+    """One ``<section id=...>`` of the report; ``data`` is what ``report.json`` gets under the same id."""
+
+    id: str
+    title: str
+    body: str
+    data: dict = field(default_factory=dict)
+    available: bool = True
+
+
+def escape(text: object) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def paragraph(text: str, css: str = "") -> str:
+    return f'<p class="{css}">{escape(text)}</p>' if css else f"<p>{escape(text)}</p>"
+
+
+def missing(text: str) -> str:
+    """A paragraph saying what a section lacks."""
+    return paragraph(text, "missing")
+
+
+def heading(text: str) -> str:
+    return f"<h3>{escape(text)}</h3>"
+
+
+def bullet_list(items: list[str], css: str = "") -> str:
+    """``items`` are HTML already."""
+    return f'<ul class="{css}">' + "".join(f"<li>{item}</li>" for item in items) + "</ul>"
+
+
+def table(header: list[str], rows: list[list[str | Cell]], caption: str = "", keys: int = 1,
+          rules: set[int] = frozenset()) -> str:
+    """A table; the first ``keys`` columns are left-aligned labels; rows whose index is in ``rules`` start a
+    new block (a rule above them)."""
+    head = "".join(f'<th class="key">{escape(h)}</th>' if i < keys else f"<th>{escape(h)}</th>"
+                   for i, h in enumerate(header))
+    body = []
+    for r, row in enumerate(rows):
+        cells = []
+        for i, value in enumerate(row):
+            cell = value if isinstance(value, Cell) else Cell(str(value))
+            css = " ".join(c for c in (cell.css, "key" if i < keys else "") if c)
+            attributes = (f' class="{css}"' if css else "") + (f' title="{escape(cell.title)}"' if cell.title else "")
+            cells.append(f"<td{attributes}>{escape(cell.text)}</td>")
+        rule = ' class="rule"' if r in rules else ""
+        body.append(f"<tr{rule}>{''.join(cells)}</tr>")
+    caption_html = f"<caption>{escape(caption)}</caption>" if caption else ""
+    return (f'<div class="scroll"><table>{caption_html}<thead><tr>{head}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table></div>")
+
+
+def figure(png: bytes, alt: str, caption: str = "", max_width: int | None = None) -> str:
+    """An embedded PNG; ``max_width`` (CSS pixels) shrinks an image made elsewhere at a large size."""
+    data = base64.b64encode(png).decode("ascii")
+    caption_html = f"<figcaption>{escape(caption)}</figcaption>" if caption else ""
+    style = f' style="max-width:{max_width}px"' if max_width else ""
+    return f'<figure><img alt="{escape(alt)}"{style} src="data:image/png;base64,{data}">{caption_html}</figure>'
+
+
+def video(mp4: bytes, caption: str) -> str:
+    data = base64.b64encode(mp4).decode("ascii")
+    return (f'<figure style="display:inline-block"><video controls muted preload="metadata" '
+            f'src="data:video/mp4;base64,{data}"></video><figcaption>{escape(caption)}</figcaption></figure>')
+
+
+def details(summary: str, body: str, open_: bool = False) -> str:
+    return f"<details{' open' if open_ else ''}><summary>{escape(summary)}</summary>{body}</details>"
+
+
+def preformatted(text: str) -> str:
+    return f"<pre>{escape(text)}</pre>"
+
+
+def page(title: str, subtitle: list[str], sections: list[Section]) -> str:
+    """The whole document: header, a navigation bar to every section, the sections, the image check."""
+    nav = "".join(f'<a href="#{escape(s.id)}">{escape(s.title)}</a>' for s in sections)
+    body = "".join(
+        f'<section id="{escape(s.id)}" data-available="{"yes" if s.available else "no"}">'
+        f"<h2>{escape(s.title)}</h2>{s.body}</section>"
+        for s in sections
+    )
+    lines = "".join(f"<p>{escape(line)}</p>" for line in subtitle)
+    return (
+        "<!DOCTYPE html>\n"
+        f'<html lang="en"><head><meta charset="utf-8"><title>{escape(title)}</title>'
+        f'<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<style>{CSS}</style><script>{SCRIPT}</script></head>"
+        f"<body><header><h1>{escape(title)}</h1>{lines}</header><nav>{nav}</nav><main>{body}</main></body></html>\n"
+    )

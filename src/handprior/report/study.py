@@ -1,0 +1,211 @@
+"""The study file (``handprior report --study study.json``): which policies and runs play which part.
+
+::
+
+    {"title": str, "quick": bool, "pca_png": path, "pca_json": path,
+     "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
+     "augmentation": {"pose": pose, "before": policy, "after": policy},
+     "swap": {"policy": policy, "base": pose, "source": pose, "intervention": condition, "control": condition},
+     "notes": [str, ...]}
+
+Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
+``before[i]`` is compared with ``after[i]``. Relative paths are relative to the study file's folder. Loading checks
+types only; :func:`handprior.report.build.build_report` checks the names against the runs. Errors name the file
+and the field.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+DEFAULT_TITLE = "handprior report"
+
+
+class StudyError(ValueError):
+    """A study file that cannot be read or violates the format; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class Diversification:
+    """``before[i]`` (trained on few poses) against ``after[i]`` (trained on diversified poses), over ``poses``
+    (``None``: every pose all of them were evaluated on)."""
+
+    before: tuple[str, ...]
+    after: tuple[str, ...]
+    poses: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Augmentation:
+    """Success at ``pose`` of policy ``before`` and of ``after`` (trained with augmentation poses around it)."""
+
+    pose: str
+    before: str
+    after: str
+
+
+@dataclass(frozen=True)
+class Swap:
+    """The joint-swap the study singled out: ``intervention`` against its ``control`` and the baseline.
+
+    ``policy``: ``None`` means every policy that ran the intervention; ``base`` and ``source`` label the table
+    (the base must be the pose the intervention is recorded under).
+    """
+
+    intervention: str
+    control: str | None = None
+    policy: str | None = None
+    base: str | None = None
+    source: str | None = None
+
+
+@dataclass(frozen=True)
+class Study:
+    """The whole study file; ``path`` is where it was read from (``None``: no study given)."""
+
+    path: Path | None = None
+    title: str = DEFAULT_TITLE
+    quick: bool = False
+    pca_png: Path | None = None
+    pca_json: Path | None = None
+    diversification: Diversification | None = None
+    augmentation: Augmentation | None = None
+    swap: Swap | None = None
+    notes: tuple[str, ...] = ()
+
+
+_KEYS = ("title", "quick", "pca_png", "pca_json", "diversification", "augmentation", "swap", "notes")
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and type-check a study file (``StudyError`` names the file and the field)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise StudyError(f"{path}: no such study file") from None
+    except (OSError, ValueError) as exc:
+        raise StudyError(f"{path}: not valid JSON ({exc})") from None
+    fields = _Fields(doc, f"{path}", _KEYS)
+    return Study(
+        path=path,
+        title=fields.text("title") or DEFAULT_TITLE,
+        quick=fields.flag("quick"),
+        pca_png=fields.path("pca_png", path.parent),
+        pca_json=fields.path("pca_json", path.parent),
+        diversification=fields.nested("diversification", _diversification),
+        augmentation=fields.nested("augmentation", _augmentation),
+        swap=fields.nested("swap", _swap),
+        notes=fields.texts("notes") or (),
+    )
+
+
+def _diversification(fields: _Fields) -> Diversification:
+    before, after = fields.texts("before", required=True), fields.texts("after", required=True)
+    if len(before) != len(after):
+        raise StudyError(f"{fields.where}: 'before' and 'after' must list as many policies (paired by position)")
+    return Diversification(before=before, after=after, poses=fields.texts("poses"))
+
+
+def _augmentation(fields: _Fields) -> Augmentation:
+    return Augmentation(*(fields.text(key, required=True) for key in ("pose", "before", "after")))
+
+
+def _swap(fields: _Fields) -> Swap:
+    return Swap(
+        intervention=fields.text("intervention", required=True),
+        **{key: fields.text(key) for key in ("control", "policy", "base", "source")},
+    )
+
+
+class _Fields:
+    """Typed access to the keys of one JSON object; every error names ``where`` and the key."""
+
+    def __init__(self, doc: Any, where: str, keys: tuple[str, ...]):
+        if not isinstance(doc, dict):
+            raise StudyError(f"{where}: must be a JSON object")
+        unknown = sorted(set(doc) - set(keys))
+        if unknown:
+            raise StudyError(f"{where}: unknown key(s) {', '.join(unknown)}; the keys are {', '.join(keys)}")
+        self.doc, self.where = doc, where
+
+    def _get(self, key: str, kind: type, description: str, required: bool) -> Any:
+        value = self.doc.get(key)
+        if value is None:
+            if required:
+                raise StudyError(f"{self.where}: '{key}' is required")
+            return None
+        if not isinstance(value, kind):
+            raise StudyError(f"{self.where}: '{key}' must be {description}")
+        return value
+
+    def text(self, key: str, required: bool = False) -> str | None:
+        value = self._get(key, str, "a string", required)
+        if value is not None and not value.strip():
+            raise StudyError(f"{self.where}: '{key}' must not be empty")
+        return value
+
+    def texts(self, key: str, required: bool = False) -> tuple[str, ...] | None:
+        value = self._get(key, list, "a list of strings", required)
+        if value is None:
+            return None
+        if not all(isinstance(v, str) and v.strip() for v in value):
+            raise StudyError(f"{self.where}: '{key}' must be a list of non-empty strings")
+        return tuple(value)
+
+    def flag(self, key: str) -> bool:
+        return bool(self._get(key, bool, "true or false", False))
+
+    def path(self, key: str, base: Path) -> Path | None:
+        value = self.text(key)
+        return None if value is None else base / Path(value).expanduser()
+
+    def nested(self, key: str, parse) -> Any:
+        value = self._get(key, dict, "an object", False)
+        if value is None:
+            return None
+        return parse(_Fields(value, f"{self.where}: {key}", _NESTED_KEYS[key]))
+
+
+_NESTED_KEYS = {
+    "diversification": ("before", "after", "poses"),
+    "augmentation": ("pose", "before", "after"),
+    "swap": ("intervention", "control", "policy", "base", "source"),
+}
+
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PCA_SCHEMA = "handprior.pca/1"
+
+
+def read_pca_map(study: Study) -> tuple[bytes | None, dict | None]:
+    """The PCA pose map's PNG bytes and its ``handprior.pca/1`` JSON (``handprior.poses.pca_map``), each ``None``
+    when the study names none."""
+    png = None
+    if study.pca_png is not None:
+        png = _read_bytes(study, "pca_png")
+        if not png.startswith(PNG_SIGNATURE):
+            raise StudyError(f"{study.path}: pca_png {study.pca_png} is not a PNG file")
+    doc = None
+    if study.pca_json is not None:
+        try:
+            doc = json.loads(_read_bytes(study, "pca_json"))
+        except ValueError as exc:
+            raise StudyError(f"{study.path}: pca_json {study.pca_json} is not valid JSON ({exc})") from None
+        points = doc.get("points") if isinstance(doc, dict) else None
+        if not isinstance(points, list) or doc.get("schema") != PCA_SCHEMA or not all(
+                isinstance(p, dict) and {"name", "kind", "pc1", "pc2"} <= set(p) for p in points):
+            raise StudyError(f"{study.path}: pca_json {study.pca_json} is not a {PCA_SCHEMA} document with points "
+                             "{name, kind, pc1, pc2}")
+    return png, doc
+
+
+def _read_bytes(study: Study, key: str) -> bytes:
+    path = getattr(study, key)
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise StudyError(f"{study.path}: {key} {path} cannot be read ({exc.strerror})") from None
