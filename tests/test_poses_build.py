@@ -7,9 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
-from handprior.cli import _common, _register, app
 from handprior.data.writer import DatasetWriter
 from handprior.embodiment import DOF, group_indices
 from handprior.poses import defaults
@@ -18,16 +16,7 @@ from handprior.poses.check import SimulatorChecks
 from handprior.poses.initial_states import load_initial_states
 from handprior.poses.posefile import load_pose_set
 
-_register()
-RUNNER = CliRunner()
-
-
-def run(monkeypatch, *args):
-    from handprior.cli import poses as poses_cli
-
-    monkeypatch.setattr(_common.err, "width", 10_000)
-    monkeypatch.setattr(poses_cli.out, "width", 10_000)
-    return RUNNER.invoke(app, ["poses", *map(str, args)])
+from cli_helpers import run_poses as run
 
 
 @pytest.fixture(scope="module")

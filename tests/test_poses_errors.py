@@ -5,22 +5,11 @@ import subprocess
 import sys
 
 import pytest
-from typer.testing import CliRunner
 
-from handprior.cli import _common, _register, app
 from handprior.poses.defaults import shipped_default_set
 from handprior.poses.posefile import save_pose_set
 
-_register()
-RUNNER = CliRunner()
-
-
-def run(monkeypatch, *args):
-    from handprior.cli import poses as poses_cli
-
-    monkeypatch.setattr(_common.err, "width", 10_000)
-    monkeypatch.setattr(poses_cli.out, "width", 10_000)
-    return RUNNER.invoke(app, ["poses", *map(str, args)])
+from cli_helpers import run_poses as run
 
 
 @pytest.fixture()

@@ -5,25 +5,14 @@ import json
 import numpy as np
 import pytest
 from PIL import Image
-from typer.testing import CliRunner
 
-from handprior.cli import _common, _register, app
 from handprior.embodiment import DOF
 from handprior.poses.defaults import shipped_default_set, shipped_inputs
 from handprior.poses.pca import ARM_DIMS, fit_pca
 from handprior.poses.posefile import save_pose_set
 from test_poses_build import write_first_frames
 
-_register()
-RUNNER = CliRunner()
-
-
-def run(monkeypatch, *args):
-    from handprior.cli import poses as poses_cli
-
-    monkeypatch.setattr(_common.err, "width", 10_000)
-    monkeypatch.setattr(poses_cli.out, "width", 10_000)
-    return RUNNER.invoke(app, ["poses", *map(str, args)])
+from cli_helpers import run_poses as run
 
 
 def test_fit_is_orthonormal_sign_fixed_and_explains_the_variance():

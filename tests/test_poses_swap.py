@@ -6,25 +6,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from typer.testing import CliRunner
 
-from handprior.cli import _common, _register, app
+from cli_helpers import run_poses as run
 from handprior.embodiment import DOF, group_indices, joint_index, load_embodiment
 from handprior.poses.posefile import Pose, load_pose_set
 from handprior.poses.swap import plan_swap, swap_name, swap_poses
 
-_register()
-RUNNER = CliRunner()
 R = {i: joint_index(f"R{i}") for i in range(7)}
 L = {i: joint_index(f"L{i}") for i in range(7)}
-
-
-def run(monkeypatch, *args):
-    from handprior.cli import poses as poses_cli
-
-    monkeypatch.setattr(_common.err, "width", 10_000)
-    monkeypatch.setattr(poses_cli.out, "width", 10_000)
-    return RUNNER.invoke(app, ["poses", *map(str, args)])
 
 
 def constructed() -> tuple[Pose, Pose]:

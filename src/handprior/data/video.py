@@ -13,9 +13,10 @@ rather than from :data:`CRF`; ``tests/test_video.py`` holds every frame to ≤ 3
 from __future__ import annotations
 
 import os
+from contextlib import contextmanager
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Iterator
 
 import av
 import numpy as np
@@ -127,6 +128,17 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
+@contextmanager
+def _open_video(path: Path) -> Iterator[tuple[av.container.InputContainer, av.video.stream.VideoStream]]:
+    """The container and first video stream of ``path``; errors name the file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"video file {path} does not exist")
+    with av.open(str(path)) as container:
+        if not container.streams.video:
+            raise ValueError(f"{path}: no video stream")
+        yield container, container.streams.video[0]
+
+
 def decode_frames(path: str | Path, start_s: float | None = None, end_s: float | None = None) -> np.ndarray:
     """Decode the frames whose timestamps lie in ``[start_s, end_s)`` seconds as uint8 (n, H, W, 3) RGB.
 
@@ -139,13 +151,8 @@ def decode_frames(path: str | Path, start_s: float | None = None, end_s: float |
         ValueError: ``path`` holds no video stream or cannot be decoded (the message names the file).
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"video file {path} does not exist")
     try:
-        with av.open(str(path)) as container:
-            if not container.streams.video:
-                raise ValueError(f"{path}: no video stream")
-            stream = container.streams.video[0]
+        with _open_video(path) as (container, stream):
             tolerance_s = 0.5 / float(stream.average_rate or stream.guessed_rate or 1000)
             lo = -np.inf if start_s is None else start_s - tolerance_s
             hi = np.inf if end_s is None else end_s - tolerance_s
@@ -170,13 +177,8 @@ def decode_frames(path: str | Path, start_s: float | None = None, end_s: float |
 def count_frames(path: str | Path) -> int:
     """Number of frames in the first video stream of ``path``, from the container index or by demuxing."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"video file {path} does not exist")
     try:
-        with av.open(str(path)) as container:
-            if not container.streams.video:
-                raise ValueError(f"{path}: no video stream")
-            stream = container.streams.video[0]
+        with _open_video(path) as (container, stream):
             if stream.frames:
                 return int(stream.frames)
             return sum(1 for packet in container.demux(stream) if packet.size)

@@ -1,0 +1,333 @@
+"""The whole study in one pipeline: the paper's diagnosis-and-mitigation loop on the built-in simulator.
+
+Every step is an ordinary ``handprior`` command, run as a subprocess and appended to ``DEMO_DIR/commands.sh``,
+so the run can be read, repeated or adapted to your own policy step by step. Each command resumes its own
+output, and a finished step leaves a marker in ``DEMO_DIR/.steps/``, so re-running the demo after an
+interruption continues where it stopped. Decisions between steps (which pose to intervene on, which pose to
+augment) are read from the measurements, never fixed in advance:
+
+1. the shipped 17-pose evaluation set; the nominal collection poses of the built-in designs;
+2. demonstrations: the coupled two-pose set (high camera), the diversified eight-pose set (high + wrist), the
+   stand-in real set (high camera, teleoperation-like expert);
+3. the built-in policy trained on coupled-H, diversified-H and diversified-W (the paper's pre-diversification
+   A1, A1 and A2);
+4. all three evaluated on the 17 poses × apple left/center/right;
+5. at the pose with the strongest residual bias |H_prior| of the W policy: the joint swap with its control
+   (both directions) for the W and H policies, and the wrist masks for the W policy;
+6. targeted augmentation: two poses at ±δ along PC1 around the H policy's weakest pose, collected, the H policy
+   retrained with them, and both evaluated again at that pose;
+7. the PCA pose map and the HTML report.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+POLICY_COUPLED_H = "coupled_H"
+POLICY_DIVERSIFIED_H = "diversified_H"
+POLICY_DIVERSIFIED_W = "diversified_W"
+POLICY_AUGMENTED_H = "augmented_H"
+
+
+@dataclass(frozen=True)
+class DemoSizes:
+    """How big each part of the study is (episodes are per pose × apple location unless stated).
+
+    Attributes:
+        coupled_episodes: per part and location of the coupled design (``None``: the design's own, 306 in all).
+        diversified_episodes: pose01–08 × apple left/right.
+        real_episodes: the stand-in real set.
+        augment_episodes: each augmentation pose × apple left/right.
+        train_steps: optimiser steps of each built-in policy.
+        eval_episodes: each policy × the 17 poses × left/center/right.
+        probe_episodes: swaps and wrist masks, per pose × apple left/right.
+        augment_eval_episodes: before/after at the augmented pose, per location.
+        image_size: camera images, pixels (collection and evaluation).
+    """
+
+    coupled_episodes: int | None
+    diversified_episodes: int
+    real_episodes: int
+    augment_episodes: int
+    train_steps: int
+    eval_episodes: int
+    probe_episodes: int
+    augment_eval_episodes: int
+    image_size: int = 64
+
+
+QUICK = DemoSizes(
+    coupled_episodes=6, diversified_episodes=3, real_episodes=2, augment_episodes=3,
+    train_steps=1500, eval_episodes=1, probe_episodes=3, augment_eval_episodes=4,
+)
+"""``demo --quick``: the same pipeline at sizes that finish in about 20 minutes on 2 cores (policies are weak)."""
+FULL = DemoSizes(
+    coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
+    train_steps=12000, eval_episodes=7, probe_episodes=10, augment_eval_episodes=20,
+)
+"""The paper's dataset sizes (306 coupled, 304 diversified episodes), about 20 rollouts per pose."""
+
+
+@dataclass
+class Demo:
+    """One demo run in ``out`` (see the module docstring)."""
+
+    out: Path
+    sizes: DemoSizes
+    quick: bool
+    workers: int
+    log: Callable[[str], None] = print
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        self.poses = self.out / "poses" / "poses.json"
+        self.designs = self.out / "poses" / "designs.json"
+        self.data = self.out / "data"
+        self.policies = self.out / "policies"
+        self.runs = self.out / "runs"
+
+    # -- plumbing -----------------------------------------------------------------------------------------
+
+    def _step(self, name: str, args: Sequence[str]) -> None:
+        """Run ``handprior ARGS`` unless step ``name`` already finished; record the command."""
+        marker = self.out / ".steps" / f"{name}.done"
+        command = [sys.executable, "-m", "handprior", *map(str, args)]
+        shown = "handprior " + " ".join(shlex.quote(str(a)) for a in args)
+        if marker.exists():
+            self.log(f"[done] {name}")
+            return
+        self.log(f"[run]  {name}: {shown}")
+        with open(self.out / "commands.sh", "a") as script:
+            script.write(shown + "\n")
+        started = time.perf_counter()
+        result = subprocess.run(command)
+        if result.returncode != 0:
+            raise DemoStepFailed(f"step {name!r} failed (exit {result.returncode}): {shown}")
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(json.dumps({"seconds": time.perf_counter() - started, "command": shown}) + "\n")
+
+    def _metrics(self, run: Path) -> dict:
+        result = subprocess.run(
+            [sys.executable, "-m", "handprior", "metrics", str(run), "--json"], capture_output=True, text=True
+        )
+        if result.returncode != 0:
+            raise DemoStepFailed(f"handprior metrics {run} failed: {result.stderr.strip()}")
+        return json.loads(result.stdout)
+
+    # -- the pipeline -------------------------------------------------------------------------------------
+
+    def run(self) -> Path:
+        self.out.mkdir(parents=True, exist_ok=True)
+        started = time.perf_counter()
+        self._pose_sets()
+        self._collect_builtin_datasets()
+        self._train(POLICY_COUPLED_H, [f"{self.data / 'coupled'}:H"])
+        self._train(POLICY_DIVERSIFIED_H, [f"{self.data / 'diversified'}:H"])
+        self._train(POLICY_DIVERSIFIED_W, [f"{self.data / 'diversified'}:W"])
+        main_run = self._evaluate_main()
+        main = self._metrics(main_run)
+        picks = choose_probes(main, self._pose_values())
+        self._save_json("picks.json", picks)
+        self._probe_swap(picks)
+        self._probe_masks(picks)
+        self._augment(picks)
+        self._pca()
+        report = self._report(picks)
+        self.log(f"demo finished in {time.perf_counter() - started:.0f} s; report: {report}")
+        return report
+
+    def _pose_sets(self) -> None:
+        self._step("poses", ["poses", "build", "--out", self.poses])
+        if not self.designs.exists():
+            from handprior.poses.builtin_datasets import DESIGNS
+            from handprior.poses.posefile import Pose, PoseSet, save_pose_set
+
+            nominal = PoseSet()
+            for design in DESIGNS.values():
+                for part in design.parts:
+                    for name, values in part.poses.items():
+                        if name not in nominal:
+                            nominal.add(Pose(name, np.asarray(values), {"method": "nominal", "design": design.name}))
+            save_pose_set(nominal, self.designs)
+
+    def _collect_builtin_datasets(self) -> None:
+        from handprior.poses.builtin_datasets import DESIGNS
+
+        sizes = {"coupled": self.sizes.coupled_episodes, "diversified": self.sizes.diversified_episodes,
+                 "real": self.sizes.real_episodes}
+        for design in DESIGNS.values():
+            for part in design.parts:
+                episodes = sizes[design.name] or part.episodes
+                self._step(f"collect_{design.name}_{part.name}", [
+                    "collect", "--poses", self.designs, "--select", ",".join(part.poses),
+                    "--locations", ",".join(part.locations), "--episodes", episodes,
+                    "--cameras", design.cameras, "--hand", part.hand, "--pose-jitter", part.pose_jitter,
+                    "--variation", part.variation, "--seed", part.seed, "--image-size", self.sizes.image_size,
+                    "--workers", self.workers, "--out", self.data / design.name,
+                ])
+
+    def _train(self, name: str, datasets: list[str]) -> None:
+        args = ["train", "--out", self.policies / name, "--steps", self.sizes.train_steps,
+                "--image-size", self.sizes.image_size]
+        for dataset in datasets:
+            args += ["--dataset", dataset]
+        self._step(f"train_{name}", args)
+
+    def _policy_args(self, *names: str) -> list[str]:
+        args: list[str] = []
+        for name in names:
+            args += ["--policy", f"{name}=builtin:{self.policies / name}"]
+        return args
+
+    def _eval_args(self, run: Path, episodes: int, locations: str, select: Sequence[str] | None = None) -> list[str]:
+        args = ["eval", "--poses", self.poses, "--locations", locations, "--episodes", episodes,
+                "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", run]
+        if select:
+            args += ["--select", ",".join(select)]
+        return args
+
+    def _evaluate_main(self) -> Path:
+        run = self.runs / "main"
+        self._step("eval_main", [
+            *self._eval_args(run, self.sizes.eval_episodes, "left,center,right"), "--no-representations",
+            *self._policy_args(POLICY_COUPLED_H, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W),
+        ])
+        return run
+
+    def _probe_swap(self, picks: dict) -> None:
+        swaps = self.out / "poses" / "swaps.json"
+        self._step("swap_poses", ["poses", "swap", "--base", picks["biased_pose"], "--source", picks["source_pose"],
+                                  "--k", 2, "--control", "--both-directions", "--poses", self.poses, "--out", swaps])
+        self._step("eval_swap", [
+            *self._eval_args(self.runs / "swap", self.sizes.probe_episodes, "left,right",
+                             [picks["biased_pose"], picks["source_pose"]]),
+            "--interventions", swaps, "--no-representations",
+            *self._policy_args(POLICY_DIVERSIFIED_W, POLICY_DIVERSIFIED_H),
+        ])
+
+    def _probe_masks(self, picks: dict) -> None:
+        self._step("eval_masks", [
+            *self._eval_args(self.runs / "masks", self.sizes.probe_episodes, "left,right", [picks["biased_pose"]]),
+            "--mask", "none,left,right,both", *self._policy_args(POLICY_DIVERSIFIED_W),
+        ])
+
+    def _augment(self, picks: dict) -> None:
+        weak = picks["weakest_pose"]
+        augment_poses = self.out / "poses" / "augment.json"
+        self._step("augment_poses", ["poses", "augment", "--around", weak, "--pc", 1, "--poses", self.poses,
+                                     "--dataset", self.data / "diversified", "--out", augment_poses])
+        self._step("collect_augment", [
+            "collect", "--poses", augment_poses, "--locations", "left,right",
+            "--episodes", self.sizes.augment_episodes, "--cameras", "high,wrist", "--seed", 6500,
+            "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", self.data / "augment",
+        ])
+        self._train(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{self.data / 'augment'}:H"])
+        self._step("eval_augment", [
+            *self._eval_args(self.runs / "augment", self.sizes.augment_eval_episodes, "left,center,right", [weak]),
+            "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_H, POLICY_AUGMENTED_H),
+        ])
+
+    def _pca(self) -> None:
+        self._step("pca", [
+            "poses", "pca", self.poses, self.out / "poses" / "augment.json",
+            "--dataset", self.data / "coupled", "--dataset", self.data / "diversified", "--dataset", self.data / "real",
+            "--out", self.out / "pca.png",
+        ])
+
+    def _report(self, picks: dict) -> Path:
+        study = {
+            "title": "handprior demo" + (" (quick)" if self.quick else ""),
+            "quick": self.quick,
+            "pca_png": str(self.out / "pca.png"),
+            "pca_json": str(self.out / "pca.json"),
+            "diversification": {"before": [POLICY_COUPLED_H], "after": [POLICY_DIVERSIFIED_H]},
+            "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H},
+            "swap": {"policy": POLICY_DIVERSIFIED_W, "base": picks["biased_pose"], "source": picks["source_pose"],
+                     **self._swap_conditions(picks["biased_pose"])},
+            "notes": [
+                f"sizes: {json.dumps(asdict(self.sizes))}",
+                "picks (read from the measurements): " + json.dumps(picks),
+            ] + (["quick mode: small samples and briefly trained policies; the picks and differences are "
+                  "noise-level unless their intervals say otherwise"] if self.quick else []),
+        }
+        study_path = self._save_json("study.json", study)
+        report = self.out / "report.html"
+        runs = [self.runs / name for name in ("main", "swap", "masks", "augment")]
+        self._step("report", ["report", *runs, "--study", study_path, "--out", report])
+        return report
+
+    # -- helpers ------------------------------------------------------------------------------------------
+
+    def _pose_values(self) -> dict[str, np.ndarray]:
+        from handprior.poses.posefile import load_pose_set
+
+        return load_pose_set(self.poses).values_by_name()
+
+    def _swap_conditions(self, base: str) -> dict:
+        """The names of the swap intervention on ``base`` and of its control, from ``poses swap``'s output."""
+        from handprior.poses.posefile import load_pose_set
+
+        names = {}
+        for pose in load_pose_set(self.out / "poses" / "swaps.json").values():
+            if pose.provenance.get("method") == "swap" and pose.provenance.get("base") == base:
+                names["control" if pose.provenance.get("control") else "intervention"] = pose.name
+        return names
+
+    def _save_json(self, name: str, doc: dict) -> Path:
+        path = self.out / name
+        path.write_text(json.dumps(doc, indent=2) + "\n")
+        return path
+
+
+class DemoStepFailed(RuntimeError):
+    """A step's command exited non-zero; its own message was printed above."""
+
+
+def choose_probes(metrics: dict, poses: dict[str, np.ndarray]) -> dict:
+    """The poses the probes use, read from ``metrics`` (a ``handprior.metrics/1`` document of the main run).
+
+    * ``biased_pose``: the pose with the largest |H_prior| for the W policy (the paper's diagnostic pose).
+    * ``source_pose``: the pose nearest to it in the 14 arm joints among those whose H_prior has the opposite
+      sign or at most half its magnitude (the paper swapped teleop_default with the nearby, unbiased right_sim).
+    * ``weakest_pose``: the pose with the lowest success of the diversified H policy (the paper's right_real
+      for A1); ties go to the larger |H_prior|, then to the name.
+    """
+    cells = [c for c in metrics["cells"] if c["condition"] == "none"]
+
+    def of(policy: str) -> dict[str, dict]:
+        return {c["pose"]: c for c in cells if c["policy"] == policy}
+
+    w_cells = of(POLICY_DIVERSIFIED_W)
+    scored = {p: c["h_prior"] for p, c in w_cells.items() if c["h_prior"] is not None}
+    if not scored:
+        raise DemoStepFailed("the main run has no H_prior for the W policy")
+    biased = max(sorted(scored), key=lambda p: abs(scored[p]))
+    bias = scored[biased]
+    arms = slice(0, 14)
+    candidates = [p for p in scored if p != biased and (np.sign(scored[p]) != np.sign(bias) or abs(scored[p]) <= abs(bias) / 2)]
+    candidates = candidates or [p for p in scored if p != biased]
+    source = min(sorted(candidates), key=lambda p: float(np.linalg.norm(poses[p][arms] - poses[biased][arms])))
+
+    h_cells = of(POLICY_DIVERSIFIED_H)
+    weakest = min(
+        sorted(h_cells),
+        key=lambda p: (h_cells[p]["success_rate"] if h_cells[p]["success_rate"] is not None else 1.0,
+                       -abs(h_cells[p]["h_prior"] or 0.0)),
+    )
+    return {
+        "biased_pose": biased,
+        "biased_h_prior": bias,
+        "source_pose": source,
+        "source_h_prior": scored[source],
+        "weakest_pose": weakest,
+        "weakest_success": h_cells[weakest]["success_rate"],
+    }
