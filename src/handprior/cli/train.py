@@ -1,0 +1,87 @@
+"""``handprior train``: train the built-in policy on a dataset mixture into a checkpoint directory.
+
+Re-running the same command continues from the directory's last checkpoint; a finished run is left as it is.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from handprior.cli import app
+from handprior.cli._common import err, input_errors, progress
+
+
+@app.command()
+def train(
+    dataset: list[str] = typer.Option(
+        ..., "--dataset", help="DIR[:H|W|Z], repeatable; the first is the target task (H head camera, W head + "
+        "wrists, Z head + zero-filled wrists; default W if the dataset has wrist videos, else H)."
+    ),
+    out: Path = typer.Option(..., "--out", help="Checkpoint directory (re-running resumes it)."),
+    sim_ratio: Optional[float] = typer.Option(
+        None, "--sim-ratio", help="Share α of the target-task dataset(s); default: the natural ratio by frame count."
+    ),
+    steps: int = typer.Option(4000, "--steps", min=1, help="Optimizer steps in total."),
+    batch_size: int = typer.Option(64, "--batch-size", min=1),
+    lr: float = typer.Option(5e-4, "--lr", help="Peak learning rate (warm-up, then cosine decay)."),
+    chunk: int = typer.Option(16, "--chunk", min=1, help="Action rows predicted per query."),
+    steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Rows executed per query at inference."),
+    temporal_ensemble: bool = typer.Option(
+        False, "--temporal-ensemble/--no-temporal-ensemble",
+        help="At inference, average executed rows with the previous chunk's overlapping rows.",
+    ),
+    image_size: int = typer.Option(64, "--image-size", min=16, help="Training image side, pixels (multiple of 16)."),
+    shift: int = typer.Option(2, "--shift", min=0, help="Random-shift augmentation, ± pixels."),
+    seed: int = typer.Option(0, "--seed"),
+    threads: Optional[int] = typer.Option(
+        None, "--threads", min=1, help="torch threads (default: torch's). On a busy machine 1 is much faster."
+    ),
+    checkpoint_every: int = typer.Option(500, "--checkpoint-every", min=1, help="Steps between checkpoints."),
+    device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
+) -> None:
+    """Train the built-in vision policy (docs/builtin_policy.md) on expert demonstrations."""
+    from handprior.data.mixture import format_effective_weights, parse_dataset_args
+    from handprior.data.lerobot import open_dataset
+    from handprior.training.trainer import TrainConfig, check_resumable, load_mixture, read_training_state
+    from handprior.training.trainer import train as run
+
+    with input_errors():
+        entries = tuple(parse_dataset_args(dataset))
+        config = TrainConfig(
+            datasets=entries, out=out, sim_ratio=sim_ratio, steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
+            steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble, image_size=image_size, shift=shift,
+            seed=seed, checkpoint_every=checkpoint_every, threads=threads, device=device,
+        )
+        state = read_training_state(out)
+        if state is not None:
+            check_resumable(state, config)
+            if state["step"] >= steps:
+                err.print(f"{out} is complete ({state['step']} steps); nothing to do")
+                print(f"checkpoint: {out}")
+                return
+            err.print(f"resuming {out} at step {state['step']}")
+        with progress(transient=True) as bar:
+            episodes = sum(len(open_dataset(e.path).episodes) for e in entries)
+            task = bar.add_task("loading", total=episodes, status="decoding video")
+            datasets, mixture = load_mixture(config, on_episode=lambda: bar.advance(task))
+        err.print(format_effective_weights(mixture), highlight=False)
+        with progress() as bar:
+            start = 0 if state is None else int(state["step"])
+            task = bar.add_task("training", total=steps, completed=start, status="")
+            smoothed = [float("nan")]
+
+            def on_step(step: int, loss: float) -> None:
+                smoothed[0] = loss if step == start + 1 else 0.98 * smoothed[0] + 0.02 * loss
+                bar.update(task, completed=step, status=f"loss {smoothed[0]:.4f}")
+                if step % checkpoint_every == 0 and not err.is_terminal:  # a log file gets a line per checkpoint
+                    err.print(f"step {step}/{steps}  loss {smoothed[0]:.4f}  checkpoint saved", highlight=False)
+
+            result = run(config, datasets, mixture, on_step=on_step)
+    err.print(
+        f"trained steps {result.start_step}→{result.steps} in {result.seconds:.0f} s "
+        f"({result.samples_per_second:.0f} samples/s), final loss {result.final_loss:.4f}"
+    )
+    print(f"checkpoint: {out}")

@@ -1,0 +1,363 @@
+"""The built-in vision policy: small per-camera CNNs + a state token, fused by a small transformer, predicting a
+chunk of absolute 28-D joint targets. Trainable on a CPU (``handprior train``, see ``docs/builtin_policy.md``).
+
+Architecture (shapes for a batch of B; ``C`` cameras, image size S×S, ``d`` = :attr:`BuiltinConfig.token_dim`)::
+
+    camera c: uint8 (B, S, S, 3) → resize to S if needed → /255 − 0.5 → CNN_c (4 strided 3×3 convs, GroupNorm,
+              GELU) → flatten → Linear → visual feature (B, visual_dim) → Linear → visual token (B, d)
+    state:    float (B, 28) radians → (q − mean) / std → MLP → state token (B, d)
+    fusion:   [readout, state, visual tokens…] + type embeddings → TransformerEncoder (pre-LN, no dropout)
+              → readout output = the fused token (B, d)
+    head:     MLP(fused token) → normalized chunk (B, chunk, 28) → × std + mean → absolute targets, radians
+
+A checkpoint directory holds ``model.safetensors`` (weights), ``config.json`` (:class:`BuiltinConfig`),
+``normalization.json`` (:class:`Normalization`), ``mixture.json`` (the training mixture) and, written by the
+trainer, ``training_state.pt``. :class:`BuiltinPolicy` is the adapter the evaluation engine runs
+(``--policy builtin:CKPT_DIR``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from handprior.data.writer import HIGH_CAMERA, WRIST_CAMERAS
+from handprior.embodiment import DOF
+
+CONFIG_FILE = "config.json"
+WEIGHTS_FILE = "model.safetensors"
+NORMALIZATION_FILE = "normalization.json"
+MIXTURE_FILE = "mixture.json"
+CONFIG_SCHEMA = "handprior.builtin_policy/1"
+NORMALIZATION_SCHEMA = "handprior.normalization/1"
+STD_FLOOR = 0.02
+"""Smallest per-joint std (radians) used for normalization, so that a joint that hardly moves in the data (an
+idle hand's finger) is not blown up by a tiny deviation at inference."""
+
+
+@dataclass(frozen=True)
+class BuiltinConfig:
+    """Architecture and inference settings of one checkpoint (``config.json``).
+
+    Attributes:
+        cameras: camera names the model encodes, in order: ``("cam_high",)`` for an H-format mixture, the head
+            and both wrist cameras otherwise.
+        zero_wrist_ok: whether the training mixture fed all-zero wrist images (a Z-format dataset); such a
+            checkpoint substitutes zeros for wrist images an observation lacks. A pure W checkpoint requires them.
+        image_size: side S of the square images the CNNs see, pixels; other sizes are resized.
+        chunk: action rows predicted per query.
+        steps_per_query: rows of each chunk executed before the next query (``act`` returns that many rows).
+        temporal_ensemble: average the executed rows with the overlapping rows of the previous query's chunk
+            (needs ``chunk ≥ 2 × steps_per_query``).
+        channels: output channels of the four stride-2 convolutions of each camera's CNN.
+        visual_dim: size of each camera's visual feature.
+        token_dim: size d of every token and of the fused token.
+        layers, heads: of the fusion transformer.
+    """
+
+    cameras: tuple[str, ...] = (HIGH_CAMERA,)
+    zero_wrist_ok: bool = False
+    image_size: int = 64
+    chunk: int = 16
+    steps_per_query: int = 8
+    temporal_ensemble: bool = False
+    channels: tuple[int, ...] = (32, 64, 128, 128)
+    visual_dim: int = 128
+    token_dim: int = 128
+    layers: int = 2
+    heads: int = 4
+
+    def __post_init__(self) -> None:
+        known = (HIGH_CAMERA, *WRIST_CAMERAS)
+        if not self.cameras or any(c not in known for c in self.cameras):
+            raise ValueError(f"cameras {self.cameras}: choose from {known}")
+        if self.image_size % 16:
+            raise ValueError(f"image_size {self.image_size}: must be a multiple of 16 (four stride-2 convolutions)")
+        if not 1 <= self.steps_per_query <= self.chunk:
+            raise ValueError(f"steps_per_query {self.steps_per_query} must lie in 1..chunk ({self.chunk})")
+        if self.temporal_ensemble and self.chunk < 2 * self.steps_per_query:
+            raise ValueError(
+                f"temporal_ensemble needs chunk ≥ 2 × steps_per_query, got {self.chunk}, {self.steps_per_query}"
+            )
+
+    def to_json(self) -> dict:
+        return {"schema": CONFIG_SCHEMA, **asdict(self)}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> BuiltinConfig:
+        data = dict(data)
+        if data.pop("schema", None) != CONFIG_SCHEMA:
+            raise ValueError(f"not a {CONFIG_SCHEMA} config")
+        for name in ("cameras", "channels"):
+            data[name] = tuple(data[name])
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class Normalization:
+    """Per-joint mean and std (radians, 28 each) of the state and of the action, over the training frames."""
+
+    state_mean: np.ndarray
+    state_std: np.ndarray
+    action_mean: np.ndarray
+    action_std: np.ndarray
+
+    @classmethod
+    def from_data(cls, states: np.ndarray, actions: np.ndarray) -> Normalization:
+        """Stats of (N, 28) states and actions; stds are floored at :data:`STD_FLOOR`."""
+        return cls(
+            states.mean(0), np.maximum(states.std(0), STD_FLOOR), actions.mean(0), np.maximum(actions.std(0), STD_FLOOR)
+        )
+
+    def to_json(self) -> dict:
+        return {"schema": NORMALIZATION_SCHEMA, **{k: np.asarray(v, float).tolist() for k, v in asdict(self).items()}}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Normalization:
+        if data.get("schema") != NORMALIZATION_SCHEMA:
+            raise ValueError(f"not a {NORMALIZATION_SCHEMA} file")
+        names = ("state_mean", "state_std", "action_mean", "action_std")
+        arrays = {k: np.asarray(data[k], dtype=np.float64) for k in names}
+        for name, values in arrays.items():
+            if values.shape != (DOF,) or not np.all(np.isfinite(values)):
+                raise ValueError(f"normalization {name}: expected {DOF} finite numbers")
+        return cls(**arrays)
+
+
+def resize_images(images: torch.Tensor, size: int) -> torch.Tensor:
+    """uint8 (B, H, W, 3) → uint8 (B, size, size, 3): antialiased bilinear resize, rounded (identity if equal).
+
+    The trainer resizes dataset frames with this function and the policy resizes observations with it, so a
+    checkpoint sees the same pixels whichever size the images were rendered at.
+    """
+    if images.shape[1] == size and images.shape[2] == size:
+        return images
+    x = images.permute(0, 3, 1, 2).float()
+    x = F.interpolate(x, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
+    return x.round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
+
+
+class CameraEncoder(nn.Module):
+    """uint8 (B, S, S, 3) image → float (B, visual_dim) visual feature."""
+
+    def __init__(self, image_size: int, channels: Sequence[int], visual_dim: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        width = 3
+        for out in channels:
+            layers += [nn.Conv2d(width, out, 3, stride=2, padding=1), nn.GroupNorm(8, out), nn.GELU()]
+            width = out
+        self.conv = nn.Sequential(*layers)
+        side = image_size // 2 ** len(channels)
+        self.project = nn.Sequential(nn.Flatten(), nn.Linear(width * side * side, visual_dim), nn.LayerNorm(visual_dim))
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        x = images.permute(0, 3, 1, 2).float() / 255.0 - 0.5
+        return self.project(self.conv(x))
+
+
+@dataclass
+class ModelOutput:
+    """One forward pass: ``visual`` (B, cameras × visual_dim), ``token`` (B, d), ``chunk`` (B, chunk, 28)
+    normalized actions."""
+
+    visual: torch.Tensor
+    token: torch.Tensor
+    chunk: torch.Tensor
+
+
+class BuiltinModel(nn.Module):
+    """The network of the module docstring; works on normalized state and actions."""
+
+    def __init__(self, config: BuiltinConfig) -> None:
+        super().__init__()
+        self.config = config
+        d = config.token_dim
+        self.encoders = nn.ModuleDict(
+            {c: CameraEncoder(config.image_size, config.channels, config.visual_dim) for c in config.cameras}
+        )
+        self.visual_tokens = nn.ModuleDict({c: nn.Linear(config.visual_dim, d) for c in config.cameras})
+        self.state_token = nn.Sequential(nn.Linear(DOF, d), nn.GELU(), nn.Linear(d, d))
+        self.readout = nn.Parameter(torch.zeros(1, 1, d))
+        self.type_embedding = nn.Parameter(torch.randn(1, 2 + len(config.cameras), d) * 0.02)
+        layer = nn.TransformerEncoderLayer(
+            d, config.heads, dim_feedforward=4 * d, dropout=0.0, activation="gelu", batch_first=True, norm_first=True
+        )
+        self.fusion = nn.TransformerEncoder(layer, config.layers, enable_nested_tensor=False)
+        self.norm = nn.LayerNorm(d)
+        self.head = nn.Sequential(nn.Linear(d, 2 * d), nn.GELU(), nn.Linear(2 * d, config.chunk * DOF))
+
+    def forward(self, images: Mapping[str, torch.Tensor], state: torch.Tensor) -> ModelOutput:
+        """``images``: camera → uint8 (B, S, S, 3); ``state``: normalized (B, 28)."""
+        features = [self.encoders[c](images[c]) for c in self.config.cameras]
+        tokens = [self.readout.expand(len(state), -1, -1), self.state_token(state)[:, None]]
+        tokens += [self.visual_tokens[c](f)[:, None] for c, f in zip(self.config.cameras, features)]
+        fused = self.norm(self.fusion(torch.cat(tokens, dim=1) + self.type_embedding)[:, 0])
+        chunk = self.head(fused).view(-1, self.config.chunk, DOF)
+        return ModelOutput(visual=torch.cat(features, dim=1), token=fused, chunk=chunk)
+
+
+def save_checkpoint(
+    directory: str | Path, model: BuiltinModel, normalization: Normalization, mixture: Mapping[str, Any]
+) -> Path:
+    """Write weights, config, normalization and mixture into ``directory`` (each file atomically replaced)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    _atomic(directory / WEIGHTS_FILE, lambda p: save_file(weights, str(p)))
+    for name, data in (
+        (CONFIG_FILE, model.config.to_json()),
+        (NORMALIZATION_FILE, normalization.to_json()),
+        (MIXTURE_FILE, dict(mixture)),
+    ):
+        _atomic(directory / name, lambda p, data=data: p.write_text(json.dumps(data, indent=2) + "\n"))
+    return directory
+
+
+def load_checkpoint(directory: str | Path) -> tuple[BuiltinModel, Normalization, dict]:
+    """The model (eval mode, CPU), its normalization and the mixture it was trained on.
+
+    Raises ``FileNotFoundError``/``ValueError`` naming the missing or bad file.
+    """
+    directory = Path(directory)
+    for name in (CONFIG_FILE, WEIGHTS_FILE, NORMALIZATION_FILE, MIXTURE_FILE):
+        if not (directory / name).is_file():
+            raise FileNotFoundError(f"{directory / name}: missing; not a built-in policy checkpoint")
+    try:
+        config = BuiltinConfig.from_json(json.loads((directory / CONFIG_FILE).read_text()))
+        normalization = Normalization.from_json(json.loads((directory / NORMALIZATION_FILE).read_text()))
+        mixture = json.loads((directory / MIXTURE_FILE).read_text())
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{directory}: bad checkpoint file ({exc})") from None
+    model = BuiltinModel(config)
+    try:
+        model.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
+    except RuntimeError as exc:
+        raise ValueError(f"{directory / WEIGHTS_FILE}: weights do not match {CONFIG_FILE} ({exc})") from None
+    return model.eval(), normalization, mixture
+
+
+def _atomic(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+@dataclass
+class BuiltinPolicy:
+    """A checkpoint as a :class:`~handprior.policies.base.RepresentationPolicy`.
+
+    ``act(obs)`` returns ``(steps_per_query, 28)`` absolute joint targets (radians): the first rows of the
+    predicted chunk, averaged with the previous query's overlapping rows when the checkpoint enables temporal
+    ensembling. ``representations(obs)`` returns float32 arrays of fixed shapes and leaves the policy's state alone:
+
+    ``visual``        (len(cameras) × visual_dim,)  per-camera visual features, in ``config.cameras`` order
+    ``token``         (token_dim,)                  the fused token
+    ``action``        (chunk × 28,)                 the predicted chunk of absolute targets, row-major
+    ``action_delta``  (chunk × 28,)                 the chunk minus the current state ``agent_pos``, row-major
+
+    Observation images of cameras outside ``config.cameras`` are ignored; a missing wrist image is zero-filled
+    for a checkpoint trained with zero-filled wrists (``zero_wrist_ok``) and an error otherwise.
+    """
+
+    model: BuiltinModel
+    normalization: Normalization
+    mixture: dict = field(default_factory=dict)
+    _previous: np.ndarray | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.normalization
+        self._stats = {k: torch.as_tensor(getattr(n, k), dtype=torch.float32) for k in asdict(n)}
+
+    @classmethod
+    def load(cls, directory: str | Path, steps_per_query: int | None = None) -> BuiltinPolicy:
+        """The policy of a checkpoint directory; ``steps_per_query`` overrides the checkpoint's (rows per ``act``)."""
+        model, normalization, mixture = load_checkpoint(directory)
+        if steps_per_query is not None and steps_per_query != model.config.steps_per_query:
+            model.config = replace(model.config, steps_per_query=int(steps_per_query))
+        return cls(model, normalization, mixture)
+
+    @classmethod
+    def from_spec(cls, spec, **context: Any) -> BuiltinPolicy:
+        """Build from a ``builtin:CKPT_DIR`` spec inside an evaluation worker, with one torch thread (DESIGN's
+        workers run single-threaded). ``context["chunk"]``, the run's steps per query, if given, sets how many rows
+        ``act`` returns."""
+        torch.set_num_threads(1)
+        return cls.load(spec.target, steps_per_query=context.get("chunk"))
+
+    @property
+    def config(self) -> BuiltinConfig:
+        return self.model.config
+
+    @property
+    def cameras(self) -> tuple[str, ...]:
+        """Cameras this checkpoint uses (the runner needs to render only these)."""
+        return self.config.cameras
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(height, width) the CNNs see; rendering at this size avoids a resize."""
+        return (self.config.image_size, self.config.image_size)
+
+    @property
+    def steps_per_query(self) -> int:
+        return self.config.steps_per_query
+
+    def reset(self) -> None:
+        self._previous = None
+
+    def act(self, observation: Mapping[str, Any]) -> np.ndarray:
+        chunk = self._infer(observation)[2]
+        k = self.config.steps_per_query
+        executed = chunk[:k]
+        if self.config.temporal_ensemble and self._previous is not None:
+            executed = 0.5 * (executed + self._previous[k : 2 * k])
+        self._previous = chunk
+        return executed.astype(np.float64)
+
+    def representations(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        visual, token, chunk = self._infer(observation)
+        state = np.asarray(observation["agent_pos"], dtype=np.float32)
+        return {
+            "visual": visual,
+            "token": token,
+            "action": chunk.reshape(-1),
+            "action_delta": (chunk - state).reshape(-1),
+        }
+
+    def _infer(self, observation: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(visual, token, absolute chunk (chunk, 28)) as float32 numpy arrays for one observation."""
+        state = torch.as_tensor(np.asarray(observation["agent_pos"], dtype=np.float32)).reshape(1, DOF)
+        images = self._images(observation.get("pixels") or {})
+        with torch.inference_mode():
+            out = self.model(images, (state - self._stats["state_mean"]) / self._stats["state_std"])
+            chunk = out.chunk[0] * self._stats["action_std"] + self._stats["action_mean"]
+        return out.visual[0].numpy(), out.token[0].numpy(), chunk.numpy()
+
+    def _images(self, pixels: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        size = self.config.image_size
+        images = {}
+        for camera in self.config.cameras:
+            image = pixels.get(camera)
+            if image is None:
+                if camera == HIGH_CAMERA or not self.config.zero_wrist_ok:
+                    raise ValueError(
+                        f"the observation lacks camera {camera!r}, which this checkpoint uses "
+                        f"(cameras {', '.join(self.config.cameras)}); got {', '.join(pixels) or 'none'}"
+                    )
+                images[camera] = torch.zeros(1, size, size, 3, dtype=torch.uint8)
+                continue
+            image = np.asarray(image)
+            if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+                raise ValueError(f"camera {camera!r}: expected uint8 (H, W, 3), got {image.dtype} {image.shape}")
+            images[camera] = resize_images(torch.from_numpy(np.ascontiguousarray(image))[None], size)
+        return images

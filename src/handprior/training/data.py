@@ -1,0 +1,167 @@
+"""Training data in memory: every episode's frames and decoded video, and batches drawn by the mixture sampler.
+
+The datasets of a training mixture are small (a few hundred episodes of 64 px video), so each episode's video is
+decoded once, resized to the training image size and kept as uint8; a batch is then pure indexing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from handprior.data.lerobot import ACTION, STATE, DatasetError, open_dataset
+from handprior.data.mixture import DatasetEntry
+from handprior.data.writer import HIGH_CAMERA, WRIST_CAMERAS, video_key
+from handprior.policies.builtin import Normalization, resize_images
+
+
+@dataclass
+class LoadedDataset:
+    """One dataset of the mixture, in memory.
+
+    Attributes:
+        entry: the ``--dataset`` it came from.
+        states, actions: float32 (N, 28) radians, all episodes back to back.
+        episode_starts: int64 (E + 1,): episode e is rows ``episode_starts[e]:episode_starts[e + 1]``.
+        images: camera → uint8 (N, S, S, 3) for the cameras its camera format loads from disk (the wrist
+            cameras of a Z dataset are not loaded: they are zeros).
+    """
+
+    entry: DatasetEntry
+    states: np.ndarray
+    actions: np.ndarray
+    episode_starts: np.ndarray
+    images: dict[str, np.ndarray]
+
+    @property
+    def episode_lengths(self) -> list[int]:
+        return np.diff(self.episode_starts).tolist()
+
+
+def model_cameras(entries: Sequence[DatasetEntry]) -> tuple[str, ...]:
+    """Cameras a model trained on ``entries`` encodes: the head camera alone if every entry is H, else all three
+    (an H entry in such a mixture gets zero wrist images, like Z)."""
+    if all(e.camera_format == "H" for e in entries):
+        return (HIGH_CAMERA,)
+    return (HIGH_CAMERA, *WRIST_CAMERAS)
+
+
+def load_dataset(
+    entry: DatasetEntry, image_size: int, on_episode: Callable[[], None] | None = None
+) -> LoadedDataset:
+    """Read ``entry``'s frames and decode its videos at ``image_size`` (S × S, resized with
+    :func:`~handprior.policies.builtin.resize_images`); ``on_episode`` is called after each episode."""
+    dataset = open_dataset(entry.path)
+    frames = dataset.read_frames()
+    cameras = (HIGH_CAMERA, *WRIST_CAMERAS) if entry.camera_format == "W" else (HIGH_CAMERA,)
+    images: dict[str, list[np.ndarray]] = {c: [] for c in cameras}
+    lengths = []
+    for episode in dataset.episodes:
+        k, n = episode["episode_index"], episode["length"]
+        for camera in cameras:
+            video = dataset.video_frames(k, video_key(camera))
+            if len(video) != n:
+                raise DatasetError(f"{entry.path}: episode {k}: {camera} has {len(video)} frames, length is {n}")
+            images[camera].append(resize_images(torch.from_numpy(video), image_size).numpy())
+        lengths.append(n)
+        if on_episode is not None:
+            on_episode()
+    return LoadedDataset(
+        entry=entry,
+        states=frames[STATE],
+        actions=frames[ACTION],
+        episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        images={c: np.concatenate(v) for c, v in images.items()},
+    )
+
+
+def fit_normalization(datasets: Sequence[LoadedDataset]) -> Normalization:
+    """Normalization over every frame of every dataset."""
+    return Normalization.from_data(
+        np.concatenate([d.states for d in datasets]).astype(np.float64),
+        np.concatenate([d.actions for d in datasets]).astype(np.float64),
+    )
+
+
+def random_shift(images: np.ndarray, pad: int, rng: np.random.Generator) -> np.ndarray:
+    """DrQ-style augmentation: each uint8 (B, S, S, 3) image padded by ``pad`` px (edge-replicated) and cropped
+    back to S × S at a random offset in [0, 2·pad]² (i.e. shifted by up to ±pad px)."""
+    if pad == 0:
+        return images
+    b, h, w, _ = images.shape
+    padded = np.pad(images, ((0, 0), (pad, pad), (pad, pad), (0, 0)), mode="edge")
+    dy, dx = rng.integers(0, 2 * pad + 1, size=(2, b))
+    rows = dy[:, None] + np.arange(h)
+    cols = dx[:, None] + np.arange(w)
+    return padded[np.arange(b)[:, None, None], rows[:, :, None], cols[:, None, :]]
+
+
+@dataclass
+class Batch:
+    """Model inputs and targets: ``images`` camera → uint8 (B, S, S, 3); ``state`` normalized (B, 28);
+    ``target`` normalized action chunk (B, chunk, 28)."""
+
+    images: dict[str, torch.Tensor]
+    state: torch.Tensor
+    target: torch.Tensor
+
+    def to(self, device: str) -> Batch:
+        return Batch({c: x.to(device) for c, x in self.images.items()}, self.state.to(device), self.target.to(device))
+
+
+class BatchMaker:
+    """Turns sampler draws (dataset, episode, frame) into a :class:`Batch`.
+
+    The target of frame t is the chunk of actions a_t … a_{t+chunk−1} of its episode, the last action repeated
+    past the episode's end. Images of cameras a dataset does not load are zeros.
+    """
+
+    def __init__(
+        self,
+        datasets: Sequence[LoadedDataset],
+        cameras: Sequence[str],
+        chunk: int,
+        normalization: Normalization,
+        image_size: int,
+        shift: int,
+    ) -> None:
+        self.datasets = list(datasets)
+        self.cameras = tuple(cameras)
+        self.chunk = int(chunk)
+        self.image_size = int(image_size)
+        self.shift = int(shift)
+        n = normalization
+        self._state = (n.state_mean.astype(np.float32), n.state_std.astype(np.float32))
+        self._action = (n.action_mean.astype(np.float32), n.action_std.astype(np.float32))
+
+    def make(self, draws: np.ndarray, rng: np.random.Generator) -> Batch:
+        """``draws``: int (B, 3) from :meth:`MixtureSampler.draw`; ``rng`` draws the image shifts."""
+        b, s = len(draws), self.image_size
+        states = np.empty((b, self._state[0].size), np.float32)
+        targets = np.empty((b, self.chunk, self._action[0].size), np.float32)
+        images = {c: np.zeros((b, s, s, 3), np.uint8) for c in self.cameras}
+        for d, dataset in enumerate(self.datasets):
+            rows = np.flatnonzero(draws[:, 0] == d)
+            if not len(rows):
+                continue
+            episodes, frames = draws[rows, 1], draws[rows, 2]
+            start, end = dataset.episode_starts[episodes], dataset.episode_starts[episodes + 1]
+            index = start + frames
+            future = np.minimum(index[:, None] + np.arange(self.chunk), end[:, None] - 1)
+            states[rows] = dataset.states[index]
+            targets[rows] = dataset.actions[future]
+            for camera, video in dataset.images.items():
+                images[camera][rows] = video[index]
+        return Batch(
+            images={c: torch.from_numpy(random_shift(x, self.shift, rng)) for c, x in images.items()},
+            state=torch.from_numpy((states - self._state[0]) / self._state[1]),
+            target=torch.from_numpy((targets - self._action[0]) / self._action[1]),
+        )
+
+
+def frame_counts(datasets: Sequence[LoadedDataset]) -> list[int]:
+    return [int(d.episode_starts[-1]) for d in datasets]
+

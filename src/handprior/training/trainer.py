@@ -1,0 +1,248 @@
+"""The training loop of the built-in policy: seeded, checkpointed, resumable.
+
+One run = one checkpoint directory. Every ``checkpoint_every`` steps (and at the end) the directory gets the
+policy files of :func:`~handprior.policies.builtin.save_checkpoint` plus ``training_state.pt`` (the step, the
+optimizer state and the run's settings). Running the same settings into the same directory again continues
+from the last checkpoint; because the sampler stream depends only on the seed, the image shifts of step ``i``
+on ``(seed, i)`` and the learning rate on ``i``, an interrupted and resumed run ends with the same weights as
+an uninterrupted one.
+
+Objective: L1 between the predicted and the demonstrated normalized action chunk. AdamW, linear warm-up then
+cosine decay of the learning rate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from handprior.data.mixture import DatasetEntry, MixtureSampler, effective_weights
+from handprior.policies.builtin import BuiltinConfig, BuiltinModel, save_checkpoint
+from handprior.training.data import (
+    BatchMaker,
+    LoadedDataset,
+    fit_normalization,
+    frame_counts,
+    load_dataset,
+    model_cameras,
+)
+
+TRAINING_STATE_FILE = "training_state.pt"
+WARMUP_STEPS = 200
+WEIGHT_DECAY = 1e-4
+RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device")
+"""Settings that may differ between an interrupted run and its resumption (all others must match). A larger
+``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        datasets: the parsed ``--dataset`` entries (the first is the target task).
+        out: the checkpoint directory.
+        sim_ratio: α of the mixture, or ``None`` for the natural ratio.
+        steps: optimizer steps in total (a resumed run continues up to this).
+        batch_size: samples per step.
+        lr: peak learning rate.
+        chunk: action rows predicted per sample.
+        steps_per_query: rows executed per query at inference (stored in the checkpoint).
+        temporal_ensemble: the checkpoint's inference setting (see :class:`BuiltinConfig`).
+        image_size: training image side, pixels.
+        shift: random-shift augmentation, ± pixels.
+        seed: seeds weights, sampler and augmentation.
+        checkpoint_every: steps between checkpoints.
+        threads: ``torch.set_num_threads`` (``None``: torch's default).
+        device: ``cpu`` or ``cuda``.
+    """
+
+    datasets: tuple[DatasetEntry, ...]
+    out: Path
+    sim_ratio: float | None = None
+    steps: int = 6000
+    batch_size: int = 64
+    lr: float = 5e-4
+    chunk: int = 16
+    steps_per_query: int = 8
+    temporal_ensemble: bool = False
+    image_size: int = 64
+    shift: int = 2
+    seed: int = 0
+    checkpoint_every: int = 500
+    threads: int | None = None
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if self.device not in ("cpu", "cuda"):
+            raise ValueError(f"--device {self.device!r}: use cpu or cuda")
+        self.model_config()  # validates image size, chunk and steps per query before any data is loaded
+
+    def model_config(self) -> BuiltinConfig:
+        """The checkpoint's architecture and inference settings for this run."""
+        cameras = model_cameras(self.datasets)
+        return BuiltinConfig(
+            cameras=cameras,
+            zero_wrist_ok=len(cameras) > 1 and any(e.camera_format != "W" for e in self.datasets),
+            image_size=self.image_size,
+            chunk=self.chunk,
+            steps_per_query=self.steps_per_query,
+            temporal_ensemble=self.temporal_ensemble,
+        )
+
+    def settings(self) -> dict:
+        """JSON-ready settings (saved in the training state, compared on resume)."""
+        data = asdict(self)
+        data["datasets"] = [f"{e.path.resolve()}:{e.camera_format}" for e in self.datasets]
+        data["out"] = str(self.out)
+        return data
+
+
+@dataclass
+class TrainResult:
+    """What a run did: ``start_step`` (0, or where it resumed), ``steps`` (the final step), ``seconds`` of
+    optimization in this call, ``samples_per_second``, ``final_loss`` (mean of the last 50 steps), ``mixture``
+    (the effective weights) and ``out``."""
+
+    out: Path
+    start_step: int
+    steps: int
+    seconds: float
+    samples_per_second: float
+    final_loss: float
+    mixture: dict
+    losses: list[float] = field(default_factory=list)
+
+
+class SettingsMismatch(ValueError):
+    """``out`` holds a run with other settings."""
+
+
+def learning_rate(step: int, config: TrainConfig) -> float:
+    """Linear warm-up over :data:`WARMUP_STEPS` (at most a tenth of the run), then cosine decay to 0 at
+    ``config.steps``."""
+    warm = min(1.0, (step + 1) / max(1, min(WARMUP_STEPS, config.steps // 10)))
+    return config.lr * warm * 0.5 * (1.0 + math.cos(math.pi * step / config.steps))
+
+
+def read_training_state(out: Path) -> dict | None:
+    path = out / TRAINING_STATE_FILE
+    return torch.load(path, weights_only=True) if path.is_file() else None
+
+
+def check_resumable(state: dict, config: TrainConfig) -> None:
+    """Raise :class:`SettingsMismatch` naming the first setting that differs from the saved run."""
+    saved, now = state["settings"], config.settings()
+    for name, value in now.items():
+        if name not in RESUMABLE_SETTINGS and saved.get(name) != value:
+            raise SettingsMismatch(
+                f"{config.out} holds a run with {name} = {saved.get(name)!r}, not {value!r}; use another --out "
+                "or the same settings to resume"
+            )
+    if config.steps < state["step"]:
+        raise SettingsMismatch(f"{config.out} is already at step {state['step']} > --steps {config.steps}")
+
+
+def load_mixture(
+    config: TrainConfig, on_episode: Callable[[], None] | None = None
+) -> tuple[list[LoadedDataset], dict]:
+    """The datasets in memory and the mixture report (:func:`effective_weights`)."""
+    datasets = [load_dataset(entry, config.image_size, on_episode) for entry in config.datasets]
+    report = effective_weights(config.datasets, frame_counts(datasets), config.sim_ratio)
+    return datasets, report
+
+
+def train(
+    config: TrainConfig,
+    datasets: list[LoadedDataset],
+    mixture: dict,
+    on_step: Callable[[int, float], None] | None = None,
+    stop_after: int | None = None,
+) -> TrainResult:
+    """Train (or resume) the run of ``config`` on the loaded ``datasets``.
+
+    Args:
+        on_step: called with (completed step, loss) after every step.
+        stop_after: stop after this many steps of this call (saving a checkpoint), as an interruption would; for
+            tests.
+    """
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    if config.device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available")
+    out = Path(config.out)
+    state = read_training_state(out)
+    if state is not None:
+        check_resumable(state, config)
+
+    torch.manual_seed(config.seed)
+    model_config = config.model_config()
+    cameras = model_config.cameras
+    normalization = fit_normalization(datasets)
+    model = BuiltinModel(model_config)
+    if state is not None:
+        model.load_state_dict(state["model"])
+    model.to(config.device).train()
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=WEIGHT_DECAY)
+    start = 0
+    if state is not None:
+        optimizer.load_state_dict(state["optimizer"])  # its tensors follow the parameters' device
+        start = int(state["step"])
+
+    mixture_record = {**mixture, "cameras": list(cameras)}
+    sampler = MixtureSampler(
+        [d.episode_lengths for d in datasets], [d["weight"] for d in mixture["datasets"]], config.seed
+    )
+    sampler.draw(start * config.batch_size)  # the stream is independent of how it is split: skip what was used
+    maker = BatchMaker(datasets, model_config.cameras, config.chunk, normalization, config.image_size, config.shift)
+
+    end = config.steps if stop_after is None else min(config.steps, start + stop_after)
+    losses: list[float] = []
+    began = time.perf_counter()
+    for step in range(start, end):
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(step, config)
+        shifts = np.random.default_rng([config.seed, step])
+        batch = maker.make(sampler.draw(config.batch_size), shifts).to(config.device)
+        loss = F.l1_loss(model(batch.images, batch.state).chunk, batch.target)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+        done = step + 1
+        if done % config.checkpoint_every == 0 or done == end:
+            _save(out, model, normalization, mixture_record, optimizer, done, config)
+        if on_step is not None:
+            on_step(done, losses[-1])
+    seconds = time.perf_counter() - began
+    trained = end - start
+    return TrainResult(
+        out=out,
+        start_step=start,
+        steps=end,
+        seconds=seconds,
+        samples_per_second=trained * config.batch_size / seconds if trained else 0.0,
+        final_loss=float(np.mean(losses[-50:])) if losses else float("nan"),
+        mixture=mixture_record,
+        losses=losses,
+    )
+
+
+def _save(
+    out: Path, model: BuiltinModel, normalization, mixture: dict, optimizer, step: int, config: TrainConfig
+) -> None:
+    """The policy files, then the training state; the state carries its own copy of the weights, so a crash
+    between the two writes still resumes consistently."""
+    save_checkpoint(out, model, normalization, mixture)
+    tmp = out / (TRAINING_STATE_FILE + ".tmp")
+    weights = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    state = {"step": step, "model": weights, "optimizer": optimizer.state_dict(), "settings": config.settings()}
+    torch.save(state, tmp)
+    tmp.replace(out / TRAINING_STATE_FILE)

@@ -1,0 +1,205 @@
+"""``handprior.training`` and ``handprior train`` on tiny datasets written here with ``DatasetWriter``."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+from typer.testing import CliRunner
+
+from handprior.cli import _register, app
+from handprior.data.mixture import DatasetEntry, MixtureSampler, parse_dataset_args
+from handprior.data.writer import DatasetWriter
+from handprior.embodiment import DOF
+from handprior.policies.builtin import MIXTURE_FILE, WEIGHTS_FILE, load_checkpoint
+from handprior.training.data import BatchMaker, fit_normalization, load_dataset, random_shift
+from handprior.training.trainer import TRAINING_STATE_FILE, SettingsMismatch, TrainConfig, load_mixture, train
+
+IMAGE = 32
+LENGTHS = (12, 9, 15)
+
+
+def write_dataset(root: Path, cameras: str = "high,wrist", lengths=LENGTHS, seed: int = 0) -> Path:
+    """Episodes whose state/action ramp and whose cameras show moving coloured squares (wrists differ)."""
+    rng = np.random.default_rng(seed)
+    with DatasetWriter(root, fps=20.0, cameras=cameras, image_size=(IMAGE, IMAGE)) as writer:
+        for k, n in enumerate(lengths):
+            base = rng.normal(0.0, 0.3, DOF)
+            states = (base + np.linspace(0, 1, n)[:, None] * rng.normal(0, 0.2, DOF)).astype(np.float32)
+            actions = states + 0.05
+            images = {}
+            for c, camera in enumerate(writer.spec.cameras):
+                frames = np.full((n, IMAGE, IMAGE, 3), 40 * c, np.uint8)
+                for t in range(n):
+                    y = (2 * t + 5 * c) % (IMAGE - 8)
+                    frames[t, y : y + 8, 4 : 12 + 4 * c] = (200, 60 + 50 * c, 30)
+                images[camera] = frames
+            meta = dict(policy="expert", pose=f"p{k}", pose_values=states[0].tolist(), apple_location="left",
+                        success=True, hand="left", seed=k)
+            writer.add_episode(states, actions, images, meta)
+    return root
+
+
+@pytest.fixture(scope="module")
+def wrist_dataset(tmp_path_factory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("data") / "wrist")
+
+
+@pytest.fixture(scope="module")
+def high_dataset(tmp_path_factory) -> Path:
+    return write_dataset(tmp_path_factory.mktemp("data") / "high", cameras="high", lengths=(10, 11), seed=1)
+
+
+def config(out: Path, *specs: str, **overrides) -> TrainConfig:
+    settings = dict(steps=6, batch_size=8, chunk=4, steps_per_query=2, image_size=IMAGE, checkpoint_every=100,
+                    threads=1, seed=3)
+    settings.update(overrides)
+    return TrainConfig(datasets=tuple(parse_dataset_args(specs)), out=out, **settings)
+
+
+def weights(out: Path) -> dict[str, torch.Tensor]:
+    return load_file(str(out / WEIGHTS_FILE))
+
+
+def test_loaded_dataset_keeps_frames_and_formats(wrist_dataset: Path) -> None:
+    w = load_dataset(DatasetEntry(wrist_dataset, "W", True), IMAGE)
+    assert w.episode_lengths == list(LENGTHS) and w.states.shape == (sum(LENGTHS), DOF)
+    assert sorted(w.images) == ["cam_high", "cam_left_wrist", "cam_right_wrist"]
+    assert w.images["cam_high"].shape == (sum(LENGTHS), IMAGE, IMAGE, 3)
+    z = load_dataset(DatasetEntry(wrist_dataset, "Z", True), 16)  # Z loads no wrist video; resized to 16 px
+    assert list(z.images) == ["cam_high"] and z.images["cam_high"].shape[1:] == (16, 16, 3)
+
+
+def test_batch_chunks_pad_with_the_last_action_and_zero_missing_cameras(wrist_dataset: Path) -> None:
+    data = load_dataset(DatasetEntry(wrist_dataset, "Z", True), IMAGE)
+    norm = fit_normalization([data])
+    maker = BatchMaker([data], ("cam_high", "cam_left_wrist", "cam_right_wrist"), 5, norm, IMAGE, shift=0)
+    first_len = LENGTHS[0]
+    draws = np.array([[0, 0, first_len - 2], [0, 1, 0]])
+    batch = maker.make(draws, np.random.default_rng(0))
+    target = batch.target.numpy() * norm.action_std + norm.action_mean
+    actions = data.actions
+    np.testing.assert_allclose(target[0], actions[[10, 11, 11, 11, 11]], atol=1e-5)  # padded at the end
+    np.testing.assert_allclose(target[1], actions[first_len : first_len + 5], atol=1e-5)
+    state = batch.state.numpy()[1] * norm.state_std + norm.state_mean
+    np.testing.assert_allclose(state, data.states[first_len], atol=1e-5)
+    assert not batch.images["cam_left_wrist"].any() and batch.images["cam_high"].any()
+    assert torch.equal(batch.images["cam_high"][1], torch.from_numpy(data.images["cam_high"][first_len]))
+
+
+def test_random_shift_moves_images_by_at_most_pad() -> None:
+    image = np.zeros((1, 16, 16, 3), np.uint8)
+    image[0, 8, 8] = 255
+    seen = set()
+    for seed in range(40):
+        shifted = random_shift(image, 2, np.random.default_rng(seed))
+        y, x = np.argwhere(shifted[0, :, :, 0] == 255)[0]
+        seen.add((int(y) - 8, int(x) - 8))
+    assert seen <= {(dy, dx) for dy in range(-2, 3) for dx in range(-2, 3)} and len(seen) > 10
+
+
+def test_training_lowers_the_loss_and_writes_a_checkpoint(wrist_dataset: Path, tmp_path: Path) -> None:
+    cfg = config(tmp_path / "ck", str(wrist_dataset), steps=40, lr=2e-3)
+    datasets, mixture = load_mixture(cfg)
+    result = train(cfg, datasets, mixture)
+    assert np.mean(result.losses[-5:]) < 0.6 * np.mean(result.losses[:5])
+    assert result.samples_per_second > 0 and result.steps == 40
+    names = {p.name for p in (tmp_path / "ck").iterdir()}
+    assert names == {"model.safetensors", "config.json", "normalization.json", "mixture.json", TRAINING_STATE_FILE}
+    mixture_json = json.loads((tmp_path / "ck" / MIXTURE_FILE).read_text())
+    assert mixture_json["datasets"][0]["camera_format"] == "W" and mixture_json["datasets"][0]["weight"] == 1.0
+    assert mixture_json["cameras"] == ["cam_high", "cam_left_wrist", "cam_right_wrist"]
+
+
+def test_resume_after_interruption_equals_uninterrupted(
+    wrist_dataset: Path, high_dataset: Path, tmp_path: Path
+) -> None:
+    specs = (f"{wrist_dataset}:W", f"{high_dataset}:Z")
+    whole = config(tmp_path / "whole", *specs, sim_ratio=0.6, checkpoint_every=2)
+    datasets, mixture = load_mixture(whole)
+    train(whole, datasets, mixture)
+    part = config(tmp_path / "part", *specs, sim_ratio=0.6, checkpoint_every=2)
+    first = train(part, datasets, mixture, stop_after=3)  # interrupted after step 3
+    assert first.steps == 3
+    resumed = train(part, *load_mixture(part))  # a new process would reload everything
+    assert resumed.start_step == 3 and resumed.steps == 6
+    a, b = weights(tmp_path / "whole"), weights(tmp_path / "part")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    other_seed = config(tmp_path / "seed", *specs, sim_ratio=0.6, seed=4)
+    train(other_seed, datasets, mixture)
+    c = weights(tmp_path / "seed")
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_resume_refuses_other_settings(wrist_dataset: Path, tmp_path: Path) -> None:
+    cfg = config(tmp_path / "ck", str(wrist_dataset), steps=2)
+    datasets, mixture = load_mixture(cfg)
+    train(cfg, datasets, mixture)
+    with pytest.raises(SettingsMismatch, match="chunk"):
+        changed = config(tmp_path / "ck", str(wrist_dataset), steps=2, chunk=6)
+        train(changed, *load_mixture(changed))
+
+
+def test_mixture_sampler_fast_forward_matches_one_stream() -> None:
+    # resume relies on this: skipping n draws and drawing on equals drawing everything at once
+    lengths, weights_ = [[5, 7], [3]], [0.7, 0.3]
+    whole = MixtureSampler(lengths, weights_, 9).draw(50)
+    part = MixtureSampler(lengths, weights_, 9)
+    part.draw(32)
+    assert np.array_equal(part.draw(18), whole[32:])
+
+
+def test_camera_formats_decide_the_model_cameras(wrist_dataset: Path, high_dataset: Path, tmp_path: Path) -> None:
+    for spec, cameras, zero_ok in (
+        (f"{wrist_dataset}:H", ["cam_high"], False),
+        (f"{wrist_dataset}:W", ["cam_high", "cam_left_wrist", "cam_right_wrist"], False),
+        (f"{high_dataset}:Z", ["cam_high", "cam_left_wrist", "cam_right_wrist"], True),
+    ):
+        out = tmp_path / spec.rsplit(":", 1)[1]
+        cfg = config(out, spec, steps=1)
+        train(cfg, *load_mixture(cfg))
+        model, _, _ = load_checkpoint(out)
+        assert list(model.config.cameras) == cameras and model.config.zero_wrist_ok is zero_ok
+
+
+def _cli(args: list[str]):
+    _register()
+    return CliRunner().invoke(app, args, env={"COLUMNS": "200"})
+
+
+def test_cli_help() -> None:
+    result = _cli(["train", "--help"])
+    assert result.exit_code == 0
+    for flag in ("--dataset", "--sim-ratio", "--out", "--steps", "--batch-size", "--lr", "--chunk", "--image-size",
+                 "--seed", "--threads", "--checkpoint-every", "--device"):
+        assert flag in result.output
+
+
+def test_cli_tiny_run_resumes_and_reports(wrist_dataset: Path, high_dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ck"
+    argv = [sys.executable, "-m", "handprior", "train", "--dataset", f"{wrist_dataset}:W", "--dataset",
+            f"{high_dataset}:Z", "--sim-ratio", "0.5", "--out", str(out), "--steps", "3", "--batch-size", "4",
+            "--chunk", "4", "--steps-per-query", "2", "--image-size", str(IMAGE), "--threads", "1"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert f"checkpoint: {out}" in done.stdout
+    assert "50.00%" in done.stderr and "target-task share" in done.stderr  # the effective mixture weights
+    again = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and "complete" in again.stderr
+    bad = _cli(["train", "--dataset", f"{high_dataset}:W", "--out", str(tmp_path / "x"), "--steps", "1"])
+    assert bad.exit_code == 1 and "wrist" in bad.output
+    changed = _cli([*argv[3:], "--chunk", "6"])  # the last --chunk wins
+    assert changed.exit_code == 1 and "chunk" in changed.output
+    for flags, message in (
+        (["--image-size", "40"], "multiple of 16"),
+        (["--steps-per-query", "9", "--chunk", "8"], "steps_per_query"),
+        (["--device", "tpu"], "cpu or cuda"),
+    ):
+        refused = _cli(["train", "--dataset", str(wrist_dataset), "--out", str(tmp_path / "y"), *flags])
+        assert refused.exit_code == 1 and message in refused.output and not (tmp_path / "y").exists()
