@@ -82,3 +82,10 @@ def test_contralateral_hand_derives_wrong_hand():
     got = contralateral_hand(hand, location)
     assert got[:3].tolist() == [1.0, 0.0, 1.0]
     assert np.isnan(got[3]) and got[4] == 0.0 and np.isnan(got[5]) and got[6] == 0.0
+
+
+@pytest.mark.parametrize("n", range(1, 60))
+def test_wilson_bounds_contain_the_estimate_exactly(n):
+    for k in (0, n // 2, n):
+        lo, hi = wilson_interval(k, n)
+        assert lo <= k / n <= hi

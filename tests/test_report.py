@@ -9,7 +9,6 @@ import json
 import os
 import re
 import shutil
-import subprocess
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -17,6 +16,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from browser import CHROMIUM, chromium
 from handprior.cli import _register, app
 from handprior.embodiment import DEFAULT_POSE
 from handprior.evaluation import store
@@ -24,7 +24,6 @@ from handprior.poses.diversified import diversified_poses
 from handprior.poses.posefile import Pose, PoseSet, save_pose_set
 
 TESTS = Path(__file__).parent
-CHROMIUM = Path("/usr/bin/chromium")
 FAST = ["--cameras", "cam_high", "--image-size", "32", "--no-representations"]
 """The scripted expert needs no images: one tiny camera, so the runs spend their time on physics."""
 SECTION_IDS = ("overview", "findings", "success", "hand_prior", "pose_groups", "behaviour", "interventions",
@@ -276,13 +275,6 @@ def test_the_same_run_given_twice_is_refused(runs, tmp_path, monkeypatch):
     monkeypatch.setattr(_common.err, "width", 10_000)
     result = cli("report", runs.main, runs.main, "--out", tmp_path / "r.html")
     assert result.exit_code == 1 and "is a run given twice" in result.output
-
-
-def chromium(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
-    command = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-               "--disable-component-update", "--disable-sync", "--no-first-run",
-               f"--user-data-dir={tmp_path / 'chromium-profile'}", *args]
-    return subprocess.run(command, capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="/usr/bin/chromium is missing (apt-get install -y chromium)")

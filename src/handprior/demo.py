@@ -67,12 +67,12 @@ class DemoSizes:
 
 QUICK = DemoSizes(
     coupled_episodes=6, diversified_episodes=3, real_episodes=2, augment_episodes=3,
-    train_steps=1500, eval_episodes=1, probe_episodes=3, augment_eval_episodes=4,
+    train_steps=1000, eval_episodes=1, probe_episodes=3, augment_eval_episodes=4,
 )
 """``demo --quick``: the same pipeline at sizes that finish in about 20 minutes on 2 cores (policies are weak)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
-    train_steps=12000, eval_episodes=7, probe_episodes=10, augment_eval_episodes=20,
+    train_steps=4000, eval_episodes=7, probe_episodes=10, augment_eval_episodes=20,
 )
 """The paper's dataset sizes (306 coupled, 304 diversified episodes), about 20 rollouts per pose."""
 
@@ -93,7 +93,9 @@ class Demo:
         self.designs = self.out / "poses" / "designs.json"
         self.data = self.out / "data"
         self.policies = self.out / "policies"
-        self.runs = self.out / "runs"
+        # One rollout store for every evaluation: the probes resume it with more poses, conditions and
+        # episodes, so each probe pairs with the baseline episodes by seed and no cell is measured twice.
+        self.study_run = self.out / "runs" / "study"
 
     # -- plumbing -----------------------------------------------------------------------------------------
 
@@ -196,7 +198,7 @@ class Demo:
         return args
 
     def _evaluate_main(self) -> Path:
-        run = self.runs / "main"
+        run = self.study_run
         self._step("eval_main", [
             *self._eval_args(run, self.sizes.eval_episodes, "left,center,right"), "--no-representations",
             *self._policy_args(POLICY_COUPLED_H, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W),
@@ -208,7 +210,7 @@ class Demo:
         self._step("swap_poses", ["poses", "swap", "--base", picks["biased_pose"], "--source", picks["source_pose"],
                                   "--k", 2, "--control", "--both-directions", "--poses", self.poses, "--out", swaps])
         self._step("eval_swap", [
-            *self._eval_args(self.runs / "swap", self.sizes.probe_episodes, "left,right",
+            *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right",
                              [picks["biased_pose"], picks["source_pose"]]),
             "--interventions", swaps, "--no-representations",
             *self._policy_args(POLICY_DIVERSIFIED_W, POLICY_DIVERSIFIED_H),
@@ -216,7 +218,7 @@ class Demo:
 
     def _probe_masks(self, picks: dict) -> None:
         self._step("eval_masks", [
-            *self._eval_args(self.runs / "masks", self.sizes.probe_episodes, "left,right", [picks["biased_pose"]]),
+            *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [picks["biased_pose"]]),
             "--mask", "none,left,right,both", *self._policy_args(POLICY_DIVERSIFIED_W),
         ])
 
@@ -232,7 +234,7 @@ class Demo:
         ])
         self._train(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{self.data / 'augment'}:H"])
         self._step("eval_augment", [
-            *self._eval_args(self.runs / "augment", self.sizes.augment_eval_episodes, "left,center,right", [weak]),
+            *self._eval_args(self.study_run, self.sizes.augment_eval_episodes, "left,center,right", [weak]),
             "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_H, POLICY_AUGMENTED_H),
         ])
 
@@ -261,8 +263,7 @@ class Demo:
         }
         study_path = self._save_json("study.json", study)
         report = self.out / "report.html"
-        runs = [self.runs / name for name in ("main", "swap", "masks", "augment")]
-        self._step("report", ["report", *runs, "--study", study_path, "--out", report])
+        self._step("report", ["report", self.study_run, "--study", study_path, "--out", report])
         return report
 
     # -- helpers ------------------------------------------------------------------------------------------

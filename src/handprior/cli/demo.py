@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from pathlib import Path
 
 import typer
@@ -15,6 +17,10 @@ def demo(
     quick: bool = typer.Option(False, "--quick", help="Small sizes that finish in about 20 minutes on 2 cores (weak policies)."),
     out: Path = typer.Option(Path("handprior-demo"), "--out", help="Demo directory; re-running resumes it."),
     workers: int = typer.Option(0, "--workers", help="Worker processes for collection and evaluation (default: CPU count)."),
+    sizes: Path = typer.Option(
+        None, "--sizes", help="JSON object overriding fields of the demo's sizes (handprior.demo.DemoSizes), "
+        "e.g. {\"train_steps\": 200}; for experiments and tests.",
+    ),
 ) -> None:
     """Build the pose sets, collect the coupled, diversified and stand-in real demonstrations, train the built-in
     policy (coupled-H, diversified-H, diversified-W), evaluate on the 17 poses, probe the most biased pose with
@@ -25,8 +31,14 @@ def demo(
     from handprior.demo import FULL, QUICK, Demo, DemoStepFailed
     from handprior.evaluation.backends import default_workers
 
-    sizes = QUICK if quick else FULL
-    runner = Demo(out=out, sizes=sizes, quick=quick, workers=workers or default_workers(), log=err.print)
+    chosen = QUICK if quick else FULL
+    if sizes is not None:
+        try:
+            chosen = dataclasses.replace(chosen, **json.loads(sizes.read_text()))
+        except (OSError, ValueError, TypeError) as exc:
+            fail(f"--sizes {sizes}: {exc}")
+    runner = Demo(out=out, sizes=chosen, quick=quick or sizes is not None, workers=workers or default_workers(),
+                  log=lambda line: err.print(line, markup=False, highlight=False))
     try:
         report = runner.run()
     except DemoStepFailed as exc:

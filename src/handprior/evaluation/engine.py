@@ -155,10 +155,13 @@ def _merged_manifest(previous: dict, plan: EvaluationPlan) -> dict:
     interventions = {iv.name: {"base": iv.base, "values": list(iv.values)} for iv in plan.interventions}
     if previous:
         where = "manifest.json"
-        for key, now in (("settings", settings), ("seed", plan.seed)):
-            if previous.get(key) != now:
+        for key, now, old in (
+            ("settings", _result_settings(settings), _result_settings(previous.get("settings"))),
+            ("seed", plan.seed, previous.get("seed")),
+        ):
+            if old != now:
                 raise ManifestMismatch(
-                    f"{where}: field {key!r} was {json.dumps(previous.get(key))}, this run has {json.dumps(now)}; "
+                    f"{where}: field {key!r} was {json.dumps(old)}, this run has {json.dumps(now)}; "
                     "use a new --out or the same parameters to resume"
                 )
         for table, now in (("policies", policies), ("poses", poses), ("interventions", interventions)):
@@ -187,6 +190,13 @@ def _merged_manifest(previous: dict, plan: EvaluationPlan) -> dict:
         "masks": sorted(set(previous.get("masks", [])) | set(plan.masks)),
         "episodes": max(previous.get("episodes", 0), plan.episodes),
     }
+
+
+def _result_settings(settings: dict | None) -> dict | None:
+    """The settings that change episode results: all but ``representations``, which only adds what is stored."""
+    if settings is None:
+        return None
+    return {k: v for k, v in settings.items() if k != "representations"}
 
 
 def _comparable(value: dict | list) -> str:

@@ -1,0 +1,63 @@
+"""``handprior demo`` end to end at tiny sizes: every step runs, decisions come from the measurements, the report
+opens in a browser; and the probe choices on constructed metrics."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from browser import CHROMIUM, chromium
+from handprior.demo import POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W, choose_probes
+
+TINY = {
+    "coupled_episodes": 1, "diversified_episodes": 1, "real_episodes": 1, "augment_episodes": 1, "train_steps": 20,
+    "eval_episodes": 1, "probe_episodes": 1, "augment_eval_episodes": 1, "image_size": 32,
+}
+
+
+def _cell(policy, pose, h_prior, success):
+    return {"policy": policy, "pose": pose, "condition": "none", "h_prior": h_prior, "success_rate": success}
+
+
+def test_probes_follow_the_measurements():
+    poses = {"a": np.zeros(28), "b": np.full(28, 0.1), "c": np.full(28, 0.5), "d": np.full(28, 0.05)}
+    metrics = {"cells": [
+        _cell(POLICY_DIVERSIFIED_W, "a", 0.6, 0.5), _cell(POLICY_DIVERSIFIED_W, "b", -0.2, 0.9),
+        _cell(POLICY_DIVERSIFIED_W, "c", -0.1, 0.9), _cell(POLICY_DIVERSIFIED_W, "d", 0.5, 0.9),
+        _cell(POLICY_DIVERSIFIED_H, "a", 0.1, 1.0), _cell(POLICY_DIVERSIFIED_H, "b", 0.0, 0.2),
+        _cell(POLICY_DIVERSIFIED_H, "c", 0.3, 0.2), _cell(POLICY_DIVERSIFIED_H, "d", 0.0, 0.8),
+    ]}
+    picks = choose_probes(metrics, poses)
+    assert picks["biased_pose"] == "a"  # largest |H_prior| of the W policy
+    assert picks["source_pose"] == "b"  # nearest among opposite-signed or at most half as biased (d is too biased)
+    assert picks["weakest_pose"] == "c"  # lowest success of the H policy; the tie goes to the larger |H_prior|
+
+
+def test_tiny_demo_runs_every_step_and_writes_a_report_that_opens(tmp_path):
+    sizes = tmp_path / "sizes.json"
+    sizes.write_text(json.dumps(TINY))
+    out = tmp_path / "demo"
+    command = [sys.executable, "-m", "handprior", "demo", "--sizes", str(sizes), "--workers", "2", "--out", str(out)]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=1500)
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads((out / "report.json").read_text())
+    for section in ("success", "hand_prior", "interventions", "wrist_masks", "pca", "diversification", "augmentation"):
+        assert report["sections"][section]["available"], section
+    picks = json.loads((out / "picks.json").read_text())
+    assert picks["biased_pose"] in json.dumps(report["sections"]["interventions"])
+    commands = (out / "commands.sh").read_text().splitlines()
+    assert sum(line.startswith("handprior train") for line in commands) == 4
+
+    again = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "[run]" not in again.stderr, "a finished demo resumes to nothing"
+
+    if CHROMIUM.exists():
+        dom = chromium(tmp_path, "--virtual-time-budget=10000", "--dump-dom", (out / "report.html").resolve().as_uri())
+        assert dom.returncode == 0 and 'data-decoded="no"' not in dom.stdout
+        assert dom.stdout.count('data-decoded="yes"') == (out / "report.html").read_text().count("<img")
+    else:
+        pytest.skip("/usr/bin/chromium is missing: the browser check did not run")
