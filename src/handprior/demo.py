@@ -135,10 +135,7 @@ class Demo:
         self._train(POLICY_COUPLED_H, [f"{self.data / 'coupled'}:H"])
         self._train(POLICY_DIVERSIFIED_H, [f"{self.data / 'diversified'}:H"])
         self._train(POLICY_DIVERSIFIED_W, [f"{self.data / 'diversified'}:W"])
-        main_run = self._evaluate_main()
-        main = self._metrics(main_run)
-        picks = choose_probes(main, self._pose_values())
-        self._save_json("picks.json", picks)
+        picks = self._picks(self._evaluate_main())
         self._probe_swap(picks)
         self._probe_masks(picks)
         self._augment(picks)
@@ -146,6 +143,16 @@ class Demo:
         report = self._report(picks)
         self.log(f"demo finished in {time.perf_counter() - started:.0f} s; report: {report}")
         return report
+
+    def _picks(self, main_run: Path) -> dict:
+        """The probes' poses, decided once from the main evaluation (later probes add episodes to the same
+        store, so deciding again on resume could pick differently)."""
+        path = self.out / "picks.json"
+        if path.exists():
+            return json.loads(path.read_text())
+        picks = choose_probes(self._metrics(main_run), self._pose_values())
+        self._save_json(path.name, picks)
+        return picks
 
     def _pose_sets(self) -> None:
         self._step("poses", ["poses", "build", "--out", self.poses])
