@@ -232,8 +232,10 @@ class Demo:
     def _augment(self, picks: dict) -> None:
         weak = picks["weakest_pose"]
         augment_poses = self.out / "poses" / "augment.json"
-        self._step("augment_poses", ["poses", "augment", "--around", weak, "--pc", 1, "--poses", self.poses,
-                                     "--dataset", self.data / "diversified", "--out", augment_poses])
+        # PCA of the 14 arm joints: the augmentation moves the arm configuration, and the hands keep their
+        # values (a start pose's open hand sits on its joint limits, so any step of the hand joints leaves them).
+        self._step("augment_poses", ["poses", "augment", "--around", weak, "--pc", 1, "--arms-only", "--poses",
+                                     self.poses, "--dataset", self.data / "diversified", "--out", augment_poses])
         self._step("collect_augment", [
             "collect", "--poses", augment_poses, "--locations", "left,right",
             "--episodes", self.sizes.augment_episodes, "--cameras", "high,wrist", "--seed", 6500,
@@ -247,7 +249,7 @@ class Demo:
 
     def _pca(self) -> None:
         self._step("pca", [
-            "poses", "pca", self.poses, self.out / "poses" / "augment.json",
+            "poses", "pca", self.poses, self.out / "poses" / "augment.json", "--arms-only",
             "--dataset", self.data / "coupled", "--dataset", self.data / "diversified", "--dataset", self.data / "real",
             "--out", self.out / "pca.png",
         ])
