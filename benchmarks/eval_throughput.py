@@ -16,16 +16,10 @@ from handprior.policies.registry import parse_policy_spec
 
 
 def pose_set() -> dict[str, tuple[float, ...]]:
-    try:
-        from handprior.poses.defaults import default_pose_set
+    """The shipped 17-pose evaluation set."""
+    from handprior.poses.defaults import shipped_default_set
 
-        poses = default_pose_set().values_by_name()
-    except ImportError:  # before the shipped 17-pose set exists: the default pose and pose01–08
-        from handprior.embodiment import DEFAULT_POSE
-        from handprior.poses.diversified import diversified_poses
-
-        poses = {"default": DEFAULT_POSE, **diversified_poses()}
-    return {name: tuple(map(float, values)) for name, values in poses.items()}
+    return {name: tuple(map(float, values)) for name, values in shipped_default_set().values_by_name().items()}
 
 
 def rollouts_per_minute(poses: dict, episodes: int, workers: int) -> tuple[float, int, float]:
@@ -45,7 +39,7 @@ def rollouts_per_minute(poses: dict, episodes: int, workers: int) -> tuple[float
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--episodes", type=int, default=2, help="episodes per pose and location for the scaling runs")
+    parser.add_argument("--episodes", type=int, default=4, help="episodes per pose and location for the scaling runs")
     parser.add_argument("--full", action="store_true", help="also time 17 poses × left/right × 10 episodes on 2 workers")
     args = parser.parse_args()
     poses = pose_set()
