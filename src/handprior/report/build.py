@@ -191,7 +191,7 @@ def _findings(c: Context) -> html.Section:
     items += findings.residual_bias_findings(c.cells, quick)
     bias = findings.paper_bias_pose_finding(c.cells, quick)
     items += [bias] if bias else []
-    items += findings.target_response_findings(c.cells)
+    items += findings.target_response_findings(c.cells, quick)
     items += findings.success_spread_findings(c.matrix, quick)
     items += findings.comparison_findings(c.diversification, "paper: pose diversification",
                                           "The paper found that pose diversification raises mean success.", quick)

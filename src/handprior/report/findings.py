@@ -77,6 +77,10 @@ def significant(test) -> bool:
     return test is not None and test.p_value < ALPHA
 
 
+BOOTSTRAP_NOTE = (" With so few episodes the bootstrap interval is not to be trusted (one episode per apple side"
+                  " gives it no width): this is noise-level.")
+
+
 def unresolved_note(small: bool) -> str:
     return (" The sample is small: this is noise-level." if small
             else " With this sample size that is a measured absence of the effect.")
@@ -139,9 +143,12 @@ def residual_bias_findings(cells: Cells, quick: bool) -> list[Finding]:
         text = (f"{policy}: the strongest residual bias is at {pose}, H_prior = "
                 f"{signed_interval(s.h_prior, s.h_prior_ci95)} (n = {s.n_episodes}{side}). ")
         small = is_small(quick, s.success)
-        text += ("Its interval excludes 0." if resolved else
-                 "Its interval includes 0: no residual bias is resolved at any pose." + unresolved_note(small))
-        out.append(Finding("residual hand bias", NOISE if small and not resolved else MEASURED, text))
+        if small:
+            text += BOOTSTRAP_NOTE.strip()
+        else:
+            text += ("Its interval excludes 0." if resolved else
+                     "Its interval includes 0: no residual bias is resolved at any pose." + unresolved_note(small))
+        out.append(Finding("residual hand bias", NOISE if small else MEASURED, text))
     return out
 
 
@@ -151,21 +158,23 @@ def paper_bias_pose_finding(cells: Cells, quick: bool) -> Finding | None:
     if not scored:
         return None
     parts = [f"{p} {signed_interval(s.h_prior, s.h_prior_ci95)}" for p, s in scored.items()]
-    resolved = [p for p, s in scored.items() if excludes_zero(s.h_prior_ci95)]
-    right = [p for p in resolved if scored[p].h_prior > 0]
     small = is_small(quick, *(s.success for s in scored.values()))
+    resolved = [] if small else [p for p, s in scored.items() if excludes_zero(s.h_prior_ci95)]
+    right = [p for p in resolved if scored[p].h_prior > 0]
     text = (f"The paper found a strong residual right-hand bias at {PAPER_BIAS_POSE}. Here H_prior at "
             f"{PAPER_BIAS_POSE} is " + "; ".join(parts) + ". ")
     if right:
         text += f"A right-hand bias is resolved for {', '.join(right)}."
     elif resolved:
         text += f"The bias resolved for {', '.join(resolved)} is left-handed."
+    elif small:
+        text += BOOTSTRAP_NOTE.strip()
     else:
         text += "No interval excludes 0." + unresolved_note(small)
     return Finding("paper: bias at " + PAPER_BIAS_POSE, verdict(bool(resolved), bool(right), small), text)
 
 
-def target_response_findings(cells: Cells) -> list[Finding]:
+def target_response_findings(cells: Cells, quick: bool) -> list[Finding]:
     """Per policy: H_target over all poses (measured) and the least responsive pose."""
     out = []
     for policy in cells.policies():
@@ -182,7 +191,8 @@ def target_response_findings(cells: Cells) -> list[Finding]:
         weakest = min(scored, key=lambda x: scored[x].h_target)
         w = scored[weakest]
         text += f" Least responsive pose: {weakest}, H_target = {signed_interval(w.h_target, w.h_target_ci95)}."
-        out.append(Finding("target responsiveness", MEASURED, text))
+        small = is_small(quick, s.success)
+        out.append(Finding("target responsiveness", NOISE if small else MEASURED, text + (BOOTSTRAP_NOTE if small else "")))
     return out
 
 
@@ -199,7 +209,8 @@ def intervention_findings(rows: list[InterventionRow], swap, quick: bool) -> lis
             continue
         base = baselines[(r.policy, r.base)]
         change = "changed" if significant(r.test) else "did not detectably change"
-        out.append(Finding("intervention", MEASURED,
+        small = is_small(quick, base.rate, r.rate)
+        out.append(Finding("intervention", NOISE if small and not significant(r.test) else MEASURED,
                            f"{r.policy} at {r.base}: {r.condition} {change} the {MEASURE_LABELS[r.measure]} "
                            f"({fraction(base.rate)} → {fraction(r.rate)}, {p_text(r.test)}"
                            f"{'' if r.test is None else f' over {r.test.n_pairs} pairs'})."))
