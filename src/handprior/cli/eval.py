@@ -56,7 +56,7 @@ def eval_command(
     from handprior.embodiment import load_embodiment
     from handprior.evaluation.backends import BACKENDS, default_workers
     from handprior.evaluation.engine import EvaluationPlan, poses_from_names, run_evaluation
-    from handprior.evaluation.grid import NO_CONDITION, PoseIntervention
+    from handprior.evaluation.grid import NO_CONDITION
     from handprior.evaluation.rollout import RolloutSettings
     from handprior.interventions.wrist_mask import MASKS
     from handprior.policies.registry import parse_policy_specs

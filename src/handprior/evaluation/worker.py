@@ -44,7 +44,7 @@ def make_single_threaded() -> None:
 
 def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
     """Process-pool initializer: remember the context; the env and policies are built on first use."""
-    global _context, _env
+    global _context
     if single_threaded:
         make_single_threaded()
     if _context != context:
