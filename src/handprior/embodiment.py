@@ -51,6 +51,10 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 """MuJoCo joint names of the 28 dimensions, in layout order."""
 
+ARM_MIRROR_SIGNS = np.array([1, -1, -1, 1, -1, 1, -1])
+"""Signs taking one arm's 7 joint values onto the other arm's mirror image (pitch joints keep their sign);
+the model-derived :meth:`Embodiment.mirror` agrees (tested)."""
+
 DEFAULT_LEFT_ARM = (0.0, 0.12, 0.0, -0.2, 0.0, 0.0, 0.0)
 """Left arm of the default pose: arm relaxed by the body, elbow bent ~100°, forearm forward above the table."""
 
@@ -58,7 +62,7 @@ DEFAULT_LEFT_ARM = (0.0, 0.12, 0.0, -0.2, 0.0, 0.0, 0.0)
 def _default_pose() -> np.ndarray:
     # The right arm is the mirror of the left (roll/yaw joints flip sign); hands open (all finger joints 0).
     left = np.array(DEFAULT_LEFT_ARM)
-    right = left * np.array([1, -1, -1, 1, -1, 1, -1])
+    right = left * ARM_MIRROR_SIGNS
     return np.concatenate([left, right, np.zeros(14)])
 
 

@@ -63,6 +63,7 @@ from handprior.data.writer import (
 )
 from handprior.embodiment import DOF, group_slice
 from handprior.sim.scene import APPLE_LOCATIONS
+from handprior.threads import make_single_threaded
 
 if TYPE_CHECKING:
     from handprior.sim.env import PickAppleEnv
@@ -79,7 +80,6 @@ MAX_START_DRAWS = 100
 """Jittered start poses drawn per demonstration before giving up on finding a feasible one."""
 JITTER_STREAM = 1
 """Second seed word of the start-pose jitter generator: keeps it independent of the env's and the expert's."""
-SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "LP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """Set in every worker before mujoco loads (LP_NUM_THREADS: Mesa llvmpipe), so N workers use N cores."""
 
 
@@ -405,7 +405,7 @@ def _start_recorder(settings: _WorkerSettings) -> None:
 
 
 def _init_pool_worker(settings: _WorkerSettings) -> None:
-    os.environ.update(SINGLE_THREAD_ENV)  # before _Recorder imports mujoco
+    make_single_threaded(torch_too=False)  # before _Recorder imports mujoco
     _start_recorder(settings)
 
 

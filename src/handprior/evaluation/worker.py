@@ -7,14 +7,13 @@ call plain functions in long-lived processes.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 from handprior.evaluation.grid import EpisodeTask
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, failed_before_start, run_episode
 from handprior.policies.registry import PolicySpec
+from handprior.threads import make_single_threaded
 
-SINGLE_THREAD_ENV = {"LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
 
 @dataclass(frozen=True)
@@ -29,17 +28,6 @@ _context: WorkerContext | None = None
 _env = None
 _policies: dict[str, object] = {}
 _failed_policies: dict[str, str] = {}
-
-
-def make_single_threaded() -> None:
-    """Limit this process to one thread of rasterising, BLAS and torch work."""
-    for key, value in SINGLE_THREAD_ENV.items():
-        os.environ[key] = value
-    try:
-        import torch
-    except ImportError:
-        return
-    torch.set_num_threads(1)
 
 
 def initialize(context: WorkerContext, single_threaded: bool = True) -> None:

@@ -37,6 +37,7 @@ from typing import Literal
 
 import numpy as np
 
+from handprior.embodiment import ARM_MIRROR_SIGNS as _ARM_MIRROR
 from handprior.embodiment import DEFAULT_POSE
 from handprior.poses.diversified import diversified_poses
 
@@ -49,8 +50,6 @@ REAL_POSE_JITTER = 0.35
 REAL_VARIATION = 1.0
 """The scripted expert's teleoperation-like variation for the stand-in real design (0 = clean)."""
 
-_ARM_MIRROR = np.array([1, -1, -1, 1, -1, 1, -1])
-"""Sign pattern mapping one arm's joint values onto the other arm's mirror image (pitch joints keep their sign)."""
 _HAND_MIRROR = np.array([1, -1, -1, -1, -1, -1, -1])
 """Sign pattern mirroring a hand whose middle and index joints share values (so the index/middle reorder is moot)."""
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-_MIRROR_ARM = np.array([1, -1, -1, 1, -1, 1, -1])
-"""Sign pattern mapping a left-arm vector onto its right-arm mirror (pitch joints keep their sign)."""
+from handprior.embodiment import ARM_MIRROR_SIGNS as _MIRROR_ARM
+
 _LEFT_HALF_CLOSED = np.array([0.0, 0.4, 0.6, -0.5, -0.5, -0.5, -0.5])
 """A relaxed, half-closed Dex3 hand (left-hand joint order); the right hand is its mirror."""
 

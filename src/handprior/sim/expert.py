@@ -38,7 +38,15 @@ import numpy as np
 
 from handprior import CONTROL_HZ
 from handprior.embodiment import DEFAULT_POSE, DOF, group_slice
-from handprior.sim.scene import APPLE_RADIUS, PLATE_HALF_HEIGHT, PLATE_XY, TABLE_TOP, SceneConfig, build_spec
+from handprior.sim.scene import (
+    APPLE_RADIUS,
+    PLATE_HALF_HEIGHT,
+    PLATE_XY,
+    TABLE_TOP,
+    SceneConfig,
+    build_spec,
+    subtree_collision_geoms,
+)
 
 PALM_TILT_DEG = 40.0
 """Fingers point this many degrees below horizontal while grasping (0° or 20° misses the apple)."""
@@ -196,11 +204,11 @@ class ScriptedExpert:
     def _collision_limit(self, side: str) -> mink.CollisionAvoidanceLimit:
         """Keep the moving arm off the torso and off the idle arm's forearm and hand."""
         idle = "right" if side == "left" else "left"
-        moving_arm = _subtree_collision_geoms(self.model, f"{side}_shoulder_yaw_link")
-        moving_hand = _subtree_collision_geoms(self.model, f"{side}_wrist_roll_link")
+        moving_arm = sorted(subtree_collision_geoms(self.model, f"{side}_shoulder_yaw_link"))
+        moving_hand = sorted(subtree_collision_geoms(self.model, f"{side}_wrist_roll_link"))
         body = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] in (
             self.model.body("torso_link").id, self.model.body("pelvis").id) and self.model.geom_contype[g]]
-        idle_forearm = _subtree_collision_geoms(self.model, f"{idle}_elbow_link")
+        idle_forearm = sorted(subtree_collision_geoms(self.model, f"{idle}_elbow_link"))
         return mink.CollisionAvoidanceLimit(
             self.model,
             geom_pairs=[(moving_arm, body), (moving_hand, idle_forearm)],
@@ -410,12 +418,6 @@ def _turn_towards(current: np.ndarray, desired: np.ndarray, max_angle: float) ->
     if angle <= max_angle:
         return desired
     return current @ mink.SO3.exp(relative * (max_angle / angle)).as_matrix()
-
-
-def _subtree_collision_geoms(model, body_name: str) -> list[int]:
-    root = model.body(body_name).id
-    inside = lambda b: b == root or (b != 0 and inside(int(model.body_parentid[b])))  # noqa: E731
-    return [g for g in range(model.ngeom) if model.geom_contype[g] and inside(int(model.geom_bodyid[g]))]
 
 
 def _joint_names():

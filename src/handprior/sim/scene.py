@@ -286,6 +286,20 @@ class SceneIndex:
     robot_geoms: frozenset[int]
 
 
+def subtree_collision_geoms(model, body_name: str) -> frozenset[int]:
+    """Collision geoms (non-zero contype) of ``body_name`` and every body below it."""
+    root = model.body(body_name).id
+    bodies = {root}
+    for b in range(model.nbody):
+        p = b
+        while p != 0:
+            if p == root:
+                bodies.add(b)
+                break
+            p = model.body_parentid[p]
+    return frozenset(g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and model.geom_contype[g] != 0)
+
+
 def scene_index(model) -> SceneIndex:
     """Resolve the names the simulator needs into ids."""
     mujoco = _mj()
@@ -293,22 +307,8 @@ def scene_index(model) -> SceneIndex:
     apple_joint = model.joint("apple_joint")
     qadr, dadr = int(apple_joint.qposadr[0]), int(apple_joint.dofadr[0])
 
-    def subtree_collision_geoms(body_name: str) -> frozenset[int]:
-        root = model.body(body_name).id
-        bodies = {root}
-        for b in range(model.nbody):
-            p = b
-            while p != 0:
-                if p == root:
-                    bodies.add(b)
-                    break
-                p = model.body_parentid[p]
-        return frozenset(
-            g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and model.geom_contype[g] != 0
-        )
-
-    hand_geoms = {side: subtree_collision_geoms(f"{side}_wrist_yaw_link") for side in ("left", "right")}
-    robot_geoms = subtree_collision_geoms("pelvis")
+    hand_geoms = {side: subtree_collision_geoms(model, f"{side}_wrist_yaw_link") for side in ("left", "right")}
+    robot_geoms = subtree_collision_geoms(model, "pelvis")
     return SceneIndex(
         qpos=np.array([int(j.qposadr[0]) for j in joints]),
         dof=np.array([int(j.dofadr[0]) for j in joints]),
