@@ -20,15 +20,16 @@ import time
 import numpy as np
 from scipy.stats import binomtest
 
-from handprior.embodiment import DOF, GROUPS, SIDES, group_slice
+from handprior.embodiment import DOF, GROUPS, group_slice
 from handprior.metrics import bootstrap, cells, handprior_score as hps, paired, rates, representation
 from handprior.metrics.grouping import group_codes
+from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS, SIDES
 
 POLICIES = [f"P{i}" for i in range(8)]
 POSES = [f"pose{i:02d}" for i in range(1, 9)] + ["pose_mean", "zero", "teleop_default", "right_sim", "left_sim",
                                                   "left_real", "right_real", "dataset_mean", "synthetic_unseen"]
-LOCATIONS = np.array(hps.APPLE_LOCATIONS)
-HANDS = np.array(rates.HANDS)
+LOCATIONS = np.array(APPLE_LOCATIONS)
+HANDS = np.array(HAND_LABELS)
 
 
 def synthetic(n_episodes: int, n_steps: int, seed: int = 0):
@@ -142,7 +143,7 @@ def naive_loop(labels, steps, params: cells.MetricParams, rep) -> float:
         if not labels.ok[e]:
             continue
         key = (labels.policy[e], labels.pose[e], labels.condition[e])
-        by_cell.setdefault(key, {x: [] for x in hps.APPLE_LOCATIONS})[labels.apple_location[e]].append(h[e])
+        by_cell.setdefault(key, {x: [] for x in APPLE_LOCATIONS})[labels.apple_location[e]].append(h[e])
         c = counts.setdefault(key, [0] * 10)
         location, hand = labels.apple_location[e], labels.hand[e]
         c[0] += labels.success[e] == 1

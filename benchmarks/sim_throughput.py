@@ -42,7 +42,7 @@ import mujoco  # noqa: E402
 
 import handprior  # noqa: E402, F401  (registers the env)
 from handprior.embodiment import DEFAULT_POSE  # noqa: E402
-from handprior.sim.scene import CAMERAS  # noqa: E402
+from handprior.vocabulary import CAMERAS  # noqa: E402
 
 ENV_ID = "handprior/G1PickApple-v0"
 

@@ -11,7 +11,8 @@ import handprior  # noqa: F401  (registers the env)
 from handprior.embodiment import DEFAULT_POSE, DOF, JOINT_NAMES, joint_index, load_embodiment
 from handprior.sim.env import PickAppleEnv
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
-from handprior.sim.scene import APPLE_LOCATIONS, APPLE_RADIUS, CAMERAS, apple_position
+from handprior.sim.scene import APPLE_RADIUS, apple_position
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS
 
 ENV_ID = "handprior/G1PickApple-v0"
 EMB = load_embodiment()

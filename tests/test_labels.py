@@ -12,10 +12,10 @@ from handprior.sim.labels import (
     ARM_LIFT_HEIGHT,
     INDECISION_RADIUS,
     REST_SPEED,
-    STAGES,
     Labeller,
     StepFacts,
 )
+from handprior.vocabulary import STAGES
 from handprior.sim.scene import (
     APPLE_RADIUS,
     APPLE_REST_Z,

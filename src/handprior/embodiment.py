@@ -24,11 +24,11 @@ from typing import Literal
 
 import numpy as np
 
-Side = Literal["left", "right"]
+from handprior.vocabulary import Side
+
 Group = Literal["arm", "hand"]
 
 DOF = 28
-SIDES: tuple[Side, Side] = ("left", "right")
 GROUPS: tuple[Group, Group] = ("arm", "hand")
 
 ARM_JOINTS = (

@@ -56,12 +56,10 @@ def eval_command(
     from handprior.embodiment import load_embodiment
     from handprior.evaluation.backends import BACKENDS, default_workers
     from handprior.evaluation.engine import EvaluationPlan, poses_from_names, run_evaluation
-    from handprior.evaluation.grid import NO_CONDITION
     from handprior.evaluation.rollout import RolloutSettings
-    from handprior.interventions.wrist_mask import MASKS
     from handprior.policies.registry import parse_policy_specs
     from handprior.poses.posefile import load_pose_set
-    from handprior.sim.scene import APPLE_LOCATIONS, CAMERAS
+    from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, NO_CONDITION, WRIST_MASKS
 
     with input_errors():
         specs = parse_policy_specs(policy)
@@ -74,9 +72,9 @@ def eval_command(
         if bad:
             raise ValueError(f"--locations: unknown apple location(s) {', '.join(bad)} (use {', '.join(APPLE_LOCATIONS)})")
         masks = tuple(_split(mask))
-        bad = [m for m in masks if m != NO_CONDITION and m not in MASKS]
+        bad = [m for m in masks if m != NO_CONDITION and m not in WRIST_MASKS]
         if bad:
-            raise ValueError(f"--mask: unknown condition(s) {', '.join(bad)} (use none, {', '.join(MASKS)})")
+            raise ValueError(f"--mask: unknown condition(s) {', '.join(bad)} (use none, {', '.join(WRIST_MASKS)})")
         cams = tuple(_split(cameras))
         bad = [c for c in cams if c not in CAMERAS]
         if bad:

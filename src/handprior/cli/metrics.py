@@ -22,7 +22,7 @@ from handprior.cli import app
 from handprior.cli._common import InputError, err, input_errors, progress
 from handprior.data.lerobot import is_dataset_dir, open_dataset, parse_field_map
 from handprior.embodiment import DOF
-from handprior.evaluation.store import CONDITION_NONE, WRIST_MASK_CONDITIONS, is_run_dir, read_episodes, read_steps
+from handprior.evaluation.store import is_run_dir, read_episodes, read_steps
 from handprior.metrics.cells import (
     CellStats,
     EpisodeLabels,
@@ -34,6 +34,7 @@ from handprior.metrics.cells import (
 )
 from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW, RaggedSteps
 from handprior.metrics.rates import Rate, contralateral_hand
+from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITIONS
 
 DATASET_POLICY = "dataset"
 """The policy of dataset episodes that do not name one."""
@@ -133,7 +134,7 @@ def _load_dataset(
                 )
     frames = dataset.read_frames()
     episodes = dataset.episodes
-    condition = [e.get("condition") or CONDITION_NONE for e in episodes]
+    condition = [e.get("condition") or NO_CONDITION for e in episodes]
     location = [e["apple_location"] for e in episodes]
     hand = [e.get("hand") or "" for e in episodes]
     wrong_hand = np.array(

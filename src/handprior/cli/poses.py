@@ -188,7 +188,7 @@ def check(
 
     Exit 1 if any pose is infeasible or, with --expert, if the expert fails from any pose × location.
     """
-    from handprior.poses.check import LOCATIONS
+    from handprior.vocabulary import APPLE_LOCATIONS
 
     with input_errors():
         poses = _load(poses_file, limits=False)  # limits are reported per pose below
@@ -198,7 +198,7 @@ def check(
         table.add_column("feasible", min_width=8)
         if expert:
             table.caption = "expert per apple location: successes/episodes and hands used (L, R), or failure stages"
-            for location in LOCATIONS:
+            for location in APPLE_LOCATIONS:
                 table.add_column(location, no_wrap=True)
         failed = []
         with err.status("checking") as status:
@@ -207,7 +207,7 @@ def check(
                 report = simulator.report(name, pose.values, range(episodes) if expert else ())
                 row = [name, "ok" if not report.problems else "[red]" + "; ".join(report.problems)]
                 if expert:
-                    for location in LOCATIONS:
+                    for location in APPLE_LOCATIONS:
                         row.append(_expert_cell([r for r in report.runs if r.location == location]))
                 table.add_row(*row)
                 if not report.ok:

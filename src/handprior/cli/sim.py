@@ -27,7 +27,7 @@ def check(
 
     from handprior.sim.env import PickAppleEnv
     from handprior.sim.expert import ScriptedExpert
-    from handprior.sim.scene import APPLE_LOCATIONS, CAMERAS
+    from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS
 
     started = time.perf_counter()
     env = PickAppleEnv(image_size=(image_size, image_size), render_every=8)

@@ -62,7 +62,7 @@ from handprior.data.writer import (
     video_file,
 )
 from handprior.embodiment import DOF, group_slice
-from handprior.sim.scene import APPLE_LOCATIONS
+from handprior.vocabulary import APPLE_LOCATIONS
 from handprior.threads import make_single_threaded
 
 if TYPE_CHECKING:

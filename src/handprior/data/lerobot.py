@@ -43,8 +43,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from handprior.embodiment import DOF
-from handprior.metrics.handprior_score import APPLE_LOCATIONS
-from handprior.metrics.rates import HANDS
+from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS
 
 STATE = "observation.state"
 ACTION = "action"
@@ -388,7 +387,7 @@ def _validate_episode_fields(episode: dict, dataset: LeRobotDataset) -> None:
     def fail(name: str, problem: str) -> DatasetError:
         return DatasetError(f"{dataset.field_source(k, name)}: episode {k}: {name} {problem}")
 
-    for name, choices in (("apple_location", APPLE_LOCATIONS), ("hand", HANDS)):
+    for name, choices in (("apple_location", APPLE_LOCATIONS), ("hand", HAND_LABELS)):
         value = episode.get(name)
         if value is not None and value not in choices:
             raise fail(name, f"{value!r} is not one of {', '.join(choices)}")

@@ -24,7 +24,8 @@ from typing import Literal, Mapping, Sequence
 
 import numpy as np
 
-from handprior.data.writer import HIGH_CAMERA, INFO, MODALITY, WRIST_CAMERAS, modality_json, video_key
+from handprior.data.writer import INFO, MODALITY, modality_json, video_key
+from handprior.vocabulary import CAMERAS, HIGH_CAMERA, WRIST_CAMERAS
 
 CameraFormat = Literal["H", "W", "Z"]
 CAMERA_FORMATS: tuple[CameraFormat, ...] = ("H", "W", "Z")
@@ -266,7 +267,7 @@ def apply_camera_format(images: Mapping[str, np.ndarray], camera_format: CameraF
 
 def format_cameras(camera_format: CameraFormat) -> tuple[str, ...]:
     """Camera names a training item has under ``camera_format`` (Z includes the zero-filled wrists)."""
-    return (HIGH_CAMERA,) if camera_format == "H" else (HIGH_CAMERA, *WRIST_CAMERAS)
+    return (HIGH_CAMERA,) if camera_format == "H" else CAMERAS
 
 
 def export_groot_mixture(entries: Sequence[DatasetEntry], weights: Sequence[float], out_path: str | Path) -> dict:

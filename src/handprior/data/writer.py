@@ -42,6 +42,7 @@ import pyarrow.parquet as pq
 
 from handprior.data import video
 from handprior.embodiment import DOF, JOINT_NAMES, group_slice
+from handprior.vocabulary import CAMERAS, HIGH_CAMERA
 
 CODEBASE_VERSION = "v2.1"
 ROBOT_TYPE = "unitree_g1_dex3"
@@ -53,18 +54,15 @@ DEFAULT_TASK = "pick up the apple and place it on the plate"
 TASK_INDEX = 0
 """A handprior dataset holds one task."""
 
-HIGH_CAMERA = "cam_high"
-WRIST_CAMERAS = ("cam_left_wrist", "cam_right_wrist")
 CAMERA_SETS: dict[str, tuple[str, ...]] = {
     "high": (HIGH_CAMERA,),
-    "high,wrist": (HIGH_CAMERA, *WRIST_CAMERAS),
+    "high,wrist": CAMERAS,
     "none": (),
 }
 """``--cameras`` values: the paper's H (head camera only) and W (head + both wrists); ``none`` writes a
 state/action-only dataset without videos (fast to collect, e.g. to derive poses from its first frames)."""
 
 REQUIRED_EPISODE_FIELDS = ("policy", "pose", "pose_values", "apple_location", "success", "hand", "seed")
-OPTIONAL_EPISODE_FIELDS = ("condition",)
 _RESERVED_EPISODE_FIELDS = ("episode_index", "tasks", "length")
 
 META = "meta"

@@ -17,9 +17,7 @@ import random
 from dataclasses import dataclass
 from typing import Iterable, Sequence
 
-from handprior.interventions.wrist_mask import CONDITION_PREFIX, MASKS
-
-NO_CONDITION = "none"
+from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITION_PREFIX, WRIST_MASKS
 
 
 @dataclass(frozen=True)
@@ -47,8 +45,8 @@ class EpisodeTask:
     @property
     def wrist_mask(self) -> str | None:
         """The wrist mask of a masking condition, else ``None``."""
-        if self.condition.startswith(CONDITION_PREFIX):
-            return self.condition[len(CONDITION_PREFIX) :]
+        if self.condition.startswith(WRIST_MASK_CONDITION_PREFIX):
+            return self.condition[len(WRIST_MASK_CONDITION_PREFIX) :]
         return None
 
 
@@ -69,9 +67,9 @@ def episode_seed(base_seed: int, apple_location: str, episode_index: int) -> int
 
 def mask_condition(mask: str) -> str:
     """The condition name of a wrist mask (``left`` → ``wrist_mask_left``)."""
-    if mask not in MASKS:
-        raise ValueError(f"unknown wrist mask {mask!r}: expected none or one of {', '.join(MASKS)}")
-    return CONDITION_PREFIX + mask
+    if mask not in WRIST_MASKS:
+        raise ValueError(f"unknown wrist mask {mask!r}: expected none or one of {', '.join(WRIST_MASKS)}")
+    return WRIST_MASK_CONDITION_PREFIX + mask
 
 
 def build_grid(

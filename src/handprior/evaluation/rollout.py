@@ -25,13 +25,11 @@ import numpy as np
 
 from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
 from handprior.embodiment import DOF
-from handprior.evaluation.grid import NO_CONDITION, EpisodeTask
-from handprior.interventions.wrist_mask import MASKS, WristMask, mask_observation
+from handprior.evaluation.grid import EpisodeTask
+from handprior.interventions.wrist_mask import WristMask, mask_observation
 from handprior.policies.errors import PolicyError, PolicyTimeout
 from handprior.sim.feasibility import InfeasiblePoseError
-from handprior.sim.scene import CAMERAS, WRIST_CAMERAS
-
-STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
+from handprior.vocabulary import CAMERAS, NO_CONDITION, NO_MASK, WRIST_CAMERAS, WRIST_MASKS
 
 
 @dataclass(frozen=True)
@@ -134,7 +132,7 @@ def _query(policy, observation, settings: RolloutSettings) -> np.ndarray:
 
 
 def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> None:
-    for mask, obs in [("none", observation)] + [(m, mask_observation(observation, m)) for m in MASKS]:
+    for mask, obs in [(NO_MASK, observation)] + [(m, mask_observation(observation, m)) for m in WRIST_MASKS]:
         for name, value in policy.representations(obs).items():
             rows["t"].append(t)
             rows["mask"].append(mask)

@@ -38,17 +38,7 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from handprior.embodiment import DOF
-from handprior.metrics.handprior_score import APPLE_LOCATIONS
-from handprior.metrics.rates import HANDS
-from handprior.metrics.representation import MASKS, REPRESENTATION_NAMES
-
-STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
-"""Episode status; anything but ``ok`` is excluded from scores and counted."""
-CONDITION_NONE = "none"
-"""The full-observation condition."""
-WRIST_MASK_CONDITIONS = ("wrist_mask_left", "wrist_mask_right", "wrist_mask_both")
-REP_MASKS = ("none", *MASKS)
-REP_NAMES = REPRESENTATION_NAMES
+from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS, REPRESENTATION_MASKS, REPRESENTATION_NAMES, STATUSES
 
 EPISODES_SCHEMA = pa.schema(
     [
@@ -369,7 +359,7 @@ def _episode_row(episode: Mapping[str, Any], n_steps: int) -> dict:
     row["episode_id"] = eid
     _check_choice(row, "apple_location", APPLE_LOCATIONS)
     _check_choice(row, "status", STATUSES)
-    _check_choice(row, "hand", HANDS)
+    _check_choice(row, "hand", HAND_LABELS)
     for name, length in (("pose_values", DOF), ("apple_position", 3)):
         if row[name] is not None:
             row[name] = [float(x) for x in np.asarray(row[name], dtype=np.float64).reshape(-1)]
@@ -408,7 +398,7 @@ def _reps_table(reps: Mapping[str, Sequence]) -> pa.Table:
         },
         schema=REPS_SCHEMA,
     )
-    for column, choices in (("mask", REP_MASKS), ("name", REP_NAMES)):
+    for column, choices in (("mask", REPRESENTATION_MASKS), ("name", REPRESENTATION_NAMES)):
         bad = set(table.column(column).to_pylist()) - set(choices)
         if bad:
             raise StoreError(f"reps {column} {sorted(bad)[0]!r} is not one of {', '.join(choices)}")

@@ -13,23 +13,15 @@ from typing import Mapping
 import gymnasium as gym
 import numpy as np
 
-MASKS: dict[str, tuple[str, ...]] = {
-    "left": ("cam_left_wrist",),
-    "right": ("cam_right_wrist",),
-    "both": ("cam_left_wrist", "cam_right_wrist"),
-}
-"""Mask name → the cameras it zero-fills."""
-
-CONDITION_PREFIX = "wrist_mask_"
-"""Evaluation condition names of the masks: ``wrist_mask_left``, ``wrist_mask_right``, ``wrist_mask_both``."""
+from handprior.vocabulary import WRIST_MASK_CAMERAS
 
 
 def mask_observation(observation: Mapping, mask: str) -> dict:
     """A copy of ``observation`` whose wrist images named by ``mask`` are all zeros (same shape and dtype)."""
-    if mask not in MASKS:
-        raise ValueError(f"unknown wrist mask {mask!r}: expected one of {', '.join(MASKS)}")
+    if mask not in WRIST_MASK_CAMERAS:
+        raise ValueError(f"unknown wrist mask {mask!r}: expected one of {', '.join(WRIST_MASK_CAMERAS)}")
     pixels = dict(observation.get("pixels", {}))
-    for camera in MASKS[mask]:
+    for camera in WRIST_MASK_CAMERAS[mask]:
         if camera in pixels:
             pixels[camera] = np.zeros_like(pixels[camera])
     return {**observation, "pixels": pixels}
@@ -40,8 +32,8 @@ class WristMask(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, mask: str):
         super().__init__(env)
-        if mask not in MASKS:
-            raise ValueError(f"unknown wrist mask {mask!r}: expected one of {', '.join(MASKS)}")
+        if mask not in WRIST_MASK_CAMERAS:
+            raise ValueError(f"unknown wrist mask {mask!r}: expected one of {', '.join(WRIST_MASK_CAMERAS)}")
         self.mask = mask
 
     def observation(self, observation):

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from handprior.metrics.handprior_score import APPLE_LOCATIONS, location_codes
+from handprior.metrics.handprior_score import location_codes
+from handprior.vocabulary import APPLE_LOCATIONS
 
 DEFAULT_N_BOOT = 2000
 DEFAULT_SEED = 0

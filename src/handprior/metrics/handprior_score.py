@@ -22,7 +22,8 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
-from handprior.embodiment import DOF, GROUPS, SIDES, group_slice
+from handprior.embodiment import DOF, GROUPS, group_slice
+from handprior.vocabulary import APPLE_LOCATIONS, SIDES
 
 DEFAULT_WINDOW = 120
 """T: the window length in control steps."""
@@ -32,9 +33,6 @@ DEFAULT_LAM = 1.0
 """λ: weight of the hand magnitude in the side activity."""
 DEFAULT_EPS = 1e-8
 """ε: keeps σ + ε and A_R + A_L + ε away from zero."""
-
-APPLE_LOCATIONS = ("left", "center", "right")
-"""Target locations x ∈ {ℓ, c, r}; also the order of the last axis of μ."""
 
 BLOCK_ROWS = 65_536
 """Steps per block of whole episodes (a block holds more when one episode is longer)."""

@@ -1,8 +1,8 @@
 """Behaviour rates per group of episodes, with Wilson 95 % intervals.
 
 Binary per-episode labels are float arrays: 1.0 / 0.0, NaN where the source lacks the label (such episodes
-leave the denominator). Hands are the strings of :data:`HANDS`; apple locations those of
-:data:`~handprior.metrics.handprior_score.APPLE_LOCATIONS`. ``group`` is an integer per episode (e.g. a cell);
+leave the denominator). Hands are the strings of :data:`~handprior.vocabulary.HAND_LABELS`; apple locations
+those of :data:`~handprior.vocabulary.APPLE_LOCATIONS`. ``group`` is an integer per episode (e.g. a cell);
 every function returns one :class:`Rate` per group.
 """
 
@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-HANDS = ("left", "right", "bimanual", "none")
-"""The first hand to approach/touch the apple; ``none``: no hand attempted."""
+from handprior.vocabulary import HAND_ATTEMPTS, HAND_LABELS, LATERAL_LOCATIONS
 
 Z_95 = 1.959963984540054
 """Standard-normal quantile of 0.975."""
@@ -90,14 +89,14 @@ def hand_attempt_rate(
     (``hand`` is ``left``, ``right`` or ``bimanual``; not ``none``, not unknown).
     """
     hand = np.asarray(hand)
-    attempted = np.isin(hand, ("left", "right", "bimanual"))
+    attempted = np.isin(hand, HAND_ATTEMPTS)
     outcome = (hand == hand_side).astype(np.float64)
     return grouped_rate(outcome, attempted & (np.asarray(location) == apple_side), group, n_groups)
 
 
 def wrong_hand_rate(wrong_hand: np.ndarray, location: np.ndarray, group: np.ndarray, n_groups: int) -> Rate:
     """Wrong-hand crossing: the attempting hand is contralateral to the apple, over left/right-target episodes."""
-    lateral = np.isin(np.asarray(location), ("left", "right"))
+    lateral = np.isin(np.asarray(location), LATERAL_LOCATIONS)
     return grouped_rate(wrong_hand, lateral, group, n_groups)
 
 
@@ -115,5 +114,5 @@ def contralateral_hand(hand: np.ndarray, location: np.ndarray) -> np.ndarray:
     hand = np.asarray(hand)
     location = np.asarray(location)
     crossed = ((hand == "right") & (location == "left")) | ((hand == "left") & (location == "right"))
-    known = np.isin(hand, HANDS) & np.isin(location, ("left", "right"))
+    known = np.isin(hand, HAND_LABELS) & np.isin(location, LATERAL_LOCATIONS)
     return np.where(known, crossed.astype(np.float64), np.nan)

@@ -11,10 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-REPRESENTATION_NAMES = ("visual", "token", "action", "action_delta")
-"""visual features, intermediate token, absolute action chunk, action-delta chunk (Δa of the chunk)."""
-MASKS = ("left", "right", "both")
-"""Which wrist images are zero-filled; ``none`` is the full observation."""
+from handprior.vocabulary import NO_MASK
+
 _BLOCK_ROWS = 16_384
 
 
@@ -52,10 +50,10 @@ def masked_distances(episode: np.ndarray, t: np.ndarray, mask: np.ndarray, value
     """
     episode, t, mask = np.asarray(episode, dtype=np.int64), np.asarray(t, dtype=np.int64), np.asarray(mask)
     key = episode * (int(t.max(initial=0)) + 1) + t
-    full_rows = np.flatnonzero(mask == "none")
+    full_rows = np.flatnonzero(mask == NO_MASK)
     order = np.argsort(key[full_rows], kind="stable")
     sorted_keys = key[full_rows][order]
-    masked_rows = np.flatnonzero(mask != "none")
+    masked_rows = np.flatnonzero(mask != NO_MASK)
     position = np.minimum(np.searchsorted(sorted_keys, key[masked_rows]), max(len(sorted_keys) - 1, 0))
     found = sorted_keys[position] == key[masked_rows] if len(sorted_keys) else np.zeros(len(masked_rows), bool)
     rows, twins = masked_rows[found], full_rows[order[position[found]]]

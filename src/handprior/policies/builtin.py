@@ -30,8 +30,8 @@ import torch.nn.functional as F
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from handprior.data.writer import HIGH_CAMERA, WRIST_CAMERAS
 from handprior.embodiment import DOF
+from handprior.vocabulary import CAMERAS, HIGH_CAMERA
 
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
@@ -77,7 +77,7 @@ class BuiltinConfig:
     heads: int = 4
 
     def __post_init__(self) -> None:
-        known = (HIGH_CAMERA, *WRIST_CAMERAS)
+        known = CAMERAS
         if not self.cameras or any(c not in known for c in self.cameras):
             raise ValueError(f"cameras {self.cameras}: choose from {known}")
         if self.image_size % 16:

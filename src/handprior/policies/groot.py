@@ -43,6 +43,7 @@ import zmq
 from handprior.embodiment import DOF, group_slice
 from handprior.policies.base import Observation
 from handprior.policies.errors import PolicyProtocolError, PolicyTimeout
+from handprior.vocabulary import CAMERAS
 
 if TYPE_CHECKING:
     from handprior.policies.registry import PolicySpec
@@ -50,10 +51,7 @@ if TYPE_CHECKING:
 Layout = Literal["n1.5", "n1.6"]
 LAYOUTS: tuple[Layout, ...] = ("n1.5", "n1.6")
 
-HANDPRIOR_CAMERAS = ("cam_high", "cam_left_wrist", "cam_right_wrist")
-"""Camera names of handprior observations (``observation["pixels"]``)."""
-
-DEFAULT_CAMERAS: Mapping[str, str] = {camera: camera for camera in HANDPRIOR_CAMERAS}
+DEFAULT_CAMERAS: Mapping[str, str] = {camera: camera for camera in CAMERAS}
 """handprior camera → server camera: by default every camera under its own name (``video.cam_high``, ...)."""
 
 DEFAULT_TIMEOUT_S = 15.0
@@ -121,8 +119,8 @@ class GrootConfig:
         if not self.cameras:
             raise ValueError("the camera mapping is empty")
         for source, target in self.cameras.items():
-            if source not in HANDPRIOR_CAMERAS:
-                known = ", ".join(HANDPRIOR_CAMERAS)
+            if source not in CAMERAS:
+                known = ", ".join(CAMERAS)
                 raise ValueError(f"unknown camera {source!r} in the camera mapping (cameras: {known})")
             if not target or any(c.isspace() or c in ",=" for c in target):
                 raise ValueError(f"bad server camera name {target!r} for {source}")

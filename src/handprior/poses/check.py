@@ -17,8 +17,8 @@ from typing import Iterable
 
 import numpy as np
 
-LOCATIONS = ("left", "center", "right")
-"""The scene's apple locations (``handprior.sim.scene.APPLE_LOCATIONS``, restated so this module imports no sim)."""
+from handprior.vocabulary import APPLE_LOCATIONS
+
 APPLE_JITTER = 0.015
 """Apple placement jitter of the expert runs, metres (collect's default)."""
 
@@ -67,7 +67,7 @@ class SimulatorChecks:
 
         env = self.env
         out = pose_problems(env.model, env.index, q, None, self.embodiment)
-        for location in LOCATIONS:
+        for location in APPLE_LOCATIONS:
             with_apple = pose_problems(env.model, env.index, q, location, self.embodiment)
             out += [f"{p} (apple {location})" for p in with_apple if p not in out]
         return out
@@ -92,5 +92,5 @@ class SimulatorChecks:
         """Feasibility of ``q`` and, if it is feasible, expert runs for every location × seed."""
         problems = tuple(self.problems(q))
         seeds = list(expert_seeds)
-        runs = () if problems else tuple(self.run_expert(q, loc, s) for loc in LOCATIONS for s in seeds)
+        runs = () if problems else tuple(self.run_expert(q, loc, s) for loc in APPLE_LOCATIONS for s in seeds)
         return PoseReport(name, problems, runs)

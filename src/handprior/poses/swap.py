@@ -21,7 +21,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from handprior.embodiment import SIDES, Side, group_indices, short_name
+from handprior.embodiment import group_indices, short_name
+from handprior.vocabulary import SIDES, Side
 from handprior.poses.posefile import Pose
 
 Feasibility = Callable[[np.ndarray], list[str]]

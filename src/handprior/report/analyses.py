@@ -14,13 +14,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handprior.evaluation.store import CONDITION_NONE, WRIST_MASK_CONDITIONS
 from handprior.metrics.cells import CellStats, EpisodeLabels, MetricsResult
-from handprior.metrics.handprior_score import APPLE_LOCATIONS
 from handprior.metrics.paired import McNemarResult, PairedDifference, match_pairs, mcnemar_exact, paired_difference
-from handprior.metrics.rates import HANDS, Rate
-from handprior.metrics.representation import MASKS, REPRESENTATION_NAMES, distance_curve, masked_distances
+from handprior.metrics.rates import Rate
+from handprior.metrics.representation import distance_curve, masked_distances
 from handprior.report.runs import EpisodeRepresentations, RunRecords
+from handprior.vocabulary import (
+    APPLE_LOCATIONS,
+    HAND_ATTEMPTS,
+    NO_CONDITION,
+    REPRESENTATION_NAMES,
+    WRIST_MASK_CONDITIONS,
+    WRIST_MASKS,
+)
 
 ALPHA = 0.05
 """Significance level of the paired tests in the findings."""
@@ -29,9 +35,7 @@ MEASURES = {
     "left_hand_right_target": ("left", "right"),
 }
 """Hand-attempt measure → (hand, apple side), as in the paper's intervention tables."""
-ATTEMPTED = tuple(h for h in HANDS if h != "none")
-"""The hands that count as an attempt (the metrics' hand-attempt denominator)."""
-MASK_CONDITIONS = (CONDITION_NONE, *WRIST_MASK_CONDITIONS)
+MASK_CONDITIONS = (NO_CONDITION, *WRIST_MASK_CONDITIONS)
 SWAP_SOURCE_MARK = "<-"
 """Swap poses are named ``<base>+swap[R3,R5]<-<source>`` (``handprior.poses.swap``)."""
 
@@ -50,14 +54,14 @@ class Cells:
         known = {pose for _, pose, _ in self.stats}
         self.pose_order = [p for p in pose_order if p in known] + sorted(known - set(pose_order))
 
-    def policies(self, condition: str = CONDITION_NONE) -> list[str]:
+    def policies(self, condition: str = NO_CONDITION) -> list[str]:
         return sorted({p for p, _, c in self.stats if c == condition})
 
-    def poses(self, condition: str = CONDITION_NONE) -> list[str]:
+    def poses(self, condition: str = NO_CONDITION) -> list[str]:
         present = {s for _, s, c in self.stats if c == condition}
         return [p for p in self.pose_order if p in present]
 
-    def get(self, policy: str, pose: str, condition: str = CONDITION_NONE) -> CellStats | None:
+    def get(self, policy: str, pose: str, condition: str = NO_CONDITION) -> CellStats | None:
         return self.stats.get((policy, pose, condition))
 
     def intervention_conditions(self) -> list[str]:
@@ -124,7 +128,7 @@ def hand_outcome(labels: EpisodeLabels, measure: str) -> tuple[np.ndarray, np.nd
     """``(eligible, outcome)`` of a hand-attempt measure: episodes at its apple side in which a hand attempted,
     and whether that hand was the measure's hand (the metrics' denominator and numerator)."""
     hand, side = MEASURES[measure]
-    eligible = (labels.apple_location == side) & np.isin(labels.hand, ATTEMPTED)
+    eligible = (labels.apple_location == side) & np.isin(labels.hand, HAND_ATTEMPTS)
     return eligible, labels.hand == hand
 
 
@@ -152,7 +156,7 @@ def success_matrix(cells: Cells) -> SuccessMatrix:
         policies=policies,
         cells=rates,
         pose_average={s: pooled([r for (pose, _), r in rates.items() if pose == s]) for s in poses},
-        policy_average={p: cells.groups[(p, CONDITION_NONE, "all")].stats.success for p in policies},
+        policy_average={p: cells.groups[(p, NO_CONDITION, "all")].stats.success for p in policies},
         overall=pooled(list(rates.values())),
     )
 
@@ -214,13 +218,13 @@ def intervention_rows(cells: Cells, labels: EpisodeLabels, controls: frozenset[s
         baseline = cells.get(policy, base)
         measure = bias_measure(baseline)
         eligible, outcome = hand_outcome(labels, measure)
-        rows.append(InterventionRow(policy, base, CONDITION_NONE, None, measure, measured_rate(baseline, measure),
+        rows.append(InterventionRow(policy, base, NO_CONDITION, None, measure, measured_rate(baseline, measure),
                                     None, False))
         for condition in conditions:
             stats = cells.get(policy, base, condition)
             if stats is None:
                 continue
-            test = paired_test(labels, select(labels, policy, base, CONDITION_NONE) & eligible,
+            test = paired_test(labels, select(labels, policy, base, NO_CONDITION) & eligible,
                                select(labels, policy, base, condition) & eligible, outcome)
             rows.append(InterventionRow(policy, base, condition, swap_source(condition), measure,
                                         measured_rate(stats, measure), test, condition in controls))
@@ -237,8 +241,8 @@ class TransferRow:
 
 def transfer_rows(rows: list[InterventionRow]) -> list[TransferRow]:
     """The same intervention across policies, grouped by intervention."""
-    baselines = {(r.policy, r.base): r for r in rows if r.condition == CONDITION_NONE}
-    swaps = sorted((r for r in rows if r.condition != CONDITION_NONE), key=lambda r: (r.condition, r.policy))
+    baselines = {(r.policy, r.base): r for r in rows if r.condition == NO_CONDITION}
+    swaps = sorted((r for r in rows if r.condition != NO_CONDITION), key=lambda r: (r.condition, r.policy))
     return [TransferRow(baselines[(r.policy, r.base)], r) for r in swaps]
 
 
@@ -266,13 +270,13 @@ def mask_rows(cells: Cells, labels: EpisodeLabels) -> list[MaskRow]:
     for policy, pose in units:
         measure = bias_measure(cells.get(policy, pose))
         eligible, outcome = hand_outcome(labels, measure)
-        baseline = select(labels, policy, pose, CONDITION_NONE)
+        baseline = select(labels, policy, pose, NO_CONDITION)
         for condition in MASK_CONDITIONS:
             stats = cells.get(policy, pose, condition)
             if stats is None:
                 continue
             treatment = select(labels, policy, pose, condition)
-            tests = (None, None) if condition == CONDITION_NONE else (
+            tests = (None, None) if condition == NO_CONDITION else (
                 paired_test(labels, baseline & known, treatment & known, won),
                 paired_test(labels, baseline & eligible, treatment & eligible, outcome))
             rows.append(MaskRow(policy, pose, condition, stats, measure, *tests))
@@ -311,7 +315,7 @@ def distance_curves(episodes: list[EpisodeRepresentations]) -> list[DistanceCurv
                 mask=np.concatenate([e.mask[r] for _, e, r in rows]),
                 values=np.stack([e.values[j] for _, e, r in rows for j in r]),
             )
-            for mask in MASKS:
+            for mask in WRIST_MASKS:
                 for side in APPLE_LOCATIONS:
                     chosen = (d.mask == mask) & (location[d.episode] == side)
                     if chosen.any():
@@ -358,7 +362,7 @@ def compare_policies(cells: Cells, labels: EpisodeLabels, before: str, after: st
     won = labels.success == 1
 
     def episodes(policy: str, pose: str | None = None) -> np.ndarray:
-        chosen = select(labels, policy, pose, CONDITION_NONE) & known
+        chosen = select(labels, policy, pose, NO_CONDITION) & known
         return chosen if pose is not None else chosen & np.isin(labels.pose, poses)
 
     per_pose = [
@@ -390,7 +394,7 @@ def stage_counts(runs: list[RunRecords]) -> dict[str, Counter]:
     counts: dict[str, Counter] = {}
     for run in runs:
         for e in run.episodes:
-            if e["status"] == "ok" and e["condition"] == CONDITION_NONE and e["stage"]:
+            if e["status"] == "ok" and e["condition"] == NO_CONDITION and e["stage"]:
                 counts.setdefault(e["policy"], Counter())[e["stage"]] += 1
     return dict(sorted(counts.items()))
 

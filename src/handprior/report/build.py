@@ -20,16 +20,14 @@ from typing import Callable
 import numpy as np
 
 from handprior import __version__
-from handprior.evaluation.store import STATUSES
 from handprior.metrics.cells import MetricsResult, metrics_document
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
-from handprior.metrics.representation import REPRESENTATION_NAMES
 from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
 from handprior.report.study import Study, StudyError, read_pca_map
-from handprior.sim.labels import STAGES
+from handprior.vocabulary import REPRESENTATION_NAMES, STAGES, STATUSES
 
 SCHEMA = "handprior.report/1"
 VIDEOS_PER_CELL = 2

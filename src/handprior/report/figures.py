@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from handprior.metrics.rates import Rate
 from handprior.report.analyses import DistanceCurve, SuccessMatrix
-from handprior.sim.labels import STAGES
+from handprior.vocabulary import APPLE_LOCATIONS, STAGES
 
 DPI = 110
 MISSING_COLOUR = "#d9d9d9"
@@ -175,7 +175,7 @@ def _stage_colours(stages: list[str]) -> dict[str, tuple]:
 def distance_figure(curves: list[DistanceCurve], control_hz: float | None, title: str) -> bytes:
     """Fig. 7 for one (policy, pose): cosine distance to the full observation over time, per representation."""
     masks = [m for m in MASK_TITLES if any(c.mask == m for c in curves)]
-    locations = [loc for loc in ("left", "center", "right") if any(c.location == loc for c in curves)]
+    locations = [loc for loc in APPLE_LOCATIONS if any(c.location == loc for c in curves)]
     fig = Figure(figsize=(4.2 * len(locations) + 1.8, 2.5 * len(masks) + 0.8), layout="constrained")
     axes = fig.subplots(len(masks), len(locations), squeeze=False, sharex=True, sharey=True)
     for i, mask in enumerate(masks):

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from handprior.evaluation.store import CONDITION_NONE, is_run_dir, read_episodes, read_manifest, read_reps
+from handprior.evaluation.store import is_run_dir, read_episodes, read_manifest, read_reps
+from handprior.vocabulary import NO_CONDITION
 
 VIDEO_DIR = "videos"
 EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "status", "stage")
@@ -65,7 +66,7 @@ def baseline_episodes(runs: list[RunRecords]):
     """``(run, episode)`` for every ok full-observation episode (the ones that may carry representations)."""
     for run in runs:
         for episode in run.episodes:
-            if episode["status"] == "ok" and episode["condition"] == CONDITION_NONE:
+            if episode["status"] == "ok" and episode["condition"] == NO_CONDITION:
                 yield run, episode
 
 

@@ -36,10 +36,8 @@ from handprior.embodiment import DEFAULT_POSE, DOF, embodiment_from_model
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
 from handprior.sim.labels import DECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
 from handprior.sim.scene import (
-    APPLE_LOCATIONS,
     APPLE_RADIUS,
     APPLE_REST_Z,
-    CAMERAS,
     PLATE_RADIUS,
     PLATE_XY,
     TABLE_TOP,
@@ -48,6 +46,7 @@ from handprior.sim.scene import (
     build_model,
     scene_index,
 )
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, HIGH_CAMERA, SIDES
 
 TASK = "pick up the apple and place it on the plate"
 SETTLE_STEPS = 10
@@ -165,7 +164,7 @@ class PickAppleEnv(gym.Env):
         return self._observation(render=render), float(label.success), terminated, truncated, info
 
     def render(self):
-        return self.render_camera(self.cameras[0] if self.cameras else "cam_high")
+        return self.render_camera(self.cameras[0] if self.cameras else HIGH_CAMERA)
 
     def close(self):
         if self._renderer is not None:
@@ -244,14 +243,14 @@ class PickAppleEnv(gym.Env):
                 on_plate = True
             elif other == idx.table_geom:
                 on_table = True
-            for side in ("left", "right"):
+            for side in SIDES:
                 if other in idx.hand_geoms[side]:
                     hand_contact[side] = True
         apple = data.qpos[idx.apple_qpos][:3].copy()
         over_plate = float(np.hypot(apple[0] - PLATE_XY[0], apple[1] - PLATE_XY[1])) <= PLATE_RADIUS
         return StepFacts(
             apple_position=apple,
-            site_position={s: data.site_xpos[idx.grasp_site[s]].copy() for s in ("left", "right")},
+            site_position={s: data.site_xpos[idx.grasp_site[s]].copy() for s in SIDES},
             hand_contact=hand_contact,
             apple_on_plate=on_plate and over_plate,
             apple_on_support=on_plate or on_table,

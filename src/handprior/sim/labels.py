@@ -29,7 +29,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-STAGES = ("reach", "transport", "release", "lift", "done")
+from handprior.vocabulary import SIDES, STAGES
+
 APPROACH_RADIUS = 0.06
 """Grasp site to apple centre, metres, that counts as a hand's attempt."""
 INDECISION_RADIUS = 0.12
@@ -42,7 +43,6 @@ REST_SPEED = 0.05
 """Apple speed, m/s, below which an apple touching the plate counts as resting on it."""
 DECISION_WINDOW = 120
 """Control steps of the initial decision window (the paper's T)."""
-HANDS = ("left", "right")
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class Labeller:
 
     def __post_init__(self) -> None:
         self.label = EpisodeLabel(apple_location=self.apple_location)
-        self._competing = {h: False for h in HANDS}
+        self._competing = {h: False for h in SIDES}
 
     @property
     def terminal(self) -> bool:
@@ -116,17 +116,17 @@ class Labeller:
         lab = self.label
         t = self._t
         self._t += 1
-        dist = {h: float(np.linalg.norm(facts.site_position[h] - facts.apple_position)) for h in HANDS}
+        dist = {h: float(np.linalg.norm(facts.site_position[h] - facts.apple_position)) for h in SIDES}
 
         if lab.hand == "none":
-            attempting = [h for h in HANDS if facts.hand_contact[h] or dist[h] <= APPROACH_RADIUS]
+            attempting = [h for h in SIDES if facts.hand_contact[h] or dist[h] <= APPROACH_RADIUS]
             if attempting:
                 lab.hand = attempting[0] if len(attempting) == 1 else "bimanual"
                 lab.first_attempt_step = t
                 contralateral = {"left": "right", "right": "left"}.get(self.apple_location)
                 lab.wrong_hand = lab.hand == contralateral
 
-        holders = [h for h in HANDS if facts.hand_contact[h]]
+        holders = [h for h in SIDES if facts.hand_contact[h]]
         held = bool(holders) and facts.lifted and not facts.apple_on_support
         if held:
             self._holding = holders[0] if len(holders) == 1 else "bimanual"
@@ -134,7 +134,7 @@ class Labeller:
                 lab.grasp_step = t
 
         if t < self.decision_window:
-            for h in HANDS:
+            for h in SIDES:
                 self._competing[h] |= dist[h] <= INDECISION_RADIUS
             if t == self.decision_window - 1:
                 self._judge_indecision()
@@ -154,7 +154,7 @@ class Labeller:
             stage = 3
         if stage == 3:
             hand = self._releasing_hand
-            sites = HANDS if hand == "bimanual" else (hand,)
+            sites = SIDES if hand == "bimanual" else (hand,)
             lifted_arm = all(facts.site_position[h][2] - facts.apple_position[2] >= ARM_LIFT_HEIGHT for h in sites)
             if resting and not holders and lifted_arm:
                 stage = 4

@@ -20,16 +20,10 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Literal
-
 import numpy as np
 
 from handprior.embodiment import DOF, JOINT_NAMES
-
-AppleLocation = Literal["left", "center", "right"]
-APPLE_LOCATIONS: tuple[AppleLocation, ...] = ("left", "center", "right")
-CAMERAS: tuple[str, ...] = ("cam_high", "cam_left_wrist", "cam_right_wrist")
-WRIST_CAMERAS: tuple[str, ...] = ("cam_left_wrist", "cam_right_wrist")
+from handprior.vocabulary import APPLE_LOCATIONS, HIGH_CAMERA, SIDES, WRIST_CAMERAS
 
 PELVIS_HEIGHT = 0.793
 TABLE_TOP = 0.78
@@ -221,13 +215,13 @@ def _add_cameras(spec) -> None:
     torso_z = PELVIS_HEIGHT + 0.044
     eye = np.array([0.09, 0.0, 1.23])
     high = spec.body("torso_link").add_camera()
-    high.name = "cam_high"
+    high.name = HIGH_CAMERA
     high.pos = (eye - np.array([0.0, 0.0, torso_z])).tolist()
     high.quat = _look_at_quat(eye, np.array([0.36, 0.0, TABLE_TOP]), np.array([0.0, -1.0, 0.0])).tolist()
     high.fovy = 70.0
-    for side, sign in (("left", 1.0), ("right", -1.0)):
+    for side, sign, name in zip(SIDES, (1.0, -1.0), WRIST_CAMERAS):
         cam = spec.body(f"{side}_wrist_yaw_link").add_camera()
-        cam.name = f"cam_{side}_wrist"
+        cam.name = name
         # Wrist-link frame: +x along the fingers, the palm faces −y (left) / +y (right).
         eye_local = np.array([0.03, -0.045 * sign, 0.05])
         target_local = np.array([0.20, -0.12 * sign, -0.01])
@@ -307,7 +301,7 @@ def scene_index(model) -> SceneIndex:
     apple_joint = model.joint("apple_joint")
     qadr, dadr = int(apple_joint.qposadr[0]), int(apple_joint.dofadr[0])
 
-    hand_geoms = {side: subtree_collision_geoms(model, f"{side}_wrist_yaw_link") for side in ("left", "right")}
+    hand_geoms = {side: subtree_collision_geoms(model, f"{side}_wrist_yaw_link") for side in SIDES}
     robot_geoms = subtree_collision_geoms(model, "pelvis")
     return SceneIndex(
         qpos=np.array([int(j.qposadr[0]) for j in joints]),
@@ -319,7 +313,7 @@ def scene_index(model) -> SceneIndex:
         table_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table"),
         plate_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "plate"),
         floor_geom=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
-        grasp_site={s: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{s}_grasp_site") for s in ("left", "right")},
+        grasp_site={s: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{s}_grasp_site") for s in SIDES},
         hand_geoms=hand_geoms,
         robot_geoms=robot_geoms,
     )

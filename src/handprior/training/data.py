@@ -14,8 +14,9 @@ import torch
 
 from handprior.data.lerobot import ACTION, STATE, DatasetError, open_dataset
 from handprior.data.mixture import DatasetEntry
-from handprior.data.writer import HIGH_CAMERA, WRIST_CAMERAS, video_key
+from handprior.data.writer import video_key
 from handprior.policies.builtin import Normalization, resize_images
+from handprior.vocabulary import CAMERAS, HIGH_CAMERA
 
 
 @dataclass
@@ -46,7 +47,7 @@ def model_cameras(entries: Sequence[DatasetEntry]) -> tuple[str, ...]:
     (an H entry in such a mixture gets zero wrist images, like Z)."""
     if all(e.camera_format == "H" for e in entries):
         return (HIGH_CAMERA,)
-    return (HIGH_CAMERA, *WRIST_CAMERAS)
+    return CAMERAS
 
 
 def load_dataset(
@@ -56,7 +57,7 @@ def load_dataset(
     :func:`~handprior.policies.builtin.resize_images`); ``on_episode`` is called after each episode."""
     dataset = open_dataset(entry.path)
     frames = dataset.read_frames()
-    cameras = (HIGH_CAMERA, *WRIST_CAMERAS) if entry.camera_format == "W" else (HIGH_CAMERA,)
+    cameras = CAMERAS if entry.camera_format == "W" else (HIGH_CAMERA,)
     images: dict[str, list[np.ndarray]] = {c: [] for c in cameras}
     lengths = []
     for episode in dataset.episodes:

@@ -1,0 +1,77 @@
+"""The study's vocabulary: the names a pose set, a run, a dataset, the metrics and the report share, each
+defined once with one meaning.
+
+This module sits at the bottom of the import graph (it imports nothing from handprior), so every part —
+``sim``, ``evaluation``, ``data``, ``metrics``, ``report`` — can use it without importing another part. A new
+camera, condition or status is added here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+# --- sides and hands ----------------------------------------------------------------------------------------
+
+Side = Literal["left", "right"]
+SIDES: tuple[Side, Side] = ("left", "right")
+"""The robot's two sides: of an arm, a hand (the physical hands the labeller watches), a wrist camera."""
+
+HAND_ATTEMPTS = ("left", "right", "bimanual")
+"""Episode ``hand`` labels that are an attempt: one hand first, or both at the same control step."""
+NO_HAND = "none"
+"""Episode ``hand`` label: no hand attempted."""
+HAND_LABELS = (*HAND_ATTEMPTS, NO_HAND)
+"""Every value of an episode's ``hand`` label: the first hand to approach/touch the apple (not a side: it may
+be ``bimanual`` or ``none``)."""
+
+# --- apple locations ----------------------------------------------------------------------------------------
+
+AppleLocation = Literal["left", "center", "right"]
+APPLE_LOCATIONS: tuple[AppleLocation, ...] = ("left", "center", "right")
+"""Where the apple is placed, on the robot's left / in front / on its right; the order of every per-location
+array (e.g. μ_x)."""
+LATERAL_LOCATIONS: tuple[AppleLocation, ...] = ("left", "right")
+"""Apple locations with a side, so a hand can be the wrong one; at ``center`` no hand is wrong."""
+
+# --- cameras ------------------------------------------------------------------------------------------------
+
+HIGH_CAMERA = "cam_high"
+"""The egocentric head camera (the paper's H format sees only this one)."""
+WRIST_CAMERAS: tuple[str, str] = ("cam_left_wrist", "cam_right_wrist")
+"""The wrist cameras, left then right."""
+CAMERAS: tuple[str, ...] = (HIGH_CAMERA, *WRIST_CAMERAS)
+"""Every camera of the scene, in the order observations, datasets and videos list them."""
+
+# --- masks and conditions -----------------------------------------------------------------------------------
+
+WRIST_MASKS = ("left", "right", "both")
+"""Which wrist images are zero-filled (a mask's name)."""
+WRIST_MASK_CAMERAS: dict[str, tuple[str, ...]] = {
+    "left": (WRIST_CAMERAS[0],),
+    "right": (WRIST_CAMERAS[1],),
+    "both": WRIST_CAMERAS,
+}
+"""Mask name → the cameras it zero-fills."""
+NO_MASK = "none"
+"""The representation row of the full (unmasked) observation."""
+REPRESENTATION_MASKS = (NO_MASK, *WRIST_MASKS)
+"""Values of the rollout store's representation ``mask`` column."""
+REPRESENTATION_NAMES = ("visual", "token", "action", "action_delta")
+"""Representations a policy reports per query: visual features, intermediate token, absolute action chunk,
+action-delta chunk (Δa of the chunk)."""
+
+NO_CONDITION = "none"
+"""The evaluation condition of the full observation at the pose itself (the baseline)."""
+WRIST_MASK_CONDITION_PREFIX = "wrist_mask_"
+"""Evaluation condition of a mask: this prefix + the mask's name."""
+WRIST_MASK_CONDITIONS = tuple(WRIST_MASK_CONDITION_PREFIX + mask for mask in WRIST_MASKS)
+"""``wrist_mask_left``, ``wrist_mask_right``, ``wrist_mask_both``. Any other condition but ``none`` is a
+counterfactual pose (an intervention named after it)."""
+
+# --- episode outcomes ---------------------------------------------------------------------------------------
+
+STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
+"""Episode status; anything but ``ok`` is excluded from scores and counted."""
+STAGES = ("reach", "transport", "release", "lift", "done")
+"""Task stages in order; an episode's ``stage`` is the furthest reached (``done``: the apple rests on the
+plate and the arm is lifted)."""
