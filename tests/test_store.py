@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from handprior.embodiment import DOF
+from handprior.fileio import LOCK_FILE
 from handprior.evaluation.store import (
     EPISODES_SCHEMA,
-    LOCK,
     RolloutStore,
     StoreError,
     StoreLockedError,
@@ -152,22 +152,27 @@ def test_corrupt_files_are_named(tmp_path):
 
 
 def test_a_live_lock_blocks_and_a_dead_one_is_taken_over(tmp_path):
-    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    holder = subprocess.Popen(
+        [sys.executable, "-c", f"from handprior.evaluation.store import RolloutStore\n"
+         f"RolloutStore({str(tmp_path)!r}).acquire()\nprint('held', flush=True)\nimport time; time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True,
+    )
     try:
-        (tmp_path / LOCK).write_text(json.dumps({"pid": sleeper.pid, "host": socket.gethostname()}))
-        with pytest.raises(StoreLockedError, match=str(sleeper.pid)):
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(StoreLockedError, match=str(holder.pid)):
             RolloutStore(tmp_path).acquire()
     finally:
-        sleeper.kill()
-        sleeper.wait()
-    # Now the holder is dead: the lock is stale.
+        holder.kill()
+        holder.wait()
+    # The holder was killed: its lock file is left behind, but no one holds it, whatever it says.
+    assert json.loads((tmp_path / LOCK_FILE).read_text())["pid"] == holder.pid
     with RolloutStore(tmp_path) as store:
-        assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()
+        assert json.loads((tmp_path / LOCK_FILE).read_text()) == {"pid": os.getpid(), "host": socket.gethostname()}
         store.commit_episode(episode_row(), steps_of(2))
-    assert not (tmp_path / LOCK).exists()
-    (tmp_path / LOCK).write_text(json.dumps({"pid": 1, "host": "another-machine"}))
-    with pytest.raises(StoreLockedError, match="another-machine"):
-        RolloutStore(tmp_path).acquire()
+    assert not (tmp_path / LOCK_FILE).exists()
+    (tmp_path / LOCK_FILE).write_text(json.dumps({"pid": 1, "host": "another-machine"}))
+    with RolloutStore(tmp_path):
+        pass
 
 
 def test_a_second_process_cannot_take_a_held_lock(tmp_path):

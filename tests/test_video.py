@@ -8,6 +8,7 @@ import av
 import numpy as np
 import pytest
 
+from handprior import fileio
 from handprior.data import video
 
 FPS = 20.0
@@ -55,7 +56,7 @@ def test_round_trip_is_frame_exact_and_faithful(tmp_path: Path) -> None:
     assert [round(f.time * FPS, 6) for f in decoded_frames] == list(range(47))
     assert decoded_frames[0].key_frame
     assert decoded_frames[0].format.name == video.PIX_FMT
-    assert not list(tmp_path.glob("*" + video.PARTIAL_SUFFIX))
+    assert not list(tmp_path.glob("*" + fileio.PARTIAL_SUFFIX))
 
 
 def test_range_decoding_matches_full_decode(tmp_path: Path) -> None:

@@ -18,6 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from handprior.data import video, writer
+from handprior.fileio import LOCK_FILE
 from handprior.data.writer import DatasetWriter, stage_episode, write_v30_copy
 from handprior.embodiment import DOF, JOINT_NAMES, group_slice
 
@@ -79,8 +80,9 @@ def read_jsonl(path: Path) -> list[dict]:
 
 
 def check_dataset(root: Path, expected_lengths: list[int], cameras=WRIST_SET) -> None:
-    """Structural check of a complete dataset: the layout and nothing else, totals, equal frame counts."""
-    assert all_files(root) == layout_files(len(expected_lengths), cameras)
+    """Structural check of a complete dataset: the layout and nothing else (but the lock file of a writer that
+    has it open), totals, equal frame counts."""
+    assert all_files(root) - {LOCK_FILE} == layout_files(len(expected_lengths), cameras)
     info = json.loads((root / "meta/info.json").read_text())
     assert info["total_episodes"] == len(expected_lengths)
     assert info["total_frames"] == sum(expected_lengths)
@@ -103,6 +105,7 @@ def check_dataset(root: Path, expected_lengths: list[int], cameras=WRIST_SET) ->
 def test_layout_and_frame_counts(dataset) -> None:
     root, _ = dataset
     check_dataset(root, LENGTHS)
+    assert not (root / LOCK_FILE).exists(), "a closed writer leaves no lock file"
 
 
 def test_info_json(dataset) -> None:

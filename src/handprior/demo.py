@@ -32,6 +32,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from handprior import fileio
+
 POLICY_COUPLED_H = "coupled_H"
 POLICY_DIVERSIFIED_H = "diversified_H"
 POLICY_DIVERSIFIED_W = "diversified_W"
@@ -108,14 +110,12 @@ class Demo:
             self.log(f"[done] {name}")
             return
         self.log(f"[run]  {name}: {shown}")
-        with open(self.out / "commands.sh", "a") as script:
-            script.write(shown + "\n")
+        fileio.append_line(self.out / "commands.sh", shown)
         started = time.perf_counter()
         result = subprocess.run(command)
         if result.returncode != 0:
             raise DemoStepFailed(f"step {name!r} failed (exit {result.returncode}): {shown}")
-        marker.parent.mkdir(parents=True, exist_ok=True)
-        marker.write_text(json.dumps({"seconds": time.perf_counter() - started, "command": shown}) + "\n")
+        fileio.write_json(marker, {"seconds": time.perf_counter() - started, "command": shown}, indent=None)
 
     def _metrics(self, run: Path) -> dict:
         result = subprocess.run(
@@ -294,7 +294,7 @@ class Demo:
 
     def _save_json(self, name: str, doc: dict) -> Path:
         path = self.out / name
-        path.write_text(json.dumps(doc, indent=2) + "\n")
+        fileio.write_json(path, doc)
         return path
 
 

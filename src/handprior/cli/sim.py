@@ -25,6 +25,7 @@ def check(
     from PIL import Image
     from rich.table import Table
 
+    from handprior import fileio
     from handprior.sim.env import PickAppleEnv
     from handprior.sim.expert import ScriptedExpert
     from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS
@@ -41,7 +42,8 @@ def check(
     for location in APPLE_LOCATIONS:
         obs, info = env.reset(seed=seed, options={"apple_location": location})
         for camera in CAMERAS:
-            Image.fromarray(obs["pixels"][camera]).save(out / f"{location}_{camera}.png")
+            image = Image.fromarray(obs["pixels"][camera])
+            fileio.atomic_write(out / f"{location}_{camera}.png", lambda f, image=image: image.save(f, format="PNG"))
         expert.reset(seed)
         tick = time.perf_counter()
         done = False

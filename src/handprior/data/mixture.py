@@ -24,6 +24,7 @@ from typing import Literal, Mapping, Sequence
 
 import numpy as np
 
+from handprior import fileio
 from handprior.data.writer import INFO, MODALITY, modality_json, video_key
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA, WRIST_CAMERAS
 
@@ -163,7 +164,7 @@ def save_effective_weights(report: dict, path: str | Path) -> Path:
     """Write :func:`effective_weights` output as JSON to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report, indent=2) + "\n")
+    fileio.write_json(path, report)
     return path
 
 
@@ -307,5 +308,5 @@ def export_groot_mixture(entries: Sequence[DatasetEntry], weights: Sequence[floa
     export = {"schema": GROOT_MIXTURE_SCHEMA, "balance_dataset_weights": False, "datasets": datasets}
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(export, indent=2) + "\n")
+    fileio.write_json(out_path, export)
     return export

@@ -12,7 +12,6 @@ rather than from :data:`CRF`; ``tests/test_video.py`` holds every frame to ≤ 3
 
 from __future__ import annotations
 
-import os
 from contextlib import contextmanager
 from fractions import Fraction
 from pathlib import Path
@@ -20,6 +19,8 @@ from typing import Iterable, Iterator
 
 import av
 import numpy as np
+
+from handprior import fileio
 
 CODEC = "h264"
 """Codec name as LeRobot records it in ``info.json`` (``video.codec``)."""
@@ -30,15 +31,6 @@ CRF = 16
 PRESET = "fast"
 KEYFRAME_INTERVAL_S = 1.0
 """At most this many seconds between keyframes (plus every file starts with one)."""
-PARTIAL_SUFFIX = ".partial"
-"""Files being written carry this suffix until they are complete and renamed (crash safety)."""
-
-
-def partial_path(path: Path) -> Path:
-    """The temporary name a file is written under before it is renamed to ``path``."""
-    return path.with_name(path.name + PARTIAL_SUFFIX)
-
-
 def fps_fraction(fps: float) -> Fraction:
     """``fps`` (frames per second) as an exact fraction (20.0 → 20, 29.97 → 2997/100)."""
     if not fps > 0:
@@ -46,24 +38,24 @@ def fps_fraction(fps: float) -> Fraction:
     return Fraction(fps).limit_denominator(1001)
 
 
-def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> int:
+def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, durable: bool = True) -> int:
     """Encode RGB frames into an H.264 MP4 at ``path``; returns the number of frames written.
 
     Args:
-        path: destination ``.mp4``. Written under :func:`partial_path` first and renamed when complete, so a
-            crash never leaves a truncated file under ``path``.
+        path: destination ``.mp4``. Written with :func:`handprior.fileio.atomic_path` (temporary file, fsync,
+            rename), so a crash never leaves a truncated file under ``path``.
         frames: uint8 arrays of shape (H, W, 3), RGB; H and W even (yuv420p), the same for every frame.
         fps: frame rate in frames per second; frame ``i`` gets timestamp ``i / fps`` s.
+        durable: fsync the file and its directory (:func:`handprior.fileio.atomic_path`); ``False`` for a scratch
+            file published later by a durable move.
 
     Raises:
         ValueError: naming ``path`` and the frame, for an empty sequence, a wrong dtype/shape or odd size.
     """
     path = Path(path)
     rate = fps_fraction(fps)
-    tmp = partial_path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     count = 0
-    try:
+    with fileio.atomic_path(path, durable) as tmp:
         with av.open(str(tmp), mode="w", format="mp4") as container:
             stream = None
             for frame in frames:
@@ -84,10 +76,6 @@ def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> 
             if stream is None:
                 raise ValueError(f"{path}: no frames to encode")
             container.mux(stream.encode(None))
-        _fsync(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return count
 
 
@@ -118,14 +106,6 @@ def _add_h264_stream(container, rate: Fraction, width: int, height: int):
     stream.time_base = 1 / rate
     stream.codec_context.time_base = 1 / rate
     return stream
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 @contextmanager
@@ -200,17 +180,11 @@ def concatenate_videos(paths: list[Path], out_path: Path, fps: float, frame_coun
     which keeps the frames bit-identical; otherwise every frame is decoded and re-encoded.
     """
     rate = fps_fraction(fps)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = partial_path(out_path)
-    try:
+    with fileio.atomic_path(out_path) as tmp:
         if _remuxable(paths):
             _remux(paths, tmp, rate, frame_counts)
         else:
-            encode_video(tmp, (frame for p in paths for frame in decode_frames(p)), fps)
-        _fsync(tmp)
-        os.replace(tmp, out_path)
-    finally:
-        tmp.unlink(missing_ok=True)
+            encode_video(tmp, (frame for p in paths for frame in decode_frames(p)), fps, durable=False)
 
 
 def _remuxable(paths: list[Path]) -> bool:

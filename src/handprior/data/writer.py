@@ -26,7 +26,6 @@ arrive early. The global ``index`` column is only known at commit time and is ad
 
 from __future__ import annotations
 
-import fcntl
 import json
 import math
 import os
@@ -40,6 +39,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from handprior import fileio
 from handprior.data import video
 from handprior.embodiment import DOF, JOINT_NAMES, group_slice
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA
@@ -286,7 +286,7 @@ def stage_episode(
             key = video_key(camera)
             image_stats = _ImageStats()
             frames = _checked_frames(images[camera], n, spec.image_size, f"{where}: {key}", image_stats)
-            video.encode_video(staging_dir / f"{key}.mp4", frames, spec.fps)
+            video.encode_video(staging_dir / f"{key}.mp4", frames, spec.fps, durable=False)
             stats[key] = image_stats.result()
         stats["timestamp"] = _vector_stats(timestamps[:, None])
         stats["frame_index"] = _vector_stats(frame_index[:, None])
@@ -432,7 +432,7 @@ class DatasetWriter:
     ``DatasetWriter(root, fps=20.0, cameras="high,wrist", image_size=(128, 128))`` creates ``root`` or, if it
     holds a dataset, checks that it has the same fps, cameras, image size and task, repairs it (see the module
     docstring) and continues after its last committed episode. One process at a time: the directory is locked
-    (``flock``) for the writer's lifetime.
+    (a :class:`~handprior.fileio.DirectoryLock`) for the writer's lifetime.
 
     Single process: :meth:`add_episode`. Several worker processes: open the writer first, let the workers call
     :func:`stage_episode` with ``writer.root`` and ``writer.spec``, and pass each :class:`StagedEpisode` to
@@ -460,7 +460,7 @@ class DatasetWriter:
         self._episodes: list[dict] = []
         self._pending: dict[int, StagedEpisode] = {}
         self._total_frames = 0
-        self._lock_fd: int | None = None
+        self._directory_lock = fileio.DirectoryLock(self.root)
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock()
         try:
@@ -537,7 +537,7 @@ class DatasetWriter:
     def close(self) -> None:
         """Release the directory. Raises if staged episodes are still waiting for missing lower indices
         (they are discarded: a rerun produces them again)."""
-        if self._lock_fd is None:
+        if not self._directory_lock.held:
             return
         pending = self.pending_indices
         for staged in self._pending.values():
@@ -563,7 +563,7 @@ class DatasetWriter:
     # -- committing ----------------------------------------------------------------------------------------------
 
     def _check_open(self) -> None:
-        if self._lock_fd is None:
+        if not self._directory_lock.held:
             raise RuntimeError(f"{self.root}: the writer is closed (reopen it to continue)")
 
     def _check_index_free(self, episode_index: int) -> None:
@@ -580,28 +580,29 @@ class DatasetWriter:
             raise ValueError(f"{staged.staging_dir}/frames.parquet has {table.num_rows} rows, expected {n}")
         global_index = np.arange(first_index, first_index + n, dtype=np.int64)
         table = table.add_column(table.schema.get_field_index("episode_index") + 1, "index", pa.array(global_index))
-        _atomic_parquet(table, data_file(self.root, k))
+        fileio.atomic_write(data_file(self.root, k), lambda f: pq.write_table(table, f))
         for key in self.spec.video_keys:
             target = video_file(self.root, k, key)
             target.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(staged.staging_dir / f"{key}.mp4", target)
+            fileio.move_into_place(staged.staging_dir / f"{key}.mp4", target)
         stats = dict(staged.stats)
         stats["index"] = _vector_stats(global_index[:, None])
-        _append_line(self.root / EPISODES_STATS, {"episode_index": k, "stats": stats})
+        fileio.append_line(self.root / EPISODES_STATS, json.dumps({"episode_index": k, "stats": stats}))
         row = {"episode_index": k, "tasks": [self.spec.task], "length": n, **staged.metadata}
-        _append_line(self.root / EPISODES, row)  # the commit point
+        fileio.append_line(self.root / EPISODES, json.dumps(row))  # the commit point
         self._episodes.append(row)
         self._total_frames += n
         self._write_info()
         shutil.rmtree(staged.staging_dir, ignore_errors=True)
 
     def _write_info(self) -> None:
-        _atomic_json(self.root / INFO, self.spec.info(self.num_episodes, self._total_frames))
+        fileio.write_json(self.root / INFO, self.spec.info(self.num_episodes, self._total_frames), indent=4)
 
     # -- creating, checking and repairing ---------------------------------------------------------------------------
 
     def _create(self) -> None:
-        unexpected = sorted(p.name for p in self.root.iterdir() if p.name not in ("meta", "data", "videos", STAGING))
+        expected = ("meta", "data", "videos", STAGING, fileio.LOCK_FILE)
+        unexpected = sorted(p.name for p in self.root.iterdir() if p.name not in expected)
         if unexpected:
             raise ValueError(
                 f"{self.root} is neither empty nor a dataset (it holds {unexpected[:5]}); choose a new directory"
@@ -611,10 +612,10 @@ class DatasetWriter:
                 f"{self.root}: {EPISODES} exists but {INFO} does not; not a dataset this writer can continue"
             )
         (self.root / META).mkdir(parents=True, exist_ok=True)
-        _atomic_text(self.root / TASKS, json.dumps({"task_index": TASK_INDEX, "task": self.spec.task}) + "\n")
-        _atomic_json(self.root / MODALITY, modality_json(self.spec.cameras))
+        fileio.write_text(self.root / TASKS, json.dumps({"task_index": TASK_INDEX, "task": self.spec.task}) + "\n")
+        fileio.write_json(self.root / MODALITY, modality_json(self.spec.cameras), indent=4)
         for name in (EPISODES, EPISODES_STATS):
-            _atomic_text(self.root / name, "")
+            fileio.write_text(self.root / name, "")
         self._remove_uncommitted_files()
         self._write_info()  # last: info.json marks an initialised dataset
 
@@ -660,7 +661,7 @@ class DatasetWriter:
         stats_rows, stats_torn = _read_jsonl(stats_path) if stats_path.exists() else ([], False)
         kept = [r for r in stats_rows if r.get("episode_index") in committed]
         if stats_torn or len(kept) != len(stats_rows) or not stats_path.exists():
-            _atomic_text(stats_path, "".join(json.dumps(r) + "\n" for r in kept))
+            fileio.write_text(stats_path, "".join(json.dumps(r) + "\n" for r in kept))
 
         self._remove_uncommitted_files(committed)
         for k in indices:
@@ -677,24 +678,19 @@ class DatasetWriter:
                 if not path.is_file():
                     continue
                 episode = _episode_of(path)
-                if path.name.endswith(video.PARTIAL_SUFFIX) or (episode is not None and episode not in committed):
+                if path.name.endswith(fileio.PARTIAL_SUFFIX) or (episode is not None and episode not in committed):
                     path.unlink()
 
     # -- locking ---------------------------------------------------------------------------------------------------
 
     def _lock(self) -> None:
-        fd = os.open(self.root, os.O_RDONLY)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise ValueError(f"{self.root}: another process is writing this dataset") from None
-        self._lock_fd = fd
+            self._directory_lock.acquire()
+        except fileio.LockHeldError as exc:
+            raise ValueError(f"{self.root}: another process is writing this dataset ({exc})") from None
 
     def _unlock(self) -> None:
-        if self._lock_fd is not None:
-            os.close(self._lock_fd)  # closing the descriptor releases the flock
-            self._lock_fd = None
+        self._directory_lock.release()
 
 
 def _episode_of(path: Path) -> int | None:
@@ -723,41 +719,6 @@ def _describe_features(features: Mapping[str, dict]) -> str:
 def _number(value: float) -> int | float:
     """20.0 → 20 (as LeRobot writes fps), 29.97 stays a float."""
     return int(value) if float(value).is_integer() else float(value)
-
-
-def _fsync_and_replace(tmp: Path, path: Path) -> None:
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = video.partial_path(path)
-    tmp.write_text(text)
-    _fsync_and_replace(tmp, path)
-
-
-def _atomic_json(path: Path, value: dict) -> None:
-    _atomic_text(path, json.dumps(value, indent=4) + "\n")
-
-
-def _atomic_parquet(table: pa.Table, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = video.partial_path(path)
-    pq.write_table(table, tmp)
-    _fsync_and_replace(tmp, path)
-
-
-def _append_line(path: Path, row: dict) -> None:
-    """Append one JSON line with a single ``write`` and fsync it."""
-    data = (json.dumps(row) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, data)
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _read_jsonl(path: Path) -> tuple[list[dict], bool]:
@@ -833,7 +794,7 @@ def write_v30_copy(src: str | Path, dst: str | Path) -> Path:
     fps = float(info["fps"])
     video_keys = [k for k, f in info["features"].items() if f.get("dtype") == "video"]
 
-    work = dst.with_name(dst.name + video.PARTIAL_SUFFIX)
+    work = dst.with_name(dst.name + fileio.PARTIAL_SUFFIX)
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
     try:
@@ -954,10 +915,10 @@ def _v30_meta(
             )
         else:
             feature["fps"] = info["fps"]
-    _atomic_json(work / INFO, info)
+    fileio.write_json(work / INFO, info, indent=4)
     if stats_by_episode:
         per_episode = [stats_by_episode[e["episode_index"]] for e in episodes]
-        _atomic_json(work / "meta/stats.json", aggregate_stats(per_episode))
+        fileio.write_json(work / "meta/stats.json", aggregate_stats(per_episode), indent=4)
     _write_tasks_parquet(tasks, work / "meta/tasks.parquet")
     if (src / MODALITY).is_file():
         shutil.copyfile(src / MODALITY, work / MODALITY)

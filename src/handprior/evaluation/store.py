@@ -27,7 +27,6 @@ import hashlib
 import json
 import os
 import re
-import socket
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -37,7 +36,9 @@ import pyarrow.compute as pc
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
+from handprior import fileio
 from handprior.embodiment import DOF
+from handprior.fileio import DirectoryLock, LockHeldError
 from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS, REPRESENTATION_MASKS, REPRESENTATION_NAMES, STATUSES
 
 EPISODES_SCHEMA = pa.schema(
@@ -84,9 +85,6 @@ REPS_SCHEMA = pa.schema(
 """One row per (policy query, wrist mask, representation) (docs/rollout_store.md, "reps table")."""
 
 MANIFEST = "manifest.json"
-LOCK = ".lock"
-_TMP_PREFIX = ".tmp-"
-"""Temporary files start with a dot: directory listings and pyarrow datasets ignore them."""
 
 
 class StoreError(ValueError):
@@ -111,13 +109,13 @@ def episode_id(policy: str, pose: str, apple_location: str, condition: str, epis
 
 class RolloutStore:
     """Writer of one ``RUN_DIR``. Holds the ``.lock`` while open (use as a context manager, or
-    :meth:`acquire` / :meth:`release`). A lock left by a dead process on this host is stale and taken over;
-    a live holder, or a lock from another host, raises :class:`StoreLockedError`.
+    :meth:`acquire` / :meth:`release`): a :class:`~handprior.fileio.DirectoryLock`, so a live holder raises
+    :class:`StoreLockedError` and a lock file left by a dead process is taken over.
     """
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
-        self._locked = False
+        self._lock = DirectoryLock(self.root)
 
     # --- lock -------------------------------------------------------------------------------------------------
 
@@ -125,36 +123,14 @@ class RolloutStore:
         """Create the directories and take the lock (``StoreLockedError`` if another live process holds it)."""
         for sub in ("episodes", "steps", "reps"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
-        lock = self.root / LOCK
-        mine = {"pid": os.getpid(), "host": socket.gethostname()}
-        for _ in range(3):
-            tmp = self.root / f"{_TMP_PREFIX}lock-{os.getpid()}"
-            tmp.write_text(json.dumps(mine))
-            try:
-                os.link(tmp, lock)  # atomic: fails if the lock exists; never leaves an empty lock file
-                self._locked = True
-                return
-            except FileExistsError:
-                holder = _read_lock(lock)
-                if holder == mine:
-                    self._locked = True
-                    return
-                if not _is_stale(holder):
-                    raise StoreLockedError(
-                        f"{self.root} is in use by pid {holder.get('pid')} on {holder.get('host')} ({lock}); "
-                        "if that process is gone, delete the lock file"
-                    ) from None
-                lock.unlink(missing_ok=True)
-            finally:
-                tmp.unlink(missing_ok=True)
-        raise StoreLockedError(f"could not take the lock {lock}: another process keeps taking it")
+        try:
+            self._lock.acquire()
+        except LockHeldError as exc:
+            raise StoreLockedError(f"{exc}; a second writer must wait for it to finish") from None
 
     def release(self) -> None:
         """Drop the lock if this process holds it."""
-        lock = self.root / LOCK
-        if self._locked and _read_lock(lock).get("pid") == os.getpid():
-            lock.unlink(missing_ok=True)
-        self._locked = False
+        self._lock.release()
 
     def __enter__(self) -> RolloutStore:
         self.acquire()
@@ -164,7 +140,7 @@ class RolloutStore:
         self.release()
 
     def _require_lock(self) -> None:
-        if not self._locked:
+        if not self._lock.held:
             raise RuntimeError(f"write to {self.root} without holding its lock: use `with RolloutStore(...)`")
 
     # --- manifest ---------------------------------------------------------------------------------------------
@@ -172,7 +148,7 @@ class RolloutStore:
     def write_manifest(self, manifest: Mapping[str, Any]) -> None:
         """Write ``manifest.json`` atomically (run parameters, policies and provenance, pose-set hash, ...)."""
         self._require_lock()
-        _atomic_write(self.root / MANIFEST, lambda f: f.write(json.dumps(manifest, indent=2).encode() + b"\n"))
+        fileio.write_json(self.root / MANIFEST, manifest)
 
     def read_manifest(self) -> dict:
         """The manifest, or ``{}`` when none was written yet."""
@@ -293,51 +269,8 @@ def read_reps(root: str | Path, episode_id_: str) -> pa.Table | None:
 # --- internals -------------------------------------------------------------------------------------------------
 
 
-def _read_lock(lock: Path) -> dict:
-    try:
-        holder = json.loads(lock.read_text())
-    except FileNotFoundError:
-        return {}
-    except (OSError, ValueError):
-        raise StoreLockedError(f"{lock} is not a lock this program wrote; delete it if no run is active") from None
-    return holder if isinstance(holder, dict) else {}
-
-
-def _is_stale(holder: dict) -> bool:
-    """A lock is stale when its holder ran on this host and that pid no longer exists (or the lock vanished)."""
-    if not holder:
-        return True
-    if holder.get("host") != socket.gethostname():
-        return False
-    try:
-        os.kill(int(holder["pid"]), 0)
-    except ProcessLookupError:
-        return True
-    except PermissionError:
-        return False
-    return False
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Write via a temporary file in the same directory, fsync, rename, fsync the directory."""
-    tmp = path.with_name(f"{_TMP_PREFIX}{os.getpid()}-{path.name}")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
-
-
 def _write_parquet(path: Path, table: pa.Table) -> None:
-    _atomic_write(path, lambda f: pq.write_table(table, f))
+    fileio.atomic_write(path, lambda f: pq.write_table(table, f))
 
 
 def _episode_row(episode: Mapping[str, Any], n_steps: int) -> dict:

@@ -19,7 +19,6 @@ trainer, ``training_state.pt``. :class:`BuiltinPolicy` is the adapter the evalua
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -30,6 +29,7 @@ import torch.nn.functional as F
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from handprior import fileio
 from handprior.embodiment import DOF
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA
 
@@ -213,13 +213,14 @@ def save_checkpoint(
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
-    _atomic(directory / WEIGHTS_FILE, lambda p: save_file(weights, str(p)))
+    with fileio.atomic_path(directory / WEIGHTS_FILE) as tmp:
+        save_file(weights, str(tmp))
     for name, data in (
         (CONFIG_FILE, model.config.to_json()),
         (NORMALIZATION_FILE, normalization.to_json()),
         (MIXTURE_FILE, dict(mixture)),
     ):
-        _atomic(directory / name, lambda p, data=data: p.write_text(json.dumps(data, indent=2) + "\n"))
+        fileio.write_json(directory / name, data)
     return directory
 
 
@@ -244,12 +245,6 @@ def load_checkpoint(directory: str | Path) -> tuple[BuiltinModel, Normalization,
     except RuntimeError as exc:
         raise ValueError(f"{directory / WEIGHTS_FILE}: weights do not match {CONFIG_FILE} ({exc})") from None
     return model.eval(), normalization, mixture
-
-
-def _atomic(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
 
 
 @dataclass

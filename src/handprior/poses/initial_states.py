@@ -16,6 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
+from handprior import fileio
 from handprior.embodiment import DOF
 
 SCHEMA = "handprior.initial_states/1"
@@ -164,7 +165,7 @@ def save_initial_states(roles: dict[str, InitialStates], path: str | Path) -> Pa
     """Write role → initial states (``coupled``, ``real``, ``training``) as a ``handprior.initial_states/1`` file."""
     path = Path(path)
     doc = {"schema": SCHEMA, "roles": {role: states.as_json() for role, states in roles.items()}}
-    path.write_text(json.dumps(doc, indent=1) + "\n")
+    fileio.write_json(path, doc, indent=1)
     return path
 
 

@@ -8,13 +8,13 @@ mean of the fitted states; the JSON written beside the PNG (schema ``handprior.p
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping
 
 import numpy as np
 
+from handprior import fileio
 from handprior.poses.pca import PCAFit
 from handprior.poses.posefile import PoseSet
 
@@ -146,10 +146,11 @@ def save_pose_map(pose_map: PoseMap, png: str | Path, title: str) -> tuple[Path,
     fig.tight_layout()
     names = [f"mean({p.name})" if p.kind == "dataset_mean" else p.name for p in pose_map.points]
     _label_points(fig, ax, xy, names, np.sqrt(sizes) / 2 * fig.dpi / 72.0 + 2.0)
-    fig.savefig(png)
+    with fileio.atomic_path(png) as tmp:
+        fig.savefig(tmp, format=png.suffix.lstrip(".") or "png")
     plt.close(fig)
     json_path = png.with_suffix(".json")
-    json_path.write_text(json.dumps(pose_map.as_json(), indent=1) + "\n")
+    fileio.write_json(json_path, pose_map.as_json(), indent=1)
     return png, json_path
 
 

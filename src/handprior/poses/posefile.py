@@ -16,14 +16,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
 
 import numpy as np
 
+from handprior import fileio
 from handprior.embodiment import DOF, JOINT_NAMES, Embodiment
 
 SCHEMA = "handprior.poses/1"
@@ -141,15 +140,7 @@ def load_pose_set(path: str | Path, embodiment: Embodiment | None = None) -> Pos
 
 
 def save_pose_set(poses: PoseSet, path: str | Path) -> Path:
-    """Write ``poses`` atomically (temporary file, then rename)."""
+    """Write ``poses`` with :mod:`handprior.fileio`'s guarantee (temporary file, fsync, rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a pose file is ordinary shared data
-    with os.fdopen(fd, "w") as f:
-        json.dump(poses.as_json(), f, indent=1)
-        f.write("\n")
-    os.replace(tmp, path)
+    fileio.write_json(path, poses.as_json(), indent=1)
     return path

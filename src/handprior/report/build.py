@@ -11,7 +11,6 @@ from __future__ import annotations
 import datetime
 import json
 import math
-import os
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -19,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-from handprior import __version__
+from handprior import __version__, fileio
 from handprior.metrics.cells import MetricsResult, metrics_document
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
@@ -121,8 +120,8 @@ def build_report(paths: list[Path], result: MetricsResult, control_hz: float | N
     }
     out = Path(out)
     json_path = out.with_suffix(".json")
-    _write_atomic(out, html.page(study.title, subtitle, sections))
-    _write_atomic(json_path, json.dumps(json_ready(document), indent=1, allow_nan=False) + "\n")
+    fileio.write_text(out, html.page(study.title, subtitle, sections))
+    fileio.write_text(json_path, json.dumps(json_ready(document), indent=1, allow_nan=False) + "\n")
     return ReportFiles(html=out, json=json_path)
 
 
@@ -536,8 +535,3 @@ def json_ready(value):
     return value
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)

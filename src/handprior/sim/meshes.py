@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from handprior import fileio
 
 
 def cache_dir() -> Path:
@@ -58,9 +59,5 @@ def decimated(path: Path, ratio: float) -> TriangleMesh:
     if len(mesh.faces) > 200:
         vertices, faces = fast_simplification.simplify(mesh.vertices, mesh.faces, target_reduction=1.0 - ratio)
         mesh = TriangleMesh(vertices=np.asarray(vertices, dtype=np.float64), faces=np.asarray(faces, dtype=np.int32))
-    entry.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=entry.parent, suffix=".npz.tmp")
-    with os.fdopen(fd, "wb") as f:
-        np.savez(f, vertices=mesh.vertices, faces=mesh.faces)
-    os.replace(tmp, entry)
+    fileio.atomic_write(entry, lambda f: np.savez(f, vertices=mesh.vertices, faces=mesh.faces))
     return mesh

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from handprior import fileio
 from handprior.data.mixture import DatasetEntry, MixtureSampler, effective_weights
 from handprior.policies.builtin import BuiltinConfig, BuiltinModel, save_checkpoint
 from handprior.training.data import (
@@ -241,8 +242,7 @@ def _save(
     """The policy files, then the training state; the state carries its own copy of the weights, so a crash
     between the two writes still resumes consistently."""
     save_checkpoint(out, model, normalization, mixture)
-    tmp = out / (TRAINING_STATE_FILE + ".tmp")
     weights = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     state = {"step": step, "model": weights, "optimizer": optimizer.state_dict(), "settings": config.settings()}
-    torch.save(state, tmp)
-    tmp.replace(out / TRAINING_STATE_FILE)
+    with fileio.atomic_path(out / TRAINING_STATE_FILE) as tmp:
+        torch.save(state, tmp)
