@@ -40,7 +40,7 @@ import time  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import mujoco  # noqa: E402
 
-import handprior  # noqa: E402, F401  (registers the env)
+import handprior.sim  # noqa: E402, F401  (registers the env)
 from handprior.embodiment import DEFAULT_POSE  # noqa: E402
 from handprior.vocabulary import CAMERAS  # noqa: E402
 

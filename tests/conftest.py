@@ -24,7 +24,7 @@ def sim_env():
     """
     import gymnasium as gym
 
-    import handprior  # noqa: F401  (registers the env)
+    import handprior.sim  # noqa: F401  (registers the env)
 
     env = gym.make("handprior/G1PickApple-v0")
     yield env
@@ -36,7 +36,7 @@ def fast_env():
     """A session-shared env that never renders (``render_every=0``): for physics and labelling tests."""
     import gymnasium as gym
 
-    import handprior  # noqa: F401
+    import handprior.sim  # noqa: F401  (registers the env)
 
     env = gym.make("handprior/G1PickApple-v0", render_every=0)
     yield env

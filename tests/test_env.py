@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-import handprior  # noqa: F401  (registers the env)
+import handprior.sim  # noqa: F401  (registers the env)
 from handprior.embodiment import DEFAULT_POSE, DOF, JOINT_NAMES, joint_index, load_embodiment
 from handprior.sim.env import PickAppleEnv
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
@@ -313,7 +313,7 @@ def test_render_every_k_renders_at_reset_and_every_kth_step():
     obs, _ = env.reset(seed=0)
     assert set(obs["pixels"]) == {"cam_high"}
     rendered = []
-    for t in range(1, 10):
+    for _ in range(1, 10):
         obs, *_ = env.step(DEFAULT_POSE)
         rendered.append(bool(obs["pixels"]))
         if obs["pixels"]:

@@ -1,4 +1,8 @@
-"""handprior: diagnose and mitigate policy-induced hand priors in G1-Dex3 bimanual manipulation."""
+"""handprior: diagnose and mitigate policy-induced hand priors in G1-Dex3 bimanual manipulation.
+
+Importing the package (or any part of it, e.g. ``handprior.metrics``) loads nothing but this module: the gym
+environment ``handprior/G1PickApple-v0`` is registered by ``import handprior.sim`` (docs/architecture.md).
+"""
 
 __version__ = "0.1.0"
 
@@ -7,14 +11,3 @@ CONTROL_HZ = 20.0
 
 MAX_EPISODE_STEPS = 300
 """An episode lasts at most 15 s at :data:`CONTROL_HZ`."""
-
-
-def _register_envs() -> None:
-    try:
-        from handprior.sim.registration import register
-    except ImportError:  # the simulator's optional pieces are missing; metrics etc. still work
-        return
-    register()
-
-
-_register_envs()

@@ -1,9 +1,10 @@
-"""Registers ``handprior/G1PickApple-v0`` with gymnasium (done when :mod:`handprior` is imported)."""
+"""Registers ``handprior/G1PickApple-v0`` with gymnasium (done by ``import handprior.sim``)."""
 
 ENV_ID = "handprior/G1PickApple-v0"
 
 
 def register() -> None:
+    """Register :data:`ENV_ID` (entry point :class:`handprior.sim.env.PickAppleEnv`) once per process."""
     import gymnasium as gym
 
     if ENV_ID not in gym.registry:
