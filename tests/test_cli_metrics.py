@@ -151,7 +151,9 @@ def test_a_unitree_style_dataset_with_map_and_episodes_meta(tmp_path, content, m
     ))
     missing = run(root, "--json", monkeypatch=monkeypatch)
     assert missing.exit_code == 1
-    assert "episode 0 has no 'pose'" in missing.stderr and "--episodes-meta" in missing.stderr
+    # One message names every missing field, not only the first.
+    assert "lack 2 field(s)" in missing.stderr and "--episodes-meta" in missing.stderr
+    assert "'pose' (episode 0, 1" in missing.stderr and "'apple_location' (episode 0, 1" in missing.stderr
     rename = "observation.images.cam_left_high=observation.images.cam_high"
     result = run(root, "--json", "--window", 20, "--map", rename, "--episodes-meta", meta)
     assert result.exit_code == 0, result.stderr

@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator, NoReturn
+from pathlib import Path
+from typing import TYPE_CHECKING, Iterator, Mapping, NoReturn
 
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+if TYPE_CHECKING:
+    from handprior.sources import Sources
 
 err = Console(stderr=True)
 """Messages and progress go to stderr, so stdout carries only results (e.g. ``--json``)."""
@@ -46,3 +50,23 @@ def progress(transient: bool = False) -> Progress:
         console=err,
         transient=transient,
     )
+
+
+def read_sources(
+    paths: list[Path], field_map: Mapping[str, str] | None = None, episodes_meta: Path | None = None
+) -> Sources:
+    """:func:`handprior.sources.load_sources` with a transient progress bar and warnings on stderr."""
+    from handprior.sources import load_sources
+
+    with progress(transient=True) as bar:
+        task = bar.add_task("reading", total=len(paths), status="")
+
+        def on_source(path: Path) -> None:
+            if bar.tasks[task].fields["status"]:
+                bar.advance(task)
+            bar.update(task, status=str(path))
+
+        sources = load_sources(paths, field_map, episodes_meta, on_source=on_source,
+                               warn=lambda message: err.print(f"[yellow]warning:[/] {message}"))
+        bar.update(task, completed=len(paths))
+    return sources

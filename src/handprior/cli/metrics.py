@@ -1,15 +1,14 @@
 """``handprior metrics``: HandPriorScore, rates and intervals for rollout stores and LeRobot datasets.
 
 Each PATH is a RUN_DIR (``manifest.json`` / ``episodes/``) or a LeRobot dataset (``meta/info.json``). Everything
-given to one call forms one σ pool. :func:`load_sources` (sources → arrays) is public so that other commands
-(e.g. ``report``) read sources exactly as ``metrics`` does.
+given to one call forms one σ pool. The PATHs are read by :func:`handprior.sources.load_sources`, as ``report``
+reads them.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
@@ -19,148 +18,19 @@ from rich.console import Console
 from rich.table import Table
 
 from handprior.cli import app
-from handprior.cli._common import InputError, err, input_errors, progress
-from handprior.data.lerobot import is_dataset_dir, open_dataset, parse_field_map
+from handprior.cli._common import InputError, err, input_errors, read_sources
+from handprior.data.lerobot import parse_field_map
 from handprior.embodiment import DOF
-from handprior.evaluation.store import is_run_dir, read_episodes, read_steps
 from handprior.metrics.cells import (
     CellStats,
-    EpisodeLabels,
     MetricParams,
     MetricsResult,
     compute_metrics,
     metrics_document,
     pooled_sigma,
 )
-from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW, RaggedSteps
-from handprior.metrics.rates import Rate, contralateral_hand
-from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITIONS
-
-DATASET_POLICY = "dataset"
-"""The policy of dataset episodes that do not name one."""
-
-
-@dataclass(frozen=True)
-class Sources:
-    """Episodes of one or more PATHs as arrays.
-
-    Attributes:
-        labels, steps: aligned per-episode labels and ragged steps (excluded episodes have no steps).
-        control_hz: the common control rate, or ``None`` when the sources disagree.
-    """
-
-    labels: EpisodeLabels
-    steps: RaggedSteps
-    control_hz: float | None
-
-
-def load_sources(
-    paths: list[Path], field_map: dict[str, str] | None = None, episodes_meta: Path | None = None
-) -> Sources:
-    """Read RUN_DIRs and LeRobot datasets into one batch; ``InputError``/``ValueError`` name the bad file."""
-    parts: list[tuple[EpisodeLabels, RaggedSteps, float | None]] = []
-    with progress(transient=True) as bar:
-        task = bar.add_task("reading", total=len(paths), status="")
-        for path in paths:
-            bar.update(task, status=str(path))
-            if is_run_dir(path):
-                parts.append(_load_run(path))
-            elif is_dataset_dir(path):
-                parts.append(_load_dataset(path, field_map or {}, episodes_meta))
-            else:
-                raise InputError(
-                    f"{path}: neither a RUN_DIR (manifest.json, episodes/) nor a LeRobot dataset (meta/info.json)"
-                )
-            bar.advance(task)
-    rates = {hz for _, _, hz in parts if hz is not None}
-    if len(rates) > 1:
-        err.print(f"[yellow]warning:[/] the sources have different control rates ({sorted(rates)} Hz); "
-                  "control_hz is reported as null and T means different durations")
-    return Sources(
-        labels=EpisodeLabels.concatenate([labels for labels, _, _ in parts]),
-        steps=RaggedSteps(
-            q=np.concatenate([steps.q for _, steps, _ in parts]),
-            a=np.concatenate([steps.a for _, steps, _ in parts]),
-            lengths=np.concatenate([steps.lengths for _, steps, _ in parts]),
-        ),
-        control_hz=rates.pop() if len(rates) == 1 else None,
-    )
-
-
-def _load_run(path: Path) -> tuple[EpisodeLabels, RaggedSteps, float | None]:
-    table = read_episodes(path).to_pydict()
-    ok = np.array([s == "ok" for s in table["status"]], dtype=bool)
-    ids = np.array(table["episode_id"], dtype=object)
-    q, a, ok_lengths = read_steps(path, list(ids[ok]))
-    finite = np.isfinite(q).all(axis=1) & np.isfinite(a).all(axis=1)
-    if not finite.all():
-        row = int(np.argmin(finite))
-        episode = int(np.searchsorted(np.cumsum(ok_lengths), row, side="right"))
-        eid = ids[ok][episode]
-        raise InputError(
-            f"{path / 'steps' / (eid + '.parquet')}: episode {eid} has status ok but a NaN or infinite q/a at step "
-            f"{row - (np.cumsum(ok_lengths) - ok_lengths)[episode]}"
-        )
-    lengths = np.zeros(len(ok), dtype=np.int64)
-    lengths[ok] = ok_lengths
-    labels = EpisodeLabels(
-        policy=table["policy"],
-        pose=table["pose"],
-        condition=table["condition"],
-        apple_location=table["apple_location"],
-        episode_index=table["episode_index"],
-        full_observation=table["full_observation"],
-        ok=ok,
-        success=_optional_flag(table["success"]),
-        hand=[h or "" for h in table["hand"]],
-        wrong_hand=_optional_flag(table["wrong_hand"]),
-        bimanual_indecision=_optional_flag(table["bimanual_indecision"]),
-    )
-    rates = {hz for hz in table["control_hz"] if hz is not None}
-    return labels, RaggedSteps(q=q, a=a, lengths=lengths), rates.pop() if len(rates) == 1 else None
-
-
-def _load_dataset(
-    path: Path, field_map: dict[str, str], episodes_meta: Path | None
-) -> tuple[EpisodeLabels, RaggedSteps, float | None]:
-    dataset = open_dataset(path, field_map=field_map, episodes_meta=episodes_meta)
-    for episode in dataset.episodes:
-        for name in ("pose", "apple_location"):
-            if episode.get(name) is None:
-                k = episode["episode_index"]
-                raise InputError(
-                    f"{dataset.field_source(k, name)}: episode {k} has no '{name}'; "
-                    "supply the episode fields with --episodes-meta FILE (CSV or JSONL keyed by episode_index)"
-                )
-    frames = dataset.read_frames()
-    episodes = dataset.episodes
-    condition = [e.get("condition") or NO_CONDITION for e in episodes]
-    location = [e["apple_location"] for e in episodes]
-    hand = [e.get("hand") or "" for e in episodes]
-    wrong_hand = np.array(
-        [np.nan if e.get("wrong_hand") is None else float(e["wrong_hand"]) for e in episodes], dtype=np.float64
-    )
-    derived = contralateral_hand(np.array(hand, dtype=str), np.array(location, dtype=str))
-    labels = EpisodeLabels(
-        policy=[e.get("policy") or DATASET_POLICY for e in episodes],
-        pose=[e["pose"] for e in episodes],
-        condition=condition,
-        apple_location=location,
-        episode_index=[e["episode_index"] for e in episodes],
-        full_observation=[c not in WRIST_MASK_CONDITIONS for c in condition],
-        ok=np.ones(len(episodes), dtype=bool),
-        success=_optional_flag([e.get("success") for e in episodes]),
-        hand=hand,
-        wrong_hand=np.where(np.isnan(wrong_hand), derived, wrong_hand),
-        bimanual_indecision=_optional_flag([e.get("bimanual_indecision") for e in episodes]),
-    )
-    steps = RaggedSteps(q=frames["observation.state"], a=frames["action"], lengths=[e["length"] for e in episodes])
-    return labels, steps, dataset.fps
-
-
-def _optional_flag(values) -> np.ndarray:
-    return np.array([np.nan if v is None else float(bool(v)) for v in values], dtype=np.float64)
-
+from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW
+from handprior.metrics.rates import Rate
 
 def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], episodes_meta: Path | None) -> np.ndarray:
     """σ from a ``metrics --json`` output file, or pooled over a RUN_DIR / dataset with the same window."""
@@ -173,7 +43,7 @@ def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], epi
         if sigma.shape != (DOF,) or not np.isfinite(sigma).all():
             raise InputError(f"{path}: 'sigma' must be {DOF} finite numbers")
         return sigma
-    sources = load_sources([path], field_map, episodes_meta)
+    sources = read_sources([path], field_map, episodes_meta)
     return pooled_sigma(sources.labels, sources.steps, params)
 
 
@@ -201,7 +71,7 @@ def metrics(
     with input_errors():
         params = MetricParams(window=window, t0=t0, lam=lam)
         mapping = parse_field_map(field_map)
-        sources = load_sources(paths, mapping, episodes_meta)
+        sources = read_sources(paths, mapping, episodes_meta)
         sigma = None if sigma_from is None else _sigma_from(sigma_from, params, mapping, episodes_meta)
         result = compute_metrics(sources.labels, sources.steps, params, sigma)
     _warn_short(result)

@@ -8,8 +8,7 @@ from typing import Optional
 import typer
 
 from handprior.cli import app
-from handprior.cli._common import err, input_errors, progress
-from handprior.cli.metrics import load_sources
+from handprior.cli._common import err, input_errors, progress, read_sources
 from handprior.metrics.cells import MetricParams, compute_metrics
 from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW
 
@@ -34,10 +33,10 @@ def report(
 
     with input_errors():
         the_study = load_study(study) if study is not None else Study()
-        sources = load_sources(paths)
+        sources = read_sources(paths)
         result = compute_metrics(sources.labels, sources.steps, MetricParams(window=window, t0=t0, lam=lam))
         with progress(transient=True) as bar:
             task = bar.add_task("report", total=len(SECTIONS), status="")
-            files = build_report(paths, result, sources.control_hz, the_study, out,
+            files = build_report(paths, result, sources.control_hz, the_study, out, runs=list(sources.runs),
                                  on_section=lambda name: bar.update(task, advance=1, status=name))
     err.print(f"wrote {files.html} and {files.json}")

@@ -24,8 +24,9 @@ from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
-from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
+from handprior.report.runs import find_videos, read_representations
 from handprior.report.study import Study, StudyError, read_pca_map
+from handprior.sources import RunRecords, read_runs
 from handprior.vocabulary import REPRESENTATION_NAMES, STAGES, STATUSES
 
 SCHEMA = "handprior.report/1"
@@ -95,10 +96,11 @@ class Context:
 
 
 def build_report(paths: list[Path], result: MetricsResult, control_hz: float | None, study: Study, out: Path,
-                 on_section: Callable[[str], None] | None = None) -> ReportFiles:
+                 on_section: Callable[[str], None] | None = None, runs: list[RunRecords] | None = None) -> ReportFiles:
     """Write ``out`` (HTML) and ``out`` with suffix ``.json``; ``StudyError`` when the study names something the
-    runs lack."""
-    runs = read_runs(paths)
+    runs lack. ``runs``: the PATHs' records as :func:`handprior.sources.load_sources` returned them (read again
+    from ``paths`` when not given)."""
+    runs = read_runs(paths) if runs is None else runs
     context = Context(result, control_hz, runs, study)
     check_study(study, context.cells)
     sections = []

@@ -1,8 +1,9 @@
-"""What the report reads from its PATHs besides the metrics' arrays: manifests, episode stages and statuses,
-representation rows and episode videos (``RUN_DIR/videos/<episode_id>.mp4``).
+"""What the report reads from its runs besides the metrics' arrays: representation rows and episode videos
+(``RUN_DIR/videos/<episode_id>.mp4``).
 
-The metrics' arrays come from :func:`handprior.cli.metrics.load_sources`, like ``handprior metrics``; a LeRobot
-dataset PATH contributes to those and has none of what this module reads.
+The metrics' arrays and the runs' manifests and episode rows (:class:`~handprior.sources.RunRecords`) come from
+:func:`handprior.sources.load_sources`, as for ``handprior metrics``; a LeRobot dataset PATH contributes to those
+and has none of what this module reads.
 """
 
 from __future__ import annotations
@@ -13,22 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from handprior.evaluation.store import is_run_dir, read_episodes, read_manifest, read_reps
+from handprior.evaluation.store import read_reps
+from handprior.sources import RunRecords
 from handprior.vocabulary import NO_CONDITION
 
 VIDEO_DIR = "videos"
-EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "status", "stage")
-
-
-@dataclass(frozen=True)
-class RunRecords:
-    """One PATH: its manifest (``{}`` when it has none) and one dict per committed episode
-    (:data:`EPISODE_COLUMNS`); both empty for a dataset."""
-
-    path: Path
-    is_run: bool
-    manifest: dict
-    episodes: list[dict]
 
 
 @dataclass(frozen=True)
@@ -48,18 +38,6 @@ class EpisodeRepresentations:
 class EpisodeVideo:
     path: Path
     episode: dict
-
-
-def read_runs(paths: list[Path]) -> list[RunRecords]:
-    """Manifest and episode rows of every PATH (datasets: empty)."""
-    records = []
-    for path in paths:
-        if is_run_dir(path):
-            table = read_episodes(path).select(list(EPISODE_COLUMNS)).to_pylist()
-            records.append(RunRecords(path, True, read_manifest(path), table))
-        else:
-            records.append(RunRecords(path, False, {}, []))
-    return records
 
 
 def baseline_episodes(runs: list[RunRecords]):
