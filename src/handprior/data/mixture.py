@@ -24,7 +24,9 @@ from typing import Literal, Mapping, Sequence
 
 import numpy as np
 
-from handprior.data.writer import HIGH_CAMERA, INFO, MODALITY, WRIST_CAMERAS, modality_json, video_key
+from handprior import fileio
+from handprior.data.writer import INFO, MODALITY, modality_json, video_key
+from handprior.vocabulary import CAMERAS, HIGH_CAMERA, WRIST_CAMERAS
 
 CameraFormat = Literal["H", "W", "Z"]
 CAMERA_FORMATS: tuple[CameraFormat, ...] = ("H", "W", "Z")
@@ -162,7 +164,7 @@ def save_effective_weights(report: dict, path: str | Path) -> Path:
     """Write :func:`effective_weights` output as JSON to ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(report, indent=2) + "\n")
+    fileio.write_json(path, report)
     return path
 
 
@@ -266,7 +268,7 @@ def apply_camera_format(images: Mapping[str, np.ndarray], camera_format: CameraF
 
 def format_cameras(camera_format: CameraFormat) -> tuple[str, ...]:
     """Camera names a training item has under ``camera_format`` (Z includes the zero-filled wrists)."""
-    return (HIGH_CAMERA,) if camera_format == "H" else (HIGH_CAMERA, *WRIST_CAMERAS)
+    return (HIGH_CAMERA,) if camera_format == "H" else CAMERAS
 
 
 def export_groot_mixture(entries: Sequence[DatasetEntry], weights: Sequence[float], out_path: str | Path) -> dict:
@@ -306,5 +308,5 @@ def export_groot_mixture(entries: Sequence[DatasetEntry], weights: Sequence[floa
     export = {"schema": GROOT_MIXTURE_SCHEMA, "balance_dataset_weights": False, "datasets": datasets}
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(export, indent=2) + "\n")
+    fileio.write_json(out_path, export)
     return export

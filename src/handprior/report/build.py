@@ -11,7 +11,6 @@ from __future__ import annotations
 import datetime
 import json
 import math
-import os
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -19,17 +18,16 @@ from typing import Callable
 
 import numpy as np
 
-from handprior import __version__
-from handprior.evaluation.store import STATUSES
+from handprior import __version__, fileio
 from handprior.metrics.cells import MetricsResult, metrics_document
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
-from handprior.metrics.representation import REPRESENTATION_NAMES
 from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
-from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
+from handprior.report.runs import find_videos, read_representations
 from handprior.report.study import Study, StudyError, read_pca_map
-from handprior.sim.labels import STAGES
+from handprior.sources import RunRecords, read_runs
+from handprior.vocabulary import REPRESENTATION_NAMES, STAGES, STATUSES
 
 SCHEMA = "handprior.report/1"
 VIDEOS_PER_CELL = 2
@@ -98,10 +96,11 @@ class Context:
 
 
 def build_report(paths: list[Path], result: MetricsResult, control_hz: float | None, study: Study, out: Path,
-                 on_section: Callable[[str], None] | None = None) -> ReportFiles:
+                 on_section: Callable[[str], None] | None = None, runs: list[RunRecords] | None = None) -> ReportFiles:
     """Write ``out`` (HTML) and ``out`` with suffix ``.json``; ``StudyError`` when the study names something the
-    runs lack."""
-    runs = read_runs(paths)
+    runs lack. ``runs``: the PATHs' records as :func:`handprior.sources.load_sources` returned them (read again
+    from ``paths`` when not given)."""
+    runs = read_runs(paths) if runs is None else runs
     context = Context(result, control_hz, runs, study)
     check_study(study, context.cells)
     sections = []
@@ -123,8 +122,8 @@ def build_report(paths: list[Path], result: MetricsResult, control_hz: float | N
     }
     out = Path(out)
     json_path = out.with_suffix(".json")
-    _write_atomic(out, html.page(study.title, subtitle, sections))
-    _write_atomic(json_path, json.dumps(json_ready(document), indent=1, allow_nan=False) + "\n")
+    fileio.write_text(out, html.page(study.title, subtitle, sections))
+    fileio.write_text(json_path, json.dumps(json_ready(document), indent=1, allow_nan=False) + "\n")
     return ReportFiles(html=out, json=json_path)
 
 
@@ -538,8 +537,3 @@ def json_ready(value):
     return value
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
