@@ -43,3 +43,13 @@ class RepresentationPolicy(Policy, Protocol):
 
         Must not change the policy's state: the runner calls it on masked copies of an observation.
         """
+
+
+def reset_policy(policy: Policy, seed: int | None) -> None:
+    """``policy.reset(seed=seed)``, or ``policy.reset()`` for a policy written against a contract without the seed."""
+    import inspect
+
+    if "seed" in inspect.signature(policy.reset).parameters:
+        policy.reset(seed=seed)
+    else:
+        policy.reset()

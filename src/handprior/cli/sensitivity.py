@@ -1,0 +1,126 @@
+"""``handprior sensitivity``: which start-pose joints drive a policy's hand choice, from open-loop queries only."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from handprior.cli import app
+from handprior.cli._common import InputError, err, input_errors, progress
+
+
+def _split(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
+@app.command("sensitivity")
+def sensitivity_command(
+    policy: str = typer.Option(..., "--policy", help="[NAME=]SPEC: builtin:CKPT_DIR | groot:tcp://HOST:PORT | "
+                               "python:MODULE:FACTORY | scripted."),
+    pose: str = typer.Option(..., "--pose", help="The base pose (a name in --poses)."),
+    poses: Optional[Path] = typer.Option(None, "--poses", help="Pose file (default: the shipped 17-pose set)."),
+    joints: str = typer.Option("arms", "--joints", help="arms (14), all (28), or names: R3,R5 / right_elbow_joint."),
+    delta: str = typer.Option(f"{3.0:g}", "--delta", help="δ in degrees; several (1,3,6) sweep δ, the first ranks."),
+    seeds: int = typer.Option(4, "--seeds", min=1, help="Seeds (apple jitter, policy seed) per apple location."),
+    seed: int = typer.Option(0, "--seed", help="First seed; seeds are SEED..SEED+N-1."),
+    locations: str = typer.Option("left,right", "--locations", help="Apple locations of every probe pose."),
+    queries: int = typer.Option(1, "--queries", min=1, help="Queries per sample: 1 open loop; k runs k-1 chunks "
+                                "closed loop first (a short closed-loop prefix)."),
+    steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Rows executed per prefix query."),
+    cameras: Optional[str] = typer.Option(None, "--cameras", help="Cameras to render (default: the policy's own, "
+                                          "else all three)."),
+    image_size: Optional[int] = typer.Option(None, "--image-size", min=16, help="Image side, pixels (default: the "
+                                             "policy's own, else 128)."),
+    source: Optional[str] = typer.Option(None, "--source", help="Source pose for the suggested `poses swap`."),
+    n_boot: int = typer.Option(1000, "--n-boot", min=100, help="Bootstrap replicates."),
+    out: Path = typer.Option(Path("sensitivity.json"), "--out", help="Result file (handprior.sensitivity/1); the "
+                             "bar chart goes beside it (.png)."),
+    as_json: bool = typer.Option(False, "--json", help="Print only {pose, policy, joints ranked by |dH|} on stdout."),
+) -> None:
+    """Differentiate the early HandPriorScore with respect to each start-pose joint (open loop, queries only).
+
+    Every joint is moved by ±δ (feasibility-checked); the first observation is rendered with the apple at each
+    location for several seeds and the policy is queried without stepping physics. Costs a GR00T user only
+    queries: (1 + 2 × joints) × locations × seeds of them.
+    """
+    from handprior.threads import make_single_threaded
+
+    make_single_threaded()
+    from handprior.policies.registry import make_policy, parse_policy_spec
+    from handprior.poses.sensitivity import (
+        SensitivitySettings,
+        feasibility_at,
+        measure_sensitivity,
+        parse_joint_set,
+        swap_suggestion,
+    )
+    from handprior.poses.sensitivity_chart import save_sensitivity_chart
+    from handprior.sim.env import PickAppleEnv
+    from handprior.sim.scene import CAMERAS
+
+    with input_errors():
+        spec = parse_policy_spec(policy)
+        base = _base_pose(poses, pose)
+        try:
+            deltas = tuple(math.radians(float(d)) for d in _split(delta))
+        except ValueError:
+            raise InputError(f"--delta: expected degrees such as 3 or 1,3,6, got {delta!r}") from None
+        settings = SensitivitySettings(joints=parse_joint_set(joints), deltas=deltas, locations=tuple(_split(locations)),
+                                       seeds=tuple(range(seed, seed + seeds)), queries=queries,
+                                       steps_per_query=steps_per_query, n_boot=n_boot)
+        built = make_policy(spec, chunk=steps_per_query)
+        cams = tuple(_split(cameras)) if cameras is not None else tuple(getattr(built, "cameras", CAMERAS))
+        size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", (128, 128)))
+        env = PickAppleEnv(cameras=cams, image_size=size, render_every=steps_per_query,
+                           apple_jitter=settings.apple_jitter)
+        with progress() as bar:
+            task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
+            result = measure_sensitivity(env, built, pose, base, spec.name, settings,
+                                         feasibility_at(env, settings.locations),
+                                         on_query=lambda done, total: bar.update(task, completed=done, total=total))
+        env.close()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result.as_json(), indent=1) + "\n")
+    png = save_sensitivity_chart(result, out.with_suffix(".png"))
+    _print_table(result)
+    err.print(f"{result.n_queries} queries in {result.seconds:.1f} s", highlight=False)
+    err.print("test the top joints closed loop: " + swap_suggestion(result, str(poses or "poses.json"), source),
+              highlight=False, soft_wrap=True)
+    err.print(f"wrote {out} and {png}", highlight=False, soft_wrap=True)
+    if as_json:
+        print(json.dumps(result.summary_json()))
+
+
+def _base_pose(poses: Path | None, name: str):
+    from handprior.embodiment import load_embodiment
+    from handprior.poses.defaults import shipped_default_set
+    from handprior.poses.posefile import load_pose_set
+
+    pose_set = shipped_default_set() if poses is None else load_pose_set(poses, load_embodiment())
+    if name not in pose_set:
+        raise InputError(f"{poses or 'the shipped pose set'}: unknown pose {name!r}: it has {', '.join(pose_set)}")
+    return pose_set[name].values
+
+
+def _print_table(result) -> None:
+    from rich.table import Table
+
+    from handprior.embodiment import short_name
+
+    table = Table(title=f"{result.policy} at {result.pose}: ∂X/∂q_j per radian (95 % bootstrap interval)",
+                  title_justify="left")
+    for column in ("rank", "joint", "method", "dH", "dH_prior", "dH_target"):
+        table.add_column(column)
+    for rank, js in enumerate(result.ranked(), 1):
+        cells = []
+        for q in ("h", "h_prior", "h_target"):
+            d = js.derivative.get(q)
+            lo, hi = js.ci95.get(q, (math.nan, math.nan))
+            cells.append("—" if d is None or not math.isfinite(d) else f"{d:+.3f} [{lo:+.3f}, {hi:+.3f}]")
+        table.add_row(str(rank), f"{short_name(js.joint)} {js.name}", js.method + (" *" if js.reason else ""), *cells)
+    table.caption = "* a side was refused as infeasible (see the result file)"
+    err.print(table)

@@ -1,0 +1,106 @@
+"""Open-loop joint sensitivity (``handprior sensitivity``): a policy whose hand choice depends on R3 alone."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from cli_helpers import RUNNER, app
+
+from handprior.cli import _common
+from handprior.embodiment import DOF, group_slice, joint_index
+
+
+class ElbowThresholdPolicy:
+    """Moves the right arm when the start pose's right elbow (R3) is above ``threshold``, else the left arm.
+
+    The choice is made at the first query of an episode from ``agent_pos`` alone (the images are ignored), so the
+    hand choice depends on q0[R3] and nothing else. Loaded as ``python:test_sensitivity:ElbowThresholdPolicy``.
+    """
+
+    def __init__(self, threshold: str, chunk: str = "8", **_):
+        self.threshold = np.float32(float(threshold))
+        self.rows = int(chunk)
+        self.side = None
+
+    def reset(self, seed=None):
+        self.side = None
+
+    def act(self, observation):
+        q = np.asarray(observation["agent_pos"], dtype=np.float32)
+        if self.side is None:
+            self.side = "right" if q[joint_index("R3")] > self.threshold else "left"
+        chunk = np.tile(q.astype(np.float64), (self.rows, 1))
+        # The shoulder pitch moves forward (negative) and the elbow bends: both have room at every test pose.
+        arm = group_slice(self.side, "arm")
+        chunk[:, arm.start + 0] -= np.linspace(0.02, 0.16, self.rows)
+        chunk[:, arm.start + 3] -= np.linspace(0.01, 0.08, self.rows)
+        return chunk
+
+
+def _sensitivity(monkeypatch, tmp_path, *args):
+    monkeypatch.setattr(_common.err, "width", 10_000)
+    result = RUNNER.invoke(app, ["sensitivity", *map(str, args), "--out", str(tmp_path / "s.json")])
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def _teleop_default() -> np.ndarray:
+    from handprior.poses.defaults import shipped_default_set
+
+    return shipped_default_set()["teleop_default"].values
+
+
+def test_a_policy_that_reads_only_r3_is_found_by_its_elbow(monkeypatch, tmp_path):
+    threshold = float(_teleop_default()[joint_index("R3")])
+    result = _sensitivity(
+        monkeypatch, tmp_path, "--policy", f"elbow=python:test_sensitivity:ElbowThresholdPolicy?threshold={threshold!r}",
+        "--pose", "teleop_default", "--joints", "arms", "--seeds", 3, "--cameras", "cam_high", "--image-size", 32,
+        "--n-boot", 300, "--json",
+    )
+    doc = json.loads(result.stdout)
+    assert set(doc) == {"pose", "policy", "joints"} and doc["pose"] == "teleop_default" and doc["policy"] == "elbow"
+    joints = doc["joints"]
+    assert len(joints) == 14 and set(joints[0]) == {"joint", "index", "dH", "ci95"}
+    first, others = joints[0], joints[1:]
+    assert first["joint"] == "right_elbow_joint" and first["index"] == 10
+    lo = first["ci95"][0]
+    assert lo > 0 and first["dH"] == pytest.approx(2 / (2 * math.radians(3.0)))  # H jumps from −1 to +1 over 2δ
+    for joint in others:
+        assert joint["ci95"][0] <= 0 <= joint["ci95"][1], joint
+    assert [abs(j["dH"]) for j in joints] == sorted((abs(j["dH"]) for j in joints), reverse=True)
+    full = json.loads((tmp_path / "s.json").read_text())
+    assert full["schema"] == "handprior.sensitivity/1" and full["ranking"][0] == "right_elbow_joint"
+    assert (tmp_path / "s.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_a_side_refused_as_infeasible_gives_a_one_sided_difference_with_its_reason(monkeypatch, tmp_path):
+    # teleop_default's right thumb_2 (RH2) sits on its upper limit (0), so +δ leaves the limits.
+    result = _sensitivity(
+        monkeypatch, tmp_path, "--policy", "python:test_sensitivity:ElbowThresholdPolicy?threshold=0",
+        "--pose", "teleop_default", "--joints", "RH2,R3", "--seeds", 2, "--locations", "left",
+        "--cameras", "cam_high", "--image-size", 32, "--n-boot", 200,
+    )
+    full = json.loads((tmp_path / "s.json").read_text())
+    by_name = {j["short"]: j for j in full["by_delta"][0]["joints"]}
+    assert by_name["RH2"]["method"] == "backward"
+    assert "outside" in by_name["RH2"]["reason"] and "right_hand_thumb_2_joint" in by_name["RH2"]["reason"]
+    assert by_name["R3"]["method"] == "central"
+    assert by_name["RH2"]["dH_prior"] is None  # one apple side: H_prior is not defined
+    assert "poses swap --base teleop_default" in result.stderr
+
+
+def test_an_unknown_or_out_of_limits_base_pose_is_refused_naming_it(monkeypatch, tmp_path):
+    monkeypatch.setattr(_common.err, "width", 10_000)
+    poses = tmp_path / "poses.json"
+    values = np.zeros(DOF)
+    values[joint_index("R3")] = 5.0
+    poses.write_text(json.dumps({"schema": "handprior.poses/1", "poses": [
+        {"name": "bent", "values": list(values), "provenance": {"method": "test"}}]}))
+    for args, message in ((["--pose", "nope"], "unknown pose 'nope'"),
+                          (["--pose", "bent", "--poses", str(poses)], "right_elbow_joint (R3) = 5.0000 rad is outside")):
+        result = RUNNER.invoke(app, ["sensitivity", "--policy", "scripted", *args, "--out", str(tmp_path / "s.json")])
+        assert result.exit_code == 1 and message in result.stderr, result.stderr
+    assert not (tmp_path / "s.json").exists()
