@@ -386,3 +386,95 @@ def mirror(
         pose = _pose(poses, name, poses_file)
         mirrored = Pose(f"{name}+mirror", load_embodiment().mirror(pose.values), {"method": "mirror", "base": name})
         _write(PoseSet([pose, mirrored]), out_path)
+
+
+# -- risk -------------------------------------------------------------------------------------------------------
+
+
+@poses_app.command()
+def risk(
+    poses_files: Optional[List[Path]] = typer.Argument(None, metavar="[POSES...]", help="Poses to predict a risk for."),
+    dataset: Optional[List[Path]] = typer.Option(None, help="Training dataset (repeatable): its first frames are "
+                                                 "the support."),
+    initial_states: Optional[Path] = typer.Option(None, help="Or a handprior.initial_states/1 file (`poses build "
+                                                  "--inputs-out`): its 'training' role is the support."),
+    run: List[Path] = typer.Option(..., help="RUN_DIR (repeatable) whose episodes the risk model is fitted on."),
+    policy: Optional[List[str]] = typer.Option(None, help="Use only these policies' episodes (repeatable)."),
+    held_out: Optional[List[Path]] = typer.Option(None, help="RUN_DIR of held-out poses (e.g. a sweep's) to test "
+                                                  "the fit on (repeatable)."),
+    distance: str = typer.Option("mahalanobis", help="Distance the fit uses: mahalanobis or knn."),
+    k: int = typer.Option(5, min=1, help="Neighbours of the kNN distance."),
+    out_path: Path = typer.Option(Path("risk.json"), "--out", help="Result (handprior.risk/1); the plot goes beside "
+                                  "it (.png)."),
+    as_json: bool = typer.Option(False, "--json", help="Print only the result document on stdout."),
+) -> None:
+    """Distance of start poses to the training initial states, and a logistic risk of failure fitted on runs.
+
+    Distances (arm joints): Mahalanobis with Ledoit–Wolf shrinkage, and the mean distance to the k nearest training
+    first frames. The fit: P(success) = σ(a + b·d) over the runs' ok full-observation episodes; beside it Spearman's ρ
+    of per-pose success and |H_prior| against each distance. A new pose gets its risk without rollouts.
+    """
+    import json
+
+    from handprior.evaluation.store import is_run_dir, read_episodes
+    from handprior.poses.initial_states import load_initial_states, read_initial_states
+    from handprior.poses.support import StartOutcomes, TrainingSupport, risk_document
+    from handprior.poses.support_plot import save_risk_plot
+
+    with input_errors():
+        for path in [*run, *(held_out or [])]:
+            if not is_run_dir(path):
+                raise InputError(f"{path}: not a RUN_DIR (no manifest.json or episodes/)")
+        if bool(dataset) == (initial_states is not None):
+            raise InputError("give the training support as --dataset DIR (repeatable) or --initial-states FILE")
+        if dataset:
+            states = read_initial_states(dataset).states
+        else:
+            roles = load_initial_states(initial_states)
+            if "training" not in roles:
+                raise InputError(f"{initial_states}: no 'training' role (it has {', '.join(roles)})")
+            states = roles["training"].states
+        support = TrainingSupport.fit(states, k)
+        names = list(policy) if policy else None
+        outcomes = StartOutcomes.concatenate([StartOutcomes.from_episodes(read_episodes(p).to_pydict(), names)
+                                              for p in run])
+        held = None
+        if held_out:
+            held = StartOutcomes.concatenate([StartOutcomes.from_episodes(read_episodes(p).to_pydict(), names)
+                                              for p in held_out])
+        predict = {}
+        for path in poses_files or []:
+            for name, values in _load(path).values_by_name().items():
+                predict[name] = values
+        doc = risk_document(support, outcomes, _h_priors(run), distance, predict, held)
+        doc["support"]["source"] = [str(d) for d in dataset] if dataset else f"{initial_states}: training"
+        doc["runs"] = [str(r) for r in run]
+        doc["held_out_runs"] = [str(r) for r in held_out or []]
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        out_path.write_text(json.dumps(doc, indent=1) + "\n")
+        png = save_risk_plot(doc, out_path.with_suffix(".png"))
+    if as_json:
+        print(json.dumps(doc))
+        err.print(f"wrote {out_path} and {png}", highlight=False, soft_wrap=True)
+        return
+    fit = doc["fit"]
+    slope = "none (one outcome only)" if fit["slope"] is None else f"{fit['slope']:+.4f}"
+    _say(f"fit on {fit['n_episodes']} episodes at {fit['n_poses']} start poses: P(success) = σ({fit['intercept']:+.3f} "
+         f"+ slope·d_{distance}), slope {slope}")
+    table = Table(title="risk of failure, predicted without rollouts", title_justify="left")
+    for column in ("pose", "mahalanobis", "knn (rad)", "risk"):
+        table.add_column(column)
+    for p in doc["predictions"]:
+        table.add_row(p["pose"], f"{p['mahalanobis']:.2f}", f"{p['knn']:.3f}", f"{p['risk']:.2f}")
+    out.print(table)
+    _say(f"wrote {out_path} and {png}")
+
+
+def _h_priors(runs: list[Path]) -> dict[tuple[str, str], float]:
+    """H_prior per (policy, start pose) of the runs' cells (a pose intervention is its own start pose)."""
+    from handprior.cli.metrics import load_sources
+    from handprior.metrics import compute_metrics
+
+    sources = load_sources(list(runs))
+    result = compute_metrics(sources.labels, sources.steps)
+    return {(c.policy, c.pose if c.condition == "none" else c.condition): c.stats.h_prior for c in result.cells}
