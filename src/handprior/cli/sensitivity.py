@@ -51,9 +51,9 @@ def sensitivity_command(
 
     make_single_threaded()
     from handprior.policies.registry import make_policy, parse_policy_spec
+    from handprior.poses.check import SimulatorChecks
     from handprior.poses.sensitivity import (
         SensitivitySettings,
-        feasibility_at,
         measure_sensitivity,
         parse_joint_set,
         swap_suggestion,
@@ -80,7 +80,7 @@ def sensitivity_command(
         with progress() as bar:
             task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
             result = measure_sensitivity(env, built, pose, base, spec.name, settings,
-                                         feasibility_at(env, settings.locations),
+                                         SimulatorChecks(settings.apple_jitter).problems,
                                          on_query=lambda done, total: bar.update(task, completed=done, total=total))
         env.close()
     out.parent.mkdir(parents=True, exist_ok=True)

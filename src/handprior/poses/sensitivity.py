@@ -1,9 +1,9 @@
 """Open-loop joint sensitivity: which start-pose joints move a policy's hand choice, measured with queries only.
 
 For each joint j of a base pose q0 the start pose is perturbed to q0 + δ·e_j and q0 − δ·e_j (each checked for
-feasibility: joint limits, self-collision, table/plate/floor/apple clearance at every apple location used). At
-every such pose and at q0 itself, the first observation is rendered with the apple at each location and for
-several seeds (the seed draws the apple's placement jitter and reseeds the policy), and the policy is queried
+feasibility as `handprior poses check` judges it: joint limits, self-collision, clearance from the scene and the
+apple at every location). At every such pose and at q0 itself, the first observation is rendered with the apple
+at each location and for several seeds (the seed draws the apple's placement jitter and reseeds the policy), and the policy is queried
 *without stepping physics*. Optionally a short closed-loop prefix runs first: ``queries = k`` executes k − 1
 chunks in the simulator (``steps_per_query`` rows each, rendering at the queries) before the scored query.
 
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -322,16 +322,3 @@ def parse_joint_set(text: str) -> tuple[int, ...]:
     if not names:
         raise ValueError("--joints: give arms, all, or joint names")
     return tuple(dict.fromkeys(joint_index(n) for n in names))
-
-
-def feasibility_at(env, locations: Sequence[str]) -> Feasibility:
-    """Why a pose cannot start an episode in ``env`` with the apple at any of ``locations`` (empty: it can)."""
-    from handprior.sim.feasibility import pose_problems
-
-    def problems(q: np.ndarray) -> list[str]:
-        out: list[str] = []
-        for location in locations:
-            out += [p for p in pose_problems(env.model, env.index, q, location, env.embodiment) if p not in out]
-        return out
-
-    return problems
