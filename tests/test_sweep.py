@@ -1,0 +1,69 @@
+"""``handprior sweep``: grids over the PCA plane or two joints, refusals with reasons, heat maps from a real run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from cli_helpers import RUNNER, app
+
+from handprior.cli import _common
+from handprior.embodiment import DOF, joint_index
+from handprior.poses import sweep
+from handprior.poses.pca import fit_pca
+
+
+def test_a_plane_grid_spans_the_training_spread_in_pca_coordinates():
+    rng = np.random.default_rng(0)
+    states = np.zeros((50, DOF))
+    states[:, joint_index("R3")] = rng.normal(0.3, 0.2, 50)
+    states[:, joint_index("L0")] = rng.normal(-0.1, 0.05, 50)
+    fit = fit_pca(states, arms_only=True)
+    x, y, values = sweep.plane_grid(fit, states.mean(axis=0), (5, 3), span_sd=2.0)
+    assert values.shape == (3, 5, DOF)
+    sd = np.sqrt(fit.explained_variance[:2])
+    assert x[[0, -1]].tolist() == pytest.approx([-2 * sd[0], 2 * sd[0]])
+    assert y[[0, -1]].tolist() == pytest.approx([-2 * sd[1], 2 * sd[1]])
+    assert fit.project(values[2, 4])[:2].tolist() == pytest.approx([x[4], y[2]])
+    with pytest.raises(ValueError, match="mean"):
+        sweep.plane_grid(fit, np.zeros(DOF), (3, 3))
+
+
+def test_a_refused_point_keeps_its_reason_and_the_rest_are_checked():
+    base = np.zeros(DOF)
+    x, y, values = sweep.joint_grid(base, (joint_index("R3"), joint_index("R5")), (3, 2), span=1.0)
+    assert values[1, 2, joint_index("R3")] == 1.0 and values[0, 0, joint_index("R5")] == -1.0
+
+    def problems(q):
+        return [f"R3 = {q[joint_index('R3')]:.1f} too low"] if q[joint_index("R3")] < 0 else []
+
+    seen = []
+    grid = sweep.checked_grid("joints", sweep.joint_axes((10, 12)), (x, y, values), problems,
+                              lambda done, total: seen.append(done))
+    assert seen == list(range(1, 7))
+    assert grid.refused() == {"sweep_r0_c0": "R3 = -1.0 too low", "sweep_r1_c0": "R3 = -1.0 too low"}
+    assert sorted(grid.pose_set()) == ["sweep_r0_c1", "sweep_r0_c2", "sweep_r1_c1", "sweep_r1_c2"]
+    assert grid.pose_set()["sweep_r1_c2"].provenance == {"method": "sweep", "kind": "joints", "axes": list(grid.axes),
+                                                          "x": 1.0, "y": 1.0}
+    with pytest.raises(ValueError, match="5x5"):
+        sweep.parse_grid("5 by 5")
+
+
+def test_sweep_refuses_infeasible_points_and_draws_both_heat_maps(monkeypatch, tmp_path):
+    monkeypatch.setattr(_common.err, "width", 10_000)
+    out = tmp_path / "sweep"
+    # ±1.2 rad of R3 around teleop_default leaves the elbow's lower limit: those points are refused, the rest run.
+    result = RUNNER.invoke(app, ["sweep", "--policy", "scripted", "--joints", "R3,R5", "--base", "teleop_default",
+                                 "--grid", "3x2", "--span", "1.2", "--episodes", "1", "--max-steps", "20",
+                                 "--cameras", "cam_high", "--image-size", "32", "--workers", "1", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    doc = json.loads((out / "sweep.json").read_text())
+    refused = [p for p in doc["points"] if "refused" in p]
+    evaluated = [p for p in doc["points"] if "refused" not in p]
+    assert refused and evaluated
+    assert all("right_elbow_joint (R3)" in p["refused"] for p in refused if p["col"] == 0)
+    assert all(p["n"] == 2 and p["success_rate"] == 0.0 for p in evaluated)  # 20 steps: nobody finishes
+    assert "refused sweep_r0_c0: right_elbow_joint (R3)" in result.stderr
+    for name in ("success.png", "h_prior.png"):
+        assert (out / name).read_bytes().startswith(b"\x89PNG")
