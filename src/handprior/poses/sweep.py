@@ -13,9 +13,9 @@ plane with the training poses, the evaluation poses and the refused points marke
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping
 
 import numpy as np
 
