@@ -58,7 +58,7 @@ def test_a_policy_that_reads_only_r3_is_found_by_its_elbow(monkeypatch, tmp_path
     result = _sensitivity(
         monkeypatch, tmp_path, "--policy", f"elbow=python:test_sensitivity:ElbowThresholdPolicy?threshold={threshold!r}",
         "--pose", "teleop_default", "--joints", "arms", "--seeds", 3, "--cameras", "cam_high", "--image-size", 32,
-        "--n-boot", 300, "--json",
+        "--n-boot", 300, "--source", "right_sim", "--validation-swaps", tmp_path / "swaps.json", "--json",
     )
     doc = json.loads(result.stdout)
     assert set(doc) == {"pose", "policy", "joints"} and doc["pose"] == "teleop_default" and doc["policy"] == "elbow"
@@ -74,6 +74,13 @@ def test_a_policy_that_reads_only_r3_is_found_by_its_elbow(monkeypatch, tmp_path
     full = json.loads((tmp_path / "s.json").read_text())
     assert full["schema"] == "handprior.sensitivity/1" and full["ranking"][0] == "right_elbow_joint"
     assert (tmp_path / "s.png").read_bytes().startswith(b"\x89PNG")
+    rows = full["validation"]["joints"]
+    assert [r["group"] for r in rows] == ["top"] * 3 + ["bottom"] * 3 and rows[0]["short"] == "R3"
+    swaps = json.loads((tmp_path / "swaps.json").read_text())["poses"]
+    names = {p["name"] for p in swaps}
+    assert {"teleop_default", "right_sim"} <= names
+    assert {r["condition"] for r in rows if "refused" not in r} == names - {"teleop_default", "right_sim"}
+    assert "teleop_default+swap[R3]<-right_sim" in names
 
 
 def test_a_side_refused_as_infeasible_gives_a_one_sided_difference_with_its_reason(monkeypatch, tmp_path):

@@ -35,7 +35,11 @@ def sensitivity_command(
                                           "else all three)."),
     image_size: Optional[int] = typer.Option(None, "--image-size", min=16, help="Image side, pixels (default: the "
                                              "policy's own, else 128)."),
-    source: Optional[str] = typer.Option(None, "--source", help="Source pose for the suggested `poses swap`."),
+    source: Optional[str] = typer.Option(None, "--source", help="Source pose for the suggested `poses swap` and for "
+                                         "--validation-swaps."),
+    validation_swaps: Optional[Path] = typer.Option(
+        None, "--validation-swaps", help="Also write the single-joint swaps (base ← --source) of the top-3 and "
+        "bottom-3 joints as a pose file for `handprior eval --interventions`; the result file records them."),
     n_boot: int = typer.Option(1000, "--n-boot", min=100, help="Bootstrap replicates."),
     out: Path = typer.Option(Path("sensitivity.json"), "--out", help="Result file (handprior.sensitivity/1); the "
                              "bar chart goes beside it (.png)."),
@@ -64,7 +68,11 @@ def sensitivity_command(
 
     with input_errors():
         spec = parse_policy_spec(policy)
-        base = _base_pose(poses, pose)
+        pose_set = _pose_set(poses)
+        base = _pose(pose_set, pose, poses).values
+        if validation_swaps is not None and source is None:
+            raise InputError("--validation-swaps needs --source POSE (the pose the swapped joints come from)")
+        source_pose = None if source is None else _pose(pose_set, source, poses)
         try:
             deltas = tuple(math.radians(float(d)) for d in _split(delta))
         except ValueError:
@@ -77,14 +85,28 @@ def sensitivity_command(
         size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", (128, 128)))
         env = PickAppleEnv(cameras=cams, image_size=size, render_every=steps_per_query,
                            apple_jitter=settings.apple_jitter)
+        checks = SimulatorChecks(settings.apple_jitter)
         with progress() as bar:
             task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
             result = measure_sensitivity(env, built, pose, base, spec.name, settings,
-                                         SimulatorChecks(settings.apple_jitter).problems,
+                                         checks.problems,
                                          on_query=lambda done, total: bar.update(task, completed=done, total=total))
         env.close()
+        doc = result.as_json()
+        if validation_swaps is not None:
+            from handprior.poses.posefile import save_pose_set
+            from handprior.poses.sensitivity_validation import validation_swaps as make_swaps
+
+            swaps, rows = make_swaps(result, _pose(pose_set, pose, poses), source_pose, checks.problems)
+            save_pose_set(swaps, validation_swaps)
+            doc["validation"] = {"source": source, "swaps_file": str(validation_swaps), "joints": rows}
+            for row in rows:
+                if "refused" in row:
+                    err.print(f"validation swap {row['condition']} refused: {row['refused']}", highlight=False)
+            err.print(f"wrote {validation_swaps}: evaluate it with handprior eval --interventions {validation_swaps}",
+                      highlight=False, soft_wrap=True)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result.as_json(), indent=1) + "\n")
+    out.write_text(json.dumps(doc, indent=1) + "\n")
     png = save_sensitivity_chart(result, out.with_suffix(".png"))
     _print_table(result)
     err.print(f"{result.n_queries} queries in {result.seconds:.1f} s", highlight=False)
@@ -95,15 +117,18 @@ def sensitivity_command(
         print(json.dumps(result.summary_json()))
 
 
-def _base_pose(poses: Path | None, name: str):
+def _pose_set(poses: Path | None):
     from handprior.embodiment import load_embodiment
     from handprior.poses.defaults import shipped_default_set
     from handprior.poses.posefile import load_pose_set
 
-    pose_set = shipped_default_set() if poses is None else load_pose_set(poses, load_embodiment())
+    return shipped_default_set() if poses is None else load_pose_set(poses, load_embodiment())
+
+
+def _pose(pose_set, name: str, poses: Path | None):
     if name not in pose_set:
         raise InputError(f"{poses or 'the shipped pose set'}: unknown pose {name!r}: it has {', '.join(pose_set)}")
-    return pose_set[name].values
+    return pose_set[name]
 
 
 def _print_table(result) -> None:
