@@ -111,3 +111,48 @@ def test_an_unknown_or_out_of_limits_base_pose_is_refused_naming_it(monkeypatch,
         result = RUNNER.invoke(app, ["sensitivity", "--policy", "scripted", *args, "--out", str(tmp_path / "s.json")])
         assert result.exit_code == 1 and message in result.stderr, result.stderr
     assert not (tmp_path / "s.json").exists()
+
+
+def _validation_doc(predicted: list[float]) -> dict:
+    groups = ["top"] * 3 + ["bottom"] * 3
+    joints = [{"joint": f"j{i}", "short": f"R{i}", "rank": i + 1, "group": g, "condition": f"swap{i}",
+               "delta_q": 0.1, "predicted_dH": p, "predicted_dH_prior": p}
+              for i, (g, p) in enumerate(zip(groups, predicted))]
+    return {"policy": "W", "pose": "base", "validation": {"source": "src", "joints": joints}}
+
+
+class _Cells:
+    """The report's cell lookup over given H_prior values ((policy, pose, condition) → H_prior)."""
+
+    def __init__(self, h_prior: dict):
+        from types import SimpleNamespace
+
+        self.stats = {k: SimpleNamespace(h_prior=v, h_prior_ci95=(v - 0.1, v + 0.1), n_episodes=6)
+                      for k, v in h_prior.items()}
+
+    def get(self, policy, pose, condition="none"):
+        return self.stats.get((policy, pose, condition))
+
+
+def test_open_loop_vs_closed_loop_agreement_is_two_exact_tests_with_holm():
+    from handprior.report.sensitivity import agreement_tests, validation_rows
+
+    predicted = [0.6, -0.5, 0.4, 0.03, -0.02, 0.01]
+    doc = _validation_doc(predicted)
+    measured = {("W", "base", "none"): 0.1, **{("W", "base", f"swap{i}"): 0.1 + p for i, p in enumerate(predicted)}}
+    rows = validation_rows(doc, _Cells(measured))
+    assert [r["measured_dH_prior"] for r in rows] == pytest.approx(predicted)
+    tests = agreement_tests(rows)
+    assert tests["rank_agreement"]["statistic"] == pytest.approx(1.0)
+    assert tests["rank_agreement"]["p"] == pytest.approx(1 / 720)
+    assert tests["separation"]["p"] == pytest.approx(1 / 20)
+    assert tests["separation"]["p_holm"] == pytest.approx(1 / 20)  # the larger p keeps its value under Holm
+    assert tests["rank_agreement"]["p_holm"] == pytest.approx(2 / 720)
+
+    reversed_measurements = {**measured, **{("W", "base", f"swap{i}"): 0.1 - p for i, p in enumerate(predicted)}}
+    against = agreement_tests(validation_rows(doc, _Cells(reversed_measurements)))
+    assert against["rank_agreement"]["p"] == pytest.approx(1.0)
+
+    missing = {k: v for k, v in measured.items() if k[2] not in ("swap0", "swap1", "swap2")}
+    untestable = agreement_tests(validation_rows(doc, _Cells(missing)))
+    assert untestable["separation"]["p"] is None and untestable["separation"]["p_holm"] is None

@@ -95,7 +95,9 @@ def sensitivity_command(
         doc = result.as_json()
         if validation_swaps is not None:
             from handprior.poses.posefile import save_pose_set
-            from handprior.poses.sensitivity_validation import validation_swaps as make_swaps
+            from handprior.poses.sensitivity_validation import (
+                validation_swaps as make_swaps,
+            )
 
             swaps, rows = make_swaps(result, _pose(pose_set, pose, poses), source_pose, checks.problems)
             save_pose_set(swaps, validation_swaps)

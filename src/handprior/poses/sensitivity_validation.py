@@ -11,7 +11,7 @@ compares the predictions with the measured closed-loop changes.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 from handprior.embodiment import JOINT_NAMES, short_name
 from handprior.poses.posefile import Pose, PoseSet

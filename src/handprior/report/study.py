@@ -6,6 +6,7 @@
      "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
      "augmentation": {"pose": pose, "before": policy, "after": policy},
      "swap": {"policy": policy, "base": pose, "source": pose, "intervention": condition, "control": condition},
+     "sensitivity": {"open_loop": path, "risk": path, "sweep": path},
      "notes": [str, ...]}
 
 Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
@@ -74,10 +75,21 @@ class Study:
     diversification: Diversification | None = None
     augmentation: Augmentation | None = None
     swap: Swap | None = None
+    sensitivity: SensitivityFiles | None = None
     notes: tuple[str, ...] = ()
 
 
-_KEYS = ("title", "quick", "pca_png", "pca_json", "diversification", "augmentation", "swap", "notes")
+@dataclass(frozen=True)
+class SensitivityFiles:
+    """What the "Pose sensitivity" section reads: ``handprior sensitivity``'s result (with its validation swaps),
+    ``handprior poses risk``'s result and ``handprior sweep``'s ``sweep.json`` (PNGs beside each)."""
+
+    open_loop: Path | None = None
+    risk: Path | None = None
+    sweep: Path | None = None
+
+
+_KEYS = ("title", "quick", "pca_png", "pca_json", "diversification", "augmentation", "swap", "sensitivity", "notes")
 
 
 def load_study(path: str | Path) -> Study:
@@ -99,6 +111,8 @@ def load_study(path: str | Path) -> Study:
         diversification=fields.nested("diversification", _diversification),
         augmentation=fields.nested("augmentation", _augmentation),
         swap=fields.nested("swap", _swap),
+        sensitivity=fields.nested("sensitivity", lambda f: SensitivityFiles(
+            *(f.path(key, path.parent) for key in _NESTED_KEYS["sensitivity"]))),
         notes=fields.texts("notes") or (),
     )
 
@@ -174,6 +188,7 @@ _NESTED_KEYS = {
     "diversification": ("before", "after", "poses"),
     "augmentation": ("pose", "before", "after"),
     "swap": ("intervention", "control", "policy", "base", "source"),
+    "sensitivity": ("open_loop", "risk", "sweep"),
 }
 
 
