@@ -12,10 +12,10 @@ import datetime
 import json
 import math
 import os
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -27,12 +27,7 @@ from handprior.metrics.rates import Rate
 from handprior.metrics.representation import REPRESENTATION_NAMES
 from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
-from handprior.report.runs import (
-    RunRecords,
-    find_videos,
-    read_representations,
-    read_runs,
-)
+from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
 from handprior.report.sensitivity import build_section as pose_sensitivity
 from handprior.report.study import Study, StudyError, read_pca_map
 from handprior.sim.labels import STAGES
