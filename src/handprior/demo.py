@@ -36,6 +36,8 @@ POLICY_COUPLED_H = "coupled_H"
 POLICY_DIVERSIFIED_H = "diversified_H"
 POLICY_DIVERSIFIED_W = "diversified_W"
 POLICY_AUGMENTED_H = "augmented_H"
+SENSITIVITY_FILES = {"open_loop": "open_loop.json", "risk": "risk.json", "sweep": "sweep/sweep.json"}
+"""The pose-sensitivity results under ``DEMO_DIR/sensitivity`` that the report reads (study.json: sensitivity)."""
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ class Demo:
         self._probe_masks(picks)
         self._augment(picks)
         self._pca()
+        self._pose_sensitivity(picks)
         report = self._report(picks)
         self.log(f"demo finished in {time.perf_counter() - started:.0f} s; report: {report}")
         return report
@@ -247,6 +250,28 @@ class Demo:
             "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_H, POLICY_AUGMENTED_H),
         ])
 
+    def _pose_sensitivity(self, picks: dict) -> None:
+        """Open-loop joint sensitivity of the W policy at the biased pose, validated by single-joint swaps (top-3
+        and bottom-3 joints) closed loop; a PCA-plane sweep; distance to the training support against success."""
+        out = self.out / "sensitivity"
+        w = f"{POLICY_DIVERSIFIED_W}=builtin:{self.policies / POLICY_DIVERSIFIED_W}"
+        biased, source = picks["biased_pose"], picks["source_pose"]
+        swaps = out / "validation_swaps.json"
+        self._step("sensitivity", ["sensitivity", "--policy", w, "--pose", biased, "--poses", self.poses,
+                                   "--source", source, "--validation-swaps", swaps,
+                                   "--out", out / SENSITIVITY_FILES["open_loop"]])
+        self._step("eval_sensitivity_swaps", [
+            *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [biased, source]),
+            "--interventions", swaps, "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_W),
+        ])
+        grid, episodes = ("5x5", 1) if self.quick else ("7x7", 2)
+        self._step("sweep", ["sweep", "--policy", w, "--plane", "pc1,pc2", "--grid", grid, "--episodes", episodes,
+                             "--dataset", self.data / "diversified", "--poses", self.poses,
+                             "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", out / "sweep"])
+        self._step("risk", ["poses", "risk", self.poses, "--dataset", self.data / "diversified",
+                            "--run", self.study_run, "--policy", POLICY_DIVERSIFIED_W, "--policy", POLICY_DIVERSIFIED_H,
+                            "--held-out", out / "sweep" / "run", "--out", out / SENSITIVITY_FILES["risk"]])
+
     def _pca(self) -> None:
         self._step("pca", [
             "poses", "pca", self.poses, self.out / "poses" / "augment.json", "--arms-only",
@@ -264,6 +289,7 @@ class Demo:
             "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H},
             "swap": {"policy": POLICY_DIVERSIFIED_W, "base": picks["biased_pose"], "source": picks["source_pose"],
                      **self._swap_conditions(picks["biased_pose"])},
+            "sensitivity": {name: str(self.out / "sensitivity" / file) for name, file in SENSITIVITY_FILES.items()},
             "notes": [
                 f"sizes: {json.dumps(asdict(self.sizes))}",
                 "picks (read from the measurements): " + json.dumps(picks),

@@ -54,17 +54,10 @@ def sensitivity_command(
     from handprior.threads import make_single_threaded
 
     make_single_threaded()
-    from handprior.policies.registry import make_policy, parse_policy_spec
+    from handprior.policies.registry import parse_policy_spec
     from handprior.poses.check import SimulatorChecks
-    from handprior.poses.sensitivity import (
-        SensitivitySettings,
-        measure_sensitivity,
-        parse_joint_set,
-        swap_suggestion,
-    )
+    from handprior.poses.sensitivity import SensitivitySettings, parse_joint_set, swap_suggestion
     from handprior.poses.sensitivity_chart import save_sensitivity_chart
-    from handprior.sim.env import PickAppleEnv
-    from handprior.sim.scene import CAMERAS
 
     with input_errors():
         spec = parse_policy_spec(policy)
@@ -80,33 +73,11 @@ def sensitivity_command(
         settings = SensitivitySettings(joints=parse_joint_set(joints), deltas=deltas, locations=tuple(_split(locations)),
                                        seeds=tuple(range(seed, seed + seeds)), queries=queries,
                                        steps_per_query=steps_per_query, n_boot=n_boot)
-        built = make_policy(spec, chunk=steps_per_query)
-        cams = tuple(_split(cameras)) if cameras is not None else tuple(getattr(built, "cameras", CAMERAS))
-        size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", (128, 128)))
-        env = PickAppleEnv(cameras=cams, image_size=size, render_every=steps_per_query,
-                           apple_jitter=settings.apple_jitter)
         checks = SimulatorChecks(settings.apple_jitter)
-        with progress() as bar:
-            task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
-            result = measure_sensitivity(env, built, pose, base, spec.name, settings,
-                                         checks.problems,
-                                         on_query=lambda done, total: bar.update(task, completed=done, total=total))
-        env.close()
+        result = _measure(spec, pose, base, settings, cameras, image_size, checks)
         doc = result.as_json()
         if validation_swaps is not None:
-            from handprior.poses.posefile import save_pose_set
-            from handprior.poses.sensitivity_validation import (
-                validation_swaps as make_swaps,
-            )
-
-            swaps, rows = make_swaps(result, _pose(pose_set, pose, poses), source_pose, checks.problems)
-            save_pose_set(swaps, validation_swaps)
-            doc["validation"] = {"source": source, "swaps_file": str(validation_swaps), "joints": rows}
-            for row in rows:
-                if "refused" in row:
-                    err.print(f"validation swap {row['condition']} refused: {row['refused']}", highlight=False)
-            err.print(f"wrote {validation_swaps}: evaluate it with handprior eval --interventions {validation_swaps}",
-                      highlight=False, soft_wrap=True)
+            doc["validation"] = _validation(result, _pose(pose_set, pose, poses), source_pose, checks, validation_swaps)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")
     png = save_sensitivity_chart(result, out.with_suffix(".png"))
@@ -117,6 +88,41 @@ def sensitivity_command(
     err.print(f"wrote {out} and {png}", highlight=False, soft_wrap=True)
     if as_json:
         print(json.dumps(result.summary_json()))
+
+
+def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: int | None, checks):
+    """Build the policy and an env rendering what it needs, and measure (with a progress bar)."""
+    from handprior.policies.registry import make_policy
+    from handprior.poses.sensitivity import measure_sensitivity
+    from handprior.sim.env import PickAppleEnv
+    from handprior.sim.scene import CAMERAS
+
+    built = make_policy(spec, chunk=settings.steps_per_query)
+    cams = tuple(_split(cameras)) if cameras is not None else tuple(getattr(built, "cameras", CAMERAS))
+    size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", (128, 128)))
+    env = PickAppleEnv(cameras=cams, image_size=size, render_every=settings.steps_per_query,
+                       apple_jitter=settings.apple_jitter)
+    try:
+        with progress() as bar:
+            task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
+            return measure_sensitivity(env, built, pose, base, spec.name, settings, checks.problems,
+                                       on_query=lambda done, total: bar.update(task, completed=done, total=total))
+    finally:
+        env.close()
+
+
+def _validation(result, base, source, checks, path: Path) -> dict:
+    """Write the validation swaps to ``path``; the result file's ``validation`` entry."""
+    from handprior.poses.posefile import save_pose_set
+    from handprior.poses.sensitivity_validation import validation_swaps
+
+    swaps, rows = validation_swaps(result, base, source, checks.problems)
+    save_pose_set(swaps, path)
+    for row in rows:
+        if "refused" in row:
+            err.print(f"validation swap {row['condition']} refused: {row['refused']}", highlight=False)
+    err.print(f"wrote {path}: evaluate it with handprior eval --interventions {path}", highlight=False, soft_wrap=True)
+    return {"source": source.name, "swaps_file": str(path), "joints": rows}
 
 
 def _pose_set(poses: Path | None):

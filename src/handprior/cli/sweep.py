@@ -44,10 +44,8 @@ def sweep_command(
 ) -> None:
     """Map success and H_prior over a grid of start poses; infeasible points are refused with the reason."""
     from handprior.embodiment import load_embodiment
-    from handprior.evaluation.backends import default_workers
-    from handprior.evaluation.engine import EvaluationPlan, ManifestMismatch, run_evaluation
+    from handprior.evaluation.engine import EvaluationPlan
     from handprior.evaluation.rollout import RolloutSettings
-    from handprior.evaluation.store import StoreLockedError
     from handprior.policies.registry import parse_policy_spec
     from handprior.poses import sweep
     from handprior.poses.check import SimulatorChecks
@@ -80,20 +78,7 @@ def sweep_command(
             settings=RolloutSettings(max_steps=max_steps, cameras=tuple(_split(cameras)),
                                      image_size=(image_size, image_size), representations=False),
         )
-    bar = progress()
-    ids: dict[str, int] = {}
-
-    def on_start(pending: int, skipped: int) -> None:
-        ids["eval"] = bar.add_task("sweep", total=pending, status=f"{len(points)} points, {len(refused)} refused")
-        bar.start()
-
-    try:
-        run_evaluation(plan, out / "run", "local", workers or default_workers(), None, on_start,
-                       lambda task, result, summary: bar.update(ids["eval"], advance=1))
-    except (ManifestMismatch, StoreLockedError) as exc:
-        bar.stop()
-        fail(str(exc))
-    bar.stop()
+    _evaluate(plan, out / "run", workers, f"{len(points)} points, {len(refused)} refused")
     meta = {"policy": spec.name, "spec": str(spec), "episodes": episodes, "locations": list(locs),
             "span": span, "run": str(out / "run"), "pca": None if fit is None else {
                 "space": fit.space, "n_samples": fit.n_samples,
@@ -106,6 +91,28 @@ def sweep_command(
     err.print(f"{len(ok)} points evaluated ({episodes} × {len(locs)} episodes each), {len(refused)} refused; "
               f"mean success {mean:.2f}", highlight=False)
     print(f"wrote {out / 'sweep.json'}, {', '.join(str(p) for p in pngs)} and the run {out / 'run'}")
+
+
+def _evaluate(plan, run: Path, workers: int, status: str) -> None:
+    """Run the plan into ``run`` through the evaluation runner, with a progress bar."""
+    from handprior.evaluation.backends import default_workers
+    from handprior.evaluation.engine import ManifestMismatch, run_evaluation
+    from handprior.evaluation.store import StoreLockedError
+
+    bar = progress()
+    ids: dict[str, int] = {}
+
+    def on_start(pending: int, skipped: int) -> None:
+        ids["eval"] = bar.add_task("sweep", total=pending, status=status)
+        bar.start()
+
+    try:
+        run_evaluation(plan, run, "local", workers or default_workers(), None, on_start,
+                       lambda task, result, summary: bar.update(ids["eval"], advance=1))
+    except (ManifestMismatch, StoreLockedError) as exc:
+        bar.stop()
+        fail(str(exc))
+    bar.stop()
 
 
 def _training_states(datasets: list[Path] | None) -> np.ndarray | None:

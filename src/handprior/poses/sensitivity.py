@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -149,7 +149,6 @@ class SensitivityResult:
     seconds: float
     cameras: tuple[str, ...] = ()
     image_size: tuple[int, int] = (0, 0)
-    notes: tuple[str, ...] = field(default=())
 
     def ranked(self, delta_index: int = 0) -> list[JointSensitivity]:
         """The joints at one δ by |∂H/∂q_j|, largest first; joints without a derivative last."""
@@ -170,7 +169,7 @@ class SensitivityResult:
         return {"schema": SCHEMA, "pose": self.pose, "pose_values": [float(v) for v in self.pose_values],
                 "policy": self.policy, "settings": self.settings.as_json(), "cameras": list(self.cameras),
                 "image_size": list(self.image_size), "base": {k: _number(v) for k, v in self.base.items()},
-                "n_queries": self.n_queries, "seconds": self.seconds, "notes": list(self.notes),
+                "n_queries": self.n_queries, "seconds": self.seconds,
                 "ranking": [js.name for js in self.ranked()],
                 "by_delta": [{"delta_rad": d, "joints": [js.as_json() for js in self.ranked(i)]}
                              for i, d in enumerate(self.settings.deltas)],
