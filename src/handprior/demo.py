@@ -264,7 +264,9 @@ class Demo:
             *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [biased, source]),
             "--interventions", swaps, "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_W),
         ])
-        grid, episodes = ("5x5", 1) if self.quick else ("7x7", 2)
+        # The map scales with the probes: 3×3 at tiny sizes, 5×5 for --quick (3 probe episodes), 7×7 × 2 in full.
+        side = 3 + 2 * min(2, self.sizes.probe_episodes // 3)
+        grid, episodes = f"{side}x{side}", 1 + self.sizes.probe_episodes // 10
         self._step("sweep", ["sweep", "--policy", w, "--plane", "pc1,pc2", "--grid", grid, "--episodes", episodes,
                              "--dataset", self.data / "diversified", "--poses", self.poses,
                              "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", out / "sweep"])
