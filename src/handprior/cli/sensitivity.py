@@ -55,7 +55,6 @@ def sensitivity_command(
 
     make_single_threaded()
     from handprior.policies.registry import parse_policy_spec
-    from handprior.poses.check import SimulatorChecks
     from handprior.poses.sensitivity import SensitivitySettings, parse_joint_set, swap_suggestion
     from handprior.poses.sensitivity_chart import save_sensitivity_chart
 
@@ -73,11 +72,11 @@ def sensitivity_command(
         settings = SensitivitySettings(joints=parse_joint_set(joints), deltas=deltas, locations=tuple(_split(locations)),
                                        seeds=tuple(range(seed, seed + seeds)), queries=queries,
                                        steps_per_query=steps_per_query, n_boot=n_boot)
-        checks = SimulatorChecks(settings.apple_jitter)
-        result = _measure(spec, pose, base, settings, cameras, image_size, checks)
+        result, checks = _measure(spec, pose, base, settings, cameras, image_size)
         doc = result.as_json()
         if validation_swaps is not None:
             doc["validation"] = _validation(result, _pose(pose_set, pose, poses), source_pose, checks, validation_swaps)
+        checks.env.close()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(doc, indent=1) + "\n")
     png = save_sensitivity_chart(result, out.with_suffix(".png"))
@@ -90,8 +89,10 @@ def sensitivity_command(
         print(json.dumps(result.summary_json()))
 
 
-def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: int | None, checks):
-    """Build the policy and an env rendering what it needs, and measure (with a progress bar)."""
+def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: int | None):
+    """Build the policy and an env rendering what it needs, and measure (with a progress bar); also returns the
+    feasibility checks in that env."""
+    from handprior.poses.check import SimulatorChecks
     from handprior.policies.registry import make_policy
     from handprior.poses.sensitivity import measure_sensitivity
     from handprior.sim.env import PickAppleEnv
@@ -102,13 +103,12 @@ def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: i
     size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", (128, 128)))
     env = PickAppleEnv(cameras=cams, image_size=size, render_every=settings.steps_per_query,
                        apple_jitter=settings.apple_jitter)
-    try:
-        with progress() as bar:
-            task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
-            return measure_sensitivity(env, built, pose, base, spec.name, settings, checks.problems,
-                                       on_query=lambda done, total: bar.update(task, completed=done, total=total))
-    finally:
-        env.close()
+    checks = SimulatorChecks(env=env)
+    with progress() as bar:
+        task = bar.add_task("queries", total=None, status=f"{spec.name} at {pose}")
+        result = measure_sensitivity(env, built, pose, base, spec.name, settings, checks.problems,
+                                     on_query=lambda done, total: bar.update(task, completed=done, total=total))
+    return result, checks
 
 
 def _validation(result, base, source, checks, path: Path) -> dict:

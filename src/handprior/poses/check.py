@@ -51,10 +51,12 @@ class PoseReport:
 class SimulatorChecks:
     """The PickApple scene without cameras, for feasibility checks and expert runs."""
 
-    def __init__(self, apple_jitter: float = APPLE_JITTER) -> None:
+    def __init__(self, apple_jitter: float = APPLE_JITTER, env=None) -> None:
+        """``env``: check in this already built PickApple env instead of building one (its cameras do not matter
+        for feasibility; the expert runs would render them)."""
         from handprior.sim.env import PickAppleEnv
 
-        self.env = PickAppleEnv(cameras=(), render_every=0, apple_jitter=apple_jitter)
+        self.env = env if env is not None else PickAppleEnv(cameras=(), render_every=0, apple_jitter=apple_jitter)
         self.embodiment = self.env.embodiment
         self._expert = None
 
