@@ -231,7 +231,9 @@ def _signed(x) -> str:
 
 
 def _with_ci(x, ci) -> str:
-    return "—" if x is None else f"{x:+.3f} [{ci[0]:+.3f}, {ci[1]:+.3f}]" if ci else f"{x:+.3f}"
+    if x is None:
+        return "—"
+    return f"{x:+.3f} [{ci[0]:+.3f}, {ci[1]:+.3f}]" if ci and None not in ci else f"{x:+.3f}"
 
 
 def _rho(c: dict) -> str:
