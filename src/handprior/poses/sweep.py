@@ -174,6 +174,7 @@ def save_heatmaps(doc: dict, out_dir: str | Path, overlay: Mapping[str, list[tup
         image = ax.imshow(np.ma.masked_invalid(result_grid(doc, key)), origin="lower", cmap=cmap, vmin=limits[0],
                           vmax=limits[1], extent=(*extent[0], *extent[1]), aspect="auto", interpolation="nearest")
         fig.colorbar(image, ax=ax, label=title)
+        _annotate(ax, doc, key)
         _overlay(ax, doc, overlay)
         ax.set_xlim(*extent[0])
         ax.set_ylim(*extent[1])
@@ -189,13 +190,25 @@ def save_heatmaps(doc: dict, out_dir: str | Path, overlay: Mapping[str, list[tup
     return written
 
 
+def _annotate(ax, doc: dict, key: str) -> None:
+    """Each evaluated point's value (and k/n for success) in its cell, small and grey, so a pale colour still reads."""
+    for p in doc["points"]:
+        value = p.get(key)
+        if value is None:
+            continue
+        text = f"{p['k']}/{p['n']}" if key == "success_rate" else f"{value:+.2f}"
+        dark = key == "success_rate" and value < 0.5  # viridis is dark at the low end
+        ax.text(p["x"], p["y"], text, fontsize=6.5, color="#dddddd" if dark else "#444444", ha="center", va="top",
+                zorder=3)
+
+
 def _extent(axis: np.ndarray) -> tuple[float, float]:
     step = (axis[-1] - axis[0]) / (len(axis) - 1)
     return float(axis[0] - step / 2), float(axis[-1] + step / 2)
 
 
 _OVERLAY_STYLE = {
-    "training_states": {"marker": ".", "s": 10, "color": "white", "edgecolor": "none", "alpha": 0.8,
+    "training_states": {"marker": ".", "s": 12, "color": "#333333", "edgecolor": "none", "alpha": 0.6,
                         "label": "training first frames"},
     "training": {"marker": "D", "s": 55, "color": "#1f4e9c", "edgecolor": "white", "linewidth": 0.8,
                  "label": "training poses"},
@@ -205,12 +218,15 @@ _OVERLAY_STYLE = {
 
 
 def _overlay(ax, doc: dict, overlay: Mapping[str, list[tuple[str, float, float]]]) -> None:
+    from matplotlib.patheffects import withStroke
+
     for kind, points in overlay.items():
         if points:
             ax.scatter([p[1] for p in points], [p[2] for p in points], zorder=4, **_OVERLAY_STYLE[kind])
             if kind != "training_states":
                 for name, px, py in points:
-                    ax.annotate(name, (px, py), xytext=(4, 3), textcoords="offset points", fontsize=6.5, zorder=5)
+                    ax.annotate(name, (px, py), xytext=(4, 3), textcoords="offset points", fontsize=6.5, zorder=5,
+                                path_effects=[withStroke(linewidth=2, foreground="white")])
     refused = [p for p in doc["points"] if "refused" in p]
     if refused:
         ax.scatter([p["x"] for p in refused], [p["y"] for p in refused], marker="x", s=60, color="black", zorder=4,
