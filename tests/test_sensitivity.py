@@ -81,6 +81,19 @@ def test_a_policy_that_reads_only_r3_is_found_by_its_elbow(monkeypatch, tmp_path
     assert {"teleop_default", "right_sim"} <= names
     assert {r["condition"] for r in rows if "refused" not in r} == names - {"teleop_default", "right_sim"}
     assert "teleop_default+swap[R3]<-right_sim" in names
+    _report_section_reads_it(tmp_path / "s.json")
+
+
+def _report_section_reads_it(path):
+    """The report's section renders the file as written: ranking, chart, and the validation (no closed-loop cells
+    yet, so its tests say they cannot be run)."""
+    from handprior.report.sensitivity import section
+    from handprior.report.study import SensitivityFiles, Study
+
+    part = section(Study(path=path.parent / "study.json", sensitivity=SensitivityFiles(open_loop=path)), _Cells({}))
+    assert part.available and part.data["open_loop"]["ranking"][0] == "right_elbow_joint"
+    assert part.body.count("<img") == 1 and "not testable" in part.body
+    assert part.data["validation"]["tests"]["rank_agreement"]["p"] is None
 
 
 def test_a_side_refused_as_infeasible_gives_a_one_sided_difference_with_its_reason(monkeypatch, tmp_path):
