@@ -25,6 +25,7 @@ from handprior.metrics.rates import Rate
 from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.runs import find_videos, read_representations
+from handprior.report.sensitivity import build_section as pose_sensitivity
 from handprior.report.study import Study, StudyError, read_pca_map
 from handprior.sources import RunRecords, read_runs
 from handprior.vocabulary import REPRESENTATION_NAMES, STAGES, STATUSES
@@ -487,7 +488,7 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
 
 
 SECTIONS = (_overview, _findings, _success, _hand_prior, _pose_groups, _behaviour, _interventions, _transfer,
-            _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos, _manifests)
+            _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos, _manifests, pose_sensitivity)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------
