@@ -22,8 +22,6 @@ from handprior.metrics.rates import HANDS, Rate
 from handprior.metrics.representation import MASKS, REPRESENTATION_NAMES, distance_curve, masked_distances
 from handprior.report.runs import EpisodeRepresentations, RunRecords
 
-ALPHA = 0.05
-"""Significance level of the paired tests in the findings."""
 MEASURES = {
     "right_hand_left_target": ("right", "left"),
     "left_hand_right_target": ("left", "right"),

@@ -25,10 +25,11 @@ from handprior.metrics.cells import MetricsResult, metrics_document
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.metrics.representation import REPRESENTATION_NAMES
-from handprior.report import analyses, figures, findings, html, tables
+from handprior.report import analyses, figures, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
 from handprior.report.study import Study, StudyError, read_pca_map
+from handprior.report.verdict_sections import findings_section, reading_section
 from handprior.sim.labels import STAGES
 
 SCHEMA = "handprior.report/1"
@@ -138,12 +139,14 @@ def check_study(study: Study, cells: Cells) -> None:
             raise StudyError(f"{study.path}: {field} names {kind} {value!r}, which the runs do not have "
                              f"(they have: {', '.join(sorted(known)) or 'none'})")
 
-    if study.diversification:
-        for key in ("before", "after"):
-            for i, name in enumerate(getattr(study.diversification, key)):
-                need(name, policies, f"diversification.{key}[{i}]", "policy")
-        for i, name in enumerate(study.diversification.poses or ()):
-            need(name, poses, f"diversification.poses[{i}]", "pose")
+    for key, comparison in (("diversification", study.diversification), ("wrist", study.wrist)):
+        if comparison is None:
+            continue
+        for side in ("before", "after"):
+            for i, name in enumerate(getattr(comparison, side)):
+                need(name, policies, f"{key}.{side}[{i}]", "policy")
+        for i, name in enumerate(comparison.poses or ()):
+            need(name, poses, f"{key}.poses[{i}]", "pose")
     if study.augmentation:
         need(study.augmentation.pose, poses, "augmentation.pose", "pose")
         need(study.augmentation.before, policies, "augmentation.before", "policy")
@@ -151,6 +154,9 @@ def check_study(study: Study, cells: Cells) -> None:
     if study.swap:
         need(study.swap.intervention, conditions, "swap.intervention", "intervention")
         need(study.swap.control, conditions, "swap.control", "intervention")
+        need(study.swap.reverse, conditions, "swap.reverse", "intervention")
+        need(study.swap.reverse_control, conditions, "swap.reverse_control", "intervention")
+        need(study.swap.source, poses, "swap.source", "pose")
         need(study.swap.policy, policies, "swap.policy", "policy")
         recorded = {s for _, s, c in cells.stats if c == study.swap.intervention}
         need(study.swap.base, recorded, "swap.base", "the base pose of the intervention")
@@ -175,7 +181,7 @@ def _overview(c: Context) -> html.Section:
         ("episodes", f"{len(r.labels)} ({int((~r.labels.ok).sum())} excluded: status not ok)"),
     ]
     if c.study.quick:
-        facts.append(("mode", "quick: small sizes, policies may be weak, picks are noise-level"))
+        facts.append(("mode", "quick: small sizes, policies may be weak, the verdicts rest on few episodes"))
     body = tables.key_value_table(facts)
     if c.study.notes:
         body += html.heading("Notes") + html.bullet_list([html.escape(n) for n in c.study.notes])
@@ -183,32 +189,6 @@ def _overview(c: Context) -> html.Section:
             "t0": r.params.t0, "lam": r.params.lam, "control_hz": c.control_hz, "sigma_pool_episodes": pool,
             "quick": c.study.quick, "notes": list(c.study.notes), "conditions": conditions}
     return html.Section("overview", "Overview", body, data)
-
-
-def _findings(c: Context) -> html.Section:
-    quick = c.study.quick
-    items = [findings.sample_finding(c.cells, quick)]
-    items += findings.residual_bias_findings(c.cells, quick)
-    bias = findings.paper_bias_pose_finding(c.cells, quick)
-    items += [bias] if bias else []
-    items += findings.target_response_findings(c.cells, quick)
-    items += findings.success_spread_findings(c.matrix, quick)
-    items += findings.comparison_findings(c.diversification, "paper: pose diversification",
-                                          "The paper found that pose diversification raises mean success.", quick)
-    if c.augmentation:
-        items += findings.comparison_findings([c.augmentation[0]], "paper: targeted augmentation",
-                                              "The paper found that targeted augmentation raises success at the "
-                                              "augmented pose.", quick)
-    items += findings.intervention_findings(c.interventions, c.study.swap, quick)
-    items += findings.mask_findings(c.masks, c.curves, quick)
-    body = html.paragraph("Every statement below is computed from the runs. Verdicts: reproduced / not reproduced "
-                          "(a resolved effect in / against the paper's direction, or no effect despite enough "
-                          f"episodes), noise-level (unresolved with fewer than {findings.SMALL_SAMPLE} episodes behind "
-                          "a rate compared, or in a quick study), measured (no claim of the paper to check).", "note")
-    body += html.bullet_list([f'<span class="verdict {f.verdict.replace(" ", "-")}">{html.escape(f.verdict)}</span>'
-                              f"<b>{html.escape(f.topic)}.</b> {html.escape(f.text)}" for f in items], "findings")
-    data = {"findings": [{"topic": f.topic, "verdict": f.verdict, "text": f.text} for f in items]}
-    return html.Section("findings", "Findings", body, data)
 
 
 def _success(c: Context) -> html.Section:
@@ -487,8 +467,8 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
     return html.Section(section_id, title, html.missing(reason), {"note": reason}, available=False)
 
 
-SECTIONS = (_overview, _findings, _success, _hand_prior, _pose_groups, _behaviour, _interventions, _transfer,
-            _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos, _manifests)
+SECTIONS = (_overview, findings_section, reading_section, _success, _hand_prior, _pose_groups, _behaviour,
+            _interventions, _transfer, _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos, _manifests)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------

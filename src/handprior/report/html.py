@@ -44,9 +44,10 @@ pre { background: #f6f8fa; padding: 10px; font-size: 12px; overflow-x: auto; max
 ul.findings li { margin: 6px 0; }
 span.verdict { display: inline-block; min-width: 108px; font-size: 12px; font-weight: 600; padding: 1px 6px;
                border-radius: 3px; margin-right: 8px; text-align: center; }
-span.reproduced { background: #d9f2dd; color: #1e6b2c; }
-span.not-reproduced { background: #fbdcdc; color: #9b1c1c; }
-span.noise-level { background: #fff0cc; color: #7a5200; }
+span.supported { background: #d9f2dd; color: #1e6b2c; }
+span.contradicted { background: #fbdcdc; color: #9b1c1c; }
+span.absent { background: #ece3f7; color: #4b2a73; }
+span.inconclusive { background: #fff0cc; color: #7a5200; }
 span.measured { background: #e3ecf7; color: #1f3b5c; }
 video { width: 320px; margin: 4px 8px 4px 0; image-rendering: pixelated; background: #000; }
 """

@@ -3,15 +3,29 @@
 ::
 
     {"title": str, "quick": bool, "pca_png": path, "pca_json": path,
+     "main_episodes": [lo, hi],
      "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
-     "augmentation": {"pose": pose, "before": policy, "after": policy},
-     "swap": {"policy": policy, "base": pose, "source": pose, "intervention": condition, "control": condition},
+     "wrist": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
+     "augmentation": {"pose": pose, "before": policy, "after": policy,
+                      "selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
+     "swap": {"policy": policy, "base": pose, "source": pose, "intervention": condition, "control": condition,
+              "reverse": condition, "reverse_control": condition,
+              "selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
+     "wrist_masks": {"selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "notes": [str, ...]}
 
 Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
-``before[i]`` is compared with ``after[i]``. Relative paths are relative to the study file's folder. Loading checks
-types only; :func:`handprior.report.build.build_report` checks the names against the runs. Errors name the file
-and the field.
+``before[i]`` is compared with ``after[i]`` (``wrist``: ``before`` without, ``after`` with wrist cameras).
+
+Episode ranges are half-open ``[lo, hi)`` of episode indices. A pose chosen from the data (the weakest, the most
+biased) is chosen on its ``selection_episodes`` and tested on its ``confirmation_episodes`` only: the verdicts of
+augmentation, the swaps and the wrist masks use only confirmation episodes, and the selection episodes are shown
+apart, labelled. ``main_episodes``: the indices of the all-pose evaluation; the pose-level findings (pose
+dependence, residual bias, teleop_default, target responsiveness, diversification, wrist cameras) use only these,
+so the extra episodes probes add at the chosen poses do not enter them. Without a range, every episode counts.
+
+Relative paths are relative to the study file's folder. Loading checks types only;
+:func:`handprior.report.build.build_report` checks the names against the runs. Errors name the file and the field.
 """
 
 from __future__ import annotations
@@ -20,6 +34,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 DEFAULT_TITLE = "handprior report"
 
@@ -38,13 +54,28 @@ class Diversification:
     poses: tuple[str, ...] | None = None
 
 
+EpisodeRange = tuple[int, int]
+"""Half-open ``[lo, hi)`` range of episode indices."""
+
+
+def in_range(index, episodes: EpisodeRange | None):
+    """Boolean mask of the episode indices inside ``episodes`` (everything when ``None``)."""
+    index = np.asarray(index)
+    if episodes is None:
+        return np.ones(index.shape, dtype=bool)
+    return (index >= episodes[0]) & (index < episodes[1])
+
+
 @dataclass(frozen=True)
 class Augmentation:
-    """Success at ``pose`` of policy ``before`` and of ``after`` (trained with augmentation poses around it)."""
+    """Success at ``pose`` of policy ``before`` and of ``after`` (trained with augmentation poses around it);
+    the pose was chosen on ``selection_episodes`` and is tested on ``confirmation_episodes``."""
 
     pose: str
     before: str
     after: str
+    selection_episodes: EpisodeRange | None = None
+    confirmation_episodes: EpisodeRange | None = None
 
 
 @dataclass(frozen=True)
@@ -60,6 +91,18 @@ class Swap:
     policy: str | None = None
     base: str | None = None
     source: str | None = None
+    reverse: str | None = None
+    reverse_control: str | None = None
+    selection_episodes: EpisodeRange | None = None
+    confirmation_episodes: EpisodeRange | None = None
+
+
+@dataclass(frozen=True)
+class WristMasks:
+    """The episode ranges of the wrist-mask probe (at a pose chosen from the data)."""
+
+    selection_episodes: EpisodeRange | None = None
+    confirmation_episodes: EpisodeRange | None = None
 
 
 @dataclass(frozen=True)
@@ -71,13 +114,17 @@ class Study:
     quick: bool = False
     pca_png: Path | None = None
     pca_json: Path | None = None
+    main_episodes: EpisodeRange | None = None
     diversification: Diversification | None = None
+    wrist: Diversification | None = None
     augmentation: Augmentation | None = None
     swap: Swap | None = None
+    wrist_masks: WristMasks | None = None
     notes: tuple[str, ...] = ()
 
 
-_KEYS = ("title", "quick", "pca_png", "pca_json", "diversification", "augmentation", "swap", "notes")
+_KEYS = ("title", "quick", "pca_png", "pca_json", "main_episodes", "diversification", "wrist", "augmentation",
+         "swap", "wrist_masks", "notes")
 
 
 def load_study(path: str | Path) -> Study:
@@ -96,9 +143,12 @@ def load_study(path: str | Path) -> Study:
         quick=fields.flag("quick"),
         pca_png=fields.path("pca_png", path.parent),
         pca_json=fields.path("pca_json", path.parent),
+        main_episodes=fields.episodes("main_episodes"),
         diversification=fields.nested("diversification", _diversification),
+        wrist=fields.nested("wrist", _diversification),
         augmentation=fields.nested("augmentation", _augmentation),
         swap=fields.nested("swap", _swap),
+        wrist_masks=fields.nested("wrist_masks", _wrist_masks),
         notes=fields.texts("notes") or (),
     )
 
@@ -111,14 +161,32 @@ def _diversification(fields: _Fields) -> Diversification:
 
 
 def _augmentation(fields: _Fields) -> Augmentation:
-    return Augmentation(*(fields.text(key, required=True) for key in ("pose", "before", "after")))
+    return Augmentation(*(fields.text(key, required=True) for key in ("pose", "before", "after")),
+                        **_ranges(fields))
 
 
 def _swap(fields: _Fields) -> Swap:
     return Swap(
         intervention=fields.text("intervention", required=True),
-        **{key: fields.text(key) for key in ("control", "policy", "base", "source")},
+        **{key: fields.text(key) for key in ("control", "policy", "base", "source", "reverse", "reverse_control")},
+        **_ranges(fields),
     )
+
+
+def _wrist_masks(fields: _Fields) -> WristMasks:
+    return WristMasks(**_ranges(fields))
+
+
+RANGE_KEYS = ("selection_episodes", "confirmation_episodes")
+
+
+def _ranges(fields: _Fields) -> dict:
+    ranges = {key: fields.episodes(key) for key in RANGE_KEYS}
+    selection, confirmation = ranges["selection_episodes"], ranges["confirmation_episodes"]
+    if selection and confirmation and selection[0] < confirmation[1] and confirmation[0] < selection[1]:
+        raise StudyError(f"{fields.where}: selection_episodes {list(selection)} and confirmation_episodes "
+                         f"{list(confirmation)} overlap: a pose chosen on some episodes must be tested on others")
+    return ranges
 
 
 class _Fields:
@@ -156,6 +224,15 @@ class _Fields:
             raise StudyError(f"{self.where}: '{key}' must be a list of non-empty strings")
         return tuple(value)
 
+    def episodes(self, key: str) -> EpisodeRange | None:
+        value = self._get(key, list, "a list [lo, hi] of episode indices", False)
+        if value is None:
+            return None
+        if not (len(value) == 2 and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+                and 0 <= value[0] < value[1]):
+            raise StudyError(f"{self.where}: '{key}' must be [lo, hi] with integers 0 <= lo < hi (half-open)")
+        return (value[0], value[1])
+
     def flag(self, key: str) -> bool:
         return bool(self._get(key, bool, "true or false", False))
 
@@ -172,8 +249,10 @@ class _Fields:
 
 _NESTED_KEYS = {
     "diversification": ("before", "after", "poses"),
-    "augmentation": ("pose", "before", "after"),
-    "swap": ("intervention", "control", "policy", "base", "source"),
+    "wrist": ("before", "after", "poses"),
+    "augmentation": ("pose", "before", "after", *RANGE_KEYS),
+    "swap": ("intervention", "control", "policy", "base", "source", "reverse", "reverse_control", *RANGE_KEYS),
+    "wrist_masks": RANGE_KEYS,
 }
 
 

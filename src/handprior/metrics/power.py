@@ -1,0 +1,139 @@
+"""Power, sample size and minimum detectable effect (MDE) of the tests in :mod:`.significance`.
+
+All at a two-sided level α (default 5 %; a family of m tests corrected by Holm needs α/m for its first step, so
+pass ``alpha / m`` to plan for the worst case) and power 1 − β (default 80 %).
+
+* Paired success or hand-attempt difference (exact McNemar): :func:`mcnemar_power` is exact — the sum over the
+  number of discordant pairs of the probability that the exact binomial test rejects. The pair members are
+  assumed independent given their rates (p₁₀ = p_b (1 − p_t), p₀₁ = (1 − p_b) p_t), the worst case for a
+  paired design: positively correlated pairs (shared seeds) need fewer.
+* Unpaired success difference: the two-proportion test on Cohen's h = 2 asin √p_t − 2 asin √p_b.
+* A contrast of mean H (H_prior of a cell, or the difference of two cells' H_prior): Welch's t, MDE = (t_{1−α/2}
+  + t_{1−β}) · se.
+* An omnibus homogeneity χ² over S groups: the noncentral χ²(S − 1, λ = N · sd² / (p̄ (1 − p̄))).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy import optimize, stats
+
+DEFAULT_ALPHA = 0.05
+DEFAULT_POWER = 0.80
+
+
+@lru_cache(maxsize=64)
+def _mcnemar_rejections(n: int, alpha: float) -> np.ndarray:
+    """(n+1, n+1) boolean: for m discordant pairs (row), does b = column (≤ m) reject at ``alpha``?"""
+    m = np.arange(n + 1)[:, None]
+    b = np.arange(n + 1)[None, :]
+    tail = stats.binom.cdf(np.minimum(b, m - b), m, 0.5)
+    return (b <= m) & (np.minimum(1.0, 2 * tail) < alpha)
+
+
+def mcnemar_power(n: int, p10: float, p01: float, alpha: float = DEFAULT_ALPHA) -> float:
+    """Exact power of the two-sided exact McNemar test with n pairs; p10 (p01): probability that only the
+    baseline (only the treatment) has the outcome."""
+    psi = p10 + p01
+    if n < 1 or psi <= 0:
+        return 0.0
+    m = np.arange(n + 1)
+    reject = _mcnemar_rejections(int(n), float(alpha))
+    within = stats.binom.pmf(np.arange(n + 1)[None, :], m[:, None], p10 / psi) * reject
+    return float(stats.binom.pmf(m, n, psi) @ within.sum(axis=1))
+
+
+def independent_pair_rates(baseline: float, treatment: float) -> tuple[float, float]:
+    """(p10, p01) of pairs whose members succeed independently with the given rates."""
+    return baseline * (1 - treatment), (1 - baseline) * treatment
+
+
+def paired_power(n: int, baseline: float, difference: float, alpha: float = DEFAULT_ALPHA) -> float:
+    """Exact McNemar power for a paired difference of rates (treatment = baseline + difference)."""
+    return mcnemar_power(n, *independent_pair_rates(baseline, baseline + difference), alpha)
+
+
+def paired_sample_size(difference: float, baseline: float, alpha: float = DEFAULT_ALPHA,
+                       power: float = DEFAULT_POWER, limit: int = 5000) -> int | None:
+    """Smallest number of pairs whose exact power reaches ``power`` (``None``: not within ``limit``)."""
+    treatment = baseline + difference
+    if not (0 <= baseline <= 1 and 0 <= treatment <= 1) or difference == 0:
+        raise ValueError(f"baseline {baseline} and baseline + difference {treatment} must be rates in [0, 1], "
+                         "and the difference non-zero")
+    p10, p01 = independent_pair_rates(baseline, treatment)
+    psi = p10 + p01
+    za, zb = stats.norm.ppf(1 - alpha / 2), stats.norm.ppf(power)
+    guess = (za * math.sqrt(psi) + zb * math.sqrt(max(psi - difference**2, 0.0))) ** 2 / difference**2
+    n = max(1, int(0.7 * guess))
+    while n <= limit:
+        if mcnemar_power(n, p10, p01, alpha) >= power:
+            return n
+        n += 1
+    return None
+
+
+def paired_mde(n: int, baseline: float, direction: int = 1, alpha: float = DEFAULT_ALPHA,
+               power: float = DEFAULT_POWER) -> float | None:
+    """The smallest |difference| in ``direction`` (+1: the treatment rate higher) detectable with ``power`` by
+    n pairs at this baseline rate; ``None`` when no reachable rate is detectable."""
+    room = (1 - baseline) if direction > 0 else baseline
+    if n < 1 or room <= 0 or paired_power(n, baseline, direction * room, alpha) < power:
+        return None
+    lo, hi = 0.0, room
+    for _ in range(14):
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if paired_power(n, baseline, direction * mid, alpha) >= power else (mid, hi)
+    return hi
+
+
+def cohens_h(baseline: float, treatment: float) -> float:
+    return 2 * math.asin(math.sqrt(treatment)) - 2 * math.asin(math.sqrt(baseline))
+
+
+def unpaired_sample_size(difference: float, baseline: float, alpha: float = DEFAULT_ALPHA,
+                         power: float = DEFAULT_POWER) -> int:
+    """Episodes per group for two independent groups (two-proportion test on Cohen's h)."""
+    h = abs(cohens_h(baseline, baseline + difference))
+    if h == 0:
+        raise ValueError("the difference must be non-zero")
+    return math.ceil(((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) / h) ** 2)
+
+
+def contrast_mde(se: float, df: float, alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER) -> float:
+    """MDE of a Welch t contrast with standard error ``se``."""
+    if not (math.isfinite(se) and df > 0):
+        return math.nan
+    return float((stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df)) * se)
+
+
+def h_sample_size(difference: float, sd: float, against_zero: bool = False, alpha: float = DEFAULT_ALPHA,
+                  power: float = DEFAULT_POWER) -> int:
+    """Episodes per apple side (left and right) of each cell to detect an H_prior difference.
+
+    ``against_zero``: one cell's H_prior against 0 (se = sd / √(2n)); otherwise two cells' H_prior against each
+    other (se = sd / √n). ``sd``: the standard deviation of per-episode H within a cell × apple side.
+    """
+    if difference == 0 or sd <= 0:
+        raise ValueError("the difference and the sd must be positive")
+    groups = 2 if against_zero else 4
+    for n in range(2, 100_000):
+        se = sd / math.sqrt(2 * n) if against_zero else sd / math.sqrt(n)
+        if contrast_mde(se, groups * (n - 1), alpha, power) <= abs(difference):
+            return n
+    raise ValueError("no sample size up to 100000 episodes reaches that power")
+
+
+def omnibus_mde(n_total: int, n_groups: int, pooled: float, alpha: float = DEFAULT_ALPHA,
+                power: float = DEFAULT_POWER) -> float:
+    """The standard deviation of group rates that a homogeneity χ² over ``n_groups`` equal groups of
+    ``n_total`` episodes in all detects with ``power``."""
+    df = n_groups - 1
+    if df < 1 or n_total < 1:
+        return math.nan
+    pooled = min(max(pooled, 0.05), 0.95) if math.isfinite(pooled) else 0.5
+    critical = stats.chi2.ppf(1 - alpha, df)
+    lam = optimize.brentq(lambda x: stats.ncx2.sf(critical, df, x) - power, 1e-6, 1e4)
+    return math.sqrt(lam * pooled * (1 - pooled) / n_total)

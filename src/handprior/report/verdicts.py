@@ -1,0 +1,152 @@
+"""The study's verdict vocabulary and its pre-specified findings: one definition, imported by the report, the
+calibration benchmark, the tests and the docs.
+
+A verdict is decided by one rule (:func:`decide`) from a pre-specified test:
+
+* ``supported`` — the paper's effect, in its direction, significant after family-wise (Holm) correction
+  (adjusted p < :data:`ALPHA`, two-sided);
+* ``contradicted`` — significant after correction, against the paper's direction;
+* ``absent`` — not significant, and an equivalence test shows the effect is smaller than the finding's margin
+  (the 90 % interval inside (−margin, margin): two one-sided tests at 5 %);
+* ``inconclusive`` — none of these: the sample cannot tell;
+* ``measured`` — descriptive only, no test.
+
+"No significant difference" is never absence. A family is every finding with the same id in one report (e.g.
+``residual_bias``: every policy × pose), so under no effect a study claims a given id with probability ≤ α.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER
+
+SUPPORTED, CONTRADICTED, ABSENT, INCONCLUSIVE, MEASURED = "supported", "contradicted", "absent", "inconclusive", \
+    "measured"
+VERDICTS = (SUPPORTED, CONTRADICTED, ABSENT, INCONCLUSIVE, MEASURED)
+CLAIMS = (SUPPORTED, CONTRADICTED)
+"""The verdicts that claim an effect."""
+ALPHA = DEFAULT_ALPHA
+"""Two-sided family-wise significance level of every finding."""
+POWER = DEFAULT_POWER
+"""The power at which each finding's minimum detectable effect (MDE) is given."""
+
+SUCCESS_MARGIN = 0.15
+"""Equivalence margin of a success difference (rate units: 15 points)."""
+HAND_RATE_MARGIN = 0.15
+"""Equivalence margin of a hand-attempt rate difference."""
+H_MARGIN = 0.10
+"""Equivalence margin of H_prior / H_target."""
+
+
+@dataclass(frozen=True)
+class FindingSpec:
+    """One pre-specified finding.
+
+    Attributes:
+        id: the finding id (stable; report.json and the calibration use it).
+        topic: a short label.
+        claim: the paper's claim that the test checks (empty for ``measured`` findings).
+        test: how the effect is estimated and tested.
+        family: which tests are corrected together (Holm).
+        direction: the sign of the paper's effect on ``effect`` (+1 / −1); ``0``: either sign supports it
+            (omnibus and "exists" claims); ``None``: measured, no test.
+        margin: the equivalence margin (``None``: no equivalence test, so never ``absent``).
+        unit: ``rate`` (fractions, printed as points) or ``H``.
+        paper_effect: the paper's effect size in ``unit``, the target of "you would need n = …".
+    """
+
+    id: str
+    topic: str
+    claim: str
+    test: str
+    family: str
+    direction: int | None
+    margin: float | None
+    unit: str
+    paper_effect: float | None = None
+
+
+_SPECS = (
+    FindingSpec("sample_size", "sample size", "", "episodes per cell (descriptive)", "—", None, None, "episodes"),
+    FindingSpec("pose_dependence", "pose-dependent success",
+                "success depends on the initial pose (policy-specific variation)",
+                "χ² homogeneity of success over every pose, p from 2000 permutations within apple location × episode "
+                "index; effect: SD of the poses' success rates", "all policies (Holm over policies)", 0,
+                SUCCESS_MARGIN, "rate", 0.15),
+    FindingSpec("pose_policy_interaction", "initial-pose × policy interaction",
+                "the same pose gives markedly different success across policies",
+                "weighted two-way additive fit of arcsine-stabilised success rates (pose + policy); residual χ² with "
+                "(poses−1)(policies−1) df; effect: RMS interaction in success points", "one test", 0, None, "rate",
+                0.15),
+    FindingSpec("residual_bias", "residual hand bias",
+                "some initial poses carry a residual hand bias H_prior ≠ 0",
+                "per pose, Welch t of H_prior = ½ μ_left + ½ μ_right; the finding reports the pose with the smallest "
+                "adjusted p; absent: every pose's 90 % interval inside ±0.10",
+                "every policy × pose (Holm)", 0, H_MARGIN, "H", 0.25),
+    FindingSpec("teleop_default_bias", "right-hand bias at teleop_default",
+                "teleop_default shows a residual right-hand bias (H_prior > 0)",
+                "Welch t of H_prior at teleop_default", "all policies (Holm)", 1, H_MARGIN, "H", 0.25),
+    FindingSpec("target_responsiveness", "target responsiveness",
+                "the first hand follows the apple side (H_target > 0 over the poses)",
+                "Welch t of the mean over poses of H_target = ½ μ_right − ½ μ_left", "all policies (Holm)", 1,
+                H_MARGIN, "H", 0.13),
+    FindingSpec("diversification", "pose diversification",
+                "pose diversification raises mean success (A1 5.8 % → 63.3 %, A2 14.2 % → 72.5 %)",
+                "paired success difference after − before (same pose, apple side, episode index), exact McNemar, "
+                "Agresti–Min interval", "every before/after pair (Holm)", 1, SUCCESS_MARGIN, "rate", 0.575),
+    FindingSpec("augmentation", "targeted augmentation",
+                "augmentation around a weak pose raises its success (30 % → 75 %)",
+                "paired success difference at the augmented pose on confirmation episodes only, exact McNemar",
+                "one test", 1, SUCCESS_MARGIN, "rate", 0.45),
+    FindingSpec("wrist_benefit", "wrist cameras",
+                "wrist observations raise success (A1 61.5 % → A2 76.8 %)",
+                "paired success difference with − without wrist cameras over the shared poses, exact McNemar",
+                "every policy pair (Holm)", 1, SUCCESS_MARGIN, "rate", 0.153),
+    FindingSpec("swap_intervention", "joint swap at the biased pose",
+                "swapping the most divergent joints suppresses the bias hand (7/8 → 0/4)",
+                "paired difference of the bias-hand rate, intervention − none, at the base pose on confirmation "
+                "episodes, exact McNemar", "all swap policies (Holm)", -1, HAND_RATE_MARGIN, "rate", 0.875),
+    FindingSpec("swap_reverse", "reverse joint swap",
+                "the reverse swap induces the bias hand at the source pose (0/12 → 7/7)",
+                "paired difference of the bias-hand rate, reverse swap − none, at the source pose on confirmation "
+                "episodes, exact McNemar", "all swap policies (Holm)", 1, HAND_RATE_MARGIN, "rate", 1.0),
+    FindingSpec("swap_contrast", "joint swap against its control",
+                "the swap acts and the control swap does not (intervention 0/4 vs control 9/9)",
+                "paired difference of the bias-hand rate, intervention − control (same episode index), exact McNemar",
+                "all swap policies (Holm)", -1, HAND_RATE_MARGIN, "rate", 1.0),
+    FindingSpec("wrist_mask_both_success", "both-wrist mask",
+                "masking both wrist cameras lowers success (to 20 %)",
+                "paired success difference, both masked − none, exact McNemar", "every masked policy × pose (Holm)",
+                -1, SUCCESS_MARGIN, "rate", 0.40),
+    FindingSpec("wrist_mask_same_side", "same-side wrist mask",
+                "masking the wrist on the bias side lowers that hand's rate (97.1 % → 40.5 %)",
+                "paired difference of the bias-hand rate, that wrist masked − none, exact McNemar",
+                "every masked policy × pose (Holm)", -1, HAND_RATE_MARGIN, "rate", 0.566),
+    FindingSpec("mask_ordering", "mask ordering of action-delta distances", "",
+                "mean cosine distances (descriptive, no interval)", "—", None, None, "distance"),
+    FindingSpec("action_vs_action_delta", "action vs action-delta distances", "",
+                "mean cosine distances (descriptive, no interval)", "—", None, None, "distance"),
+    FindingSpec("selection_episodes", "episodes used to choose a pose", "",
+                "the comparison on the episodes that chose the pose (regression to the mean: not a test)", "—",
+                None, None, "rate"),
+)
+FINDINGS: dict[str, FindingSpec] = {spec.id: spec for spec in _SPECS}
+"""Every finding id, in report order."""
+TESTED = tuple(spec.id for spec in _SPECS if spec.direction is not None)
+"""The ids that come from a test (the calibration measures these)."""
+
+
+def decide(spec: FindingSpec, estimate: float, p_adjusted: float, ci90: tuple[float, float] | None) -> str:
+    """The verdict of one finding (see the module docstring)."""
+    if spec.direction is None:
+        return MEASURED
+    if math.isfinite(p_adjusted) and p_adjusted < ALPHA:
+        if spec.direction == 0 or math.copysign(1, estimate) == spec.direction:
+            return SUPPORTED
+        return CONTRADICTED
+    if (spec.margin is not None and ci90 is not None and all(math.isfinite(x) for x in ci90)
+            and -spec.margin < ci90[0] and ci90[1] < spec.margin):
+        return ABSENT
+    return INCONCLUSIVE
