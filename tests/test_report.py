@@ -14,14 +14,15 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from browser import CHROMIUM, chromium
 from typer.testing import CliRunner
 
-from browser import CHROMIUM, chromium
 from handprior.cli import _register, app
 from handprior.embodiment import DEFAULT_POSE
 from handprior.evaluation import store
 from handprior.poses.diversified import diversified_poses
 from handprior.poses.posefile import Pose, PoseSet, save_pose_set
+from handprior.report.verdicts import FINDINGS, VERDICTS
 
 TESTS = Path(__file__).parent
 FAST = ["--cameras", "cam_high", "--image-size", "32", "--no-representations"]
@@ -225,12 +226,15 @@ def test_study_sections_and_findings(report):
     assert sections["augmentation"]["at_pose"]["poses"][0]["pose"] == "default"
     assert {p["name"] for p in sections["pca"]["map"]["points"]} >= {"default", "pose02"}
     findings = sections["findings"]["findings"]
-    topics = {f["topic"] for f in findings}
-    assert {"sample size", "residual hand bias", "paper: pose diversification", "paper: joint swap vs control",
-            "paper: both-wrist mask"} <= topics
-    assert all(f["verdict"] in ("reproduced", "not reproduced", "noise-level", "measured") for f in findings)
-    sample = next(f for f in findings if f["topic"] == "sample size")
-    assert sample["verdict"] == "noise-level" and "quick" in sample["text"]
+    ids = {f["id"] for f in findings}
+    assert {"sample_size", "residual_bias", "diversification", "augmentation", "swap_intervention", "swap_contrast",
+            "wrist_mask_both_success", "wrist_mask_same_side"} <= ids
+    assert all(f["verdict"] in VERDICTS and f["id"] in FINDINGS for f in findings)
+    sample = next(f for f in findings if f["id"] == "sample_size")
+    assert sample["verdict"] == "measured" and "quick" in sample["text"]
+    swap = next(f for f in findings if f["id"] == "swap_intervention")
+    assert swap["n"] > 0 and swap["ci95"] is not None and swap["p_adjusted"] >= swap["p_value"]
+    assert "How to read the verdicts" in report.html
     assert sections["stages"]["stages"]["scripted"]
     manifests = sections["manifests"]["runs"]
     assert len(manifests) == 2 and all(m["manifest"]["pose_set_hash"] for m in manifests)

@@ -48,9 +48,11 @@ class DemoSizes:
         real_episodes: the stand-in real set.
         augment_episodes: each augmentation pose × apple left/right.
         train_steps: optimiser steps of each built-in policy.
-        eval_episodes: each policy × the 17 poses × left/center/right.
-        probe_episodes: swaps and wrist masks, per pose × apple left/right.
-        augment_eval_episodes: before/after at the augmented pose, per location.
+        eval_episodes: each policy × the 17 poses × left/center/right (indices 0..eval_episodes−1: the main
+            evaluation, on which the probes' poses are chosen).
+        probe_episodes: swaps and wrist masks, per pose × apple left/right, on fresh episode indices after the
+            main evaluation's (the confirmation episodes: only these enter the probes' verdicts).
+        augment_eval_episodes: before/after at the augmented pose, per location, fresh indices likewise.
         image_size: camera images, pixels (collection and evaluation).
     """
 
@@ -72,9 +74,14 @@ QUICK = DemoSizes(
 """``demo --quick``: the same pipeline at sizes that finish in about 20 minutes on 2 cores (policies are weak)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
-    train_steps=4000, eval_episodes=7, probe_episodes=10, augment_eval_episodes=20,
+    train_steps=4000, eval_episodes=14, probe_episodes=20, augment_eval_episodes=20,
 )
-"""The paper's dataset sizes (306 coupled, 304 diversified episodes), about 20 rollouts per pose."""
+"""The paper's dataset sizes (306 coupled, 304 diversified episodes). Evaluation sizes from ``handprior plan``
+(docs/report.md, "Sizes of the full demo"): 14 per pose × location detect teleop_default's H_prior +0.25 (A2)
+against 0 with 80 % power after Holm over 3 policies (per-episode H sd 0.38); 20 confirmation episodes per side
+detect the both-wrist mask's 60 → 20 % (40 pairs, 28 needed) and the same-side mask's 87.5 → 31 % (20 pairs, 15
+needed) and the swap's 87.5 → 0 % (8 needed); 20 per location at the augmented pose detect 30 → 75 % (60 pairs,
+24 needed)."""
 
 
 @dataclass
@@ -217,7 +224,7 @@ class Demo:
         self._step("swap_poses", ["poses", "swap", "--base", picks["biased_pose"], "--source", picks["source_pose"],
                                   "--k", 2, "--control", "--both-directions", "--poses", self.poses, "--out", swaps])
         self._step("eval_swap", [
-            *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right",
+            *self._eval_args(self.study_run, self._probe_end(self.sizes.probe_episodes), "left,right",
                              [picks["biased_pose"], picks["source_pose"]]),
             "--interventions", swaps, "--no-representations",
             *self._policy_args(POLICY_DIVERSIFIED_W, POLICY_DIVERSIFIED_H),
@@ -225,7 +232,8 @@ class Demo:
 
     def _probe_masks(self, picks: dict) -> None:
         self._step("eval_masks", [
-            *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [picks["biased_pose"]]),
+            *self._eval_args(self.study_run, self._probe_end(self.sizes.probe_episodes), "left,right",
+                             [picks["biased_pose"]]),
             "--mask", "none,left,right,both", *self._policy_args(POLICY_DIVERSIFIED_W),
         ])
 
@@ -243,9 +251,15 @@ class Demo:
         ])
         self._train(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{self.data / 'augment'}:H"])
         self._step("eval_augment", [
-            *self._eval_args(self.study_run, self.sizes.augment_eval_episodes, "left,center,right", [weak]),
+            *self._eval_args(self.study_run, self._probe_end(self.sizes.augment_eval_episodes), "left,center,right",
+                             [weak]),
             "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_H, POLICY_AUGMENTED_H),
         ])
+
+    def _probe_end(self, confirmation: int) -> int:
+        """``eval --episodes`` of a probe: the store resumes and adds only indices it lacks, so asking for
+        ``eval_episodes + confirmation`` runs the confirmation indices eval_episodes.. on the chosen poses."""
+        return self.sizes.eval_episodes + confirmation
 
     def _pca(self) -> None:
         self._step("pca", [
@@ -255,20 +269,28 @@ class Demo:
         ])
 
     def _report(self, picks: dict) -> Path:
+        ranges = probe_episode_ranges(self.sizes)
+        reverse = self._swap_conditions(picks["source_pose"])
         study = {
             "title": "handprior demo" + (" (quick)" if self.quick else ""),
             "quick": self.quick,
             "pca_png": str(self.out / "pca.png"),
             "pca_json": str(self.out / "pca.json"),
+            "main_episodes": ranges["main"],
             "diversification": {"before": [POLICY_COUPLED_H], "after": [POLICY_DIVERSIFIED_H]},
-            "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H},
+            "wrist": {"before": [POLICY_DIVERSIFIED_H], "after": [POLICY_DIVERSIFIED_W]},
+            "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H,
+                             **ranges["augmentation"]},
             "swap": {"policy": POLICY_DIVERSIFIED_W, "base": picks["biased_pose"], "source": picks["source_pose"],
-                     **self._swap_conditions(picks["biased_pose"])},
+                     **self._swap_conditions(picks["biased_pose"]),
+                     "reverse": reverse.get("intervention"), "reverse_control": reverse.get("control"),
+                     **ranges["probes"]},
+            "wrist_masks": ranges["probes"],
             "notes": [
                 f"sizes: {json.dumps(asdict(self.sizes))}",
                 "picks (read from the measurements): " + json.dumps(picks),
-            ] + (["quick mode: small samples and briefly trained policies; the picks and differences are "
-                  "noise-level unless their intervals say otherwise"] if self.quick else []),
+            ] + (["quick mode: small samples and briefly trained policies; most verdicts are inconclusive "
+                  "(each finding gives the n it would need)"] if self.quick else []),
         }
         study_path = self._save_json("study.json", study)
         report = self.out / "report.html"
@@ -296,6 +318,18 @@ class Demo:
         path = self.out / name
         path.write_text(json.dumps(doc, indent=2) + "\n")
         return path
+
+
+def probe_episode_ranges(sizes: DemoSizes) -> dict:
+    """Half-open episode-index ranges: ``main`` (the main evaluation, which chooses the probes' poses), and for
+    the probes (swaps, wrist masks) and the augmentation their selection (= main) and confirmation ranges."""
+    main = [0, sizes.eval_episodes]
+
+    def confirmed(n: int) -> dict:
+        return {"selection_episodes": main, "confirmation_episodes": [sizes.eval_episodes, sizes.eval_episodes + n]}
+
+    return {"main": main, "probes": confirmed(sizes.probe_episodes),
+            "augmentation": confirmed(sizes.augment_eval_episodes)}
 
 
 class DemoStepFailed(RuntimeError):

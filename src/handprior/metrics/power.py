@@ -16,6 +16,7 @@ pass ``alpha / m`` to plan for the worst case) and power 1 − β (default 80 %)
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -23,6 +24,9 @@ from scipy import optimize, stats
 
 DEFAULT_ALPHA = 0.05
 DEFAULT_POWER = 0.80
+DEFAULT_H_SD = 0.38
+"""Per-episode H standard deviation within a cell × apple side assumed when none is given: a policy that picks
+either hand at random, with H ≈ ±0.35 by hand and 0.15 of noise (the calibration's episode model)."""
 
 
 @lru_cache(maxsize=64)
@@ -137,3 +141,47 @@ def omnibus_mde(n_total: int, n_groups: int, pooled: float, alpha: float = DEFAU
     critical = stats.chi2.ppf(1 - alpha, df)
     lam = optimize.brentq(lambda x: stats.ncx2.sf(critical, df, x) - power, 1e-6, 1e4)
     return math.sqrt(lam * pooled * (1 - pooled) / n_total)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How many episodes a comparison needs.
+
+    Attributes:
+        units: what the test counts (pairs, episodes per group, episodes per apple side).
+        needed: that many in all, at the given level and power.
+        per_pose_side: episodes per pose × apple side (``needed`` spread over the poses and sides compared).
+        power: the exact (paired) or approximate power at ``needed``.
+        assumptions: what the computation assumes, in words.
+    """
+
+    units: str
+    needed: int
+    per_pose_side: int
+    power: float
+    assumptions: str
+
+
+def plan_success(difference: float, baseline: float, paired: bool = True, poses: int = 1, sides: int = 2,
+                 alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER) -> Plan:
+    """Episodes to detect a success difference (after − before = ``difference``) from ``baseline``."""
+    if paired:
+        n = paired_sample_size(difference, baseline, alpha, power)
+        if n is None:
+            raise ValueError("more than 5000 pairs would be needed")
+        return Plan("pairs (episode k of both conditions)", n, math.ceil(n / (poses * sides)),
+                    paired_power(n, baseline, difference, alpha),
+                    f"exact McNemar, two-sided α = {alpha:g}; the members of a pair succeed independently (the worst "
+                    "case: pairs that share a seed are usually positively correlated and need fewer)")
+    n = unpaired_sample_size(difference, baseline, alpha, power)
+    return Plan("episodes per group", n, math.ceil(n / (poses * sides)), power,
+                f"two-proportion test on Cohen's h (normal approximation), two-sided α = {alpha:g}")
+
+
+def plan_h(difference: float, sd: float, against_zero: bool = False, alpha: float = DEFAULT_ALPHA,
+           power: float = DEFAULT_POWER) -> Plan:
+    """Episodes per apple side (left and right) of each cell to detect an H_prior difference (or H_prior ≠ 0)."""
+    n = h_sample_size(difference, sd, against_zero, alpha, power)
+    what = "one cell's H_prior against 0" if against_zero else "two cells' H_prior against each other"
+    return Plan("episodes per apple side and cell", n, n, power,
+                f"Welch t of {what}, two-sided α = {alpha:g}; per-episode H sd {sd:g} within a cell × apple side")

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special, stats
 
 from handprior.metrics.paired import mcnemar_exact
 
@@ -120,19 +120,20 @@ def contrast_test(groups: list[np.ndarray], coefficients) -> TestResult:
         return TestResult(estimate, (estimate, estimate), (estimate, estimate), p, n_total, 0.0, math.inf)
     df = variance**2 / float(np.sum(parts**2 / (n - 1)))
     se = math.sqrt(variance)
-    t95, t90 = stats.t.ppf(0.975, df), stats.t.ppf(0.95, df)
+    # scipy.special's t functions: the same distribution as scipy.stats.t without its per-call overhead.
+    t95, t90 = special.stdtrit(df, 0.975), special.stdtrit(df, 0.95)
     return TestResult(
         estimate=estimate,
         ci95=(estimate - t95 * se, estimate + t95 * se),
         ci90=(estimate - t90 * se, estimate + t90 * se),
-        p_value=float(2 * stats.t.sf(abs(estimate) / se, df)),
+        p_value=float(2 * special.stdtr(df, -abs(estimate) / se)),
         n=n_total,
         se=se,
         df=df,
     )
 
 
-DEFAULT_PERMUTATIONS = 2000
+DEFAULT_PERMUTATIONS = 1000
 DEFAULT_PERMUTATION_SEED = 0
 
 
@@ -140,10 +141,11 @@ def homogeneity_permutation_test(outcome, group, block, n_permutations: int = DE
                                  seed: int = DEFAULT_PERMUTATION_SEED) -> TestResult:
     """Do the rates of a binary ``outcome`` differ between ``group``s? (Omnibus: no signed effect.)
 
-    Statistic: Pearson's χ² of the groups × {0, 1} table. p = (1 + #{permuted χ² ≥ observed}) / (1 + B), the
+    Statistic: Pearson's χ² of the groups × {0, 1} table. p = (1 + #{permuted χ² ≥ observed}) / (1 + B) (B = 1000), the
     outcomes permuted within each ``block`` (e.g. apple location × episode index: episodes that share a seed and
     placement), which keeps the test exact under "the group does not matter" whatever the counts or correlations
-    within a block. ``estimate``: the standard deviation of the group rates (unweighted), in rate units.
+    within a block. ``estimate``: the standard deviation of the group rates (unweighted), in rate units;
+    ``ci90``: the range of every group's 90 % Wald interval minus the pooled rate (for an equivalence margin).
     """
     outcome = np.asarray(outcome, dtype=np.float64)
     _, group = np.unique(np.asarray(group), return_inverse=True)
@@ -152,9 +154,12 @@ def homogeneity_permutation_test(outcome, group, block, n_permutations: int = DE
     sizes = np.bincount(group, minlength=n_groups).astype(np.float64)
     rates = np.bincount(group, weights=outcome, minlength=n_groups) / np.maximum(sizes, 1)
     spread = float(np.std(rates)) if n_groups else math.nan
+    # Equivalence: every group's 90 % (Wald) interval within the margin of the pooled rate.
+    half = Z_90 * np.sqrt(rates * (1 - rates) / np.maximum(sizes, 1))
     pooled = float(outcome.mean()) if len(outcome) else math.nan
+    ci90 = (float(np.min(rates - half)) - pooled, float(np.max(rates + half)) - pooled) if n_groups else None
     if n_groups < 2 or pooled in (0.0, 1.0) or not math.isfinite(pooled):
-        return TestResult(spread, None, None, 1.0 if n_groups >= 2 else math.nan, len(outcome), df=n_groups - 1)
+        return TestResult(spread, None, ci90, 1.0 if n_groups >= 2 else math.nan, len(outcome), df=n_groups - 1)
     order = np.argsort(block, kind="stable")
     outcome, group, block = outcome[order], group[order], block[order]
     rng = np.random.default_rng(seed)
@@ -165,7 +170,7 @@ def homogeneity_permutation_test(outcome, group, block, n_permutations: int = DE
     observed = _chi2(np.bincount(group, weights=outcome, minlength=n_groups), sizes, pooled)
     replicates = _chi2(permuted @ onehot, sizes, pooled)
     p = (1 + int(np.sum(replicates >= observed - 1e-9))) / (1 + n_permutations)
-    return TestResult(spread, None, None, p, len(outcome), df=n_groups - 1)
+    return TestResult(spread, None, ci90, p, len(outcome), df=n_groups - 1)
 
 
 def _chi2(successes: np.ndarray, sizes: np.ndarray, pooled: float) -> np.ndarray:

@@ -89,13 +89,9 @@ def pose_dependence(e: Episodes) -> list[Evidence]:
         names = sorted(set(poses.tolist()))
         rates = {s: float(success[poses == s].mean()) for s in names}
         pooled = float(success.mean())
-        # Equivalence: every pose's 90 % interval of its rate lies within the margin of the pooled rate.
-        bounds = np.array([contrast_test([success[poses == s]], [1.0]).ci90 for s in names])
-        ci90 = (float(np.min(bounds[:, 0])) - pooled, float(np.max(bounds[:, 1])) - pooled)
         worst, best = min(names, key=rates.get), max(names, key=rates.get)
         detail = (f"{policy}: success {_pct(rates[worst])} at {worst} to {_pct(rates[best])} at {best} over "
                   f"{len(names)} poses (SD across poses {100 * result.estimate:.1f} points, {result.n} episodes)")
-        result = TestResult(result.estimate, None, ci90, result.p_value, result.n, df=result.df)
         out.append(Evidence("pose_dependence", policy, [result], detail,
                             mde=partial(omnibus_mde, result.n, len(names), pooled)))
     return out

@@ -117,7 +117,8 @@ def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: boo
 
 
 def _verdict_text(verdict: str, spec, p: float, p_adjusted: float, m: int, where: str) -> str:
-    tested = f"p = {_p(p)}{where}, Holm-adjusted over {m} test{'s' if m != 1 else ''} ({spec.family}) {_p(p_adjusted)}"
+    tested = (f"p {_p(p)}{where}, Holm-adjusted over {m} test{'s' if m != 1 else ''} ({spec.family}): "
+              f"p {_p(p_adjusted)}")
     margin = "" if spec.margin is None else _effect(spec.margin, spec.unit)
     if verdict == SUPPORTED:
         return f"Supported: significant in the paper's direction ({tested})."
@@ -149,8 +150,8 @@ def _effect(x: float, unit: str) -> str:
 
 def _p(p: float) -> str:
     if not math.isfinite(p):
-        return "—"
-    return "< 0.001" if p < 0.001 else f"{p:.3g}"
+        return "= —"
+    return "< 0.001" if p < 0.001 else f"= {p:.3g}"
 
 
 def _number(x) -> float | None:

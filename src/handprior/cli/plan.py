@@ -1,0 +1,59 @@
+"""``handprior plan``: how many episodes a comparison needs to detect an effect with 80 % power."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from typing import Optional
+
+import typer
+
+from handprior.cli import app
+from handprior.cli._common import err, input_errors
+from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_H_SD, DEFAULT_POWER, plan_h, plan_success
+
+
+@app.command()
+def plan(
+    success_difference: Optional[float] = typer.Option(None, "--success-difference", help="D: success rate after − "
+                                                       "before to detect (e.g. 0.30)."),
+    h_difference: Optional[float] = typer.Option(None, "--h-difference", help="E: H_prior difference to detect "
+                                                 "(e.g. 0.10)."),
+    baseline: float = typer.Option(0.5, "--baseline", min=0.0, max=1.0, help="Success rate before (with "
+                                   "--success-difference)."),
+    unpaired: bool = typer.Option(False, "--unpaired", help="Independent groups instead of pairs (episode k of both "
+                                  "conditions shares seed and placement: paired is the default)."),
+    poses: int = typer.Option(1, "--poses", min=1, help="Poses the compared episodes spread over."),
+    sides: int = typer.Option(2, "--sides", min=1, help="Apple sides per pose (left, right)."),
+    h_sd: float = typer.Option(DEFAULT_H_SD, "--h-sd", min=1e-6, help="Per-episode H sd within a cell × apple side "
+                               "(with --h-difference; measure it from a pilot run)."),
+    against_zero: bool = typer.Option(False, "--against-zero", help="One cell's H_prior against 0 instead of two "
+                                      "cells against each other."),
+    family: int = typer.Option(1, "--family", min=1, help="Tests corrected together (Holm): plans at α / family."),
+    alpha: float = typer.Option(DEFAULT_ALPHA, "--alpha", min=1e-6, max=0.5, help="Two-sided level."),
+    power: float = typer.Option(DEFAULT_POWER, "--power", min=0.5, max=0.999, help="Power."),
+    as_json: bool = typer.Option(False, "--json", help="Print only JSON on stdout."),
+) -> None:
+    """Episodes per pose × apple side needed to detect a success difference D (paired or not) or an H_prior
+    difference E with the report's own tests."""
+    if (success_difference is None) == (h_difference is None):
+        err.print("give exactly one of --success-difference and --h-difference")
+        raise typer.Exit(2)
+    level = alpha / family
+    with input_errors():
+        if success_difference is not None:
+            result = plan_success(success_difference, baseline, not unpaired, poses, sides, level, power)
+        else:
+            result = plan_h(h_difference, h_sd, against_zero, level, power)
+    doc = {"schema": "handprior.plan/1", **asdict(result), "alpha": alpha, "family": family, "target_power": power}
+    if as_json:
+        typer.echo(json.dumps(doc, allow_nan=False))
+        return
+    effect = (f"a success difference of {success_difference:+.2f} from {baseline:.2f}" if success_difference is not None
+              else f"an H_prior difference of {h_difference:.2f}")
+    typer.echo(f"To detect {effect} with {power:.0%} power at α = {alpha:g}"
+               + (f"/{family}" if family > 1 else "") + f": {result.needed} {result.units}"
+               + (f", i.e. {result.per_pose_side} episodes per pose × apple side over {poses} pose(s) × {sides} "
+                  "side(s)" if success_difference is not None else "")
+               + f" (power there {result.power:.3f}).")
+    typer.echo(f"Assumes: {result.assumptions}.")
