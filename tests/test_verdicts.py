@@ -210,3 +210,45 @@ def test_swap_verdicts_use_only_confirmation_episodes(hand_written):
     assert swap["n"] <= 20 and "episodes 10–29" in swap["text"], "20 left-target pairs at most, indices 10..29"
     selection = next(f for f in findings if f["id"] == "selection_episodes")
     assert selection["verdict"] == MEASURED and "10/10" in selection["text"] and "episodes 0–9" in selection["text"]
+
+
+# --- the demo tests chosen poses on fresh episodes ---------------------------------------------------------------
+
+
+def test_the_demo_probes_run_on_episode_indices_the_picks_did_not_see(tmp_path, monkeypatch):
+    from handprior.demo import FULL, Demo, probe_episode_ranges
+    from handprior.embodiment import DEFAULT_POSE
+    from handprior.poses.posefile import Pose, PoseSet, save_pose_set
+    from handprior.report.study import load_study
+
+    steps = {}
+    monkeypatch.setattr(Demo, "_step", lambda self, name, args: steps.setdefault(name, [str(a) for a in args]))
+    demo = Demo(tmp_path, FULL, quick=False, workers=1, log=lambda _: None)
+    picks = {"biased_pose": "teleop_default", "source_pose": "right_sim", "weakest_pose": "right_real"}
+    demo._evaluate_main()
+    demo._probe_swap(picks)
+    demo._probe_masks(picks)
+    demo._augment(picks)
+
+    def episodes(step: str) -> int:
+        return int(steps[step][steps[step].index("--episodes") + 1])
+
+    assert episodes("eval_main") == FULL.eval_episodes
+    assert episodes("eval_swap") == episodes("eval_masks") == FULL.eval_episodes + FULL.probe_episodes
+    assert episodes("eval_augment") == FULL.eval_episodes + FULL.augment_eval_episodes
+    (tmp_path / "poses").mkdir()
+    save_pose_set(PoseSet([
+        Pose(name, DEFAULT_POSE, {"method": "swap", "base": base, "control": control})
+        for name, base, control in (("t+swap", "teleop_default", False), ("t+ctrl", "teleop_default", True),
+                                    ("r+swap", "right_sim", False), ("r+ctrl", "right_sim", True))]),
+        tmp_path / "poses" / "swaps.json")
+    demo._report(picks)
+    study = load_study(tmp_path / "study.json")
+    ranges = probe_episode_ranges(FULL)
+    main = (0, FULL.eval_episodes)
+    assert study.main_episodes == main == tuple(ranges["main"])
+    for probe in (study.swap, study.wrist_masks, study.augmentation):
+        assert probe.selection_episodes == main, "the picks were made on the main evaluation"
+        lo, hi = probe.confirmation_episodes
+        assert lo == FULL.eval_episodes and hi > lo, "confirmation indices start after every selection index"
+    assert (study.swap.reverse, study.swap.reverse_control) == ("r+swap", "r+ctrl")

@@ -60,13 +60,18 @@ def paired_power(n: int, baseline: float, difference: float, alpha: float = DEFA
     return mcnemar_power(n, *independent_pair_rates(baseline, baseline + difference), alpha)
 
 
-def paired_sample_size(difference: float, baseline: float, alpha: float = DEFAULT_ALPHA,
-                       power: float = DEFAULT_POWER, limit: int = 5000) -> int | None:
-    """Smallest number of pairs whose exact power reaches ``power`` (``None``: not within ``limit``)."""
+def _treatment_rate(baseline: float, difference: float) -> float:
     treatment = baseline + difference
     if not (0 <= baseline <= 1 and 0 <= treatment <= 1) or difference == 0:
         raise ValueError(f"baseline {baseline} and baseline + difference {treatment} must be rates in [0, 1], "
                          "and the difference non-zero")
+    return treatment
+
+
+def paired_sample_size(difference: float, baseline: float, alpha: float = DEFAULT_ALPHA,
+                       power: float = DEFAULT_POWER, limit: int = 5000) -> int | None:
+    """Smallest number of pairs whose exact power reaches ``power`` (``None``: not within ``limit``)."""
+    treatment = _treatment_rate(baseline, difference)
     p10, p01 = independent_pair_rates(baseline, treatment)
     psi = p10 + p01
     za, zb = stats.norm.ppf(1 - alpha / 2), stats.norm.ppf(power)
@@ -99,11 +104,11 @@ def cohens_h(baseline: float, treatment: float) -> float:
 
 def unpaired_sample_size(difference: float, baseline: float, alpha: float = DEFAULT_ALPHA,
                          power: float = DEFAULT_POWER) -> int:
-    """Episodes per group for two independent groups (two-proportion test on Cohen's h)."""
-    h = abs(cohens_h(baseline, baseline + difference))
-    if h == 0:
-        raise ValueError("the difference must be non-zero")
-    return math.ceil(((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) / h) ** 2)
+    """Episodes per group for two independent groups (two-proportion test on Cohen's h: 2 asin √p̂ has variance
+    1/n per group, so the difference has 2/n)."""
+    treatment = _treatment_rate(baseline, difference)
+    h = abs(cohens_h(baseline, treatment))
+    return math.ceil(2 * ((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) / h) ** 2)
 
 
 def contrast_mde(se: float, df: float, alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER) -> float:

@@ -222,7 +222,14 @@ def augmentation(e: Episodes) -> list[Evidence]:
     a = e.study.augmentation
     if a is None:
         return []
-    return [_success_comparison(e, "augmentation", a.before, a.after, [a.pose], a.confirmation_episodes, 1)]
+    out = [_success_comparison(e, "augmentation", a.before, a.after, [a.pose], a.confirmation_episodes, 1)]
+    if a.selection_episodes:
+        chosen = e.chosen(a.before, a.pose, episodes=a.selection_episodes) & np.isfinite(e.labels.success)
+        k, n = int(e.labels.success[chosen].sum()), int(chosen.sum())
+        out.append(Evidence("selection_episodes", f"{a.before} at {a.pose}", [],
+                            f"{a.before} at {a.pose}, the episodes that chose this pose as the weakest"
+                            f"{_range_text(a.selection_episodes)}: success {k}/{n}"))
+    return out
 
 
 def bias_hand_measure(e: Episodes, policy: str, pose: str, episodes: EpisodeRange | None) -> str:
