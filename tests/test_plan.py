@@ -9,7 +9,13 @@ import pytest
 from typer.testing import CliRunner
 
 from handprior.cli import _register, app
-from handprior.metrics.power import mcnemar_power, paired_mde, paired_power, plan_h, plan_success
+from handprior.metrics.power import (
+    mcnemar_power,
+    paired_mde,
+    paired_power,
+    plan_h,
+    plan_success,
+)
 from handprior.metrics.significance import paired_proportions
 
 _register()

@@ -10,7 +10,13 @@ import typer
 
 from handprior.cli import app
 from handprior.cli._common import err, input_errors
-from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_H_SD, DEFAULT_POWER, plan_h, plan_success
+from handprior.metrics.power import (
+    DEFAULT_ALPHA,
+    DEFAULT_H_SD,
+    DEFAULT_POWER,
+    plan_h,
+    plan_success,
+)
 
 
 @app.command()

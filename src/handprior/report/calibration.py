@@ -22,7 +22,13 @@ import numpy as np
 from handprior.metrics.cells import EpisodeLabels
 from handprior.report.evidence import PAPER_BIAS_POSE
 from handprior.report.findings import study_findings
-from handprior.report.study import Augmentation, Diversification, Study, Swap, WristMasks
+from handprior.report.study import (
+    Augmentation,
+    Diversification,
+    Study,
+    Swap,
+    WristMasks,
+)
 from handprior.report.verdicts import CLAIMS, CONTRADICTED, SUPPORTED, TESTED
 
 COUPLED, DIVERSE_H, DIVERSE_W, AUGMENTED = "coupled_H", "diversified_H", "diversified_W", "augmented_H"
