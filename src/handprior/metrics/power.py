@@ -190,3 +190,15 @@ def plan_h(difference: float, sd: float, against_zero: bool = False, alpha: floa
     what = "one cell's H_prior against 0" if against_zero else "two cells' H_prior against each other"
     return Plan("episodes per apple side and cell", n, n, power,
                 f"Welch t of {what}, two-sided α = {alpha:g}; per-episode H sd {sd:g} within a cell × apple side")
+
+
+def interaction_mde(total_weight: float, df: int, pooled: float, alpha: float = DEFAULT_ALPHA,
+                    power: float = DEFAULT_POWER) -> float:
+    """The RMS interaction (rate units, at the pooled rate) that the arcsine interaction χ² with ``df`` degrees of
+    freedom detects with ``power``: λ = Σw · δ_y², δ_rate ≈ 2 √(p̄(1−p̄)) · δ_y (Σw: the fit's total weight)."""
+    if df < 1 or total_weight <= 0:
+        return math.nan
+    pooled = min(max(pooled, 0.05), 0.95) if math.isfinite(pooled) else 0.5
+    critical = stats.chi2.ppf(1 - alpha, df)
+    lam = optimize.brentq(lambda x: stats.ncx2.sf(critical, df, x) - power, 1e-6, 1e5)
+    return 2 * math.sqrt(pooled * (1 - pooled)) * math.sqrt(lam / total_weight)

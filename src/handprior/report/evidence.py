@@ -18,7 +18,7 @@ import numpy as np
 
 from handprior.evaluation.store import CONDITION_NONE
 from handprior.metrics.cells import EpisodeLabels
-from handprior.metrics.power import contrast_mde, omnibus_mde, paired_mde
+from handprior.metrics.power import contrast_mde, interaction_mde, omnibus_mde, paired_mde
 from handprior.metrics.significance import (
     TestResult,
     contrast_test,
@@ -115,7 +115,9 @@ def pose_policy_interaction(e: Episodes) -> list[Evidence]:
     result = interaction_test(k, n)
     detail = (f"{len(common)} poses × {len(policies)} policies ({', '.join(policies)}): RMS interaction "
               f"{100 * result.estimate:.1f} points over {result.n} episodes (χ², {result.df:g} df)")
-    return [Evidence("pose_policy_interaction", "all policies", [result], detail)]
+    pooled = float(k.sum() / n.sum())
+    return [Evidence("pose_policy_interaction", "all policies", [result], detail,
+                     mde=partial(interaction_mde, float(np.sum(4 * n + 2)), int(result.df), pooled))]
 
 
 # --- hand prior --------------------------------------------------------------------------------------------------

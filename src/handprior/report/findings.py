@@ -92,8 +92,9 @@ def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: boo
     if not ev.tests:
         return Finding(ev.id, spec.topic, MEASURED, ev.detail + " (shown apart: not a test).", ev.subject,
                        unit=spec.unit)
-    finite = np.isfinite(adjusted)
-    lead = int(np.nanargmin(adjusted)) if finite.any() else 0
+    raw = np.array([t.p_value for t in ev.tests])
+    # The lead test: the smallest adjusted p, ties (Holm caps at 1) broken by the raw p; NaN last.
+    lead = int(np.lexsort((np.nan_to_num(raw, nan=np.inf), np.nan_to_num(adjusted, nan=np.inf)))[0])
     test = ev.tests[lead]
     p_adjusted = float(adjusted[lead])
     intervals = [t.ci90 for t in ev.tests if t.ci90 is not None]
