@@ -8,8 +8,10 @@ one, in either direction.
 
 * :func:`paired_proportions` — matched binary outcomes (success, a hand's attempt): exact McNemar p, the
   Agresti–Min adjusted interval of the paired difference.
-* :func:`contrast_test` — Σ c_g · mean_g of independent groups (H_prior = ½ μ_ℓ + ½ μ_r, H_target, and their means
-  over poses): Welch's t with the Welch–Satterthwaite degrees of freedom.
+* :func:`contrast_test` — Σ c_g · mean_g of independent groups (H_target and its mean over poses): Welch's t with
+  the Welch–Satterthwaite degrees of freedom.
+* :func:`mirror_rank_test` — H_prior of a cell: Welch's estimate and interval, p from the exact rank test of
+  left-target H against minus right-target H.
 * :func:`homogeneity_permutation_test` — do success rates differ between groups (poses)? χ² statistic, p from
   permutations within blocks (episodes that share a seed), so it is exact whatever the counts.
 * :func:`interaction_test` — does the pose effect differ between policies? Weighted two-way additive fit of the
@@ -131,6 +133,30 @@ def contrast_test(groups: list[np.ndarray], coefficients) -> TestResult:
         se=se,
         df=df,
     )
+
+
+EXACT_RANK_LIMIT = 50
+"""Groups up to this size without ties get the exact Mann–Whitney distribution; larger or tied, the normal one."""
+
+
+def mirror_rank_test(left, right) -> TestResult:
+    """H_prior = ½ mean(left) + ½ mean(right) against 0, where ``left`` / ``right`` are the per-episode H of the
+    left- and right-target episodes of one cell.
+
+    No residual bias means the policy treats the two sides as mirrors: left-target H is distributed as minus
+    right-target H. p: the two-sided Mann–Whitney rank test of ``left`` against ``−right`` (exact under that null,
+    so it keeps its level far in the tail, where a family of 50 poses needs it; Welch's t there rejects ~1.5× too
+    often on the bimodal H of a policy that picks a hand). Estimate and intervals: Welch's (:func:`contrast_test`).
+    """
+    left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
+    left, right = left[np.isfinite(left)], right[np.isfinite(right)]
+    welch = contrast_test([left, right], [0.5, 0.5])
+    if not math.isfinite(welch.p_value):
+        return welch
+    pooled = np.concatenate([left, -right])
+    exact = len(np.unique(pooled)) == len(pooled) and max(len(left), len(right)) <= EXACT_RANK_LIMIT
+    p = stats.mannwhitneyu(left, -right, method="exact" if exact else "asymptotic").pvalue
+    return TestResult(welch.estimate, welch.ci95, welch.ci90, float(p), welch.n, welch.se, welch.df)
 
 
 DEFAULT_PERMUTATIONS = 1000

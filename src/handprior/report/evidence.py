@@ -24,6 +24,7 @@ from handprior.metrics.significance import (
     contrast_test,
     homogeneity_permutation_test,
     interaction_test,
+    mirror_rank_test,
     paired_proportions,
 )
 from handprior.report.analyses import MEASURES, hand_outcome, matched, select
@@ -130,9 +131,8 @@ def _h_at(e: Episodes, policy: str, pose: str, side: str, episodes: EpisodeRange
 
 
 def h_prior_test(e: Episodes, policy: str, pose: str, episodes: EpisodeRange | None) -> TestResult:
-    """H_prior = ½ μ_left + ½ μ_right of one cell, Welch t."""
-    return contrast_test([_h_at(e, policy, pose, "left", episodes), _h_at(e, policy, pose, "right", episodes)],
-                         [0.5, 0.5])
+    """H_prior = ½ μ_left + ½ μ_right of one cell (:func:`~handprior.metrics.significance.mirror_rank_test`)."""
+    return mirror_rank_test(_h_at(e, policy, pose, "left", episodes), _h_at(e, policy, pose, "right", episodes))
 
 
 def _contrast_mde(result: TestResult) -> Callable[[float], float]:

@@ -82,12 +82,15 @@ _SPECS = (
                 0.15),
     FindingSpec("residual_bias", "residual hand bias",
                 "some initial poses carry a residual hand bias H_prior ≠ 0",
-                "per pose, Welch t of H_prior = ½ μ_left + ½ μ_right; the finding reports the pose with the smallest "
-                "adjusted p; absent: every pose's 90 % interval inside ±0.10",
+                "per pose, H_prior = ½ μ_left + ½ μ_right (Welch interval), p from the Mann–Whitney rank test of "
+                "left-target H against minus right-target H (no bias: the sides are mirrors); the finding reports the "
+                "pose with the smallest adjusted p; absent: every pose's 90 % interval inside ±0.10",
                 "every policy × pose (Holm)", 0, H_MARGIN, "H", 0.25),
     FindingSpec("teleop_default_bias", "right-hand bias at teleop_default",
                 "teleop_default shows a residual right-hand bias (H_prior > 0)",
-                "Welch t of H_prior at teleop_default", "all policies (Holm)", 1, H_MARGIN, "H", 0.25),
+                "H_prior at teleop_default (Welch interval), p from the rank test of left-target H against minus "
+                "right-target H; two-sided, so one-sided at 2.5 % in the paper's direction", "all policies (Holm)",
+                1, H_MARGIN, "H", 0.25),
     FindingSpec("target_responsiveness", "target responsiveness",
                 "the first hand follows the apple side (H_target > 0 over the poses)",
                 "Welch t of the mean over poses of H_target = ½ μ_right − ½ μ_left", "all policies (Holm)", 1,
