@@ -85,7 +85,9 @@ def pose_dependence(e: Episodes) -> list[Evidence]:
         if len(set(poses.tolist())) < 2:
             continue
         success = e.labels.success[chosen]
-        block = np.char.add(e.labels.apple_location[chosen], e.labels.episode_index[chosen].astype(str))
+        # Episodes that share a seed and placement: same apple location and episode index.
+        block = np.char.add(np.char.add(e.labels.apple_location[chosen], "|"),
+                            e.labels.episode_index[chosen].astype(str))
         result = homogeneity_permutation_test(success, poses, block)
         names = sorted(set(poses.tolist()))
         rates = {s: float(success[poses == s].mean()) for s in names}
