@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER
+from handprior.metrics.significance import DEFAULT_PERMUTATIONS
 
 SUPPORTED, CONTRADICTED, ABSENT, INCONCLUSIVE, MEASURED = "supported", "contradicted", "absent", "inconclusive", \
     "measured"
@@ -72,8 +73,8 @@ _SPECS = (
     FindingSpec("sample_size", "sample size", "", "episodes per cell (descriptive)", "—", None, None, "episodes"),
     FindingSpec("pose_dependence", "pose-dependent success",
                 "success depends on the initial pose (policy-specific variation)",
-                "χ² homogeneity of success over every pose, p from 2000 permutations within apple location × episode "
-                "index; effect: SD of the poses' success rates", "all policies (Holm over policies)", 0,
+                f"χ² homogeneity of success over every pose, p from {DEFAULT_PERMUTATIONS} permutations within apple "
+                "location × episode index; effect: SD of the poses' success rates", "all policies (Holm over policies)", 0,
                 SUCCESS_MARGIN, "rate", 0.15),
     FindingSpec("pose_policy_interaction", "initial-pose × policy interaction",
                 "the same pose gives markedly different success across policies",
