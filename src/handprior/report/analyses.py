@@ -28,8 +28,6 @@ from handprior.vocabulary import (
     WRIST_MASKS,
 )
 
-ALPHA = 0.05
-"""Significance level of the paired tests in the findings."""
 MEASURES = {
     "right_hand_left_target": ("right", "left"),
     "left_hand_right_target": ("left", "right"),

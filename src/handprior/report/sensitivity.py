@@ -25,11 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from handprior.report import html, tables
-from handprior.report.analyses import ALPHA, Cells
+from handprior.metrics.significance import holm
+from handprior.report.analyses import Cells
 from handprior.report.study import PNG_SIGNATURE, Study, StudyError
+from handprior.report.verdicts import ALPHA, MEASURED
 
 TITLE = "Pose sensitivity"
-MEASURED = "measured"
 PNG_WIDTH = 900
 
 
@@ -110,8 +111,9 @@ def agreement_tests(rows: list[dict]) -> dict:
     top = np.array([r["group"] == "top" for r in usable])
     tests = {"rank_agreement": _spearman_exact(predicted, measured),
              "separation": _separation_exact(np.abs(measured), top)}
-    for name, adjusted in zip(tests, _holm([t["p"] for t in tests.values()])):
-        tests[name]["p_holm"] = adjusted
+    p_values = [np.nan if t["p"] is None else t["p"] for t in tests.values()]
+    for name, adjusted in zip(tests, holm(p_values)):
+        tests[name]["p_holm"] = float(adjusted) if np.isfinite(adjusted) else None
         tests[name]["alpha"] = ALPHA
     return tests
 
@@ -197,17 +199,6 @@ def _separation_exact(values: np.ndarray, top: np.ndarray) -> dict:
     splits = [np.isin(np.arange(n), c) for c in itertools.combinations(range(n), k)]
     null = np.array([values[s].mean() - values[~s].mean() for s in splits])
     return {"statistic": observed, "p": float(np.mean(null >= observed - 1e-12)), "p_min": 1 / len(splits), "n": n}
-
-
-def _holm(p_values: list[float | None]) -> list[float | None]:
-    """Holm's step-down adjusted p values (``None`` entries stay ``None`` and do not count)."""
-    present = sorted((p, i) for i, p in enumerate(p_values) if p is not None)
-    adjusted: list[float | None] = [None] * len(p_values)
-    running = 0.0
-    for rank, (p, i) in enumerate(present):
-        running = max(running, min(1.0, (len(present) - rank) * p))
-        adjusted[i] = running
-    return adjusted
 
 
 def _read_json(study: Study, path: Path, field: str, schema: str) -> dict:
