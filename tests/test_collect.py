@@ -30,7 +30,8 @@ from handprior.data import collect as collect_module
 from handprior.data import video
 from handprior.data.collect import CollectConfig, DemonstrationError, collect_dataset, demonstration_seed
 from handprior.data.lerobot import DatasetError, open_dataset
-from handprior.data.writer import write_v30_copy
+from handprior.data.check import check_dataset
+from handprior.data.v30 import write_v30_copy
 from handprior.embodiment import DOF, JOINT_NAMES, load_embodiment
 from handprior.poses.diversified import diversified_poses
 from handprior.poses.posefile import Pose, PoseSet, save_pose_set
@@ -118,6 +119,7 @@ def test_every_file_of_the_layout_and_equal_frame_counts(collected: Path) -> Non
         for camera in CAMERAS:
             assert video.count_frames(video_path(collected, k, camera)) == row["length"]
     assert not list(collected.glob(".staging/*")), "no staged episode is left behind"
+    assert check_dataset(collected) == [], "a fresh collection is what lerobot and GR00T load unchanged"
 
 
 def test_modality_slices_cover_the_28_dims(collected: Path) -> None:
@@ -180,6 +182,7 @@ def test_reader_and_v30_copy_return_what_was_written(collected: Path, tmp_path: 
             np.testing.assert_array_equal(frames[column][mine], written)
     v30 = open_dataset(write_v30_copy(collected, tmp_path / "v30"))
     assert v30.version == "v3.0"
+    assert check_dataset(v30.root) == []
     assert [{k: e[k] for k in rows[0]} for e in v30.episodes] == rows
     for name, values in v30.read_frames().items():
         np.testing.assert_array_equal(values, frames[name], err_msg=name)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handprior.data import writer
+from handprior.data import v21
 from handprior.data.mixture import (
     DatasetEntry,
     MixtureSampler,
@@ -24,10 +24,10 @@ from handprior.data.mixture import (
 
 def fake_dataset(root: Path, cameras: str) -> Path:
     """A directory with just the meta files the mixture reads (no episodes needed)."""
-    spec = writer.DatasetSpec(20.0, writer.parse_cameras(cameras), (64, 64))
+    spec = v21.DatasetSpec(20.0, v21.parse_cameras(cameras), (64, 64))
     (root / "meta").mkdir(parents=True)
     (root / "meta/info.json").write_text(json.dumps(spec.info(0, 0)))
-    (root / "meta/modality.json").write_text(json.dumps(writer.modality_json(spec.cameras)))
+    (root / "meta/modality.json").write_text(json.dumps(v21.modality_json(spec.cameras)))
     return root
 
 

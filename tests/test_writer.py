@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import os
 import signal
 import subprocess
@@ -17,9 +18,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from handprior.data import video, writer
+from handprior.data import v21, video
 from handprior.fileio import LOCK_FILE
-from handprior.data.writer import DatasetWriter, stage_episode, write_v30_copy
+from handprior.data.staging import stage_episode
+from handprior.data.v30 import write_v30_copy
+from handprior.data.writer import DatasetWriter
 from handprior.embodiment import DOF, JOINT_NAMES, group_slice
 
 from test_video import assert_within_codec_tolerance, smooth_frames
@@ -60,7 +63,8 @@ def dataset(tmp_path_factory) -> tuple[Path, list]:
 
 
 def layout_files(n_episodes: int, cameras) -> set[str]:
-    files = {f"meta/{name}" for name in ("info.json", "episodes.jsonl", "tasks.jsonl", "episodes_stats.jsonl", "modality.json")}
+    files = {f"meta/{name}" for name in ("info.json", "episodes.jsonl", "tasks.jsonl", "episodes_stats.jsonl",
+                                         "modality.json", "stats.json")}
     for k in range(n_episodes):
         files.add(f"data/chunk-000/episode_{k:06d}.parquet")
         files |= {f"videos/chunk-000/observation.images.{c}/episode_{k:06d}.mp4" for c in cameras}
@@ -137,10 +141,10 @@ def test_info_json(dataset) -> None:
 def test_episode_rows_and_tasks(dataset) -> None:
     root, episodes = dataset
     rows = read_jsonl(root / "meta/episodes.jsonl")
-    assert read_jsonl(root / "meta/tasks.jsonl") == [{"task_index": 0, "task": writer.DEFAULT_TASK}]
+    assert read_jsonl(root / "meta/tasks.jsonl") == [{"task_index": 0, "task": v21.DEFAULT_TASK}]
     for row, (_, _, _, metadata) in zip(rows, episodes):
-        assert row["tasks"] == [writer.DEFAULT_TASK]
-        for field in writer.REQUIRED_EPISODE_FIELDS:
+        assert row["tasks"] == [v21.DEFAULT_TASK]
+        for field in v21.REQUIRED_EPISODE_FIELDS:
             assert row[field] == metadata[field]
 
 
@@ -187,6 +191,23 @@ def test_episode_stats(dataset) -> None:
         assert 0 <= np.min(high["min"]) <= np.max(high["max"]) <= 1
         assert set(stats) == {"observation.state", "action", "timestamp", "frame_index", "episode_index", "index",
                               "task_index", *(f"observation.images.{c}" for c in WRIST_SET)}
+        values = np.sort(images["cam_high"].reshape(-1, 3), axis=0)
+        for stat in ("q01", "q50", "q99"):  # exact: the smallest 8-bit value whose cumulative share reaches q
+            rank = np.ceil(int(stat[1:]) / 100 * len(values)).astype(int) - 1
+            np.testing.assert_allclose(np.ravel(high[stat]), values[rank] / 255)
+        np.testing.assert_allclose(stats["observation.state"]["q90"], np.quantile(states, 0.9, axis=0), rtol=1e-6)
+
+
+def test_dataset_stats_json_has_what_groot_needs(dataset) -> None:
+    root, episodes = dataset
+    stats = json.loads((root / "meta/stats.json").read_text())
+    states = np.concatenate([e[0] for e in episodes])
+    for feature in ("observation.state", "action"):
+        assert {"min", "max", "mean", "std", "q01", "q99"} <= set(stats[feature])
+        assert all(len(stats[feature][s]) == DOF for s in ("min", "max", "mean", "std", "q01", "q99"))
+    np.testing.assert_allclose(stats["observation.state"]["min"], states.min(axis=0))
+    np.testing.assert_allclose(stats["observation.state"]["std"], states.std(axis=0), rtol=1e-4, atol=1e-6)
+    assert (np.array(stats["observation.state"]["q01"]) <= np.array(stats["observation.state"]["q99"])).all()
 
 
 def test_modality_slices_cover_the_28_dims(dataset) -> None:
@@ -241,7 +262,7 @@ def test_close_with_a_missing_episode_raises(tmp_path: Path) -> None:
     w.add_episode(*make_episode(5, 1), episode_index=1)
     with pytest.raises(RuntimeError, match=r"episodes \[1\].*episode 0 never arrived"):
         w.close()
-    assert not (tmp_path / "gap" / writer.STAGING).exists() or not any((tmp_path / "gap" / writer.STAGING).iterdir())
+    assert not (tmp_path / "gap" / v21.STAGING).exists() or not any((tmp_path / "gap" / v21.STAGING).iterdir())
 
 
 def test_simulated_crash_is_repaired_and_resumed(tmp_path: Path) -> None:
@@ -252,7 +273,7 @@ def test_simulated_crash_is_repaired_and_resumed(tmp_path: Path) -> None:
             w.add_episode(*make_episode(lengths[k], k))
     # What a kill -9 during the commit of episode 2 can leave: its files renamed into place, its stats line,
     # a torn episodes.jsonl line, temporary files, a staging directory, and info.json totals of the past.
-    staged = stage_episode(root, writer.DatasetSpec(FPS, WRIST_SET, SIZE), 2, *make_episode(lengths[2], 2))
+    staged = stage_episode(root, v21.DatasetSpec(FPS, WRIST_SET, SIZE), 2, *make_episode(lengths[2], 2))
     for camera in WRIST_SET:
         key = f"observation.images.{camera}"
         os.replace(staged.staging_dir / f"{key}.mp4", root / f"videos/chunk-000/{key}/episode_000002.mp4")
@@ -430,9 +451,9 @@ def test_v30_copy(dataset, tmp_path: Path) -> None:
     data = pq.read_table(dst / "data/chunk-000/file-000.parquet")
     episodes = pq.read_table(dst / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
     v21_rows = read_jsonl(src / "meta/episodes.jsonl")
-    for row, v21 in zip(episodes, v21_rows):
+    for row, source_row in zip(episodes, v21_rows):
         k = row["episode_index"]
-        for field, value in v21.items():
+        for field, value in source_row.items():
             assert row[field] == value
         part = data.slice(row["dataset_from_index"], row["dataset_to_index"] - row["dataset_from_index"])
         assert part.equals(pq.read_table(src / f"data/chunk-000/episode_{k:06d}.parquet"))
@@ -446,6 +467,11 @@ def test_v30_copy(dataset, tmp_path: Path) -> None:
             v21_frames = video.decode_frames(src / f"videos/chunk-000/{key}/episode_{k:06d}.mp4")
             np.testing.assert_array_equal(frames, v21_frames)
         assert np.asarray(row["stats/observation.images.cam_high/mean"]).shape == (3, 1, 1)
+        for stat in ("q01", "q10", "q50", "q90", "q99"):  # the per-episode quantiles lerobot 0.4 writes
+            assert np.asarray(row[f"stats/observation.images.cam_high/{stat}"]).shape == (3, 1, 1)
+            states = column_matrix(part, "observation.state")
+            np.testing.assert_allclose(row[f"stats/observation.state/{stat}"],
+                                       np.quantile(states, int(stat[1:]) / 100, axis=0), rtol=1e-6, atol=1e-7)
 
     stats = json.loads((dst / "meta/stats.json").read_text())
     all_states = column_matrix(data, "observation.state")
@@ -453,18 +479,32 @@ def test_v30_copy(dataset, tmp_path: Path) -> None:
     np.testing.assert_allclose(stats["observation.state"]["std"], all_states.std(axis=0), rtol=1e-4, atol=1e-6)
     assert stats["observation.state"]["count"] == [sum(LENGTHS)]
     tasks = pq.read_table(dst / "meta/tasks.parquet")
-    assert tasks.to_pylist() == [{"task_index": 0, "task": writer.DEFAULT_TASK}]
+    assert tasks.to_pylist() == [{"task_index": 0, "task": v21.DEFAULT_TASK}]
     assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["task"]
 
     with pytest.raises(ValueError, match="exists and is not empty"):
         write_v30_copy(src, dst)
 
 
+def test_v30_copy_of_a_dataset_without_quantiles_computes_them(dataset, tmp_path: Path) -> None:
+    src, _ = dataset
+    old = tmp_path / "old"
+    shutil.copytree(src, old)
+    rows = read_jsonl(old / "meta/episodes_stats.jsonl")
+    stripped = [{**r, "stats": {f: {k: v for k, v in s.items() if not k.startswith("q")} for f, s in r["stats"].items()}}
+                for r in rows]
+    (old / "meta/episodes_stats.jsonl").write_text("".join(json.dumps(r) + "\n" for r in stripped))
+    dst = write_v30_copy(old, tmp_path / "v30")
+    episodes = pq.read_table(dst / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    for row, original in zip(episodes, rows):
+        np.testing.assert_allclose(row["stats/observation.state/q10"], original["stats"]["observation.state"]["q10"])
+        assert np.asarray(row["stats/observation.images.cam_left_wrist/q90"]).shape == (3, 1, 1)
+    assert "q99" in json.loads((dst / "meta/stats.json").read_text())["action"]
+
+
 def test_v30_copy_refuses_inconsistent_sources(dataset, tmp_path: Path) -> None:
     src, _ = dataset
     copy = tmp_path / "copy"
-    import shutil
-
     shutil.copytree(src, copy)
     (copy / "videos/chunk-000/observation.images.cam_left_wrist/episode_000001.mp4").unlink()
     with pytest.raises(ValueError, match="episode_000001.mp4"):

@@ -43,17 +43,8 @@ def temporary_path(path: str | Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(3)}{PARTIAL_SUFFIX}")
 
 
-def fsync_directory(directory: str | Path) -> None:
-    """Make the directory's entries (files created, renamed or deleted in it) durable."""
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def fsync_file(path: str | Path) -> None:
-    """Flush a closed file's content to disk."""
+def fsync_path(path: str | Path) -> None:
+    """Flush a closed file's content, or a directory's entries (files created, renamed or deleted in it), to disk."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -66,10 +57,10 @@ def move_into_place(src: str | Path, dst: str | Path, durable: bool = True) -> N
     directory of ``dst`` after (a crash may then leave ``src`` behind as well, never lose ``dst``)."""
     src, dst = Path(src), Path(dst)
     if durable:
-        fsync_file(src)
+        fsync_path(src)
     os.replace(src, dst)
     if durable:
-        fsync_directory(dst.parent)
+        fsync_path(dst.parent)
 
 
 @contextlib.contextmanager
@@ -129,7 +120,7 @@ def append_line(path: str | Path, line: str) -> None:
     finally:
         os.close(fd)
     if created:
-        fsync_directory(path.parent)
+        fsync_path(path.parent)
 
 
 class LockHeldError(RuntimeError):

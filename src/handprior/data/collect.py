@@ -26,7 +26,7 @@ and settings (:meth:`CollectConfig.settings`); otherwise the run is refused.
 
 Parallelism. ``workers > 1`` runs demonstrations in spawned processes, each single-threaded with one env and one
 expert reused for all its demonstrations; each worker encodes its episode into the dataset's staging area
-(:func:`~handprior.data.writer.stage_episode`) and the parent's one :class:`~handprior.data.writer.DatasetWriter`
+(:func:`~handprior.data.staging.stage_episode`) and the parent's one :class:`~handprior.data.writer.DatasetWriter`
 commits them in ``episode_index`` order. ``workers == 1`` runs in the calling process.
 
 Test hook: tests replace :func:`run_demonstration` (e.g. with ``monkeypatch``) to make chosen attempts fail;
@@ -52,15 +52,9 @@ import numpy as np
 from handprior import CONTROL_HZ
 from handprior.data import video
 from handprior.data.lerobot import open_dataset
-from handprior.data.writer import (
-    EPISODES,
-    DatasetSpec,
-    DatasetWriter,
-    StagedEpisode,
-    parse_cameras,
-    stage_episode,
-    video_file,
-)
+from handprior.data.staging import StagedEpisode, stage_episode
+from handprior.data.v21 import EPISODES, DatasetSpec, parse_cameras, video_file
+from handprior.data.writer import DatasetWriter
 from handprior.embodiment import DOF, group_slice
 from handprior.vocabulary import APPLE_LOCATIONS
 from handprior.threads import make_single_threaded
@@ -80,7 +74,6 @@ MAX_START_DRAWS = 100
 """Jittered start poses drawn per demonstration before giving up on finding a feasible one."""
 JITTER_STREAM = 1
 """Second seed word of the start-pose jitter generator: keeps it independent of the env's and the expert's."""
-"""Set in every worker before mujoco loads (LP_NUM_THREADS: Mesa llvmpipe), so N workers use N cores."""
 
 
 class DemonstrationError(ValueError):

@@ -42,6 +42,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from handprior.data import v21, v30
 from handprior.embodiment import DOF
 from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS
 
@@ -51,10 +52,6 @@ VECTOR_COLUMNS = (STATE, ACTION)
 """28-D columns every dataset must carry."""
 INDEX_COLUMNS = ("timestamp", "frame_index", "episode_index", "task_index")
 
-_V2_DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
-_V2_VIDEO_PATH = "videos/chunk-{episode_chunk:03d}/{video_key}/episode_{episode_index:06d}.mp4"
-_V3_DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
-_V3_VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 
 
 class DatasetError(ValueError):
@@ -63,7 +60,7 @@ class DatasetError(ValueError):
 
 def is_dataset_dir(path: str | Path) -> bool:
     """Whether ``path`` is a LeRobot dataset root (has ``meta/info.json``)."""
-    return (Path(path) / "meta" / "info.json").is_file()
+    return (Path(path) / v21.INFO).is_file()
 
 
 def parse_field_map(specs: str | Iterable[str] | None) -> dict[str, str]:
@@ -192,7 +189,7 @@ class LeRobotDataset:
             missing = [c for c in columns.values() if episode.get(c) is None]
             if missing:
                 raise DatasetError(f"{self._episodes_file()}: episode {episode_index} lacks {missing[0]}")
-            template = self.info.get("video_path") or _V3_VIDEO_PATH
+            template = self.info.get("video_path") or v30.VIDEO_PATH
             path = self.root / template.format(
                 video_key=original,
                 chunk_index=int(episode[columns["chunk_index"]]),
@@ -200,7 +197,7 @@ class LeRobotDataset:
             )
             start, end = float(episode[columns["from_timestamp"]]), float(episode[columns["to_timestamp"]])
         else:
-            template = self.info.get("video_path") or _V2_VIDEO_PATH
+            template = self.info.get("video_path") or v21.VIDEO_PATH
             path = self.root / template.format(
                 video_key=original, episode_chunk=self._chunk(episode_index), episode_index=episode_index
             )
@@ -222,20 +219,20 @@ class LeRobotDataset:
         return reverse.get(name, name)
 
     def _episodes_file(self) -> str:
-        return str(self.root / "meta" / ("episodes" if self.is_v3 else "episodes.jsonl"))
+        return str(self.root / (v30.EPISODES_DIR if self.is_v3 else v21.EPISODES))
 
     def _chunk(self, episode_index: int) -> int:
-        return episode_index // int(self.info.get("chunks_size") or 1000)
+        return episode_index // int(self.info.get("chunks_size") or v21.CHUNKS_SIZE)
 
     def _frames_by_episode(self, wanted: list[int]) -> Iterator[tuple[int, tuple[str, dict[str, np.ndarray]]]]:
         """Yield ``(episode_index, (file, columns))`` for each wanted episode, reading each data file once."""
         if not self.is_v3:
-            template = self.info.get("data_path") or _V2_DATA_PATH
+            template = self.info.get("data_path") or v21.DATA_PATH
             for k in wanted:
                 path = self.root / template.format(episode_chunk=self._chunk(k), episode_index=k)
                 yield k, (str(path), self._read_data_file(path))
             return
-        template = self.info.get("data_path") or _V3_DATA_PATH
+        template = self.info.get("data_path") or v30.DATA_PATH
         by_index = {e["episode_index"]: e for e in self.episodes}
         current: tuple[Path | None, dict[int, dict[str, np.ndarray]]] = (None, {})
         for k in wanted:
@@ -321,7 +318,7 @@ def open_dataset(
     """
     root = Path(root)
     field_map = dict(field_map or {})
-    info_path = root / "meta" / "info.json"
+    info_path = root / v21.INFO
     info = _read_json(info_path)
     version = str(info.get("codebase_version", ""))
     if not (version.startswith("v2") or version.startswith("v3")):
@@ -338,7 +335,7 @@ def open_dataset(
     info = {**info, "features": features}
 
     is_v3 = version.startswith("v3")
-    episodes_file = root / "meta" / ("episodes" if is_v3 else "episodes.jsonl")
+    episodes_file = root / (v30.EPISODES_DIR if is_v3 else v21.EPISODES)
     raw = _read_v3_episodes(episodes_file) if is_v3 else _read_jsonl(episodes_file)
     episodes, sources = [], {}
     for number, row in enumerate(raw, 1):
@@ -479,13 +476,13 @@ def _read_v3_episodes(directory: Path) -> list[dict]:
 
 def _read_tasks(root: Path, is_v3: bool) -> dict[int, str]:
     if not is_v3:
-        path = root / "meta" / "tasks.jsonl"
+        path = root / v21.TASKS
         rows = _read_jsonl(path) if path.is_file() else []
         try:
             return {int(r["task_index"]): str(r["task"]) for r in rows}
         except (KeyError, TypeError, ValueError):
             raise DatasetError(f"{path}: rows need task_index and task") from None
-    path = root / "meta" / "tasks.parquet"
+    path = root / v30.TASKS_PARQUET
     if not path.is_file():
         return {}
     try:

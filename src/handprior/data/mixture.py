@@ -25,7 +25,7 @@ from typing import Literal, Mapping, Sequence
 import numpy as np
 
 from handprior import fileio
-from handprior.data.writer import INFO, MODALITY, modality_json, video_key
+from handprior.data.v21 import INFO, MODALITY, modality_json, video_key
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA, WRIST_CAMERAS
 
 CameraFormat = Literal["H", "W", "Z"]

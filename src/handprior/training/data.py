@@ -14,7 +14,7 @@ import torch
 
 from handprior.data.lerobot import ACTION, STATE, DatasetError, open_dataset
 from handprior.data.mixture import DatasetEntry
-from handprior.data.writer import video_key
+from handprior.data.v21 import video_key
 from handprior.policies.builtin import Normalization, resize_images
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA
 
