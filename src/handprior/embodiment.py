@@ -88,11 +88,6 @@ def group_indices(side: Side, group: Group) -> np.ndarray:
     return np.arange(s.start, s.stop)
 
 
-def side_indices(side: Side) -> np.ndarray:
-    """Indices of the arm and hand of ``side`` (14 joints)."""
-    return np.concatenate([group_indices(side, "arm"), group_indices(side, "hand")])
-
-
 def short_name(index: int) -> str:
     """The paper's zero-based short name of dimension ``index`` (``10`` → ``"R3"``, ``16`` → ``"LH2"``)."""
     for (side, group), s in _GROUP_SLICES.items():
