@@ -57,7 +57,7 @@ def measure(workers: int, poses: int, episodes: int, image_size: int, out: Path)
 
 
 def run_child(workers: int, args: argparse.Namespace, out: Path) -> dict:
-    from handprior.data.collect import SINGLE_THREAD_ENV
+    from handprior.threads import SINGLE_THREAD_ENV
 
     env = {**os.environ, **SINGLE_THREAD_ENV}
     env.setdefault("MUJOCO_GL", "egl")

@@ -42,6 +42,7 @@ MAY_IMPORT: dict[str, tuple[str, ...]] = {
     "policies": FOUNDATION,
     "sim": FOUNDATION,
     "poses": (*FOUNDATION, "sim", "data"),
+    "sensitivity": (*FOUNDATION, "sim", "poses", "policies", "metrics"),
     "data": (*FOUNDATION, "sim"),
     "training": (*FOUNDATION, "data", "policies"),
     "evaluation": (*FOUNDATION, "sim", "policies", "interventions"),

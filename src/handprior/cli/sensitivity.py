@@ -55,8 +55,8 @@ def sensitivity_command(
 
     make_single_threaded()
     from handprior.policies.registry import parse_policy_spec
-    from handprior.poses.sensitivity import SensitivitySettings, parse_joint_set, swap_suggestion
-    from handprior.poses.sensitivity_chart import save_sensitivity_chart
+    from handprior.sensitivity.openloop import SensitivitySettings, parse_joint_set, swap_suggestion
+    from handprior.sensitivity.chart import save_sensitivity_chart
 
     with input_errors():
         spec = parse_policy_spec(policy)
@@ -94,7 +94,7 @@ def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: i
     feasibility checks in that env."""
     from handprior.poses.check import SimulatorChecks
     from handprior.policies.registry import make_policy
-    from handprior.poses.sensitivity import measure_sensitivity
+    from handprior.sensitivity.openloop import measure_sensitivity
     from handprior.sim.env import PickAppleEnv
     from handprior.vocabulary import CAMERAS
 
@@ -114,7 +114,7 @@ def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: i
 def _validation(result, base, source, checks, path: Path) -> dict:
     """Write the validation swaps to ``path``; the result file's ``validation`` entry."""
     from handprior.poses.posefile import save_pose_set
-    from handprior.poses.sensitivity_validation import validation_swaps
+    from handprior.sensitivity.validation import validation_swaps
 
     swaps, rows = validation_swaps(result, base, source, checks.problems)
     save_pose_set(swaps, path)

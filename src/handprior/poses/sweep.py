@@ -131,7 +131,7 @@ def joint_axes(joints: tuple[int, int]) -> tuple[str, str]:
 def sweep_document(grid: SweepGrid, results: Mapping[str, Mapping[str, float | int | None]], meta: dict) -> dict:
     """The ``handprior.sweep/1`` document: the grid, each point's result (or why it was refused), ``meta``."""
     points = []
-    for row, col, name, values, problems in grid.points():
+    for row, col, name, _values, problems in grid.points():
         point = {"name": name, "row": row, "col": col, "x": float(grid.x[col]), "y": float(grid.y[row])}
         if problems:
             point["refused"] = "; ".join(problems)

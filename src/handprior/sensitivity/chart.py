@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from handprior.embodiment import short_name
-from handprior.poses.sensitivity import QUANTITIES, SensitivityResult
+from handprior.sensitivity.openloop import QUANTITIES, SensitivityResult
 
 TITLES = {"h": "∂H/∂q_j", "h_prior": "∂H_prior/∂q_j", "h_target": "∂H_target/∂q_j"}
 COLOURS = {"h": "#1f4e9c", "h_prior": "#c8541c", "h_target": "#2e7d32"}

@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 from handprior.embodiment import JOINT_NAMES, short_name
 from handprior.poses.posefile import Pose, PoseSet
-from handprior.poses.sensitivity import SensitivityResult
+from handprior.sensitivity.openloop import SensitivityResult
 from handprior.poses.swap import SAME, divergence, swap_poses
 
 DEFAULT_K = 3
