@@ -5,9 +5,14 @@ Written from the protocol description (msgpack maps, ndarrays as ``np.save`` byt
 
     python tests/groot_server.py --port 0 --mode ok            # prints "READY <port>" once listening
 
-Modes:
-    ok              N1.5 flat layout
-    n16             N1.6 nested layout (get_action data {"observation", "options"}, reply [action, info])
+Modes (the three request layouts, each dispatched the way its GR00T server does, so a request of another
+layout gets that server's own complaint):
+    ok              N1.5, original layout: get_action data is the flat observation
+    n15-obs         N1.5, later layout: get_action registered with arg_names ["observations", "config"]
+                    ("Missing required argument: observations" otherwise); video frames sent as JPEG bytes are
+                    decoded as OpenCV's imdecode(IMREAD_COLOR) does, to BGR channel order
+    n16             N1.6 nested layout: the handler is called with **data ({"observation", "options"}), reply
+                    [action, info]; a reset endpoint; without a modality config get_modality_config answers {}
     silent          receives requests and never answers
     die_after=N     like ok, but exits right after answering its N-th get_action
     malformed=KIND  get_action replies are broken: missing | columns | dtype | rows | notarray | garbage | error
@@ -33,6 +38,7 @@ import time
 import msgpack
 import numpy as np
 import zmq
+from PIL import Image
 
 GROUPS = ("left_arm", "right_arm", "left_hand", "right_hand")
 OFFSETS = {"left_arm": 1.0, "right_arm": 2.0, "left_hand": 3.0, "right_hand": 4.0}
@@ -96,17 +102,24 @@ def modality_config(nested: bool, cameras: list[str]) -> dict:
     }
 
 
-def _check_observation(video: dict, state: dict, language, cameras: list[str], batched: bool) -> None:
+def _check_observation(video: dict, state: dict, language, cameras: list[str], batched: bool,
+                       expect_rgb: tuple[float, ...] | None = None) -> None:
     lead = (1, 1) if batched else (1,)
     if sorted(video) != sorted(cameras):
         raise ValueError(f"expected cameras {sorted(cameras)}, got {sorted(video)}")
     for name, image in video.items():
+        if not isinstance(image, np.ndarray):
+            raise ValueError(f"camera {name}: a {type(image).__name__}, not an image array")
         if image.dtype != np.uint8 or image.ndim != len(lead) + 3 or image.shape[: len(lead)] != lead:
             raise ValueError(f"camera {name}: bad image {image.dtype} {image.shape}")
+        mean = image.reshape(-1, 3).mean(axis=0)
+        if expect_rgb is not None and np.abs(mean - expect_rgb).max() > 6:
+            raise ValueError(f"camera {name}: mean colour {mean.round(1).tolist()} is not {list(expect_rgb)}")
     for group in GROUPS:
         if state[group].dtype != np.float32 or state[group].shape != (*lead, 7):
             raise ValueError(f"state {group}: bad array {state[group].dtype} {state[group].shape}")
-    if language != ([["pick the apple"]] if batched else ["pick the apple"]):
+    task = language[0][0] if batched and isinstance(language[0], list) else language[0]
+    if not (isinstance(task, str) and task and language == ([[task]] if batched else [task])):
         raise ValueError(f"unexpected task {language!r}")
 
 
@@ -115,17 +128,39 @@ def _actions(state: dict) -> dict:
     return {group: (state[group].reshape(7) + OFFSETS[group] + rows).astype(np.float32) for group in GROUPS}
 
 
-def flat_action(data: dict, cameras: list[str]) -> dict:
+def flat_action(data: dict, cameras: list[str], expect_rgb=None) -> dict:
     video = {key.removeprefix("video."): value for key, value in data.items() if key.startswith("video.")}
     state = {group: data[f"state.{group}"] for group in GROUPS}
-    _check_observation(video, state, data[LANGUAGE_KEY], cameras, batched=False)
+    _check_observation(video, state, data[LANGUAGE_KEY], cameras, batched=False, expect_rgb=expect_rgb)
     return {f"action.{group}": chunk for group, chunk in _actions(state).items()}
 
 
-def nested_action(data: dict, cameras: list[str]) -> list:
-    observation = data["observation"]
-    _check_observation(observation["video"], observation["state"], observation["language"][LANGUAGE_KEY], cameras, True)
-    return [{group: chunk[None] for group, chunk in _actions(observation["state"]).items()}, {}]
+def _imdecode_color(frame: bytes) -> np.ndarray:
+    """What ``cv2.imdecode(np.frombuffer(frame, np.uint8), cv2.IMREAD_COLOR)`` returns: BGR channel order."""
+    return np.asarray(Image.open(io.BytesIO(frame)).convert("RGB"))[..., ::-1]
+
+
+def observations_action(data: dict, cameras: list[str], expect_rgb=None) -> dict:
+    """The later N1.5 server: named arguments, then JPEG frames decoded, then the flat observation."""
+    arguments = {}
+    for name in ("observations", "config"):
+        if name not in data:
+            raise ValueError(f"Missing required argument: {name}")
+        arguments[name] = data[name]
+    observations = dict(arguments["observations"])
+    for key, value in observations.items():
+        if "video" in key:
+            observations[key] = np.array([_imdecode_color(f) if isinstance(f, bytes) else f for f in value])
+    return flat_action(observations, cameras, expect_rgb)
+
+
+def nested_action(data: dict, cameras: list[str], expect_rgb=None) -> list:
+    def get_action(observation: dict, options: dict | None = None) -> list:
+        video, state = observation["video"], observation["state"]
+        _check_observation(video, state, observation["language"][LANGUAGE_KEY], cameras, True, expect_rgb)
+        return [{group: chunk[None] for group, chunk in _actions(state).items()}, {}]
+
+    return get_action(**data)  # as N1.6's server calls its handler: a foreign key is Python's TypeError
 
 
 def malformed_reply(kind: str, data: dict, cameras: list[str]) -> bytes:
@@ -153,6 +188,7 @@ def serve(args: argparse.Namespace) -> None:
     mode, _, argument = args.mode.partition("=")
     nested = mode == "n16"
     cameras = args.video.split(",")
+    expect_rgb = tuple(float(v) for v in args.expect_rgb.split(",")) if args.expect_rgb else None
     context = zmq.Context()
     socket = context.socket(zmq.REP)
     socket.setsockopt(zmq.LINGER, 0)
@@ -179,9 +215,9 @@ def serve(args: argparse.Namespace) -> None:
             if endpoint == "ping":
                 reply = msgpack.packb({"status": "ok", "message": "Server is running"})
             elif endpoint == "get_modality_config":
-                if args.no_modality_config:
+                if args.no_modality_config and not nested:
                     raise ValueError("Unknown endpoint: get_modality_config")
-                reply = msgpack.packb(modality_config(nested, cameras))
+                reply = msgpack.packb({} if args.no_modality_config else modality_config(nested, cameras))
             elif endpoint == "reset" and nested:
                 reply = msgpack.packb({})
             elif endpoint == "get_action":
@@ -191,14 +227,13 @@ def serve(args: argparse.Namespace) -> None:
                     reply = pickled_reply(args.marker)
                 elif mode == "pickle_npy":
                     reply = pickled_npy_reply(args.marker)
-                elif nested:
-                    reply = msgpack.packb(nested_action(request["data"], cameras), default=_encode)
                 else:
-                    reply = msgpack.packb(flat_action(request["data"], cameras), default=_encode)
+                    action = {"n16": nested_action, "n15-obs": observations_action}.get(mode, flat_action)
+                    reply = msgpack.packb(action(request["data"], cameras, expect_rgb), default=_encode)
             else:
                 raise ValueError(f"Unknown endpoint: {endpoint}")
-        except (KeyError, ValueError) as exc:
-            reply = msgpack.packb({"error": f"{type(exc).__name__}: {exc}"})
+        except (KeyError, ValueError, TypeError) as exc:
+            reply = msgpack.packb({"error": str(exc)})  # as GR00T's servers report every exception
         socket.send(reply)
         if endpoint == "get_action":
             answered_actions += 1
@@ -214,6 +249,7 @@ def main() -> None:
     parser.add_argument("--mode", default="ok")
     parser.add_argument("--video", default="cam_high,cam_left_wrist,cam_right_wrist", help="server camera names")
     parser.add_argument("--no-modality-config", action="store_true", help="answer get_modality_config as unknown")
+    parser.add_argument("--expect-rgb", default="", help="R,G,B: every frame's mean colour must be within 6 of it")
     parser.add_argument("--marker", default="", help="file the pickle modes' payload creates when unpickled")
     parser.add_argument("--lifetime", type=float, default=30.0, help="seconds before the server exits by itself")
     args = parser.parse_args()

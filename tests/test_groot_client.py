@@ -275,3 +275,104 @@ def test_bad_observation_fails_before_any_request():
 def test_errors_share_the_policy_error_base():
     assert issubclass(PolicyTimeout, PolicyError) and issubclass(PolicyProtocolError, PolicyError)
     assert issubclass(PolicyTimeout, TimeoutError)
+
+
+# --- every server variant, the layout detected --------------------------------------------------------------
+
+VARIANTS = {"ok": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6"}
+"""tests/groot_server.py mode → the layout a client must speak to it."""
+
+
+@pytest.fixture(scope="module")
+def variant_servers() -> Iterator[dict[str, Server]]:
+    with contextlib.ExitStack() as stack:
+        yield {mode: stack.enter_context(groot_server("--mode", mode, "--lifetime", "120")) for mode in VARIANTS}
+
+
+@pytest.mark.parametrize("mode", list(VARIANTS))
+def test_auto_detects_each_servers_layout_once(variant_servers, mode):
+    with client(variant_servers[mode].address) as policy:
+        assert policy.config.layout == "auto" and policy.layout is None
+        policy.reset()
+        np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+        assert policy.layout == VARIANTS[mode]
+        assert policy.provenance()["layout"] == VARIANTS[mode]
+        assert policy.provenance()["layout_requested"] == "auto"
+        policy.reset()
+        np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+
+
+@pytest.mark.parametrize("mode", ["ok", "n16"])
+def test_auto_detects_a_server_without_modality_config(mode):
+    with groot_server("--mode", mode, "--no-modality-config") as server, client(server.address) as policy:
+        assert policy.modality_config() is None
+        policy.reset()
+        np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+        assert policy.layout == VARIANTS[mode]
+
+
+@pytest.mark.parametrize("layout, mode, complaint", [
+    ("n1.5", "n15-obs", "Missing required argument: observations"),
+    ("n15-obs", "ok", "'state.left_arm'"),
+    ("n1.5", "n16", "unexpected keyword argument"),
+])
+def test_a_named_layout_is_used_as_named(variant_servers, layout, mode, complaint):
+    with client(variant_servers[mode].address, layout=layout) as policy:
+        with pytest.raises(PolicyProtocolError, match=f"server error: .*{complaint}"):
+            policy.act(observation())
+
+
+def coloured_observation(rgb) -> dict:
+    return dict(observation(), pixels={name: np.full((48, 64, 3), rgb, dtype=np.uint8) for name in CAMERAS})
+
+
+def test_jpeg_frames_decode_on_the_server_to_the_rgb_that_was_sent():
+    rgb = (200, 90, 30)
+    with groot_server("--mode", "n15-obs", "--expect-rgb", "200,90,30") as server:
+        spec = parse_policy_spec(f"groot:{server.address}?jpeg=90&timeout=2")
+        with make_policy(spec) as policy:
+            np.testing.assert_allclose(policy.act(coloured_observation(rgb)), expected_chunk(), atol=1e-5)
+            assert policy.layout == "n1.5-obs" and policy.provenance()["jpeg_quality"] == 90
+            # Control: the server's check bites on channels in the wrong order.
+            with pytest.raises(PolicyProtocolError, match=r"mean colour \[2\d\.\d*, 9\d"):
+                policy.act(coloured_observation(rgb[::-1]))
+
+
+def test_jpeg_needs_a_server_that_decodes_it(variant_servers):
+    with client(variant_servers["n16"].address, jpeg_quality=90) as policy:
+        with pytest.raises(PolicyProtocolError, match="does not decode JPEG"):
+            policy.reset()
+    with pytest.raises(ValueError, match="only by n1.5-obs"):
+        GrootConfig(address="tcp://127.0.0.1:5555", layout="n1.6", jpeg_quality=90)
+    with pytest.raises(ValueError, match="1..100"):
+        parse_policy_spec("groot:tcp://127.0.0.1:5555?jpeg=0")
+
+
+def test_jpeg_frames_are_smaller_than_raw_frames():
+    from handprior.policies.groot_wire import jpeg_frame
+
+    y, x = np.mgrid[0:128, 0:128]
+    image = np.stack([x * 2, y * 2, (x + y)], axis=-1).astype(np.uint8)  # smooth, like a render
+    assert len(jpeg_frame(image, 90)) < image.nbytes / 5
+
+
+@pytest.mark.parametrize("mode", list(VARIANTS))
+def test_eval_completes_episodes_against_every_variant_without_naming_the_layout(variant_servers, mode, tmp_path):
+    from handprior.cli import _register, app
+    from handprior.embodiment import DEFAULT_POSE
+    from handprior.poses.posefile import Pose, PoseSet, save_pose_set
+    from typer.testing import CliRunner
+
+    _register()
+    poses = save_pose_set(PoseSet([Pose("default", DEFAULT_POSE, {"method": "default"})]), tmp_path / "poses.json")
+    run = tmp_path / "run"
+    result = CliRunner().invoke(app, [
+        "eval", "--policy", f"g=groot:{variant_servers[mode].address}?timeout=5", "--poses", str(poses),
+        "--locations", "left,right", "--episodes", "1", "--workers", "1", "--max-steps", "16",
+        "--image-size", "32", "--no-representations", "--out", str(run)], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    from handprior.evaluation.store import read_episodes
+
+    rows = read_episodes(run).to_pylist()
+    assert [(r["status"], r["error"]) for r in rows] == [("ok", "")] * 2
+    assert all(r["n_steps"] > 0 for r in rows)  # the server's chunks were executed (it may knock the apple off)

@@ -64,7 +64,7 @@ def test_builtin_target_expands_home():
         ("groot:tcp://h:1?foo=1", "groot has no option 'foo'"),
         ("groot:tcp://h:1?layout", "not OPTION=VALUE"),
         ("groot:tcp://h:1?layout=n1.6&layout=n1.5", "given twice"),
-        ("groot:tcp://h:1?layout=n2", "layout must be one of n1.5, n1.6"),
+        ("groot:tcp://h:1?layout=n2", "layout must be one of auto, n1.5, n1.5-obs, n1.6"),
         ("groot:tcp://h:1?timeout=0", "positive number of seconds"),
         ("groot:tcp://h:1?timeout=soon", "timeout must be seconds"),
         ("groot:tcp://h:1?cameras=cam_top=rs_view", "unknown camera 'cam_top'"),

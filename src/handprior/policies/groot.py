@@ -1,27 +1,34 @@
 """A client of a GR00T inference server: the policy runs remotely, this adapter speaks its wire protocol.
 
-Transport: ZMQ REQ/REP over TCP. Each request is a msgpack map ``{"endpoint": ..., "data": ...,
-"api_token"?: ...}``; ndarrays travel as ``{"__ndarray_class__": True, "as_npy": <np.save bytes>}`` and are
-loaded with ``allow_pickle=False``. Nothing received is ever unpickled: a pickled reply (e.g. from a server
-that still uses a torch/pickle serializer) or an array that needs pickle is refused with
-:class:`~handprior.policies.errors.PolicyProtocolError`.
+Transport: ZMQ REQ/REP over TCP; each request is a msgpack map ``{"endpoint": ..., "data": ..., "api_token"?:
+...}`` (encoding, decoding and the refusal of pickled payloads: :mod:`handprior.policies.groot_wire`).
 
-Two observation layouts (state in radians, DESIGN order, split by :func:`~handprior.embodiment.group_slice`):
+Three request layouts (state in radians, DESIGN order, split by :func:`~handprior.embodiment.group_slice`):
 
-``n1.5`` (default), flat keys, ``get_action`` data is the observation itself::
+``n1.5``, the original N1.5 server: ``get_action`` data is the flat observation itself::
 
     {"video.<cam>": uint8 (1, H, W, 3), "state.left_arm": float32 (1, 7), ..., "state.right_hand": (1, 7),
      "annotation.human.task_description": [task]}
     reply: {"action.left_arm": (k, 7), ..., "action.right_hand": (k, 7)}
 
+``n1.5-obs``, later N1.5 servers (``get_action`` registered with the arguments ``observations`` and ``config``):
+data is ``{"observations": <the flat observation>, "config": None}``, the reply as for ``n1.5``. Their server
+decodes video frames sent as JPEG bytes (option ``jpeg``): each ``video.<cam>`` is then a list of one JPEG.
+
 ``n1.6`` (N1.6 and later), nested modalities with a batch axis B = 1, ``get_action`` data is
-``{"observation": ..., "options": None}``::
+``{"observation": ..., "options": None}``, and each episode starts with a ``reset``::
 
     {"video": {cam: uint8 (1, 1, H, W, 3)}, "state": {"left_arm": float32 (1, 1, 7), ...},
      "language": {"annotation.human.task_description": [[task]]}}
     reply: [action, info] with action {"left_arm": (1, k, 7), ...}
 
-Both replies are joined into one ``(k, 28)`` float64 chunk of absolute joint targets in DESIGN order. When the
+``auto`` (the default) detects the layout once per connection: the modality config tells N1.6 (JSON sent as
+an object, bare keys) from N1.5 (a JSON string, ``video.`` keys); between the two N1.5 layouts, and whenever
+the config is missing, the server's own complaint about a request of the wrong layout (``Missing required
+argument: observations``, an unexpected keyword argument, a missing key) selects the next candidate. An error
+that does not name the request's layout is the server's real answer and is raised as it is.
+
+Every reply is joined into one ``(k, 28)`` float64 chunk of absolute joint targets in DESIGN order. When the
 server offers ``get_modality_config``, its declared video, state, action and language keys decide what is
 sent and checked, so a mismatch is reported before any inference.
 """
@@ -29,26 +36,38 @@ sent and checked, so a mismatch is reported before any inference.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
+import re
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, Mapping
 
-import msgpack
 import numpy as np
 import zmq
 
 from handprior.embodiment import DOF, group_slice
 from handprior.policies.base import Observation
 from handprior.policies.errors import PolicyProtocolError, PolicyTimeout
+from handprior.policies.groot_wire import JPEG_QUALITY_RANGE, ModalityConfig, jpeg_frame, pack, unpack
 
 if TYPE_CHECKING:
     from handprior.policies.registry import PolicySpec
 
-Layout = Literal["n1.5", "n1.6"]
-LAYOUTS: tuple[Layout, ...] = ("n1.5", "n1.6")
+Layout = Literal["n1.5", "n1.5-obs", "n1.6"]
+LAYOUTS: tuple[Layout, ...] = ("n1.5", "n1.5-obs", "n1.6")
+"""The request layouts, in the order ``auto`` tries them when nothing else tells."""
+AUTO = "auto"
+LAYOUT_SPELLINGS: Mapping[str, Layout] = {"n15": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6"}
+"""Short spellings of the ``layout`` option, for the layouts of the same meaning."""
+
+_WRONG_LAYOUT = re.compile(
+    r"missing required argument|unexpected keyword argument|required positional argument|unknown endpoint: reset|"
+    r"^(?:KeyError: )?'[^']+'$",
+    re.IGNORECASE,
+)
+"""How GR00T servers (and Python beneath them) reject a request whose ``data`` has another layout's shape; a
+bare key error is one too (``str(KeyError)`` is the quoted key): which key is missing is the server's business."""
 
 HANDPRIOR_CAMERAS = ("cam_high", "cam_left_wrist", "cam_right_wrist")
 """Camera names of handprior observations (``observation["pixels"]``)."""
@@ -74,50 +93,40 @@ _GROUP_WIDTH = 7
 
 
 @dataclass(frozen=True)
-class ModalityConfig:
-    """One modality of a server's ``get_modality_config`` reply.
-
-    Attributes:
-        delta_indices: time offsets (dataset frames) the modality spans; ``(0,)`` is the current frame only,
-            and for ``action`` its length is the chunk horizon.
-        modality_keys: the keys of the modality, as the server names them (``video.rs_view`` in N1.5,
-            ``rs_view`` in N1.6).
-        fields: every field the server sent, as decoded JSON (hashed into the provenance).
-    """
-
-    delta_indices: tuple[int, ...]
-    modality_keys: tuple[str, ...]
-    fields: Mapping[str, Any]
-
-    def bare_keys(self, prefix: str) -> tuple[str, ...]:
-        """``modality_keys`` without N1.5's ``"<prefix>."`` prefix, so both layouts compare alike."""
-        return tuple(key.removeprefix(prefix + ".") for key in self.modality_keys)
-
-
-@dataclass(frozen=True)
 class GrootConfig:
     """Where the server is and how to talk to it.
 
     Attributes:
         address: ``tcp://HOST:PORT`` of the server's REP socket.
-        layout: ``"n1.5"`` flat keys or ``"n1.6"`` nested modalities (N1.6 and later).
+        layout: a request layout of :data:`LAYOUTS`, or ``"auto"`` to detect it from the server's replies.
         cameras: the complete camera mapping, handprior camera → server camera name (without ``video.``);
             cameras not listed are never sent.
         api_token: the token the server checks, or ``None``.
         timeout_s: seconds to wait for each send and for each reply before :class:`PolicyTimeout`.
+        jpeg_quality: send each video frame as JPEG bytes of this libjpeg quality (1–100) instead of a raw
+            array, as GR00T's N1.5 robot client does (``n1.5-obs`` servers decode them); ``None``: raw arrays.
     """
 
     address: str
-    layout: Layout = "n1.5"
+    layout: Layout | Literal["auto"] = AUTO
     cameras: Mapping[str, str] = field(default_factory=lambda: dict(DEFAULT_CAMERAS))
     api_token: str | None = None
     timeout_s: float = DEFAULT_TIMEOUT_S
+    jpeg_quality: int | None = None
 
     def __post_init__(self) -> None:
-        if self.layout not in LAYOUTS:
-            raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        object.__setattr__(self, "layout", LAYOUT_SPELLINGS.get(self.layout, self.layout))
+        if self.layout not in (AUTO, *LAYOUTS):
+            spellings = ", ".join((AUTO, *LAYOUTS, *LAYOUT_SPELLINGS))
+            raise ValueError(f"layout must be one of {spellings}, got {self.layout!r}")
         if not self.timeout_s > 0:
             raise ValueError(f"timeout must be a positive number of seconds, got {self.timeout_s!r}")
+        if self.jpeg_quality is not None:
+            low, high = JPEG_QUALITY_RANGE
+            if not low <= self.jpeg_quality <= high:
+                raise ValueError(f"jpeg quality must be {low}..{high}, got {self.jpeg_quality}")
+            if self.layout not in (AUTO, "n1.5-obs"):
+                raise ValueError(f"jpeg frames are decoded only by n1.5-obs servers, not by layout {self.layout}")
         if not self.cameras:
             raise ValueError("the camera mapping is empty")
         for source, target in self.cameras.items():
@@ -144,6 +153,11 @@ class GrootConfig:
             kwargs["layout"] = options["layout"]
         if "cameras" in options:
             kwargs["cameras"] = parse_camera_mapping(options["cameras"])
+        if "jpeg" in options:
+            try:
+                kwargs["jpeg_quality"] = int(options["jpeg"])
+            except ValueError:
+                raise ValueError(f"jpeg must be a quality 1..100, got {options['jpeg']!r}") from None
         if "timeout" in options:
             try:
                 kwargs["timeout_s"] = float(options["timeout"])
@@ -174,70 +188,18 @@ def parse_camera_mapping(text: str) -> dict[str, str]:
     return mapping
 
 
-# --- wire encoding --------------------------------------------------------------------------------------
-
-
-def _encode(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        buffer = io.BytesIO()
-        np.save(buffer, obj, allow_pickle=False)
-        return {"__ndarray_class__": True, "as_npy": buffer.getvalue()}
-    raise TypeError(f"cannot send a {type(obj).__name__} to a GR00T server")
-
-
-def _decode_custom(obj: dict) -> Any:
-    if "__ndarray_class__" in obj:
-        raw = obj.get("as_npy")
-        if not isinstance(raw, bytes):
-            raise PolicyProtocolError("an ndarray in the reply carries no as_npy bytes")
-        try:
-            array = np.load(io.BytesIO(raw), allow_pickle=False)
-        except (ValueError, OSError, EOFError) as exc:
-            raise PolicyProtocolError(
-                f"an ndarray in the reply is not a .npy array loadable without pickle ({exc}); refused — "
-                "handprior never unpickles network payloads"
-            ) from None
-        if not isinstance(array, np.ndarray):  # np.load also opens .npz archives
-            raise PolicyProtocolError("an ndarray in the reply is not a single .npy array")
-        return array
-    if "__ModalityConfig_class__" in obj:
-        raw = obj.get("as_json")
-        try:
-            # N1.5 servers send a JSON string, N1.6 servers the JSON object itself.
-            fields = json.loads(raw) if isinstance(raw, str) else raw
-        except ValueError as exc:
-            raise PolicyProtocolError(f"a modality config is not valid JSON: {exc}") from None
-        if not isinstance(fields, dict):
-            raise PolicyProtocolError(f"a modality config is {type(fields).__name__}, expected a JSON object")
-        delta, keys = fields.get("delta_indices"), fields.get("modality_keys")
-        if not (isinstance(delta, list) and all(isinstance(d, int) for d in delta)):
-            raise PolicyProtocolError(f"a modality config has bad delta_indices {delta!r}")
-        if not (isinstance(keys, list) and keys and all(isinstance(k, str) for k in keys)):
-            raise PolicyProtocolError(f"a modality config has bad modality_keys {keys!r}")
-        return ModalityConfig(delta_indices=tuple(delta), modality_keys=tuple(keys), fields=fields)
-    return obj
-
-
-def _looks_pickled(message: bytes) -> bool:
-    # A pickle of protocol 2+ opens with PROTO (0x80) and the protocol number; torch.save writes a zip
-    # archive. Neither is valid msgpack (0x80 is an empty map, which must then be the whole message).
-    pickle_header = len(message) >= 2 and message[0] == 0x80 and 2 <= message[1] <= 5
-    return pickle_header or message.startswith(b"PK\x03\x04")
-
-
-def _unpack(message: bytes) -> Any:
-    if _looks_pickled(message):
-        raise PolicyProtocolError(
-            "the reply is a pickled payload (a torch/pickle serializer?); refused — handprior never unpickles "
-            "network payloads: run a server that speaks msgpack"
-        )
-    try:
-        return msgpack.unpackb(message, object_hook=_decode_custom)
-    except (ValueError, TypeError, msgpack.UnpackException) as exc:
-        raise PolicyProtocolError(f"the reply is not valid msgpack ({type(exc).__name__}: {exc})") from None
-
-
 # --- the policy -----------------------------------------------------------------------------------------
+
+
+class GrootServerError(PolicyProtocolError):
+    """The server answered ``{"error": ...}``; ``server_message`` is that text."""
+
+    def __init__(self, where: str, server_message: str) -> None:
+        super().__init__(f"{where}: server error: {server_message}")
+        self.server_message = server_message
+
+    def __reduce__(self):
+        return type(self), (str(self).rsplit(": server error: ", 1)[0], self.server_message)
 
 
 @dataclass(frozen=True)
@@ -266,7 +228,10 @@ class GrootPolicy:
         self._socket = self._new_socket()
         self._modality: dict[str, ModalityConfig] | None = None
         self._modality_fetched = False
+        self._modality_endpoint = True
         self._keys: _Keys | None = None
+        self._layout: Layout | None = None if config.layout == AUTO else config.layout
+        self._reset_sent = False
 
     @classmethod
     def from_spec(cls, spec: PolicySpec, **context: Any) -> GrootPolicy:
@@ -294,7 +259,7 @@ class GrootPolicy:
             request["data"] = data
         if self.config.api_token is not None:
             request["api_token"] = self.config.api_token
-        payload = msgpack.packb(request, default=_encode)
+        payload = pack(request)
         try:
             self._socket.send(payload)
             message = self._socket.recv()
@@ -311,11 +276,11 @@ class GrootPolicy:
         if message == b"ERROR":
             raise PolicyProtocolError(f"{where}: the server reported an internal error")
         try:
-            reply = _unpack(message)
+            reply = unpack(message)
         except PolicyProtocolError as exc:
             raise PolicyProtocolError(f"{where}: {exc}") from None
         if isinstance(reply, dict) and "error" in reply:
-            raise PolicyProtocolError(f"{where}: server error: {reply['error']}")
+            raise GrootServerError(where, str(reply["error"]))
         return reply
 
     def close(self) -> None:
@@ -348,6 +313,7 @@ class GrootPolicy:
                 if "unknown endpoint" not in str(exc).lower():
                     raise
                 reply = {}
+                self._modality_endpoint = False
             if not isinstance(reply, dict) or not all(isinstance(v, ModalityConfig) for v in reply.values()):
                 raise PolicyProtocolError(
                     f"GR00T server {self.config.address}: get_modality_config did not return modality configs"
@@ -359,6 +325,8 @@ class GrootPolicy:
     def provenance(self) -> dict[str, Any]:
         """What identifies this policy in a run manifest: server, layout, cameras and the modality config.
 
+        ``layout`` is the layout in use: the configured one, or the one detected (``None`` until the first
+        :meth:`act` detected it); ``layout_requested`` is the configured value (``auto`` by default).
         ``modality_config_sha256`` hashes the decoded config (canonical JSON); it is ``None`` when the server
         offers no config. The API token is never included.
         """
@@ -371,7 +339,9 @@ class GrootPolicy:
         return {
             "kind": "groot",
             "address": self.config.address,
-            "layout": self.config.layout,
+            "layout": self._layout,
+            "layout_requested": self.config.layout,
+            "jpeg_quality": self.config.jpeg_quality,
             "cameras": dict(self.config.cameras),
             "timeout_s": self.config.timeout_s,
             "api_token": self.config.api_token is not None,
@@ -425,18 +395,74 @@ class GrootPolicy:
             language_key = modality["language"].modality_keys[0]
         return _Keys(cameras, state_groups, language_key)
 
+    # -- layouts --
+
+    @property
+    def layout(self) -> Layout | None:
+        """The request layout in use: the configured one, or the detected one (``None`` until detected)."""
+        return self._layout
+
+    def _layout_candidates(self) -> tuple[Layout, ...]:
+        """The layouts to try, most likely first: the configured or detected one alone, else by the clues of
+        the modality config (see the module docstring)."""
+        if self._layout is not None:
+            return (self._layout,)
+        modality = self.modality_config()
+        if modality is not None:
+            nested = any(m.json_object for m in modality.values()) or not any(
+                key.startswith(f"{name}.") for name in ("video", "state") if name in modality
+                for key in modality[name].modality_keys)
+        else:
+            nested = self._modality_endpoint  # N1.6 servers without a config answer {}; old N1.5 ones do not know it
+        if self.config.jpeg_quality is not None:
+            if nested:
+                raise PolicyProtocolError(
+                    f"GR00T server {self.config.address} speaks N1.6, which does not decode JPEG frames; "
+                    "drop the jpeg option")
+            return ("n1.5-obs",)
+        return ("n1.6", "n1.5", "n1.5-obs") if nested else LAYOUTS
+
+    def _get_action(self, layout: Layout, keys: _Keys, state: np.ndarray, images: dict[str, np.ndarray],
+                    task: str) -> dict[str, np.ndarray]:
+        """One ``get_action`` in ``layout``; the reply's action groups."""
+        if layout == "n1.6":
+            if not self._reset_sent:  # the episode began before the layout was known to be N1.6
+                self._call("reset", {"options": None})
+                self._reset_sent = True
+            nested = {
+                "video": {target: images[source][None, None] for source, target in keys.cameras.items()},
+                "state": {group: state[None, None, GROOT_GROUPS[group]] for group in keys.state_groups},
+                "language": {keys.language_key: [[task]]},
+            }
+            return self._nested_action(self._call("get_action", {"observation": nested, "options": None}))
+        quality = self.config.jpeg_quality
+        flat: dict[str, Any] = {
+            f"video.{target}": [jpeg_frame(images[source], quality)] if quality else images[source][None]
+            for source, target in keys.cameras.items()
+        }
+        flat.update({f"state.{group}": state[None, GROOT_GROUPS[group]] for group in keys.state_groups})
+        flat[keys.language_key] = [task]
+        data = flat if layout == "n1.5" else {"observations": flat, "config": None}
+        return self._flat_action(self._call("get_action", data))
+
     # -- the Policy protocol --
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode. N1.6 servers get a ``reset``; N1.5 servers keep no episode state.
 
-        ``seed`` is accepted for the policy contract; a remote server's sampling is its own.
+        ``seed`` is accepted for the policy contract; a remote server's sampling is its own. With ``auto``,
+        the reset goes out when the most likely layout is N1.6 (or, once detected, when it is).
         """
-        if self.config.layout == "n1.6":
+        self._reset_sent = False
+        if self._layout_candidates()[0] == "n1.6":
             self._call("reset", {"options": None})
+            self._reset_sent = True
 
     def act(self, observation: Observation) -> np.ndarray:
         """Query the server: a ``(k, 28)`` float64 chunk of absolute joint targets (radians, DESIGN order).
+
+        With ``auto``, the first call detects the layout (trying the next candidate only when the server
+        rejects the request's layout) and keeps it for the connection's life.
 
         Raises ``ValueError`` for an observation that does not follow the policy contract,
         :class:`PolicyTimeout` and :class:`PolicyProtocolError` for the server's failures.
@@ -449,21 +475,23 @@ class GrootPolicy:
                 f"the observation has no {missing} image(s), which the camera mapping {dict(keys.cameras)} sends; "
                 "render them or map only the cameras the server uses (cameras option)"
             )
-        if self.config.layout == "n1.5":
-            data: dict[str, Any] = {f"video.{target}": images[source][None] for source, target in keys.cameras.items()}
-            data.update({f"state.{group}": state[None, GROOT_GROUPS[group]] for group in keys.state_groups})
-            data[keys.language_key] = [task]
-            reply = self._call("get_action", data)
-            blocks = self._flat_action(reply)
-        else:
-            nested = {
-                "video": {target: images[source][None, None] for source, target in keys.cameras.items()},
-                "state": {group: state[None, None, GROOT_GROUPS[group]] for group in keys.state_groups},
-                "language": {keys.language_key: [[task]]},
-            }
-            reply = self._call("get_action", {"observation": nested, "options": None})
-            blocks = self._nested_action(reply)
-        return self._join(blocks)
+        if self._layout is not None:
+            return self._join(self._get_action(self._layout, keys, state, images, task))
+        rejections = []
+        for layout in self._layout_candidates():
+            try:
+                blocks = self._get_action(layout, keys, state, images, task)
+            except GrootServerError as exc:
+                if not _WRONG_LAYOUT.search(exc.server_message):
+                    raise
+                rejections.append(f"{layout}: {exc.server_message}")
+                continue
+            self._layout = layout
+            return self._join(blocks)
+        raise PolicyProtocolError(
+            f"GR00T server {self.config.address} rejected every request layout ({'; '.join(rejections)}); "
+            "is it a GR00T N1.5 or N1.6 policy server?"
+        )
 
     # -- replies --
 
