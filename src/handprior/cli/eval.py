@@ -43,6 +43,10 @@ def eval_command(
         True, "--representations/--no-representations",
         help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations.",
     ),
+    record_video: int = typer.Option(
+        0, "--record-video", min=0, help="Keep H.264 videos of K episodes per cell, plus the first of every failure "
+        "stage and every wrong-hand episode (RUN_DIR/videos/; docs/rollout_store.md).",
+    ),
     out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it."),
 ) -> None:
     """Evaluate policies closed loop; every finished episode is committed to RUN_DIR at once.
@@ -123,7 +127,8 @@ def eval_command(
     from handprior.evaluation.store import StoreLockedError
 
     try:
-        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result)
+        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result,
+                                 record_video=record_video)
     except (ManifestMismatch, StoreLockedError) as exc:
         bar.stop()
         fail(str(exc))

@@ -46,7 +46,7 @@ def fps_fraction(fps: float) -> Fraction:
     return Fraction(fps).limit_denominator(1001)
 
 
-def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> int:
+def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, crf: int = CRF) -> int:
     """Encode RGB frames into an H.264 MP4 at ``path``; returns the number of frames written.
 
     Args:
@@ -54,6 +54,7 @@ def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> 
             crash never leaves a truncated file under ``path``.
         frames: uint8 arrays of shape (H, W, 3), RGB; H and W even (yuv420p), the same for every frame.
         fps: frame rate in frames per second; frame ``i`` gets timestamp ``i / fps`` s.
+        crf: x264 constant rate factor (:data:`CRF` for datasets; rollout videos for people use more).
 
     Raises:
         ValueError: naming ``path`` and the frame, for an empty sequence, a wrong dtype/shape or odd size.
@@ -71,7 +72,7 @@ def encode_video(path: str | Path, frames: Iterable[np.ndarray], fps: float) -> 
                 if stream is None:
                     _check_first_frame(path, frame)
                     height, width = frame.shape[:2]
-                    stream = _add_h264_stream(container, rate, width, height)
+                    stream = _add_h264_stream(container, rate, width, height, crf)
                 elif frame.shape != (height, width, 3) or frame.dtype != np.uint8:
                     raise ValueError(
                         f"{path}: frame {count} is {frame.dtype} {frame.shape}; "
@@ -98,13 +99,13 @@ def _check_first_frame(path: Path, frame: np.ndarray) -> None:
         raise ValueError(f"{path}: frame size {frame.shape[1]}×{frame.shape[0]} must be even for {PIX_FMT}")
 
 
-def _add_h264_stream(container, rate: Fraction, width: int, height: int):
+def _add_h264_stream(container, rate: Fraction, width: int, height: int, crf: int = CRF):
     keyframe_interval = max(1, round(float(rate) * KEYFRAME_INTERVAL_S))
     stream = container.add_stream(
         ENCODER,
         rate=rate,
         options={
-            "crf": str(CRF),
+            "crf": str(crf),
             "preset": PRESET,
             "bf": "0",
             "g": str(keyframe_interval),

@@ -23,7 +23,8 @@ from handprior import __version__
 from handprior.evaluation.backends import run_tasks
 from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
-from handprior.evaluation.store import RolloutStore, episode_id
+from handprior.evaluation import videos
+from handprior.evaluation.store import RolloutStore, episode_id, read_episodes
 from handprior.evaluation.worker import WorkerContext
 from handprior.policies.registry import PolicySpec
 
@@ -95,8 +96,11 @@ def run_evaluation(
     ray_address: str | None = None,
     on_start: Callable[[int, int], None] | None = None,
     on_result: Callable[[EpisodeTask, EpisodeResult, EvaluationSummary], None] | None = None,
+    *,
+    record_video: int = 0,
 ) -> EvaluationSummary:
-    """Run ``plan`` into ``out`` (resuming it) and return the summary of what this call ran."""
+    """Run ``plan`` into ``out`` (resuming it) and return the summary of what this call ran; ``record_video``
+    K > 0 keeps rollout videos (:mod:`handprior.evaluation.videos`)."""
     tasks = plan.tasks()
     summary = EvaluationSummary(planned=len(tasks))
     with RolloutStore(out) as store:
@@ -106,8 +110,10 @@ def run_evaluation(
         summary.skipped = len(tasks) - len(pending)
         if on_start:
             on_start(len(pending), summary.skipped)
-        context = WorkerContext(settings=plan.settings, policies={p.name: p for p in plan.policies})
+        context = WorkerContext(settings=plan.settings, policies={p.name: p for p in plan.policies},
+                                record_video=record_video)
         for task, result in run_tasks(pending, context, backend, workers, ray_address):
+            videos.commit_video(out, task_id(task), result.extra)
             store.commit_episode(result.row, result.steps, result.reps)
             summary.ran += 1
             summary.status[result.row["status"]] += 1
@@ -117,6 +123,8 @@ def run_evaluation(
                 tally[1] += 1
             if on_result:
                 on_result(task, result, summary)
+        if record_video:
+            videos.prune_videos(out, read_episodes(out).to_pylist(), record_video)
     return summary
 
 

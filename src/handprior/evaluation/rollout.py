@@ -142,9 +142,10 @@ def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> 
             rows["values"].append(np.asarray(value, dtype=np.float32).ravel())
 
 
-def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings) -> EpisodeResult:
+def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings, recorder=None) -> EpisodeResult:
     """Run ``task`` with ``policy`` in ``env`` (a :class:`~handprior.sim.env.PickAppleEnv` whose
-    ``render_every`` equals ``settings.steps_per_query``)."""
+    ``render_every`` equals ``settings.steps_per_query``); a ``recorder``
+    (:class:`~handprior.evaluation.videos.EpisodeRecorder`) sees every query's observation and step's info."""
     base_env = env
     mask = task.wrist_mask
     if mask is not None:
@@ -182,6 +183,8 @@ def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings) -> Ep
             t = base_env.elapsed_steps
             tick = time.perf_counter()
             obs = {**obs, "task": base_env.task}  # the policy contract's instruction
+            if recorder is not None:
+                recorder.observe(t, obs)
             chunk = _query(policy, obs, settings)
             if reps is not None:
                 try:
@@ -193,6 +196,8 @@ def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings) -> Ep
                 q_log.append(base_env.joint_positions)
                 a_log.append(base_env.embodiment.clip(action))
                 obs, _, terminated, truncated, info = env.step(action)
+                if recorder is not None:
+                    recorder.step(info)
                 if terminated or truncated or base_env.elapsed_steps >= settings.max_steps:
                     done = True
                     break

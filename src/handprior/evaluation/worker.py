@@ -22,6 +22,8 @@ class WorkerContext:
 
     settings: RolloutSettings
     policies: dict[str, PolicySpec]
+    record_video: int = 0
+    """``eval --record-video K``: capture every episode, return the candidates' MP4 in ``extra["video"]``."""
 
 
 _context: WorkerContext | None = None
@@ -59,7 +61,17 @@ def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeR
     policy = _policy(task.policy)
     if policy is None:
         return failed_before_start(task, "policy_error", _failed_policies[task.policy])
-    return run_episode(task, policy, _env, settings)
+    if not _context.record_video:
+        return run_episode(task, policy, _env, settings)
+    from handprior.evaluation.videos import EpisodeRecorder
+
+    embodiment = _env.embodiment
+    recorder = EpisodeRecorder(settings.cameras, embodiment.upper - embodiment.lower, settings.steps_per_query)
+    result = run_episode(task, policy, _env, settings, recorder)
+    video = recorder.finish(result.row, result.steps, _context.record_video)
+    if video is not None:
+        result.extra["video"] = video
+    return result
 
 
 def _policy(name: str):
