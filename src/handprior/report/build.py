@@ -25,16 +25,13 @@ from handprior.metrics.cells import MetricsResult, metrics_document
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.metrics.representation import REPRESENTATION_NAMES
-from handprior.report import analyses, figures, findings, html, tables
+from handprior.report import analyses, drilldown, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
-from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
+from handprior.report.runs import RunRecords, read_representations, read_runs
 from handprior.report.study import Study, StudyError, read_pca_map
 from handprior.sim.labels import STAGES
 
 SCHEMA = "handprior.report/1"
-VIDEOS_PER_CELL = 2
-VIDEO_LIMIT = 12
-"""At most this many videos are embedded (base64 makes the file ~1.35× their size)."""
 PCA_WIDTH = 760
 """CSS pixels: the map comes from ``handprior poses pca`` at print size."""
 
@@ -50,6 +47,8 @@ class Context:
 
     def __init__(self, result: MetricsResult, control_hz: float | None, runs: list[RunRecords], study: Study):
         self.result, self.control_hz, self.runs, self.study = result, control_hz, runs, study
+        self.out: Path | None = None
+        """Where the page is written (set by :func:`build_report`)."""
         self.labels = result.labels
         pose_order = [pose for run in runs for pose in run.manifest.get("poses", {})]
         self.cells = Cells(result, list(dict.fromkeys(pose_order)))
@@ -103,6 +102,7 @@ def build_report(paths: list[Path], result: MetricsResult, control_hz: float | N
     runs lack."""
     runs = read_runs(paths)
     context = Context(result, control_hz, runs, study)
+    context.out = Path(out)  # sections that write beside the page (drill-down videos) need to know where
     check_study(study, context.cells)
     sections = []
     for build in SECTIONS:
@@ -437,20 +437,6 @@ def _stages(c: Context) -> html.Section:
     return html.Section("stages", title, body, data)
 
 
-def _videos(c: Context) -> html.Section:
-    title = "Episode videos"
-    videos, total = find_videos(c.runs, VIDEOS_PER_CELL, VIDEO_LIMIT)
-    if not videos:
-        return _unavailable("videos", title, "No episode videos were recorded (no RUN_DIR has "
-                            "videos/<episode_id>.mp4; the evaluation engine does not record videos yet).")
-    body = html.paragraph(f"{len(videos)} of {total} recorded videos (at most {VIDEOS_PER_CELL} per cell).", "note")
-    for v in videos:
-        e = v.episode
-        body += html.video(v.path.read_bytes(), f"{e['policy']} · {e['pose']} · {e['condition']} · apple "
-                                                f"{e['apple_location']} · #{e['episode_index']} · {e['stage']}")
-    return html.Section("videos", title, body, {"embedded": [str(v.path) for v in videos], "recorded": total})
-
-
 def _manifests(c: Context) -> html.Section:
     title = "Manifests and provenance"
     body = html.paragraph("Everything needed to reproduce these runs: the policies and their provenance, the "
@@ -488,7 +474,7 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
 
 
 SECTIONS = (_overview, _findings, _success, _hand_prior, _pose_groups, _behaviour, _interventions, _transfer,
-            _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos, _manifests)
+            _wrist_masks, _pca, _diversification, _augmentation, _stages, drilldown.section, _manifests)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------

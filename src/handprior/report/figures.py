@@ -28,6 +28,30 @@ REPRESENTATION_COLOURS = {"visual": "#1f77b4", "token": "#ff7f0e", "action": "#2
 MASK_TITLES = {"both": "both wrists masked", "left": "left wrist masked", "right": "right wrist masked"}
 
 
+class HeatmapPNG(bytes):
+    """PNG bytes of pose × policy heatmaps that also say where each cell is, so that the page can make the
+    cells clickable (:func:`handprior.report.html.figure`).
+
+    ``cells``: ``((pose, policy), (left, top, width, height))`` per drawn cell, as fractions of the image.
+    """
+
+    cells: tuple[tuple[tuple[str, str], tuple[float, float, float, float]], ...] = ()
+
+
+def _with_cells(png: bytes, fig: Figure, panels: list[tuple[object, list[str], list[str]]]) -> HeatmapPNG:
+    """``png`` (drawn from ``fig``) with the cells of every ``(axes, poses, policies)`` panel located."""
+    to_figure = fig.transFigure.inverted()
+    cells = []
+    for ax, poses, policies in panels:
+        for i, pose in enumerate(poses):
+            for j, policy in enumerate(policies):
+                (x0, y0), (x1, y1) = to_figure.transform(ax.transData.transform([(j - 0.5, i + 0.5), (j + 0.5, i - 0.5)]))
+                cells.append(((pose, policy), (float(x0), float(1 - y1), float(x1 - x0), float(y1 - y0))))
+    out = HeatmapPNG(png)
+    out.cells = tuple(cells)
+    return out
+
+
 def png_bytes(fig: Figure) -> bytes:
     FigureCanvasAgg(fig)
     buffer = io.BytesIO()
@@ -74,7 +98,7 @@ def success_heatmap(matrix: SuccessMatrix) -> bytes:
              "(a) PickApple success per initial pose and policy", "success rate")
     ax.axhline(len(rows) - 1.5, color="black", linewidth=1.5)
     ax.axvline(len(columns) - 1.5, color="black", linewidth=1.5)
-    return png_bytes(fig)
+    return _with_cells(png_bytes(fig), fig, [(ax, matrix.poses, matrix.policies)])
 
 
 def _value(rate: Rate | None) -> float:
@@ -89,6 +113,7 @@ def score_heatmaps(poses: list[str], policies: list[str], h_prior: np.ndarray, h
                    window: str) -> bytes:
     """Fig. 2b and 2c side by side, each on a diverging map centred at 0 with symmetric limits."""
     fig = Figure(figsize=_heatmap_size(len(poses), len(policies), panels=2), layout="constrained")
+    panels = []
     for k, (values, title) in enumerate(((h_prior, "(b) residual hand bias $H_{prior}$"),
                                          (h_target, "(c) target responsiveness $H_{target}$"))):
         ax = fig.add_subplot(1, 2, k + 1)
@@ -97,7 +122,8 @@ def score_heatmaps(poses: list[str], policies: list[str], h_prior: np.ndarray, h
         annotations = [["—" if np.isnan(v) else f"{v:+.2f}" for v in row] for row in values]
         _heatmap(fig, ax, values, annotations, poses, policies, "RdBu_r", -limit, limit, f"{title}, {window}",
                  "← left hand      right hand →" if k == 0 else "← toward left      toward right →")
-    return png_bytes(fig)
+        panels.append((ax, poses, policies))
+    return _with_cells(png_bytes(fig), fig, panels)
 
 
 def rate_heatmaps(poses: list[str], policies: list[str], panels: list[tuple[str, list[list[Rate | None]]]]) -> bytes:
@@ -105,12 +131,14 @@ def rate_heatmaps(poses: list[str], policies: list[str], panels: list[tuple[str,
     n_rows = (len(panels) + 1) // 2
     width, height = _heatmap_size(len(poses), len(policies), panels=2)
     fig = Figure(figsize=(width, height * n_rows), layout="constrained")
+    drawn = []
     for k, (title, grid) in enumerate(panels):
         ax = fig.add_subplot(n_rows, 2, k + 1)
+        drawn.append((ax, poses, policies))
         values = np.array([[_value(r) for r in row] for row in grid]).reshape(len(poses), len(policies))
         annotations = [["—" if r is None or not int(r.n) else f"{int(r.k)}/{int(r.n)}" for r in row] for row in grid]
         _heatmap(fig, ax, values, annotations, poses, policies, "Oranges", 0.0, 1.0, title, "rate")
-    return png_bytes(fig)
+    return _with_cells(png_bytes(fig), fig, drawn)
 
 
 def interval_bars(groups: list[str], series: list[tuple[str, list[Rate]]], title: str,

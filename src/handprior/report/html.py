@@ -1,14 +1,19 @@
-"""Self-contained HTML: inline CSS, figures and videos as base64 data URIs, nothing fetched from anywhere.
+"""Self-contained HTML: inline CSS, figures and videos as base64 data URIs, nothing fetched from anywhere
+(videos may instead sit in a folder beside the page, see :mod:`handprior.report.drilldown`).
 
 An inline script marks every ``<img>`` with ``data-decoded="yes"`` (or ``"no"``) once the page has loaded, and
 the ``<html>`` element with ``data-images-checked`` = the number of images, so a headless browser can tell
-that every figure decoded.
+that every figure decoded. Heatmap cells are links to ``#cell-…`` (:func:`cell_anchor`); the script opens the
+drill-down panel of that id (on a click and on a page opened at such an address), starts loading its videos,
+and marks every ``<video>`` with ``data-ready-state`` once it has data.
 """
 
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
+import json
 from dataclasses import dataclass, field
 
 CSS = """
@@ -49,6 +54,14 @@ span.not-reproduced { background: #fbdcdc; color: #9b1c1c; }
 span.noise-level { background: #fff0cc; color: #7a5200; }
 span.measured { background: #e3ecf7; color: #1f3b5c; }
 video { width: 320px; margin: 4px 8px 4px 0; image-rendering: pixelated; background: #000; }
+div.heatmap { position: relative; display: inline-block; max-width: 100%; }
+div.heatmap img { display: block; }
+a.cell-link { position: absolute; }
+a.cell-link:hover, a.cell-link:focus { outline: 2px solid #1f3b5c; background: rgba(31, 59, 92, 0.12); }
+div.drill { display: none; border: 2px solid #1f3b5c; border-radius: 6px; padding: 4px 14px 10px; margin: 10px 0; }
+div.drill.open, div.drill:target { display: block; }
+div.drill video { width: 480px; }
+svg.activity { vertical-align: middle; background: #f6f8fa; }
 """
 
 SCRIPT = """
@@ -58,7 +71,24 @@ window.addEventListener("load", function () {
     images[i].setAttribute("data-decoded", images[i].complete && images[i].naturalWidth > 0 ? "yes" : "no");
   }
   document.documentElement.setAttribute("data-images-checked", String(images.length));
+  openCell();
 });
+function openCell() {
+  var panel = location.hash.length > 1 ? document.getElementById(location.hash.slice(1)) : null;
+  if (!panel || !panel.classList.contains("drill")) return;
+  var open = document.querySelectorAll("div.drill.open");
+  for (var i = 0; i < open.length; i++) open[i].classList.remove("open");
+  panel.classList.add("open");
+  var videos = panel.querySelectorAll("video");
+  for (var j = 0; j < videos.length; j++) {
+    if (videos[j].preload !== "auto") { videos[j].preload = "auto"; videos[j].load(); }
+  }
+  panel.scrollIntoView();
+}
+window.addEventListener("hashchange", openCell);
+document.addEventListener("loadeddata", function (event) {
+  if (event.target.tagName === "VIDEO") event.target.setAttribute("data-ready-state", String(event.target.readyState));
+}, true);
 """
 
 
@@ -125,18 +155,34 @@ def table(header: list[str], rows: list[list[str | Cell]], caption: str = "", ke
             f"<tbody>{''.join(body)}</tbody></table></div>")
 
 
+def cell_anchor(policy: str, pose: str) -> str:
+    """The element id of the drill-down panel of heatmap cell (policy, pose): safe for any names."""
+    return "cell-" + hashlib.sha256(json.dumps([policy, pose]).encode()).hexdigest()[:12]
+
+
 def figure(png: bytes, alt: str, caption: str = "", max_width: int | None = None) -> str:
-    """An embedded PNG; ``max_width`` (CSS pixels) shrinks an image made elsewhere at a large size."""
+    """An embedded PNG; ``max_width`` (CSS pixels) shrinks an image made elsewhere at a large size. A PNG that
+    knows its heatmap cells (``png.cells``, :class:`handprior.report.figures.HeatmapPNG`) gets a link over each
+    cell to that cell's drill-down panel."""
     data = base64.b64encode(png).decode("ascii")
     caption_html = f"<figcaption>{escape(caption)}</figcaption>" if caption else ""
     style = f' style="max-width:{max_width}px"' if max_width else ""
-    return f'<figure><img alt="{escape(alt)}"{style} src="data:image/png;base64,{data}">{caption_html}</figure>'
+    image = f'<img alt="{escape(alt)}"{style} src="data:image/png;base64,{data}">'
+    cells = getattr(png, "cells", ())
+    if cells:
+        links = "".join(
+            f'<a class="cell-link" href="#{cell_anchor(policy, pose)}" title="{escape(f"{policy} · {pose}: episodes")}"'
+            f' style="left:{100 * x:.3f}%;top:{100 * y:.3f}%;width:{100 * w:.3f}%;height:{100 * h:.3f}%"></a>'
+            for (pose, policy), (x, y, w, h) in cells)
+        image = f'<div class="heatmap">{image}{links}</div>'
+    return f"<figure>{image}{caption_html}</figure>"
 
 
-def video(mp4: bytes, caption: str) -> str:
-    data = base64.b64encode(mp4).decode("ascii")
-    return (f'<figure style="display:inline-block"><video controls muted preload="metadata" '
-            f'src="data:video/mp4;base64,{data}"></video><figcaption>{escape(caption)}</figcaption></figure>')
+def video(mp4: bytes | str, caption: str, preload: str = "metadata") -> str:
+    """A video: ``mp4`` bytes are embedded, a string is the file's address relative to the page."""
+    source = f"data:video/mp4;base64,{base64.b64encode(mp4).decode('ascii')}" if isinstance(mp4, bytes) else mp4
+    return (f'<figure style="display:inline-block"><video controls muted preload="{escape(preload)}" '
+            f'src="{escape(source)}"></video><figcaption>{escape(caption)}</figcaption></figure>')
 
 
 def details(summary: str, body: str, open_: bool = False) -> str:

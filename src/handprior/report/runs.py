@@ -1,5 +1,5 @@
-"""What the report reads from its PATHs besides the metrics' arrays: manifests, episode stages and statuses,
-representation rows and episode videos (``RUN_DIR/videos/<episode_id>.mp4``).
+"""What the report reads from its PATHs besides the metrics' arrays: manifests, episode fields (stage, status,
+hand, seed, ...) and representation rows (videos: :mod:`handprior.report.drilldown`).
 
 The metrics' arrays come from :func:`handprior.cli.metrics.load_sources`, like ``handprior metrics``; a LeRobot
 dataset PATH contributes to those and has none of what this module reads.
@@ -7,7 +7,6 @@ dataset PATH contributes to those and has none of what this module reads.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,8 +14,8 @@ import numpy as np
 
 from handprior.evaluation.store import CONDITION_NONE, is_run_dir, read_episodes, read_manifest, read_reps
 
-VIDEO_DIR = "videos"
-EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "status", "stage")
+EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "seed", "status",
+                   "stage", "hand", "wrong_hand", "success")
 
 
 @dataclass(frozen=True)
@@ -41,12 +40,6 @@ class EpisodeRepresentations:
     mask: np.ndarray
     name: np.ndarray
     values: list[np.ndarray]
-
-
-@dataclass(frozen=True)
-class EpisodeVideo:
-    path: Path
-    episode: dict
 
 
 def read_runs(paths: list[Path]) -> list[RunRecords]:
@@ -88,19 +81,3 @@ def read_representations(runs: list[RunRecords]) -> list[EpisodeRepresentations]
             )
         )
     return out
-
-
-def find_videos(runs: list[RunRecords], per_cell: int, limit: int) -> tuple[list[EpisodeVideo], int]:
-    """Up to ``per_cell`` videos per (policy, pose, condition), ``limit`` in all, in episode order; and how many
-    videos the runs hold."""
-    by_cell: dict[tuple, list[EpisodeVideo]] = defaultdict(list)
-    total = 0
-    for run in runs:
-        for episode in sorted(run.episodes, key=lambda e: (e["policy"], e["pose"], e["condition"], e["episode_index"],
-                                                           e["apple_location"])):
-            path = run.path / VIDEO_DIR / f"{episode['episode_id']}.mp4"
-            if path.is_file():
-                total += 1
-                by_cell[(episode["policy"], episode["pose"], episode["condition"])].append(EpisodeVideo(path, episode))
-    chosen = [video for cell in sorted(by_cell) for video in by_cell[cell][:per_cell]]
-    return chosen[:limit], total
