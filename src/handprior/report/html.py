@@ -60,7 +60,7 @@ a.cell-link { position: absolute; }
 a.cell-link:hover, a.cell-link:focus { outline: 2px solid #1f3b5c; background: rgba(31, 59, 92, 0.12); }
 div.drill { display: none; border: 2px solid #1f3b5c; border-radius: 6px; padding: 4px 14px 10px; margin: 10px 0; }
 div.drill.open, div.drill:target { display: block; }
-div.drill video { width: 480px; }
+div.drill video { width: 400px; }
 svg.activity { vertical-align: middle; background: #f6f8fa; }
 """
 
