@@ -13,6 +13,8 @@ layout gets that server's own complaint):
                     decoded as OpenCV's imdecode(IMREAD_COLOR) does, to BGR channel order
     n16             N1.6 nested layout: the handler is called with **data ({"observation", "options"}), reply
                     [action, info]; a reset endpoint; without a modality config get_modality_config answers {}
+    n16-mnp         n16 with the later N1.6 serializer (msgpack_numpy): arrays as {b"nd", b"type", b"shape",
+                    b"data"} both ways, the modality config marked "__ModalityConfig__"
     silent          receives requests and never answers
     die_after=N     like ok, but exits right after answering its N-th get_action
     malformed=KIND  get_action replies are broken: missing | columns | dtype | rows | notarray | garbage | error
@@ -84,7 +86,19 @@ def _decode(obj):
     return obj
 
 
-def modality_config(nested: bool, cameras: list[str]) -> dict:
+def _encode_mnp(obj):
+    if isinstance(obj, np.ndarray):
+        return {b"nd": True, b"type": obj.dtype.str, b"kind": b"", b"shape": obj.shape, b"data": obj.tobytes()}
+    raise TypeError(type(obj).__name__)
+
+
+def _decode_mnp(obj):
+    if obj.get(b"nd") is True:
+        return np.frombuffer(obj[b"data"], dtype=np.dtype(obj[b"type"])).reshape(obj[b"shape"])
+    return obj
+
+
+def modality_config(nested: bool, cameras: list[str], marker: str = "__ModalityConfig_class__") -> dict:
     """GR00T's modality config for a G1 with Dex3 hands; N1.5 prefixes keys and sends JSON strings."""
 
     def keys(prefix: str, names) -> list[str]:
@@ -97,7 +111,7 @@ def modality_config(nested: bool, cameras: list[str]) -> dict:
         "language": {"delta_indices": [0], "modality_keys": [LANGUAGE_KEY]},
     }
     return {
-        name: {"__ModalityConfig_class__": True, "as_json": config if nested else json.dumps(config)}
+        name: {marker: True, "as_json": config if nested else json.dumps(config)}
         for name, config in configs.items()
     }
 
@@ -186,7 +200,9 @@ def malformed_reply(kind: str, data: dict, cameras: list[str]) -> bytes:
 
 def serve(args: argparse.Namespace) -> None:
     mode, _, argument = args.mode.partition("=")
-    nested = mode == "n16"
+    nested = mode in ("n16", "n16-mnp")
+    mnp = mode == "n16-mnp"
+    encode, decode = (_encode_mnp, _decode_mnp) if mnp else (_encode, _decode)
     cameras = args.video.split(",")
     expect_rgb = tuple(float(v) for v in args.expect_rgb.split(",")) if args.expect_rgb else None
     context = zmq.Context()
@@ -204,7 +220,7 @@ def serve(args: argparse.Namespace) -> None:
     while time.monotonic() < deadline:
         if not socket.poll(50):
             continue
-        request = msgpack.unpackb(socket.recv(), object_hook=_decode)
+        request = msgpack.unpackb(socket.recv(), object_hook=decode)
         if mode == "silent":
             continue
         endpoint = request.get("endpoint")
@@ -217,7 +233,8 @@ def serve(args: argparse.Namespace) -> None:
             elif endpoint == "get_modality_config":
                 if args.no_modality_config and not nested:
                     raise ValueError("Unknown endpoint: get_modality_config")
-                reply = msgpack.packb({} if args.no_modality_config else modality_config(nested, cameras))
+                marker = "__ModalityConfig__" if mnp else "__ModalityConfig_class__"
+                reply = msgpack.packb({} if args.no_modality_config else modality_config(nested, cameras, marker))
             elif endpoint == "reset" and nested:
                 reply = msgpack.packb({})
             elif endpoint == "get_action":
@@ -228,8 +245,9 @@ def serve(args: argparse.Namespace) -> None:
                 elif mode == "pickle_npy":
                     reply = pickled_npy_reply(args.marker)
                 else:
-                    action = {"n16": nested_action, "n15-obs": observations_action}.get(mode, flat_action)
-                    reply = msgpack.packb(action(request["data"], cameras, expect_rgb), default=_encode)
+                    action = {"n16": nested_action, "n16-mnp": nested_action, "n15-obs": observations_action}.get(
+                        mode, flat_action)
+                    reply = msgpack.packb(action(request["data"], cameras, expect_rgb), default=encode)
             else:
                 raise ValueError(f"Unknown endpoint: {endpoint}")
         except (KeyError, ValueError, TypeError) as exc:

@@ -279,7 +279,7 @@ def test_errors_share_the_policy_error_base():
 
 # --- every server variant, the layout detected --------------------------------------------------------------
 
-VARIANTS = {"ok": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6"}
+VARIANTS = {"ok": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6", "n16-mnp": "n1.6"}
 """tests/groot_server.py mode → the layout a client must speak to it."""
 
 
@@ -298,6 +298,7 @@ def test_auto_detects_each_servers_layout_once(variant_servers, mode):
         assert policy.layout == VARIANTS[mode]
         assert policy.provenance()["layout"] == VARIANTS[mode]
         assert policy.provenance()["layout_requested"] == "auto"
+        assert policy.provenance()["array_encoding"] == ("msgpack-numpy" if mode == "n16-mnp" else "npy")
         policy.reset()
         np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
 
@@ -320,6 +321,25 @@ def test_a_named_layout_is_used_as_named(variant_servers, layout, mode, complain
     with client(variant_servers[mode].address, layout=layout) as policy:
         with pytest.raises(PolicyProtocolError, match=f"server error: .*{complaint}"):
             policy.act(observation())
+
+
+def test_arrays_in_the_wrong_encoding_are_rejected_by_the_server(variant_servers):
+    with client(variant_servers["n16-mnp"].address, layout="n1.6", array_encoding="npy") as policy:
+        policy.reset()
+        with pytest.raises(PolicyProtocolError, match="server error: camera .*: a dict, not an image array"):
+            policy.act(observation())
+
+
+def test_msgpack_numpy_object_arrays_are_refused():
+    from handprior.policies.groot_wire import unpack
+
+    import msgpack
+
+    good = {b"nd": True, b"type": "<f4", b"kind": b"", b"shape": [2], b"data": np.float32([1, 2]).tobytes()}
+    np.testing.assert_array_equal(unpack(msgpack.packb({"a": good}))["a"], [1, 2])
+    pickled = {**good, b"kind": b"O", b"type": "|O", b"data": pickle.dumps(np.array([object()], dtype=object))}
+    with pytest.raises(PolicyProtocolError, match="needs pickle"):
+        unpack(msgpack.packb({"a": pickled}))
 
 
 def coloured_observation(rgb) -> dict:

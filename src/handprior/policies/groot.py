@@ -49,7 +49,14 @@ import zmq
 from handprior.embodiment import DOF, group_slice
 from handprior.policies.base import Observation
 from handprior.policies.errors import PolicyProtocolError, PolicyTimeout
-from handprior.policies.groot_wire import JPEG_QUALITY_RANGE, ModalityConfig, jpeg_frame, pack, unpack
+from handprior.policies.groot_wire import (
+    ARRAY_ENCODINGS,
+    JPEG_QUALITY_RANGE,
+    ModalityConfig,
+    jpeg_frame,
+    pack,
+    unpack,
+)
 
 if TYPE_CHECKING:
     from handprior.policies.registry import PolicySpec
@@ -105,6 +112,8 @@ class GrootConfig:
         timeout_s: seconds to wait for each send and for each reply before :class:`PolicyTimeout`.
         jpeg_quality: send each video frame as JPEG bytes of this libjpeg quality (1–100) instead of a raw
             array, as GR00T's N1.5 robot client does (``n1.5-obs`` servers decode them); ``None``: raw arrays.
+        array_encoding: how request arrays travel (:data:`~handprior.policies.groot_wire.ARRAY_ENCODINGS`);
+            ``None``: as the server's modality config shows (``npy`` when it offers none).
     """
 
     address: str
@@ -113,8 +122,11 @@ class GrootConfig:
     api_token: str | None = None
     timeout_s: float = DEFAULT_TIMEOUT_S
     jpeg_quality: int | None = None
+    array_encoding: str | None = None
 
     def __post_init__(self) -> None:
+        if self.array_encoding not in (None, *ARRAY_ENCODINGS):
+            raise ValueError(f"arrays must be one of {', '.join(ARRAY_ENCODINGS)}, got {self.array_encoding!r}")
         object.__setattr__(self, "layout", LAYOUT_SPELLINGS.get(self.layout, self.layout))
         if self.layout not in (AUTO, *LAYOUTS):
             spellings = ", ".join((AUTO, *LAYOUTS, *LAYOUT_SPELLINGS))
@@ -158,6 +170,8 @@ class GrootConfig:
                 kwargs["jpeg_quality"] = int(options["jpeg"])
             except ValueError:
                 raise ValueError(f"jpeg must be a quality 1..100, got {options['jpeg']!r}") from None
+        if "arrays" in options:
+            kwargs["array_encoding"] = options["arrays"]
         if "timeout" in options:
             try:
                 kwargs["timeout_s"] = float(options["timeout"])
@@ -259,7 +273,7 @@ class GrootPolicy:
             request["data"] = data
         if self.config.api_token is not None:
             request["api_token"] = self.config.api_token
-        payload = pack(request)
+        payload = pack(request, self._array_encoding())
         try:
             self._socket.send(payload)
             message = self._socket.recv()
@@ -282,6 +296,13 @@ class GrootPolicy:
         if isinstance(reply, dict) and "error" in reply:
             raise GrootServerError(where, str(reply["error"]))
         return reply
+
+    def _array_encoding(self) -> str:
+        """The configured array encoding, else the one the server's modality config came in, else ``npy``."""
+        if self.config.array_encoding is not None:
+            return self.config.array_encoding
+        configs = list(self._modality.values()) if self._modality else []
+        return configs[0].array_encoding if configs else "npy"
 
     def close(self) -> None:
         """Close the socket and the ZMQ context (the policy is unusable afterwards)."""
@@ -342,6 +363,7 @@ class GrootPolicy:
             "layout": self._layout,
             "layout_requested": self.config.layout,
             "jpeg_quality": self.config.jpeg_quality,
+            "array_encoding": self._array_encoding(),
             "cameras": dict(self.config.cameras),
             "timeout_s": self.config.timeout_s,
             "api_token": self.config.api_token is not None,

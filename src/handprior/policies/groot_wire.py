@@ -1,13 +1,20 @@
 """The bytes a GR00T inference server exchanges: msgpack messages, ``.npy`` arrays, modality configs, JPEG frames.
 
-Requests and replies are msgpack maps. ndarrays travel as ``{"__ndarray_class__": True, "as_npy": <np.save
-bytes>}`` and are loaded with ``allow_pickle=False``; nothing received is ever unpickled: a pickled reply (e.g. a
-server that still uses a torch/pickle serializer) or an array that needs pickle is refused with
-:class:`~handprior.policies.errors.PolicyProtocolError`.
+Requests and replies are msgpack maps. ndarrays travel in one of two encodings (:data:`ARRAY_ENCODINGS`):
 
-A modality config arrives as ``{"__ModalityConfig_class__": True, "as_json": ...}``: N1.5 servers send the JSON
-as a string, N1.6 servers as the object itself, which is one of the clues :mod:`handprior.policies.groot` reads
-the server's layout from.
+``npy`` (GR00T N1.5 and N1.6 until early 2026): ``{"__ndarray_class__": True, "as_npy": <np.save bytes>}``,
+    loaded with ``allow_pickle=False``;
+``msgpack-numpy`` (later N1.6 servers, serialised with the ``msgpack_numpy`` package): ``{b"nd": True, b"type":
+    "<f4", b"kind": b"", b"shape": [...], b"data": <raw bytes>}``, rebuilt with ``np.frombuffer``.
+
+Replies are decoded in either encoding; requests are sent in the one the server reads. Nothing received is ever
+unpickled: a pickled reply (e.g. a server that still uses a torch/pickle serializer), an ``npy`` array that
+needs pickle and a ``msgpack-numpy`` object array (``kind`` ``O``, which that package unpickles) are refused
+with :class:`~handprior.policies.errors.PolicyProtocolError`.
+
+A modality config arrives as ``{"__ModalityConfig_class__": True, "as_json": ...}`` (``npy`` servers; N1.5 sends
+the JSON as a string, N1.6 as the object itself) or ``{"__ModalityConfig__": True, "as_json": {...}}``
+(``msgpack-numpy`` servers): clues :mod:`handprior.policies.groot` reads the server's layout and encoding from.
 
 JPEG frames (:func:`jpeg_frame`) are what GR00T N1.5's robot client sends when it encodes video: the server
 decodes them with OpenCV (``cv2.imdecode(..., IMREAD_COLOR)``), which returns the channels in BGR order, and
@@ -29,6 +36,8 @@ from PIL import Image
 
 from handprior.policies.errors import PolicyProtocolError
 
+ARRAY_ENCODINGS = ("npy", "msgpack-numpy")
+"""How ndarrays travel (see the module docstring)."""
 JPEG_QUALITY_RANGE = (1, 100)
 """libjpeg's quality scale, as OpenCV's ``IMWRITE_JPEG_QUALITY`` and Pillow use it (OpenCV's default is 95)."""
 
@@ -44,12 +53,14 @@ class ModalityConfig:
             ``rs_view`` in N1.6).
         fields: every field the server sent, as decoded JSON (hashed into the provenance).
         json_object: the server sent the JSON as an object (N1.6 servers) rather than a string (N1.5).
+        array_encoding: the encoding of the server whose marker it came with (:data:`ARRAY_ENCODINGS`).
     """
 
     delta_indices: tuple[int, ...]
     modality_keys: tuple[str, ...]
     fields: Mapping[str, Any]
     json_object: bool = False
+    array_encoding: str = "npy"
 
     def bare_keys(self, prefix: str) -> tuple[str, ...]:
         """``modality_keys`` without N1.5's ``"<prefix>."`` prefix, so both layouts compare alike."""
@@ -57,7 +68,7 @@ class ModalityConfig:
 
 
 def encode(obj: Any) -> Any:
-    """msgpack ``default`` hook: ndarrays as ``.npy`` bytes."""
+    """msgpack ``default`` hook of ``npy`` servers: ndarrays as ``.npy`` bytes."""
     if isinstance(obj, np.ndarray):
         buffer = io.BytesIO()
         np.save(buffer, obj, allow_pickle=False)
@@ -65,7 +76,32 @@ def encode(obj: Any) -> Any:
     raise TypeError(f"cannot send a {type(obj).__name__} to a GR00T server")
 
 
+def encode_msgpack_numpy(obj: Any) -> Any:
+    """msgpack ``default`` hook of ``msgpack-numpy`` servers: ndarrays as dtype, shape and raw bytes."""
+    if isinstance(obj, np.ndarray) and obj.dtype.kind in "biuf":
+        obj = np.ascontiguousarray(obj)
+        return {b"nd": True, b"type": obj.dtype.str, b"kind": b"", b"shape": list(obj.shape), b"data": obj.tobytes()}
+    raise TypeError(f"cannot send a {type(obj).__name__} to a GR00T server")
+
+
+def _msgpack_numpy_array(obj: dict) -> Any:
+    if obj.get(b"kind", b"") not in (b"", ""):
+        raise PolicyProtocolError(
+            f"a msgpack-numpy array of kind {obj.get(b'kind')!r} in the reply needs pickle (or a record dtype); "
+            "refused — handprior never unpickles network payloads")
+    try:
+        dtype = np.dtype(obj[b"type"].decode() if isinstance(obj[b"type"], bytes) else obj[b"type"])
+        if dtype.kind not in "biuf":
+            raise ValueError(f"dtype {dtype} is not numeric")
+        values = np.frombuffer(obj[b"data"], dtype=dtype)
+        return values.reshape(obj[b"shape"]) if obj[b"nd"] is True else values[0]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PolicyProtocolError(f"a msgpack-numpy array in the reply is malformed ({exc})") from None
+
+
 def _decode_custom(obj: dict) -> Any:
+    if b"nd" in obj:
+        return _msgpack_numpy_array(obj)
     if "__ndarray_class__" in obj:
         raw = obj.get("as_npy")
         if not isinstance(raw, bytes):
@@ -80,7 +116,7 @@ def _decode_custom(obj: dict) -> Any:
         if not isinstance(array, np.ndarray):  # np.load also opens .npz archives
             raise PolicyProtocolError("an ndarray in the reply is not a single .npy array")
         return array
-    if "__ModalityConfig_class__" in obj:
+    if "__ModalityConfig_class__" in obj or "__ModalityConfig__" in obj:
         raw = obj.get("as_json")
         try:
             fields = json.loads(raw) if isinstance(raw, str) else raw
@@ -94,7 +130,8 @@ def _decode_custom(obj: dict) -> Any:
         if not (isinstance(keys, list) and keys and all(isinstance(k, str) for k in keys)):
             raise PolicyProtocolError(f"a modality config has bad modality_keys {keys!r}")
         return ModalityConfig(delta_indices=tuple(delta), modality_keys=tuple(keys), fields=fields,
-                              json_object=not isinstance(raw, str))
+                              json_object=not isinstance(raw, str),
+                              array_encoding="npy" if "__ModalityConfig_class__" in obj else "msgpack-numpy")
     return obj
 
 
@@ -105,9 +142,9 @@ def _looks_pickled(message: bytes) -> bool:
     return pickle_header or message.startswith(b"PK\x03\x04")
 
 
-def pack(request: Mapping[str, Any]) -> bytes:
-    """A request as msgpack bytes."""
-    return msgpack.packb(request, default=encode)
+def pack(request: Mapping[str, Any], array_encoding: str = "npy") -> bytes:
+    """A request as msgpack bytes, its arrays in ``array_encoding`` (:data:`ARRAY_ENCODINGS`)."""
+    return msgpack.packb(request, default=encode if array_encoding == "npy" else encode_msgpack_numpy)
 
 
 def unpack(message: bytes) -> Any:

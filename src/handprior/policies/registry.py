@@ -19,6 +19,7 @@ GR00T options (see ``docs/groot.md``):
 
     layout=auto|n1.5|n1.5-obs|n1.6   request layout (short: n15, n15-obs, n16); auto (default) detects it
     jpeg=QUALITY            send video frames as JPEG of this quality 1..100 (n1.5-obs servers decode them)
+    arrays=npy|msgpack-numpy  how arrays travel (default: as the server's modality config shows, else npy)
     cameras=SRC=DST,...     complete camera mapping, handprior camera → server camera name
                             (default: each of cam_high, cam_left_wrist, cam_right_wrist under its own name)
     timeout=SECONDS         send and receive timeout per request (default 15)
@@ -156,7 +157,7 @@ POLICY_KINDS: dict[str, PolicyKind] = {
         factory="handprior.policies.groot:GrootPolicy.from_spec",
         target=_groot_address,
         default_name=lambda target: "groot@" + target.removeprefix("tcp://"),
-        options=("layout", "cameras", "timeout", "token", "token_env", "jpeg"),
+        options=("layout", "cameras", "timeout", "token", "token_env", "jpeg", "arrays"),
         check="handprior.policies.groot:GrootConfig.from_spec",
     ),
 }
