@@ -19,7 +19,7 @@ def _split(text: str) -> list[str]:
 def eval_command(
     policy: List[str] = typer.Option(
         ..., "--policy", help="[NAME=]SPEC, repeatable. SPEC: scripted[?hand=left] | builtin:CKPT_DIR | "
-        "groot:tcp://HOST:PORT[?layout=n1.6&cameras=cam_high=rs_view&timeout=15]."
+        "groot:tcp://HOST:PORT[?layout=auto|n1.5|n1.5-obs|n1.6&jpeg=90&cameras=cam_high=rs_view&timeout=15]."
     ),
     poses: Path = typer.Option(..., "--poses", help="Pose-set file (handprior.poses/1), e.g. from `handprior poses build`."),
     select: Optional[str] = typer.Option(None, "--select", help="Comma-separated pose names to evaluate (default: all)."),
