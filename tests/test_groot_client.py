@@ -360,8 +360,9 @@ def test_jpeg_frames_decode_on_the_server_to_the_rgb_that_was_sent():
 
 def test_jpeg_needs_a_server_that_decodes_it(variant_servers):
     with client(variant_servers["n16"].address, jpeg_quality=90) as policy:
+        policy.reset()
         with pytest.raises(PolicyProtocolError, match="does not decode JPEG"):
-            policy.reset()
+            policy.act(observation())
     with pytest.raises(ValueError, match="only by n1.5-obs"):
         GrootConfig(address="tcp://127.0.0.1:5555", layout="n1.6", jpeg_quality=90)
     with pytest.raises(ValueError, match="1..100"):

@@ -472,11 +472,11 @@ class GrootPolicy:
     def reset(self, seed: int | None = None) -> None:
         """Start an episode. N1.6 servers get a ``reset``; N1.5 servers keep no episode state.
 
-        ``seed`` is accepted for the policy contract; a remote server's sampling is its own. With ``auto``,
-        the reset goes out when the most likely layout is N1.6 (or, once detected, when it is).
+        ``seed`` is accepted for the policy contract; a remote server's sampling is its own. While ``auto`` has
+        not detected the layout, nothing is sent: the first :meth:`act` sends the reset if the server is N1.6.
         """
         self._reset_sent = False
-        if self._layout_candidates()[0] == "n1.6":
+        if self._layout == "n1.6":
             self._call("reset", {"options": None})
             self._reset_sent = True
 
