@@ -22,6 +22,9 @@ layout gets that server's own complaint):
     pickle_npy      get_action replies with an object ndarray whose loading (with pickle) would create ``--marker``
     token=SECRET    like ok, but every request must carry api_token SECRET
 
+Every mode also answers a ``stats`` endpoint (not GR00T's) with ``{"get_action": N}``, the get_action requests
+received so far, so a test can count the client's requests.
+
 The action of group g is ``state_g + OFFSETS[g] + STEP * t`` for chunk row t, so a test can check that the
 client split the state and joined the groups in the right places. The server answers ``error`` replies, as
 GR00T's does, when a request lacks a camera of ``--video`` or carries one it does not know, or when a state
@@ -216,6 +219,7 @@ def serve(args: argparse.Namespace) -> None:
     print(f"READY {port}", flush=True)
 
     answered_actions = 0
+    received_actions = 0
     deadline = time.monotonic() + args.lifetime
     while time.monotonic() < deadline:
         if not socket.poll(50):
@@ -228,7 +232,11 @@ def serve(args: argparse.Namespace) -> None:
             socket.send(msgpack.packb({"error": "Unauthorized: Invalid API token"}))
             continue
         try:
-            if endpoint == "ping":
+            if endpoint == "get_action":
+                received_actions += 1
+            if endpoint == "stats":
+                reply = msgpack.packb({"get_action": received_actions})
+            elif endpoint == "ping":
                 reply = msgpack.packb({"status": "ok", "message": "Server is running"})
             elif endpoint == "get_modality_config":
                 if args.no_modality_config and not nested:

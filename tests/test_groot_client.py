@@ -303,6 +303,27 @@ def test_auto_detects_each_servers_layout_once(variant_servers, mode):
         np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
 
 
+def get_action_requests(server: Server) -> int:
+    """How many get_action requests the test server has received (its stats endpoint)."""
+    import msgpack
+    import zmq
+
+    with zmq.Context() as context, context.socket(zmq.REQ) as socket:
+        socket.setsockopt(zmq.RCVTIMEO, 5000)
+        socket.connect(server.address)
+        socket.send(msgpack.packb({"endpoint": "stats"}))
+        return msgpack.unpackb(socket.recv())["get_action"]
+
+
+def test_the_detected_layout_is_kept_for_the_connection():
+    with groot_server("--mode", "n15-obs") as server, client(server.address) as policy:
+        for _ in range(3):
+            policy.reset()
+            policy.act(observation())
+        # One rejected n1.5 probe, then every query in n1.5-obs at once.
+        assert get_action_requests(server) == 1 + 3
+
+
 @pytest.mark.parametrize("mode", ["ok", "n16"])
 def test_auto_detects_a_server_without_modality_config(mode):
     with groot_server("--mode", mode, "--no-modality-config") as server, client(server.address) as policy:
