@@ -37,6 +37,8 @@ from PIL import Image, ImageDraw, ImageFont
 
 from handprior import CONTROL_HZ
 from handprior.data.video import encode_video
+from handprior.evaluation.grid import EpisodeTask
+from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, run_episode
 from handprior.evaluation.store import _atomic_write
 from handprior.metrics.handprior_score import (
     DEFAULT_LAM,
@@ -132,6 +134,18 @@ class EpisodeRecorder:
             return tmp.read_bytes()
         finally:
             tmp.unlink(missing_ok=True)
+
+
+def run_recorded_episode(task: EpisodeTask, policy, env, settings: RolloutSettings, per_cell: int) -> EpisodeResult:
+    """:func:`~handprior.evaluation.rollout.run_episode` with a recorder: the result carries the episode's MP4
+    in ``extra["video"]`` when it is a candidate."""
+    embodiment = env.embodiment
+    recorder = EpisodeRecorder(settings.cameras, embodiment.upper - embodiment.lower, settings.steps_per_query)
+    result = run_episode(task, policy, env, settings, recorder)
+    video = recorder.finish(result.row, result.steps, per_cell)
+    if video is not None:
+        result.extra["video"] = video
+    return result
 
 
 def running_h(q: np.ndarray, a: np.ndarray, joint_range: np.ndarray) -> np.ndarray:

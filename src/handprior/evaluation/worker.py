@@ -61,17 +61,11 @@ def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeR
     policy = _policy(task.policy)
     if policy is None:
         return failed_before_start(task, "policy_error", _failed_policies[task.policy])
-    if not _context.record_video:
-        return run_episode(task, policy, _env, settings)
-    from handprior.evaluation.videos import EpisodeRecorder
+    if _context.record_video:
+        from handprior.evaluation.videos import run_recorded_episode
 
-    embodiment = _env.embodiment
-    recorder = EpisodeRecorder(settings.cameras, embodiment.upper - embodiment.lower, settings.steps_per_query)
-    result = run_episode(task, policy, _env, settings, recorder)
-    video = recorder.finish(result.row, result.steps, _context.record_video)
-    if video is not None:
-        result.extra["video"] = video
-    return result
+        return run_recorded_episode(task, policy, _env, settings, _context.record_video)
+    return run_episode(task, policy, _env, settings)
 
 
 def _policy(name: str):
