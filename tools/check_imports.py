@@ -46,6 +46,7 @@ MAY_IMPORT: dict[str, tuple[str, ...]] = {
     "data": (*FOUNDATION, "sim"),
     "training": (*FOUNDATION, "data", "policies"),
     "evaluation": (*FOUNDATION, "sim", "policies", "interventions"),
+    "rollout_video": (*FOUNDATION, "evaluation", "data", "metrics"),
     "sources": (*FOUNDATION, "evaluation", "data", "metrics"),
     "report": (*FOUNDATION, "sources", "evaluation", "metrics"),
     "demo": ("*",),

@@ -27,8 +27,8 @@ DATASET_POLICY = "dataset"
 """The policy of dataset episodes that do not name one."""
 DATASET_EPISODE_FIELDS = ("pose", "apple_location")
 """Episode fields the metrics cannot do without (a dataset lacking them needs ``--episodes-meta``)."""
-RUN_EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "status",
-                       "stage")
+RUN_EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "seed",
+                       "status", "stage", "hand", "wrong_hand", "success")
 """The episode columns kept per run for the report (:class:`RunRecords`)."""
 
 

@@ -19,7 +19,7 @@ def _split(text: str) -> list[str]:
 def eval_command(
     policy: List[str] = typer.Option(
         ..., "--policy", help="[NAME=]SPEC, repeatable. SPEC: scripted[?hand=left] | builtin:CKPT_DIR | "
-        "groot:tcp://HOST:PORT[?layout=n1.6&cameras=cam_high=rs_view&timeout=15]."
+        "groot:tcp://HOST:PORT[?layout=auto|n1.5|n1.5-obs|n1.6&jpeg=90&cameras=cam_high=rs_view&timeout=15]."
     ),
     poses: Path = typer.Option(..., "--poses", help="Pose-set file (handprior.poses/1), e.g. from `handprior poses build`."),
     select: Optional[str] = typer.Option(None, "--select", help="Comma-separated pose names to evaluate (default: all)."),
@@ -42,6 +42,10 @@ def eval_command(
     representations: bool = typer.Option(
         True, "--representations/--no-representations",
         help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations.",
+    ),
+    record_video: int = typer.Option(
+        0, "--record-video", min=0, help="Keep H.264 videos of K episodes per cell, plus the first of every failure "
+        "stage and every wrong-hand episode (RUN_DIR/videos/; docs/rollout_store.md).",
     ),
     out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it."),
 ) -> None:
@@ -120,8 +124,11 @@ def eval_command(
     from handprior.evaluation.engine import ManifestMismatch
     from handprior.evaluation.store import StoreLockedError
 
+    from handprior.rollout_video import RolloutVideo
+
     try:
-        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result)
+        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result,
+                                 recording=RolloutVideo(record_video) if record_video else None)
     except (ManifestMismatch, StoreLockedError) as exc:
         bar.stop()
         fail(str(exc))

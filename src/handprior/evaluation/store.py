@@ -85,6 +85,13 @@ REPS_SCHEMA = pa.schema(
 """One row per (policy query, wrist mask, representation) (docs/rollout_store.md, "reps table")."""
 
 MANIFEST = "manifest.json"
+VIDEO_DIR = "videos"
+"""``RUN_DIR/videos/<episode_id>.mp4``: optional rollout videos (:mod:`handprior.evaluation.videos`)."""
+
+
+def video_path(run_dir: str | Path, episode_id: str) -> Path:
+    return Path(run_dir) / VIDEO_DIR / f"{episode_id}.mp4"
+
 
 
 class StoreError(ValueError):

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from handprior.evaluation.grid import EpisodeTask
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, failed_before_start, run_episode
+from handprior.evaluation.videos import Recording, run_recorded_episode
 from handprior.policies.registry import PolicySpec
 from handprior.threads import make_single_threaded
 
@@ -22,6 +23,8 @@ class WorkerContext:
 
     settings: RolloutSettings
     policies: dict[str, PolicySpec]
+    recording: Recording | None = None
+    """``eval --record-video K``: capture every episode, return the candidates' MP4 in ``extra["video"]``."""
 
 
 _context: WorkerContext | None = None
@@ -59,6 +62,8 @@ def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeR
     policy = _policy(task.policy)
     if policy is None:
         return failed_before_start(task, "policy_error", _failed_policies[task.policy])
+    if _context.recording is not None:
+        return run_recorded_episode(task, policy, _env, settings, _context.recording)
     return run_episode(task, policy, _env, settings)
 
 

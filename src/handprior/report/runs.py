@@ -1,5 +1,5 @@
-"""What the report reads from its runs besides the metrics' arrays: representation rows and episode videos
-(``RUN_DIR/videos/<episode_id>.mp4``).
+"""What the report reads from its runs besides the metrics' arrays: representation rows (videos:
+:mod:`handprior.report.drilldown`).
 
 The metrics' arrays and the runs' manifests and episode rows (:class:`~handprior.sources.RunRecords`) come from
 :func:`handprior.sources.load_sources`, as for ``handprior metrics``; a LeRobot dataset PATH contributes to those
@@ -8,9 +8,7 @@ and has none of what this module reads.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -18,7 +16,6 @@ from handprior.evaluation.store import read_reps
 from handprior.sources import RunRecords
 from handprior.vocabulary import NO_CONDITION
 
-VIDEO_DIR = "videos"
 
 
 @dataclass(frozen=True)
@@ -34,10 +31,6 @@ class EpisodeRepresentations:
     values: list[np.ndarray]
 
 
-@dataclass(frozen=True)
-class EpisodeVideo:
-    path: Path
-    episode: dict
 
 
 def baseline_episodes(runs: list[RunRecords]):
@@ -67,19 +60,3 @@ def read_representations(runs: list[RunRecords]) -> list[EpisodeRepresentations]
             )
         )
     return out
-
-
-def find_videos(runs: list[RunRecords], per_cell: int, limit: int) -> tuple[list[EpisodeVideo], int]:
-    """Up to ``per_cell`` videos per (policy, pose, condition), ``limit`` in all, in episode order; and how many
-    videos the runs hold."""
-    by_cell: dict[tuple, list[EpisodeVideo]] = defaultdict(list)
-    total = 0
-    for run in runs:
-        for episode in sorted(run.episodes, key=lambda e: (e["policy"], e["pose"], e["condition"], e["episode_index"],
-                                                           e["apple_location"])):
-            path = run.path / VIDEO_DIR / f"{episode['episode_id']}.mp4"
-            if path.is_file():
-                total += 1
-                by_cell[(episode["policy"], episode["pose"], episode["condition"])].append(EpisodeVideo(path, episode))
-    chosen = [video for cell in sorted(by_cell) for video in by_cell[cell][:per_cell]]
-    return chosen[:limit], total
