@@ -19,8 +19,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from handprior.evaluation.store import WRIST_MASK_CONDITIONS
 from handprior.metrics.cells import EpisodeLabels
-from handprior.report.evidence import PAPER_BIAS_POSE
+from handprior.report.evidence import MASK_CONDITION, PAPER_BIAS_POSE
 from handprior.report.findings import study_findings
 from handprior.report.study import (
     Augmentation,
@@ -105,8 +106,8 @@ def probe_effects(truth: World, biased: str, bias_hand: str, source: str, weak: 
 
     base = truth.p_right(DIVERSE_W, biased, "none", side)
     base = base if bias_hand == "right" else 1 - base
-    success[(DIVERSE_W, biased, "wrist_mask_both")] = max(truth.p_success(DIVERSE_W, biased, "none") - 0.40, 0.0)
-    bias_rate(biased, f"wrist_mask_{bias_hand}", max(base - 0.566, 0.0))
+    success[(DIVERSE_W, biased, MASK_CONDITION["both"])] = max(truth.p_success(DIVERSE_W, biased, "none") - 0.40, 0.0)
+    bias_rate(biased, MASK_CONDITION[bias_hand], max(base - 0.566, 0.0))
     bias_rate(biased, f"{biased}+swap", 0.0)
     bias_rate(source, f"{source}+swap", 1.0)
     success[(AUGMENTED, weak, "none")] = 0.75
@@ -135,7 +136,7 @@ class _Episodes:
         hand = np.where(is_right, "right", "left")
         crossed = ((hand == "right") & (location == "left")) | ((hand == "left") & (location == "right"))
         labels = EpisodeLabels(policy=policy, pose=pose, condition=condition, apple_location=location,
-                               episode_index=index, full_observation=~np.char.startswith(condition, "wrist_mask"),
+                               episode_index=index, full_observation=~np.isin(condition, WRIST_MASK_CONDITIONS),
                                ok=np.ones(len(keys), dtype=bool), success=success, hand=hand,
                                wrong_hand=crossed.astype(np.float64), bimanual_indecision=np.zeros(len(keys)))
         return labels, h
@@ -160,8 +161,7 @@ def simulate_study(sizes: SimulationSizes, planted: bool, rng: np.random.Generat
         truth = probe_effects(truth, biased, bias_hand, source, weak)
     probes = _Episodes()
     confirm, augment = range(sizes.main, sizes.main + sizes.probe), range(sizes.main, sizes.main + sizes.augment)
-    for condition in ("none", f"{biased}+swap", f"{biased}+control", "wrist_mask_left", "wrist_mask_right",
-                      "wrist_mask_both"):
+    for condition in ("none", f"{biased}+swap", f"{biased}+control", *WRIST_MASK_CONDITIONS):
         probes.add(DIVERSE_W, biased, condition, lateral, confirm)
     for condition in ("none", f"{source}+swap", f"{source}+control"):
         probes.add(DIVERSE_W, source, condition, lateral, confirm)

@@ -16,7 +16,7 @@ from functools import partial
 
 import numpy as np
 
-from handprior.evaluation.store import CONDITION_NONE
+from handprior.evaluation.store import CONDITION_NONE, WRIST_MASK_CONDITIONS
 from handprior.metrics.cells import EpisodeLabels
 from handprior.metrics.power import contrast_mde, interaction_mde, omnibus_mde, paired_mde
 from handprior.metrics.significance import (
@@ -30,6 +30,8 @@ from handprior.metrics.significance import (
 from handprior.report.analyses import MEASURES, hand_outcome, matched, select
 from handprior.report.study import EpisodeRange, Study, in_range
 
+MASK_CONDITION = {condition.rsplit("_", 1)[1]: condition for condition in WRIST_MASK_CONDITIONS}
+"""Wrist mask (``left`` / ``right`` / ``both``) → its condition name."""
 PAPER_BIAS_POSE = "teleop_default"
 """The pose at which the paper found its strongest residual right-hand bias."""
 
@@ -295,17 +297,18 @@ def masks(e: Episodes) -> list[Evidence]:
     selection = ranges.selection_episodes if ranges else None
     conf = ranges.confirmation_episodes if ranges else None
     out = []
-    masked = e.labels.condition == "wrist_mask_both"
+    both = MASK_CONDITION["both"]
+    masked = e.labels.condition == both
     units = sorted({(p, s) for p, s in zip(e.labels.policy[masked].tolist(), e.labels.pose[masked].tolist())})
     known = np.isfinite(e.labels.success)
     for policy, pose in units:
         result, mde = _paired(e, e.chosen(policy, pose, CONDITION_NONE, conf) & known,
-                              e.chosen(policy, pose, "wrist_mask_both", conf) & known, e.labels.success == 1, -1)
+                              e.chosen(policy, pose, both, conf) & known, e.labels.success == 1, -1)
         out.append(Evidence("wrist_mask_both_success", f"{policy} at {pose}", [result],
-                            f"{policy} at {pose}{_range_text(conf)}: success, wrist_mask_both − none = "
+                            f"{policy} at {pose}{_range_text(conf)}: success, {both} − none = "
                             f"{_points(result)} over {result.n} pairs", mde=mde))
         measure = bias_hand_measure(e, policy, pose, selection)
-        same_side = f"wrist_mask_{MEASURES[measure][0]}"
+        same_side = MASK_CONDITION[MEASURES[measure][0]]
         if np.any(e.chosen(policy, pose, same_side)):
             out.append(_hand_comparison(e, "wrist_mask_same_side", policy, pose, CONDITION_NONE, same_side, measure,
                                         conf, -1))
