@@ -16,9 +16,17 @@ from handprior.cli._common import err, input_errors, progress
 
 @app.command()
 def train(
-    dataset: list[str] = typer.Option(
-        ..., "--dataset", help="DIR[:H|W|Z], repeatable; the first is the target task (H head camera, W head + "
+    dataset: Optional[list[str]] = typer.Option(
+        None, "--dataset", help="DIR[:H|W|Z], repeatable; the first is the target task (H head camera, W head + "
         "wrists, Z head + zero-filled wrists; default W if the dataset has wrist videos, else H)."
+    ),
+    config_name: Optional[str] = typer.Option(
+        None, "--config", help="A Table II configuration instead of --dataset: A1, A2, B1, B2, B3, C1, C2, D, E "
+        "(datasets, camera formats and sim ratio; docs/builtin_policy.md). Needs --groups."
+    ),
+    groups: Optional[Path] = typer.Option(
+        None, "--groups", help="With --config: a directory with one entry per group (P_sim, P_real, 7-task, "
+        "13-common, 13-all: a dataset or a directory of datasets), or a JSON study file mapping group names to paths."
     ),
     out: Path = typer.Option(..., "--out", help="Checkpoint directory (re-running resumes it)."),
     sim_ratio: Optional[float] = typer.Option(
@@ -37,23 +45,36 @@ def train(
     shift: int = typer.Option(2, "--shift", min=0, help="Random-shift augmentation, ± pixels."),
     seed: int = typer.Option(0, "--seed"),
     threads: Optional[int] = typer.Option(
-        None, "--threads", min=1, help="torch threads (default: torch's). On a busy machine 1 is much faster."
+        None, "--threads", min=1,
+        help="Workers, each computing the gradient of a shard of the batch on one torch thread (default: one per "
+        "CPU core).",
+    ),
+    precision: Optional[str] = typer.Option(
+        None, "--precision", help="bf16 (autocast forward pass) or fp32 (default: bf16 if the CPU has native "
+        "bfloat16 instructions, else fp32)."
     ),
     checkpoint_every: int = typer.Option(500, "--checkpoint-every", min=1, help="Steps between checkpoints."),
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
 ) -> None:
     """Train the built-in vision policy (docs/builtin_policy.md) on expert demonstrations."""
-    from handprior.data.mixture import format_effective_weights, parse_dataset_args
     from handprior.data.lerobot import open_dataset
-    from handprior.training.trainer import TrainConfig, check_resumable, load_mixture, read_training_state
+    from handprior.data.mixture import format_effective_weights
+    from handprior.training.step import default_precision
+    from handprior.training.trainer import (
+        TrainConfig,
+        check_resumable,
+        load_mixture,
+        read_training_state,
+    )
     from handprior.training.trainer import train as run
 
     with input_errors():
-        entries = tuple(parse_dataset_args(dataset))
+        entries, sim_ratio = _mixture(dataset, config_name, groups, sim_ratio)
         config = TrainConfig(
-            datasets=entries, out=out, sim_ratio=sim_ratio, steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
+            datasets=entries, out=out, sim_ratio=sim_ratio, configuration=config_name and config_name.upper(), steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
             steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble, image_size=image_size, shift=shift,
             seed=seed, checkpoint_every=checkpoint_every, threads=threads, device=device,
+            precision=precision or default_precision(),
         )
         state = read_training_state(out)
         if state is not None:
@@ -85,3 +106,27 @@ def train(
         f"({result.samples_per_second:.0f} samples/s), final loss {result.final_loss:.4f}"
     )
     print(f"checkpoint: {out}")
+
+
+def _mixture(dataset, config_name, groups, sim_ratio):
+    """(entries, sim ratio) from --dataset/--sim-ratio, or from --config and --groups."""
+    from handprior.data.mixture import parse_dataset_args
+    from handprior.training.configs import (
+        configuration,
+        configuration_entries,
+        resolve_groups,
+    )
+
+    if config_name is None:
+        if groups is not None:
+            raise typer.BadParameter("--groups needs --config")
+        if not dataset:
+            raise typer.BadParameter("give --dataset DIR[:H|W|Z] (repeatable) or --config ID --groups DIR")
+        return tuple(parse_dataset_args(dataset)), sim_ratio
+    if dataset or sim_ratio is not None:
+        raise typer.BadParameter("--config decides the datasets and the sim ratio: drop --dataset / --sim-ratio")
+    if groups is None:
+        raise typer.BadParameter("--config needs --groups DIR (or a study file)")
+    chosen = configuration(config_name)
+    found = resolve_groups(groups, sorted({p.group for p in chosen.parts}))
+    return tuple(configuration_entries(chosen, found)), chosen.sim_ratio

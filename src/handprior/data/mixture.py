@@ -131,6 +131,7 @@ def effective_weights(
         "mode": "natural" if sim_ratio is None else "reweighted",
         "sim_ratio": sim_ratio,
         "target_share": sum(w for e, w in zip(entries, weights) if e.target_task),
+        "natural_target_share": sum(w for e, w in zip(entries, natural) if e.target_task),
         "datasets": [
             {
                 "path": str(e.path),
@@ -154,7 +155,9 @@ def format_effective_weights(report: dict) -> str:
             f"  {d['weight']:7.2%}  {d['path']}:{d['camera_format']}  {d['frames']} frames"
             f"  (natural {d['natural_share']:.2%}{', target task' if d['target_task'] else ''})"
         )
-    lines.append(f"  target-task share {report['target_share']:.2%}")
+    lines.append(
+        f"  target-task share {report['target_share']:.2%} (natural {report['natural_target_share']:.2%})"
+    )
     return "\n".join(lines)
 
 

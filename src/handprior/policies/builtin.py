@@ -6,7 +6,9 @@ Architecture (shapes for a batch of B; ``C`` cameras, image size S×S, ``d`` = :
     camera c: uint8 (B, S, S, 3) → resize to S if needed → /255 − 0.5 → CNN_c (4 strided 3×3 convs, GroupNorm,
               GELU) → flatten → Linear → visual feature (B, visual_dim) → Linear → visual token (B, d)
     state:    float (B, 28) radians → (q − mean) / std → MLP → state token (B, d)
-    fusion:   [readout, state, visual tokens…] + type embeddings → TransformerEncoder (pre-LN, no dropout)
+    task:     (task-conditioned checkpoints only) instruction → lower-case words → ids in the checkpoint's
+              vocabulary → mean of learned word embeddings → task token (B, d)
+    fusion:   [readout, state, task?, visual tokens…] + type embeddings → TransformerEncoder (pre-LN, no dropout)
               → readout output = the fused token (B, d)
     head:     MLP(fused token) → normalized chunk (B, chunk, 28) → × std + mean → absolute targets, radians
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -39,6 +42,8 @@ NORMALIZATION_FILE = "normalization.json"
 MIXTURE_FILE = "mixture.json"
 CONFIG_SCHEMA = "handprior.builtin_policy/1"
 NORMALIZATION_SCHEMA = "handprior.normalization/1"
+OBSERVATION_TASK = "task"
+"""Observation key of the language instruction (a str), read by task-conditioned checkpoints."""
 STD_FLOOR = 0.02
 """Smallest per-joint std (radians) used for normalization, so that a joint that hardly moves in the data (an
 idle hand's finger) is not blown up by a tiny deviation at inference."""
@@ -62,6 +67,10 @@ class BuiltinConfig:
         visual_dim: size of each camera's visual feature.
         token_dim: size d of every token and of the fused token.
         layers, heads: of the fusion transformer.
+        vocabulary: the words of the training instructions (:func:`tokenize_instruction`), sorted; empty for a
+            checkpoint that is not task-conditioned (trained on one instruction, or written before
+            conditioning existed), which ignores the observation's ``task``.
+        instructions: the training instructions, for error messages and the report.
     """
 
     cameras: tuple[str, ...] = (HIGH_CAMERA,)
@@ -75,6 +84,12 @@ class BuiltinConfig:
     token_dim: int = 128
     layers: int = 2
     heads: int = 4
+    vocabulary: tuple[str, ...] = ()
+    instructions: tuple[str, ...] = ()
+
+    @property
+    def task_conditioned(self) -> bool:
+        return bool(self.vocabulary)
 
     def __post_init__(self) -> None:
         known = (HIGH_CAMERA, *WRIST_CAMERAS)
@@ -88,6 +103,32 @@ class BuiltinConfig:
             raise ValueError(
                 f"temporal_ensemble needs chunk ≥ 2 × steps_per_query, got {self.chunk}, {self.steps_per_query}"
             )
+        if list(self.vocabulary) != sorted(set(self.vocabulary)):
+            raise ValueError("vocabulary must be sorted words without repeats")
+        for instruction in self.instructions:
+            self.token_ids(instruction)
+
+    def token_ids(self, instruction: str) -> list[int]:
+        """Ids (1-based; 0 pads) of the instruction's words in :attr:`vocabulary`.
+
+        Raises ``ValueError`` naming the unknown words and the instructions this checkpoint was trained on."""
+        words = tokenize_instruction(instruction)
+        index = {w: i + 1 for i, w in enumerate(self.vocabulary)}
+        unknown = [w for w in words if w not in index]
+        if unknown or not words:
+            raise ValueError(
+                f"instruction {instruction!r}: " + (f"unknown word(s) {', '.join(unknown)}" if unknown else "no words")
+                + f"; this checkpoint knows the instructions: {'; '.join(self.instructions)}"
+            )
+        return [index[w] for w in words]
+
+    def encode(self, instructions: Sequence[str]) -> torch.Tensor:
+        """int64 (K, L) word ids of ``instructions``, right-padded with 0 (L = the longest)."""
+        ids = [self.token_ids(text) for text in instructions]
+        out = torch.zeros(len(ids), max(map(len, ids), default=1), dtype=torch.int64)
+        for row, values in enumerate(ids):
+            out[row, : len(values)] = torch.tensor(values)
+        return out
 
     def to_json(self) -> dict:
         return {"schema": CONFIG_SCHEMA, **asdict(self)}
@@ -97,8 +138,9 @@ class BuiltinConfig:
         data = dict(data)
         if data.pop("schema", None) != CONFIG_SCHEMA:
             raise ValueError(f"not a {CONFIG_SCHEMA} config")
-        for name in ("cameras", "channels"):
-            data[name] = tuple(data[name])
+        for name in ("cameras", "channels", "vocabulary", "instructions"):
+            if name in data:
+                data[name] = tuple(data[name])
         return cls(**data)
 
 
@@ -131,6 +173,17 @@ class Normalization:
             if values.shape != (DOF,) or not np.all(np.isfinite(values)):
                 raise ValueError(f"normalization {name}: expected {DOF} finite numbers")
         return cls(**arrays)
+
+
+def tokenize_instruction(instruction: str) -> tuple[str, ...]:
+    """The deterministic tokenizer of task-conditioned checkpoints: lower-case runs of letters and digits
+    (``"Pick the apple, place it on the plate."`` → ``pick the apple place it on the plate``)."""
+    return tuple(re.findall(r"[a-z0-9]+", str(instruction).lower()))
+
+
+def vocabulary_of(instructions: Sequence[str]) -> tuple[str, ...]:
+    """The sorted words of ``instructions`` (a checkpoint's :attr:`BuiltinConfig.vocabulary`)."""
+    return tuple(sorted({w for text in instructions for w in tokenize_instruction(text)}))
 
 
 def resize_images(images: torch.Tensor, size: int) -> torch.Tensor:
@@ -188,7 +241,10 @@ class BuiltinModel(nn.Module):
         self.visual_tokens = nn.ModuleDict({c: nn.Linear(config.visual_dim, d) for c in config.cameras})
         self.state_token = nn.Sequential(nn.Linear(DOF, d), nn.GELU(), nn.Linear(d, d))
         self.readout = nn.Parameter(torch.zeros(1, 1, d))
-        self.type_embedding = nn.Parameter(torch.randn(1, 2 + len(config.cameras), d) * 0.02)
+        if config.task_conditioned:
+            self.task_embedding = nn.Embedding(len(config.vocabulary) + 1, d, padding_idx=0)
+        tokens = 2 + int(config.task_conditioned) + len(config.cameras)
+        self.type_embedding = nn.Parameter(torch.randn(1, tokens, d) * 0.02)
         layer = nn.TransformerEncoderLayer(
             d, config.heads, dim_feedforward=4 * d, dropout=0.0, activation="gelu", batch_first=True, norm_first=True
         )
@@ -196,10 +252,19 @@ class BuiltinModel(nn.Module):
         self.norm = nn.LayerNorm(d)
         self.head = nn.Sequential(nn.Linear(d, 2 * d), nn.GELU(), nn.Linear(2 * d, config.chunk * DOF))
 
-    def forward(self, images: Mapping[str, torch.Tensor], state: torch.Tensor) -> ModelOutput:
-        """``images``: camera → uint8 (B, S, S, 3); ``state``: normalized (B, 28)."""
+    def forward(
+        self, images: Mapping[str, torch.Tensor], state: torch.Tensor, task: torch.Tensor | None = None
+    ) -> ModelOutput:
+        """``images``: camera → uint8 (B, S, S, 3); ``state``: normalized (B, 28); ``task``: int64 (B, L) word
+        ids (:meth:`BuiltinConfig.encode`), required by a task-conditioned model and ignored otherwise."""
         features = [self.encoders[c](images[c]) for c in self.config.cameras]
         tokens = [self.readout.expand(len(state), -1, -1), self.state_token(state)[:, None]]
+        if self.config.task_conditioned:
+            if task is None:
+                raise ValueError("this model is task-conditioned: pass the instruction's word ids")
+            words = (task > 0).unsqueeze(-1)
+            summed = (self.task_embedding(task) * words).sum(1)
+            tokens.append((summed / words.sum(1).clamp(min=1))[:, None])
         tokens += [self.visual_tokens[c](f)[:, None] for c, f in zip(self.config.cameras, features)]
         fused = self.norm(self.fusion(torch.cat(tokens, dim=1) + self.type_embedding)[:, 0])
         chunk = self.head(fused).view(-1, self.config.chunk, DOF)
@@ -277,6 +342,7 @@ class BuiltinPolicy:
     def __post_init__(self) -> None:
         n = self.normalization
         self._stats = {k: torch.as_tensor(getattr(n, k), dtype=torch.float32) for k in asdict(n)}
+        self._encoded: dict[str, torch.Tensor] = {}
 
     @classmethod
     def load(cls, directory: str | Path, steps_per_query: int | None = None) -> BuiltinPolicy:
@@ -338,10 +404,25 @@ class BuiltinPolicy:
         """(visual, token, absolute chunk (chunk, 28)) as float32 numpy arrays for one observation."""
         state = torch.as_tensor(np.asarray(observation["agent_pos"], dtype=np.float32)).reshape(1, DOF)
         images = self._images(observation.get("pixels") or {})
+        task = self._task(observation)
         with torch.inference_mode():
-            out = self.model(images, (state - self._stats["state_mean"]) / self._stats["state_std"])
+            out = self.model(images, (state - self._stats["state_mean"]) / self._stats["state_std"], task)
             chunk = out.chunk[0] * self._stats["action_std"] + self._stats["action_mean"]
         return out.visual[0].numpy(), out.token[0].numpy(), chunk.numpy()
+
+    def _task(self, observation: Mapping[str, Any]) -> torch.Tensor | None:
+        """Word ids (1, L) of the observation's instruction for a task-conditioned checkpoint, else ``None``."""
+        if not self.config.task_conditioned:
+            return None
+        instruction = observation.get(OBSERVATION_TASK)
+        if not isinstance(instruction, str):
+            raise ValueError(
+                f"this checkpoint is task-conditioned: the observation needs {OBSERVATION_TASK!r} (the instruction "
+                f"text; known: {'; '.join(self.config.instructions)}), got {instruction!r}"
+            )
+        if instruction not in self._encoded:
+            self._encoded[instruction] = self.config.encode([instruction])
+        return self._encoded[instruction]
 
     def _images(self, pixels: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
         size = self.config.image_size

@@ -15,7 +15,7 @@ import torch
 from handprior.data.lerobot import ACTION, STATE, DatasetError, open_dataset
 from handprior.data.mixture import DatasetEntry
 from handprior.data.writer import HIGH_CAMERA, WRIST_CAMERAS, video_key
-from handprior.policies.builtin import Normalization, resize_images
+from handprior.policies.builtin import BuiltinConfig, Normalization, resize_images
 
 
 @dataclass
@@ -28,6 +28,8 @@ class LoadedDataset:
         episode_starts: int64 (E + 1,): episode e is rows ``episode_starts[e]:episode_starts[e + 1]``.
         images: camera → uint8 (N, S, S, 3) for the cameras its camera format loads from disk (the wrist
             cameras of a Z dataset are not loaded: they are zeros).
+        instructions: the distinct language instructions of its frames, sorted.
+        frame_instruction: int64 (N,): each frame's position in ``instructions`` (``None``: no instructions).
     """
 
     entry: DatasetEntry
@@ -35,6 +37,8 @@ class LoadedDataset:
     actions: np.ndarray
     episode_starts: np.ndarray
     images: dict[str, np.ndarray]
+    instructions: tuple[str, ...] = ()
+    frame_instruction: np.ndarray | None = None
 
     @property
     def episode_lengths(self) -> list[int]:
@@ -47,6 +51,21 @@ def model_cameras(entries: Sequence[DatasetEntry]) -> tuple[str, ...]:
     if all(e.camera_format == "H" for e in entries):
         return (HIGH_CAMERA,)
     return (HIGH_CAMERA, *WRIST_CAMERAS)
+
+
+def mixture_instructions(datasets: Sequence[LoadedDataset]) -> tuple[str, ...]:
+    """The distinct instructions of a mixture, sorted; a model is task-conditioned when there are two or more."""
+    return tuple(sorted({t for d in datasets for t in d.instructions}))
+
+
+def _frame_instructions(dataset, frames: dict[str, np.ndarray]) -> list[str]:
+    """Each frame's instruction: ``tasks.jsonl`` by its task_index, else its episode's first task ("" if none)."""
+    first_task = {e["episode_index"]: (e.get("tasks") or [""])[0] for e in dataset.episodes}
+    out = []
+    for task_index, episode_index in zip(frames["task_index"].tolist(), frames["episode_index"].tolist()):
+        text = dataset.tasks.get(task_index) if task_index >= 0 else None
+        out.append(first_task.get(episode_index, "") if text is None else text)
+    return out
 
 
 def load_dataset(
@@ -69,12 +88,19 @@ def load_dataset(
         lengths.append(n)
         if on_episode is not None:
             on_episode()
+    texts = _frame_instructions(dataset, frames)
+    instructions = tuple(sorted(set(texts) - {""}))
+    if instructions and "" in texts:
+        raise DatasetError(f"{entry.path}: some frames have an instruction (tasks.jsonl) and others none")
+    position = {t: i for i, t in enumerate(instructions)}
     return LoadedDataset(
         entry=entry,
         states=frames[STATE],
         actions=frames[ACTION],
         episode_starts=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
         images={c: np.concatenate(v) for c, v in images.items()},
+        instructions=instructions,
+        frame_instruction=np.array([position[t] for t in texts], np.int64) if instructions else None,
     )
 
 
@@ -102,21 +128,32 @@ def random_shift(images: np.ndarray, pad: int, rng: np.random.Generator) -> np.n
 @dataclass
 class Batch:
     """Model inputs and targets: ``images`` camera → uint8 (B, S, S, 3); ``state`` normalized (B, 28);
-    ``target`` normalized action chunk (B, chunk, 28)."""
+    ``target`` normalized action chunk (B, chunk, 28); ``task`` int64 (B, L) instruction word ids for a
+    task-conditioned model, else ``None``."""
 
     images: dict[str, torch.Tensor]
     state: torch.Tensor
     target: torch.Tensor
+    task: torch.Tensor | None = None
 
     def to(self, device: str) -> Batch:
-        return Batch({c: x.to(device) for c, x in self.images.items()}, self.state.to(device), self.target.to(device))
+        return self.rows(slice(None), device)
+
+    def rows(self, index: slice, device: str | None = None) -> Batch:
+        """The rows ``index`` (e.g. one worker's shard), optionally moved to ``device``."""
+        def take(x: torch.Tensor) -> torch.Tensor:
+            return x[index] if device is None else x[index].to(device)
+
+        task = None if self.task is None else take(self.task)
+        return Batch({c: take(x) for c, x in self.images.items()}, take(self.state), take(self.target), task)
 
 
 class BatchMaker:
     """Turns sampler draws (dataset, episode, frame) into a :class:`Batch`.
 
     The target of frame t is the chunk of actions a_t … a_{t+chunk−1} of its episode, the last action repeated
-    past the episode's end. Images of cameras a dataset does not load are zeros.
+    past the episode's end. Images of cameras a dataset does not load are zeros. With a task-conditioned
+    ``model_config``, each sample's instruction is encoded in its vocabulary.
     """
 
     def __init__(
@@ -127,8 +164,14 @@ class BatchMaker:
         normalization: Normalization,
         image_size: int,
         shift: int,
+        model_config: BuiltinConfig | None = None,
     ) -> None:
         self.datasets = list(datasets)
+        self._tasks = None
+        if model_config is not None and model_config.task_conditioned:
+            encoded = model_config.encode(model_config.instructions)
+            position = {t: i for i, t in enumerate(model_config.instructions)}
+            self._tasks = [encoded[[position[t] for t in d.instructions]] for d in self.datasets]
         self.cameras = tuple(cameras)
         self.chunk = int(chunk)
         self.image_size = int(image_size)
@@ -143,6 +186,7 @@ class BatchMaker:
         states = np.empty((b, self._state[0].size), np.float32)
         targets = np.empty((b, self.chunk, self._action[0].size), np.float32)
         images = {c: np.zeros((b, s, s, 3), np.uint8) for c in self.cameras}
+        task = None if self._tasks is None else torch.zeros((b, self._tasks[0].shape[1]), dtype=torch.int64)
         for d, dataset in enumerate(self.datasets):
             rows = np.flatnonzero(draws[:, 0] == d)
             if not len(rows):
@@ -155,10 +199,13 @@ class BatchMaker:
             targets[rows] = dataset.actions[future]
             for camera, video in dataset.images.items():
                 images[camera][rows] = video[index]
+            if task is not None:
+                task[rows] = self._tasks[d][dataset.frame_instruction[index]]
         return Batch(
             images={c: torch.from_numpy(random_shift(x, self.shift, rng)) for c, x in images.items()},
             state=torch.from_numpy((states - self._state[0]) / self._state[1]),
             target=torch.from_numpy((targets - self._action[0]) / self._action[1]),
+            task=task,
         )
 
 

@@ -14,24 +14,37 @@ cosine decay of the learning rate.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from handprior.data.mixture import DatasetEntry, MixtureSampler, effective_weights
-from handprior.policies.builtin import BuiltinConfig, BuiltinModel, save_checkpoint
+from handprior.policies.builtin import (
+    BuiltinConfig,
+    BuiltinModel,
+    save_checkpoint,
+    vocabulary_of,
+)
+from handprior.training.configs import configuration
 from handprior.training.data import (
     BatchMaker,
     LoadedDataset,
     fit_normalization,
     frame_counts,
     load_dataset,
+    mixture_instructions,
     model_cameras,
+)
+from handprior.training.step import (
+    PRECISIONS,
+    Precision,
+    ShardedStep,
+    default_precision,
 )
 
 TRAINING_STATE_FILE = "training_state.pt"
@@ -40,6 +53,8 @@ WEIGHT_DECAY = 1e-4
 RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device")
 """Settings that may differ between an interrupted run and its resumption (all others must match). A larger
 ``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on."""
+SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32"}
+"""What a training state saved before a setting existed ran with (such runs resume only with that value)."""
 
 
 @dataclass(frozen=True)
@@ -60,8 +75,13 @@ class TrainConfig:
         shift: random-shift augmentation, ± pixels.
         seed: seeds weights, sampler and augmentation.
         checkpoint_every: steps between checkpoints.
-        threads: ``torch.set_num_threads`` (``None``: torch's default).
+        threads: workers, each computing the gradient of 1/threads of the batch with one torch thread
+            (:class:`~handprior.training.step.ShardedStep`); ``None``: one per CPU core.
         device: ``cpu`` or ``cuda``.
+        precision: ``bf16`` (autocast forward pass) or ``fp32``; default ``bf16`` where the CPU has native
+            bfloat16 instructions.
+        configuration: the Table II configuration the datasets come from (:mod:`handprior.training.configs`),
+            recorded in ``mixture.json``; ``None`` for a mixture given dataset by dataset.
     """
 
     datasets: tuple[DatasetEntry, ...]
@@ -79,15 +99,23 @@ class TrainConfig:
     checkpoint_every: int = 500
     threads: int | None = None
     device: str = "cpu"
+    precision: Precision = field(default_factory=default_precision)
+    configuration: str | None = None
 
     def __post_init__(self) -> None:
         if self.device not in ("cpu", "cuda"):
             raise ValueError(f"--device {self.device!r}: use cpu or cuda")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"--precision {self.precision!r}: use one of {', '.join(PRECISIONS)}")
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"--threads {self.threads}: must be ≥ 1")
         self.model_config()  # validates image size, chunk and steps per query before any data is loaded
 
-    def model_config(self) -> BuiltinConfig:
-        """The checkpoint's architecture and inference settings for this run."""
+    def model_config(self, instructions: Sequence[str] = ()) -> BuiltinConfig:
+        """The checkpoint's architecture and inference settings for this run; ``instructions`` (the mixture's,
+        :func:`~handprior.training.data.mixture_instructions`) make it task-conditioned if there are two or more."""
         cameras = model_cameras(self.datasets)
+        conditioned = tuple(instructions) if len(set(instructions)) > 1 else ()
         return BuiltinConfig(
             cameras=cameras,
             zero_wrist_ok=len(cameras) > 1 and any(e.camera_format != "W" for e in self.datasets),
@@ -95,6 +123,8 @@ class TrainConfig:
             chunk=self.chunk,
             steps_per_query=self.steps_per_query,
             temporal_ensemble=self.temporal_ensemble,
+            vocabulary=vocabulary_of(conditioned),
+            instructions=conditioned,
         )
 
     def settings(self) -> dict:
@@ -103,6 +133,13 @@ class TrainConfig:
         data["datasets"] = [f"{e.path.resolve()}:{e.camera_format}" for e in self.datasets]
         data["out"] = str(self.out)
         return data
+
+    @property
+    def workers(self) -> int:
+        """Gradient workers: ``threads``, else one per CPU core (one on CUDA)."""
+        if self.device == "cuda":
+            return 1
+        return self.threads if self.threads is not None else max(1, os.cpu_count() or 1)
 
 
 @dataclass
@@ -141,9 +178,10 @@ def check_resumable(state: dict, config: TrainConfig) -> None:
     """Raise :class:`SettingsMismatch` naming the first setting that differs from the saved run."""
     saved, now = state["settings"], config.settings()
     for name, value in now.items():
-        if name not in RESUMABLE_SETTINGS and saved.get(name) != value:
+        before = saved.get(name, SETTINGS_BEFORE_THEY_EXISTED.get(name))
+        if name not in RESUMABLE_SETTINGS and before != value:
             raise SettingsMismatch(
-                f"{config.out} holds a run with {name} = {saved.get(name)!r}, not {value!r}; use another --out "
+                f"{config.out} holds a run with {name} = {before!r}, not {value!r}; use another --out "
                 "or the same settings to resume"
             )
     if config.steps < state["step"]:
@@ -173,8 +211,6 @@ def train(
         stop_after: stop after this many steps of this call (saving a checkpoint), as an interruption would; for
             tests.
     """
-    if config.threads is not None:
-        torch.set_num_threads(config.threads)
     if config.device == "cuda" and not torch.cuda.is_available():
         raise ValueError("--device cuda: no CUDA device is available")
     out = Path(config.out)
@@ -183,7 +219,7 @@ def train(
         check_resumable(state, config)
 
     torch.manual_seed(config.seed)
-    model_config = config.model_config()
+    model_config = config.model_config(mixture_instructions(datasets))
     cameras = model_config.cameras
     normalization = fit_normalization(datasets)
     model = BuiltinModel(model_config)
@@ -197,30 +233,31 @@ def train(
         start = int(state["step"])
 
     mixture_record = {**mixture, "cameras": list(cameras)}
+    if config.configuration is not None:
+        mixture_record["configuration"] = configuration(config.configuration).to_json()
     sampler = MixtureSampler(
         [d.episode_lengths for d in datasets], [d["weight"] for d in mixture["datasets"]], config.seed
     )
     sampler.draw(start * config.batch_size)  # the stream is independent of how it is split: skip what was used
-    maker = BatchMaker(datasets, model_config.cameras, config.chunk, normalization, config.image_size, config.shift)
+    maker = BatchMaker(
+        datasets, model_config.cameras, config.chunk, normalization, config.image_size, config.shift, model_config
+    )
 
     end = config.steps if stop_after is None else min(config.steps, start + stop_after)
     losses: list[float] = []
     began = time.perf_counter()
-    for step in range(start, end):
-        for group in optimizer.param_groups:
-            group["lr"] = learning_rate(step, config)
-        shifts = np.random.default_rng([config.seed, step])
-        batch = maker.make(sampler.draw(config.batch_size), shifts).to(config.device)
-        loss = F.l1_loss(model(batch.images, batch.state).chunk, batch.target)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        losses.append(loss.item())
-        done = step + 1
-        if done % config.checkpoint_every == 0 or done == end:
-            _save(out, model, normalization, mixture_record, optimizer, done, config)
-        if on_step is not None:
-            on_step(done, losses[-1])
+    with ShardedStep(model, config.workers, config.precision if config.device == "cpu" else "fp32") as gradient:
+        for step in range(start, end):
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(step, config)
+            shifts = np.random.default_rng([config.seed, step])
+            losses.append(gradient(maker.make(sampler.draw(config.batch_size), shifts).to(config.device)))
+            optimizer.step()
+            done = step + 1
+            if done % config.checkpoint_every == 0 or done == end:
+                _save(out, model, normalization, mixture_record, optimizer, done, config)
+            if on_step is not None:
+                on_step(done, losses[-1])
     seconds = time.perf_counter() - began
     trained = end - start
     return TrainResult(
