@@ -202,3 +202,38 @@ def test_the_runs_steps_per_query_sets_the_rows_returned(trained) -> None:
     assert policy.steps_per_query == 4 and policy.act(observation()).shape == (4, DOF)
     with pytest.raises(ValueError, match="steps_per_query"):
         make_policy(parse_policy_spec(f"builtin:{trained['W']}"), chunk=5)  # the checkpoint predicts 4 rows
+
+
+def test_checkpoints_without_task_conditioning_still_load(trained, tmp_path: Path) -> None:
+    model, norm, mixture = load_checkpoint(trained["W"])
+    save_checkpoint(tmp_path, model, norm, mixture)
+    cfg = json.loads((tmp_path / CONFIG_FILE).read_text())
+    old = {k: v for k, v in cfg.items() if k not in ("vocabulary", "instructions")}  # written before they existed
+    (tmp_path / CONFIG_FILE).write_text(json.dumps(old))
+    policy = BuiltinPolicy.load(tmp_path)
+    assert not policy.config.task_conditioned
+    obs = observation(13)
+    without_task = {k: v for k, v in obs.items() if k != "task"}
+    np.testing.assert_array_equal(policy.act(obs), BuiltinPolicy(model, norm).act(without_task))
+    np.testing.assert_array_equal(policy.act({**obs, "task": "anything at all"}), policy.act(obs))
+
+
+def test_the_instruction_conditions_the_task_conditioned_policy(tmp_path: Path) -> None:
+    instructions = ("pick up the apple and place it on the plate", "push the red block to the mark")
+    policy = random_policy(
+        tmp_path, vocabulary=tuple(sorted({w for t in instructions for w in t.split()})), instructions=instructions
+    )
+    torch.nn.init.normal_(policy.model.task_embedding.weight)  # untrained ids would otherwise barely differ
+    obs = observation(14)
+    apple, block = (policy.act({**obs, "task": t}) for t in instructions)
+    assert not np.allclose(apple, block)
+    reps = policy.representations({**obs, "task": "Push the RED block, to the mark!"})  # same words
+    assert {k: v.shape for k, v in reps.items()} == {"visual": (3 * 128,), "token": (128,), "action": (4 * DOF,),
+                                                    "action_delta": (4 * DOF,)}
+    np.testing.assert_allclose(reps["action"], policy.representations({**obs, "task": instructions[1]})["action"])
+    with pytest.raises(ValueError, match="unknown word.*drawer.*knows the instructions: pick up"):
+        policy.act({**obs, "task": "open the drawer"})
+    with pytest.raises(ValueError, match="needs 'task'"):
+        policy.act({k: v for k, v in obs.items() if k != "task"})
+    with pytest.raises(ValueError, match="sorted"):
+        BuiltinConfig(vocabulary=("b", "a"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
@@ -15,20 +16,23 @@ from typer.testing import CliRunner
 
 from handprior.cli import _register, app
 from handprior.data.mixture import DatasetEntry, MixtureSampler, parse_dataset_args
-from handprior.data.writer import DatasetWriter
+from handprior.data.writer import DEFAULT_TASK, DatasetWriter
 from handprior.embodiment import DOF
-from handprior.policies.builtin import MIXTURE_FILE, WEIGHTS_FILE, load_checkpoint
+from handprior.policies.builtin import MIXTURE_FILE, WEIGHTS_FILE, BuiltinModel, load_checkpoint
 from handprior.training.data import BatchMaker, fit_normalization, load_dataset, random_shift
+from handprior.training.step import ShardedStep, shard_bounds
 from handprior.training.trainer import TRAINING_STATE_FILE, SettingsMismatch, TrainConfig, load_mixture, train
 
 IMAGE = 32
 LENGTHS = (12, 9, 15)
 
 
-def write_dataset(root: Path, cameras: str = "high,wrist", lengths=LENGTHS, seed: int = 0) -> Path:
+def write_dataset(
+    root: Path, cameras: str = "high,wrist", lengths=LENGTHS, seed: int = 0, task: str = DEFAULT_TASK
+) -> Path:
     """Episodes whose state/action ramp and whose cameras show moving coloured squares (wrists differ)."""
     rng = np.random.default_rng(seed)
-    with DatasetWriter(root, fps=20.0, cameras=cameras, image_size=(IMAGE, IMAGE)) as writer:
+    with DatasetWriter(root, fps=20.0, cameras=cameras, image_size=(IMAGE, IMAGE), task=task) as writer:
         for k, n in enumerate(lengths):
             base = rng.normal(0.0, 0.3, DOF)
             states = (base + np.linspace(0, 1, n)[:, None] * rng.normal(0, 0.2, DOF)).astype(np.float32)
@@ -203,3 +207,102 @@ def test_cli_tiny_run_resumes_and_reports(wrist_dataset: Path, high_dataset: Pat
     ):
         refused = _cli(["train", "--dataset", str(wrist_dataset), "--out", str(tmp_path / "y"), *flags])
         assert refused.exit_code == 1 and message in refused.output and not (tmp_path / "y").exists()
+
+
+def test_two_workers_give_the_one_worker_gradient(wrist_dataset: Path, high_dataset: Path) -> None:
+    cfg = config(Path("unused"), f"{wrist_dataset}:W", f"{high_dataset}:Z")
+    datasets, _ = load_mixture(cfg)
+    maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.chunk, fit_normalization(datasets), IMAGE, 2)
+    batch = maker.make(np.array([[d, 0, t] for d in (0, 1) for t in range(5)]), np.random.default_rng(0))
+    torch.manual_seed(0)
+    model = BuiltinModel(cfg.model_config())
+    twin = copy.deepcopy(model)
+    grads = []
+    for net, workers in ((model, 1), (twin, 2)):
+        with ShardedStep(net, workers, "fp32") as step:
+            loss = step(batch)
+        grads.append((loss, {n: p.grad.clone() for n, p in net.named_parameters()}))
+    (loss1, g1), (loss2, g2) = grads
+    assert loss1 == pytest.approx(loss2, rel=1e-5)
+    for name in g1:
+        torch.testing.assert_close(g1[name], g2[name], rtol=1e-4, atol=1e-6, msg=name)
+    assert shard_bounds(10, 2) == [(0, 5), (5, 10)] and shard_bounds(3, 4) == [(0, 1), (1, 2), (2, 3)]
+
+
+def test_precision_is_a_setting_old_runs_resume_as_fp32(wrist_dataset: Path, tmp_path: Path) -> None:
+    cfg = config(tmp_path / "ck", str(wrist_dataset), steps=2, precision="fp32")
+    train(cfg, *load_mixture(cfg))
+    state = torch.load(tmp_path / "ck" / TRAINING_STATE_FILE, weights_only=True)
+    del state["settings"]["precision"]  # a run saved before the setting existed
+    torch.save(state, tmp_path / "ck" / TRAINING_STATE_FILE)
+    resumed = config(tmp_path / "ck", str(wrist_dataset), steps=3, precision="fp32")
+    assert train(resumed, *load_mixture(resumed)).start_step == 2
+    with pytest.raises(SettingsMismatch, match="precision"):
+        other = config(tmp_path / "ck", str(wrist_dataset), steps=4, precision="bf16")
+        train(other, *load_mixture(other))
+    with pytest.raises(ValueError, match="precision"):
+        config(tmp_path / "x", str(wrist_dataset), precision="fp16")
+
+
+def test_two_instructions_make_a_task_conditioned_checkpoint(wrist_dataset: Path, tmp_path: Path) -> None:
+    pushing = write_dataset(tmp_path / "push", cameras="high", lengths=(10, 11), seed=1, task="Push the block.")
+    cfg = config(tmp_path / "ck", str(wrist_dataset), f"{pushing}:Z", steps=3)
+    datasets, mixture = load_mixture(cfg)
+    assert datasets[1].instructions == ("Push the block.",) and len(datasets[1].frame_instruction) == 21
+    train(cfg, datasets, mixture)
+    model, _, _ = load_checkpoint(tmp_path / "ck")
+    assert set(model.config.instructions) == {DEFAULT_TASK, "Push the block."}
+    assert "push" in model.config.vocabulary and hasattr(model, "task_embedding")
+    single = config(tmp_path / "one", str(wrist_dataset), steps=1)  # one instruction: not conditioned
+    train(single, *load_mixture(single))
+    assert not load_checkpoint(tmp_path / "one")[0].config.task_conditioned
+
+
+def _groups(root: Path, wrist_dataset: Path, high_dataset: Path) -> Path:
+    """A groups directory: P_sim is a dataset, P_real a link to one, 7-task a directory of two datasets."""
+    (root / "7-task").mkdir(parents=True)
+    (root / "P_sim").symlink_to(wrist_dataset)
+    (root / "P_real").symlink_to(high_dataset)
+    for k in range(2):
+        write_dataset(root / "7-task" / f"pick{k}", cameras="high", lengths=(8, 9), seed=5 + k, task=f"pick cube {k}")
+    return root
+
+
+def test_table_ii_configurations_train_by_name(wrist_dataset: Path, high_dataset: Path, tmp_path: Path) -> None:
+    groups = _groups(tmp_path / "groups", wrist_dataset, high_dataset)
+    common = ["--steps", "2", "--batch-size", "4", "--chunk", "4", "--steps-per-query", "2",
+              "--image-size", str(IMAGE), "--threads", "1"]
+    result = _cli(["train", "--config", "e", "--groups", str(groups), "--out", str(tmp_path / "E"), *common])
+    assert result.exit_code == 0, result.output
+    mixture = json.loads((tmp_path / "E" / MIXTURE_FILE).read_text())
+    assert mixture["configuration"]["name"] == "E" and mixture["sim_ratio"] == 0.455
+    assert mixture["target_share"] == pytest.approx(0.455)
+    frames = [d["frames"] for d in mixture["datasets"]]
+    assert mixture["natural_target_share"] == pytest.approx(frames[0] / sum(frames))
+    assert [(Path(d["path"]).name, d["camera_format"], d["target_task"]) for d in mixture["datasets"]] == [
+        ("P_sim", "W", True), ("pick0", "Z", False), ("pick1", "Z", False)]
+    assert len(load_checkpoint(tmp_path / "E")[0].config.instructions) == 3
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps({"P_sim": str(wrist_dataset), "P_real": [str(high_dataset)]}))
+    result = _cli(["train", "--config", "C1", "--groups", str(study), "--out", str(tmp_path / "C1"), *common])
+    assert result.exit_code == 0, result.output
+    mixture = json.loads((tmp_path / "C1" / MIXTURE_FILE).read_text())
+    assert mixture["mode"] == "natural" and mixture["target_share"] == mixture["natural_target_share"]
+    assert [d["camera_format"] for d in mixture["datasets"]] == ["W", "Z"]
+    for argv, code, message in (
+        (["--config", "B3", "--groups", str(groups)], 1, "13-common"),
+        (["--config", "F", "--groups", str(groups)], 1, "A1, A2, B1"),
+        (["--config", "B2"], 2, "--groups"),
+        (["--config", "B2", "--groups", str(groups), "--dataset", str(wrist_dataset)], 2, "--dataset"),
+    ):
+        refused = _cli(["train", *argv, "--out", str(tmp_path / "no"), *common])
+        assert refused.exit_code == code and message in refused.output, refused.output
+
+
+def test_configuration_table() -> None:
+    from handprior.training.configs import CONFIGURATIONS, configuration
+
+    assert list(CONFIGURATIONS) == ["A1", "A2", "B1", "B2", "B3", "C1", "C2", "D", "E"]
+    assert configuration("c2").camera == "P_sim: W, 13-all: W / Z" and configuration("B3").camera == "H"
+    assert [c.sim_ratio for c in CONFIGURATIONS.values()].count(0.455) == 2
+    assert configuration("D").training_data == "P_sim + 7-task"
