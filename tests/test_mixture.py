@@ -137,8 +137,9 @@ def test_effective_weights_printed_and_saved(tmp_path: Path) -> None:
     report = effective_weights(entries, [300, 700], sim_ratio=0.455)
     assert report["mode"] == "reweighted" and report["target_share"] == pytest.approx(0.455)
     assert [d["natural_share"] for d in report["datasets"]] == pytest.approx([0.3, 0.7])
+    assert report["natural_target_share"] == pytest.approx(0.3)
     text = format_effective_weights(report)
-    assert "45.50%  sim:W" in text and "54.50%  real:Z" in text
+    assert "45.50%  sim:W" in text and "54.50%  real:Z" in text and "(natural 30.00%)" in text
     path = save_effective_weights(report, tmp_path / "ckpt/mixture.json")
     assert json.loads(path.read_text()) == report
 
