@@ -13,7 +13,7 @@ recipe's W architecture at 64 px), batch size and seed, for ``--steps`` steps in
 
 Paths are interleaved in ``--rounds`` rounds so that load from other processes hits them alike; the JSON gives
 per path the median samples/s over rounds (wall clock of the optimization, and per CPU-second of this process),
-and the ratios to ``old_1_thread`` computed within each round, with the load average before and after.
+each round's mean loss over its steps (same batches, so the paths' losses should agree), and the ratios to ``old_1_thread`` computed within each round, with the load average before and after.
 
 Usage: ``python benchmarks/train_throughput.py [--dataset DIR] [--steps 20] [--rounds 3] [--components]``
 (without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras).
@@ -106,6 +106,7 @@ def main() -> None:
                 "samples_per_s": statistics.median(r[name]["samples_per_s"] for r in rounds),
                 "samples_per_cpu_s": statistics.median(r[name]["samples_per_cpu_s"] for r in rounds),
                 "per_round_samples_per_s": [round(r[name]["samples_per_s"], 1) for r in rounds],
+                "per_round_final_loss": [round(r[name]["loss"], 4) for r in rounds],
             }
             for name, p in paths.items()
         },
