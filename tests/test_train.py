@@ -18,10 +18,26 @@ from handprior.cli import _register, app
 from handprior.data.mixture import DatasetEntry, MixtureSampler, parse_dataset_args
 from handprior.data.writer import DEFAULT_TASK, DatasetWriter
 from handprior.embodiment import DOF
-from handprior.policies.builtin import MIXTURE_FILE, WEIGHTS_FILE, BuiltinModel, load_checkpoint
-from handprior.training.data import BatchMaker, fit_normalization, load_dataset, random_shift
+from handprior.policies.builtin import (
+    MIXTURE_FILE,
+    WEIGHTS_FILE,
+    BuiltinModel,
+    load_checkpoint,
+)
+from handprior.training.data import (
+    BatchMaker,
+    fit_normalization,
+    load_dataset,
+    random_shift,
+)
 from handprior.training.step import ShardedStep, shard_bounds
-from handprior.training.trainer import TRAINING_STATE_FILE, SettingsMismatch, TrainConfig, load_mixture, train
+from handprior.training.trainer import (
+    TRAINING_STATE_FILE,
+    SettingsMismatch,
+    TrainConfig,
+    load_mixture,
+    train,
+)
 
 IMAGE = 32
 LENGTHS = (12, 9, 15)
