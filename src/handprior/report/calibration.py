@@ -19,7 +19,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from handprior.evaluation.store import WRIST_MASK_CONDITIONS
 from handprior.metrics.cells import EpisodeLabels
 from handprior.report.evidence import MASK_CONDITION, PAPER_BIAS_POSE
 from handprior.report.findings import study_findings
@@ -31,6 +30,7 @@ from handprior.report.study import (
     WristMasks,
 )
 from handprior.report.verdicts import CLAIMS, CONTRADICTED, SUPPORTED, TESTED
+from handprior.vocabulary import WRIST_MASK_CONDITIONS
 
 COUPLED, DIVERSE_H, DIVERSE_W, AUGMENTED = "coupled_H", "diversified_H", "diversified_W", "augmented_H"
 SIM_POLICIES = (COUPLED, DIVERSE_H, DIVERSE_W)
