@@ -1,4 +1,5 @@
-"""``handprior/G1PickApple-v0``: the G1-Dex3 PickApple task as a gymnasium environment.
+"""``handprior/G1PickApple-v0``: the G1-Dex3 PickApple task as a gymnasium environment; with ``task=NAME``
+(``handprior/G1<NAME>-v0``) any task of :mod:`handprior.sim.tasks` in the same scene conventions.
 
 Action: 28 absolute joint-position targets (radians, layout of :mod:`handprior.embodiment`) held for one
 control step (1/:data:`~handprior.CONTROL_HZ` s), clipped to the joint limits.
@@ -20,7 +21,8 @@ puts the robot exactly at the pose (qpos and position targets; a short settle) a
 ``info`` after each step: ``is_success``, ``stage``, ``apple_contact`` per hand; when the episode ends
 (terminated or truncated), ``info["episode_label"]`` holds the :class:`~handprior.sim.labels.EpisodeLabel`.
 The episode terminates on success or when the apple falls off the table; it is truncated after
-``max_episode_steps``.
+``max_episode_steps``. In an auxiliary task "the apple" is the task's object (its slot in the scene), the
+plate its target, and ``env.task`` its instruction.
 """
 
 from __future__ import annotations
@@ -37,19 +39,16 @@ from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
 from handprior.sim.labels import DECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
 from handprior.sim.scene import (
     APPLE_LOCATIONS,
-    APPLE_RADIUS,
-    APPLE_REST_Z,
     CAMERAS,
-    PLATE_RADIUS,
-    PLATE_XY,
     TABLE_TOP,
     SceneConfig,
-    apple_position,
     build_model,
     scene_index,
 )
+from handprior.sim.tasks import TARGET_TASK, TASKS, get_task
 
-TASK = "pick up the apple and place it on the plate"
+TASK = TASKS[TARGET_TASK].instruction
+"""PickApple's language instruction."""
 SETTLE_STEPS = 10
 """Physics steps after placing the robot and apple at reset, so contacts are established."""
 
@@ -69,6 +68,7 @@ class PickAppleEnv(gym.Env):
         poses: Mapping[str, Sequence[float]] | None = None,
         decision_window: int = DECISION_WINDOW,
         render_mode: str | None = None,
+        task: str = TARGET_TASK,
     ) -> None:
         unknown = [c for c in cameras if c not in CAMERAS]
         if unknown:
@@ -81,9 +81,17 @@ class PickAppleEnv(gym.Env):
         self.decision_window = int(decision_window)
         self.render_mode = render_mode
         self.poses = {"default": DEFAULT_POSE, **{k: np.asarray(v, float) for k, v in (poses or {}).items()}}
-        self.task = TASK
+        self.task_definition = get_task(task)
+        self.task = self.task_definition.instruction
+        scene_task = None if self.task_definition.name == TARGET_TASK else self.task_definition.name
+        self._goal = self.task_definition.new_goal()
+        # What the labeller's facts compare against (PickApple: the plate and the apple's resting height).
+        self._target_xy = self.task_definition.target_xy
+        self._target_radius = self.task_definition.target_radius
+        self._lifted_z = self.task_definition.object_rest_z + LIFT_HEIGHT
+        self._off_table_z = TABLE_TOP - self.task_definition.object_half_height
 
-        self.model = build_model(SceneConfig(image_size=self.image_size))
+        self.model = build_model(SceneConfig(image_size=self.image_size, task=scene_task))
         self.data = mujoco.MjData(self.model)
         self.index = scene_index(self.model)
         self.embodiment = embodiment_from_model(self.model)
@@ -115,14 +123,19 @@ class PickAppleEnv(gym.Env):
         location = options.get("apple_location", "center")
         if location not in APPLE_LOCATIONS:
             raise ValueError(f"unknown apple_location {location!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
+        if location not in self.task_definition.locations:
+            raise ValueError(
+                f"task {self.task_definition.name} starts only at {', '.join(self.task_definition.locations)}, "
+                f"not at apple_location {location!r}"
+            )
         pose = self.resolve_pose(options.get("pose", "default"))
-        problems = pose_problems(self.model, self.index, pose, location, self.embodiment)
+        problems = pose_problems(self.model, self.index, pose, location, self.embodiment, self.task_definition)
         if problems:
             raise InfeasiblePoseError("infeasible start pose: " + "; ".join(problems))
 
         self.apple_location = location
         self.pose = pose
-        apple = apple_position(location, self.np_random, self.apple_jitter)
+        apple = self.task_definition.object_position(location, self.np_random, self.apple_jitter)
         mujoco.mj_resetData(self.model, self.data)
         self._place(pose, apple)
         for _ in range(SETTLE_STEPS):
@@ -133,6 +146,8 @@ class PickAppleEnv(gym.Env):
         mujoco.mj_forward(self.model, self.data)
 
         self._t = 0
+        if self._goal is not None:
+            self._goal.bind(self.model, self.index)
         self._labeller = Labeller(location, self.decision_window)
         facts = self._facts()
         self._labeller.update(facts)
@@ -248,17 +263,19 @@ class PickAppleEnv(gym.Env):
                 if other in idx.hand_geoms[side]:
                     hand_contact[side] = True
         apple = data.qpos[idx.apple_qpos][:3].copy()
-        over_plate = float(np.hypot(apple[0] - PLATE_XY[0], apple[1] - PLATE_XY[1])) <= PLATE_RADIUS
+        target_x, target_y = self._target_xy
+        over_plate = float(np.hypot(apple[0] - target_x, apple[1] - target_y)) <= self._target_radius
         return StepFacts(
             apple_position=apple,
             site_position={s: data.site_xpos[idx.grasp_site[s]].copy() for s in ("left", "right")},
             hand_contact=hand_contact,
             apple_on_plate=on_plate and over_plate,
             apple_on_support=on_plate or on_table,
-            lifted=apple[2] >= APPLE_REST_Z + LIFT_HEIGHT,
+            lifted=apple[2] >= self._lifted_z,
             over_plate=over_plate,
-            off_table=apple[2] < TABLE_TOP - APPLE_RADIUS,
+            off_table=apple[2] < self._off_table_z,
             apple_speed=float(np.linalg.norm(data.qvel[idx.apple_dof][:3])),
+            goal_reached=None if self._goal is None else self._goal.reached(data, idx, hand_contact),
         )
 
     def _step_info(self, facts: StepFacts) -> dict:

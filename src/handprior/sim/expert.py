@@ -151,6 +151,20 @@ class ScriptedExpert:
 
     name = "scripted"
 
+    # What an auxiliary task (handprior.sim.tasks) changes; these defaults are PickApple's.
+    phases: tuple[str, ...] = PHASES
+    gripping_phases: tuple[str, ...] = ("close", "lift", "carry", "lower")
+    """Phases in which the fingers close towards :attr:`closed_hand` (open in every other phase)."""
+    closed_hand: dict[str, np.ndarray] = CLOSED_HAND
+    palm_tilt_deg: float = PALM_TILT_DEG
+    pre_grasp_offset: np.ndarray = PRE_GRASP_OFFSET
+    grasp_offset: np.ndarray = GRASP_OFFSET
+    lift_height: float = LIFT_HEIGHT
+    place_xy: tuple[float, float] = PLATE_XY
+    """Where ``carry`` takes the object (x, y), world frame, metres."""
+    release_z: float = TABLE_TOP + 2 * PLATE_HALF_HEIGHT + APPLE_RADIUS + RELEASE_CLEARANCE
+    """Height of the object centre when ``lower`` ends and the hand opens, metres."""
+
     def __init__(self, hand: str | None = None, chunk: int = 8, variation: float = 0.0, seed: int = 0) -> None:
         if hand not in (None, "left", "right"):
             raise ValueError(f"hand must be 'left', 'right' or None, got {hand!r}")
@@ -284,7 +298,7 @@ class ScriptedExpert:
         plan.idle_goal = q[arm].copy()
         site_xy = self._site_position(q, idle)[:2]
         near_apple = np.linalg.norm(site_xy - apple[:2]) < IDLE_CLEARANCE
-        near_plate = np.linalg.norm(site_xy - np.asarray(PLATE_XY)) < IDLE_CLEARANCE
+        near_plate = np.linalg.norm(site_xy - np.asarray(self.place_xy)) < IDLE_CLEARANCE
         if near_apple or near_plate:
             roll = arm.start + 1
             outward = PARK_ROLL if idle == "left" else -PARK_ROLL
@@ -296,17 +310,16 @@ class ScriptedExpert:
         if phase == "rise":
             return np.array([site[0], site[1], max(site[2], apple[2] + CLEAR_HEIGHT)])
         if phase == "approach":
-            return apple + self._heading_frame(plan.target_yaw) @ PRE_GRASP_OFFSET
+            return apple + self._heading_frame(plan.target_yaw) @ self.pre_grasp_offset
         if phase == "descend":
-            return apple + self._heading_frame(plan.target_yaw) @ GRASP_OFFSET
+            return apple + self._heading_frame(plan.target_yaw) @ self.grasp_offset
         if phase == "lift":
-            return site + np.array([0.0, 0.0, LIFT_HEIGHT])
+            return site + np.array([0.0, 0.0, self.lift_height])
         if phase == "carry":
-            above = np.array([PLATE_XY[0], PLATE_XY[1], site[2]]) - np.r_[plan.apple_offset[:2], 0.0]
+            above = np.array([self.place_xy[0], self.place_xy[1], site[2]]) - np.r_[plan.apple_offset[:2], 0.0]
             return above
         if phase == "lower":
-            apple_z = TABLE_TOP + 2 * PLATE_HALF_HEIGHT + APPLE_RADIUS + RELEASE_CLEARANCE
-            return np.array([site[0], site[1], apple_z - plan.apple_offset[2]])
+            return np.array([site[0], site[1], self.release_z - plan.apple_offset[2]])
         if phase == "retreat":
             return site + np.array([-0.04, 0.0, RETREAT_HEIGHT])
         return None
@@ -317,7 +330,7 @@ class ScriptedExpert:
         if phase == "lift":
             plan.apple_offset = apple - self._site_position(q, plan.hand)
         if phase in ("rise", "carry"):
-            goal = apple if phase == "rise" else np.array([PLATE_XY[0], PLATE_XY[1], 0.0])
+            goal = apple if phase == "rise" else np.array([self.place_xy[0], self.place_xy[1], 0.0])
             plan.target_yaw = self._heading(plan.hand, goal)
         plan.segment_start = self._site_position(q, plan.hand)
         plan.target = self._phase_target(phase, q, apple)
@@ -347,7 +360,7 @@ class ScriptedExpert:
         fingers = group_slice(side, "hand")
 
         # The hand keeps its start orientation while rising, then turns (rate-limited) to the grasp orientation.
-        desired = plan.start_rotation if plan.phase == "rise" else grasp_orientation(side, plan.target_yaw)
+        desired = plan.start_rotation if plan.phase == "rise" else grasp_orientation(side, plan.target_yaw, self.palm_tilt_deg)
         plan.rotation = _turn_towards(plan.rotation, desired, ROTATION_RATE / CONTROL_HZ)
         if plan.phase == "approach" and plan.via_point is not None and plan.phase_step == 1:
             plan.target = plan.target + plan.via_point
@@ -363,16 +376,16 @@ class ScriptedExpert:
             if reached or plan.phase_step >= PHASE_TIMEOUT:
                 if plan.phase == "approach" and plan.via_point is not None:
                     plan.via_point = None
-                    plan.target = apple + self._heading_frame(plan.target_yaw) @ PRE_GRASP_OFFSET
+                    plan.target = apple + self._heading_frame(plan.target_yaw) @ self.pre_grasp_offset
                 else:
                     self._next_phase(q_next, apple)
         else:
             duration = PHASE_STEPS.get(plan.phase, 0) + (plan.hesitation if plan.phase == "close" else 0)
             if plan.phase != "hold" and plan.phase_step >= duration:
                 self._next_phase(q_next, apple)
-        closing = plan.phase in ("close", "lift", "carry", "lower")
-        goal = CLOSED_HAND[side] if closing else np.zeros(7)
-        rate = np.abs(CLOSED_HAND[side]) / PHASE_STEPS["open" if not closing else "close"]
+        closing = plan.phase in self.gripping_phases
+        goal = self.closed_hand[side] if closing else np.zeros(7)
+        rate = np.abs(self.closed_hand[side]) / PHASE_STEPS["open" if not closing else "close"]
         plan.finger = plan.finger + np.clip(goal - plan.finger, -rate, rate)
         q_next[fingers] = plan.finger
         other = "right" if side == "left" else "left"
@@ -382,7 +395,7 @@ class ScriptedExpert:
         return q_next
 
     def _next_phase(self, q: np.ndarray, apple: np.ndarray) -> None:
-        phase = PHASES[min(PHASES.index(self._plan.phase) + 1, len(PHASES) - 1)]
+        phase = self.phases[min(self.phases.index(self._plan.phase) + 1, len(self.phases) - 1)]
         self._start_phase(phase, q, apple)
 
     def _ik_step(self, q: np.ndarray, side: str, waypoint: np.ndarray, rotation: np.ndarray) -> np.ndarray:

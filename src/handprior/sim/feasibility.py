@@ -23,6 +23,7 @@ def pose_problems(
     q: np.ndarray,
     apple_location: str | None = None,
     embodiment: Embodiment | None = None,
+    task=None,
 ) -> list[str]:
     """Every reason ``q`` cannot be a start pose (empty when it can).
 
@@ -32,6 +33,8 @@ def pose_problems(
         q: the pose, 28 joint positions in radians, layout order.
         apple_location: also refuse a pose that touches the apple placed (without jitter) at this location.
         embodiment: limits to check against (read from ``model`` when omitted).
+        task: the :class:`~handprior.sim.tasks.base.Task` whose object is placed at ``apple_location``
+            (``model`` must be its scene); PickApple's apple when omitted.
     """
     q = np.asarray(q, dtype=float)
     if q.shape != (DOF,):
@@ -46,7 +49,10 @@ def pose_problems(
     data.qpos[index.qpos] = q
     apple = index.apple_qpos.start
     far_away = np.array([0.0, 3.0, 0.5])
-    data.qpos[apple : apple + 3] = far_away if apple_location is None else apple_position(apple_location)
+    if apple_location is None:
+        data.qpos[apple : apple + 3] = far_away
+    else:
+        data.qpos[apple : apple + 3] = (task.object_position if task else apple_position)(apple_location)
     data.qpos[apple + 3 : apple + 7] = [1.0, 0.0, 0.0, 0.0]
     mujoco.mj_forward(model, data)
 

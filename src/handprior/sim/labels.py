@@ -59,6 +59,8 @@ class StepFacts:
         over_plate: the apple centre lies within the plate's radius (x–y).
         off_table: the apple has fallen below the table top.
         apple_speed: linear speed of the apple centre, m/s.
+        goal_reached: a non-pick task's own success rule (:mod:`handprior.sim.tasks.nonpick`) this step;
+            ``None`` for pick-type tasks, which the stages below judge.
     """
 
     apple_position: np.ndarray
@@ -70,6 +72,7 @@ class StepFacts:
     over_plate: bool
     off_table: bool
     apple_speed: float = 0.0
+    goal_reached: bool | None = None
 
 
 @dataclass
@@ -141,6 +144,10 @@ class Labeller:
 
         if facts.off_table:
             lab.apple_dropped = True
+            return lab
+        if facts.goal_reached is not None:  # a non-pick task: its goal replaces the pick stages
+            if facts.goal_reached and not lab.success:
+                lab.success, lab.stage, lab.success_step = True, STAGES[-1], t
             return lab
 
         stage = STAGES.index(lab.stage)

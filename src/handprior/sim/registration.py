@@ -1,10 +1,22 @@
-"""Registers ``handprior/G1PickApple-v0`` with gymnasium (done when :mod:`handprior` is imported)."""
+"""Registers the built-in tasks' gymnasium envs (done when :mod:`handprior` is imported): ``handprior/G1<NAME>-v0``
+for every task of :mod:`handprior.sim.tasks`, ``handprior/G1PickApple-v0`` the target task's."""
 
 ENV_ID = "handprior/G1PickApple-v0"
+
+
+def env_id(task: str) -> str:
+    """The gymnasium id of ``task``'s env."""
+    return f"handprior/G1{task}-v0"
 
 
 def register() -> None:
     import gymnasium as gym
 
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="handprior.sim.env:PickAppleEnv", disable_env_checker=True)
+    from handprior.sim.tasks import TASKS
+
+    for name in TASKS:
+        if env_id(name) not in gym.registry:
+            gym.register(
+                id=env_id(name), entry_point="handprior.sim.env:PickAppleEnv", disable_env_checker=True,
+                kwargs={"task": name},
+            )

@@ -61,11 +61,14 @@ class SceneConfig:
         image_size: (height, width) of every camera image, pixels.
         visual_mesh_ratio: fraction of triangles kept in decimated visual meshes (1.0: originals).
         timestep: physics step, seconds.
+        task: an auxiliary task's name (:mod:`handprior.sim.tasks`), whose objects replace the apple and the
+            plate; ``None``: the target task, PickApple, exactly this module's scene.
     """
 
     image_size: tuple[int, int] = (128, 128)
     visual_mesh_ratio: float = 0.1
     timestep: float = 0.002
+    task: str | None = None
 
 
 def _arm_hand_bodies(spec) -> list:
@@ -161,6 +164,10 @@ def build_spec(config: SceneConfig = SceneConfig()):
         site.group = 5
 
     _add_world(spec)
+    if config.task is not None:
+        from handprior.sim.tasks import get_task
+
+        get_task(config.task).edit_scene(spec)
     _add_cameras(spec)
     _setup_rendering(spec, config)
     if config.visual_mesh_ratio < 1.0:
