@@ -24,6 +24,7 @@ from handprior.data.collect import (
     collect_dataset,
 )
 from handprior.poses.posefile import load_pose_set
+from handprior.sim.tasks import TARGET_TASK
 
 out_console = Console()
 
@@ -75,6 +76,10 @@ def collect(
     max_retries: int = typer.Option(
         5, "--max-retries", min=0, help="Failed demonstrations redrawn per (pose, location, episode) before giving up."
     ),
+    task: str = typer.Option(
+        TARGET_TASK, "--task",
+        help="Simulator task (handprior sim tasks lists them; docs/tasks.md): its scene, expert and instruction.",
+    ),
 ) -> None:
     """Collect scripted-expert demonstrations: every selected pose × apple location × --episodes, exactly.
 
@@ -101,6 +106,7 @@ def collect(
             variation=variation,
             apple_jitter=apple_jitter,
             max_retries=max_retries,
+            task=task,
         )
         summary = _collect_with_progress(config)
     _print_summary(summary, config)

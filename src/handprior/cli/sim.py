@@ -1,17 +1,37 @@
-"""``handprior sim check``: build the scene, render every camera, run the scripted expert once per location."""
+"""``handprior sim``: the built-in simulator's tasks (``sim tasks``) and a working check (``sim check``)."""
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
 import typer
 
 from handprior.cli import app
-from handprior.cli._common import err
+from handprior.cli._common import err, input_errors
+from handprior.sim.tasks import TARGET_TASK, TASKS, get_task
 
-sim_app = typer.Typer(help="The built-in MuJoCo PickApple simulator.", no_args_is_help=True)
+sim_app = typer.Typer(help="The built-in MuJoCo simulator: PickApple and the auxiliary tasks.", no_args_is_help=True)
 app.add_typer(sim_app, name="sim")
+
+
+@sim_app.command("tasks")
+def tasks(as_json: bool = typer.Option(False, "--json", help="Print [{name, kind, instruction}] on stdout.")) -> None:
+    """List every task: name, kind (pick / nonpick) and language instruction (docs/tasks.md describes them)."""
+    rows = [{"name": t.name, "kind": t.kind, "instruction": t.instruction} for t in TASKS.values()]
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=f"{len(rows)} tasks (target task: {TARGET_TASK})")
+    for column in ("name", "kind", "locations", "instruction"):
+        table.add_column(column)
+    for row, task in zip(rows, TASKS.values()):
+        table.add_row(row["name"], row["kind"], ",".join(task.locations), row["instruction"])
+    Console().print(table)
 
 
 @sim_app.command("check")
@@ -19,26 +39,30 @@ def check(
     out: Path = typer.Option(Path("handprior-sim-check"), "--out", help="Directory for the camera PNGs."),
     image_size: int = typer.Option(128, "--image-size", min=16, help="Camera image height and width, pixels."),
     seed: int = typer.Option(0, "--seed", help="Seed of the episodes."),
+    task: str = typer.Option(TARGET_TASK, "--task", help="The task to check (handprior sim tasks lists them)."),
 ) -> None:
     """Check that the simulator works here: scene build time, camera images, and one expert episode per
-    apple location (achieved-pose error, episode label, wall time)."""
+    location of the task (achieved-pose error, episode label, wall time). Images: OUT/<location>_<camera>.png
+    at the start and OUT/<location>_<camera>_end.png at the end of each episode."""
     from PIL import Image
     from rich.table import Table
 
     from handprior.sim.env import PickAppleEnv
-    from handprior.sim.expert import ScriptedExpert
-    from handprior.sim.scene import APPLE_LOCATIONS, CAMERAS
+    from handprior.sim.scene import CAMERAS
 
+    with input_errors():
+        definition = get_task(task)
     started = time.perf_counter()
-    env = PickAppleEnv(image_size=(image_size, image_size), render_every=8)
-    expert = ScriptedExpert()
+    env = PickAppleEnv(image_size=(image_size, image_size), render_every=8, task=definition.name)
+    expert = definition.expert()
     err.print(f"scene built in {time.perf_counter() - started:.2f} s ({env.model.nq} qpos, {env.model.nu} actuators)")
+    err.print(f"task {definition.name} ({definition.kind}): {definition.instruction!r}", highlight=False)
     out.mkdir(parents=True, exist_ok=True)
 
-    table = Table(title="scripted expert, default pose")
-    for column in ("apple", "pose error (rad)", "success", "stage", "hand", "steps", "wall time (s)"):
+    table = Table(title=f"{definition.name}: scripted expert, default pose")
+    for column in ("location", "pose error (rad)", "success", "stage", "hand", "steps", "wall time (s)"):
         table.add_column(column, justify="right")
-    for location in APPLE_LOCATIONS:
+    for location in definition.locations:
         obs, info = env.reset(seed=seed, options={"apple_location": location})
         for camera in CAMERAS:
             Image.fromarray(obs["pixels"][camera]).save(out / f"{location}_{camera}.png")
@@ -51,6 +75,8 @@ def check(
                 if terminated or truncated:
                     done = True
                     break
+        for camera in CAMERAS:
+            Image.fromarray(env.render_camera(camera)).save(out / f"{location}_{camera}_end.png")
         label = step_info["episode_label"]
         table.add_row(
             location, f"{info['pose_error']:.1e}", str(label.success), label.stage, label.hand,
@@ -58,4 +84,4 @@ def check(
         )
     env.close()
     err.print(table)
-    err.print(f"wrote {len(APPLE_LOCATIONS) * len(CAMERAS)} camera images to {out}/")
+    err.print(f"wrote {2 * len(definition.locations) * len(CAMERAS)} camera images to {out}/")

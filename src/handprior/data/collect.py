@@ -63,6 +63,7 @@ from handprior.data.writer import (
 )
 from handprior.embodiment import DOF, group_slice
 from handprior.sim.scene import APPLE_LOCATIONS
+from handprior.sim.tasks import TARGET_TASK, get_task
 from handprior.threads import make_single_threaded
 
 if TYPE_CHECKING:
@@ -108,6 +109,8 @@ class CollectConfig:
         variation: the expert's teleoperation-like variation, 0 (clean) to 1.
         apple_jitter: standard deviation, metres, of the apple's placement around its location (the env's).
         max_retries: failed demonstrations redrawn per (pose, location, k) before giving up.
+        task: the simulator task (:mod:`handprior.sim.tasks`; default the target task, PickApple), whose
+            instruction the dataset's ``tasks.jsonl`` records; ``locations`` must be among the task's.
     """
 
     poses: dict[str, tuple[float, ...]]
@@ -123,6 +126,7 @@ class CollectConfig:
     variation: float = 0.0
     apple_jitter: float = 0.015
     max_retries: int = 5
+    task: str = TARGET_TASK
 
     def __post_init__(self) -> None:
         if not self.poses:
@@ -144,6 +148,10 @@ class CollectConfig:
             raise ValueError(
                 f"apple locations {list(self.locations)}: use distinct values of {', '.join(APPLE_LOCATIONS)}"
             )
+        task = get_task(self.task)  # an unknown name is a KeyError listing the known ones
+        outside = [x for x in self.locations if x not in task.locations]
+        if outside:
+            raise ValueError(f"task {self.task} starts only at {', '.join(task.locations)}, not at {', '.join(outside)}")
         parse_cameras(self.cameras)
         if self.hand not in HAND_RULES:
             raise ValueError(f"hand {self.hand!r}: use one of {', '.join(HAND_RULES)}")
@@ -248,7 +256,10 @@ def collect_dataset(
     """
     started = time.monotonic()
     _check_feasible(config)
-    with DatasetWriter(config.out, fps=CONTROL_HZ, cameras=config.cameras, image_size=config.image_size) as writer:
+    instruction = get_task(config.task).instruction
+    with DatasetWriter(
+        config.out, fps=CONTROL_HZ, cameras=config.cameras, image_size=config.image_size, task=instruction
+    ) as writer:
         _check_committed_files(writer)
         jobs, skipped = _plan(config, writer.episodes)
         summary = CollectSummary(
@@ -259,6 +270,7 @@ def collect_dataset(
             on_start(summary)
         settings = _WorkerSettings(
             root=writer.root, spec=writer.spec, collect=config.settings(), max_retries=config.max_retries,
+            task=config.task,
         )
 
         def committed(episode: CollectedEpisode) -> None:
@@ -347,11 +359,12 @@ def _check_feasible(config: CollectConfig) -> None:
     from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
     from handprior.sim.scene import SceneConfig, build_model, scene_index
 
-    model = build_model(SceneConfig())
+    task = get_task(config.task)
+    model = build_model(SceneConfig(task=None if task.name == TARGET_TASK else task.name))
     index, embodiment = scene_index(model), embodiment_from_model(model)
     for pose, values in config.poses.items():
         for location in config.locations:
-            problems = pose_problems(model, index, np.asarray(values), location, embodiment)
+            problems = pose_problems(model, index, np.asarray(values), location, embodiment, task)
             if problems:
                 raise InfeasiblePoseError(f"pose {pose!r} (apple {location}) is infeasible: " + "; ".join(problems))
 
@@ -369,6 +382,7 @@ class _WorkerSettings:
     spec: DatasetSpec
     collect: dict[str, Any]
     max_retries: int
+    task: str = TARGET_TASK
 
 
 class _Recorder:
@@ -376,7 +390,6 @@ class _Recorder:
 
     def __init__(self, settings: _WorkerSettings) -> None:
         from handprior.sim.env import PickAppleEnv
-        from handprior.sim.expert import ScriptedExpert
 
         self.settings = settings
         cameras = settings.spec.cameras
@@ -385,9 +398,10 @@ class _Recorder:
             image_size=settings.spec.image_size,
             render_every=1 if cameras else 0,
             apple_jitter=settings.collect["apple_jitter"],
+            task=settings.task,
         )
         rule = settings.collect["hand_rule"]
-        self.expert = ScriptedExpert(
+        self.expert = self.env.task_definition.expert(
             hand=None if rule == "auto" else rule, chunk=STEPS_PER_QUERY, variation=settings.collect["variation"]
         )
 
@@ -598,7 +612,7 @@ def _start_pose(env: PickAppleEnv, nominal: np.ndarray, apple_location: str, see
     rng = np.random.default_rng([seed, JITTER_STREAM])
     for _ in range(MAX_START_DRAWS):
         start = _recordable(env.embodiment.clip(nominal + rng.normal(0.0, sigma)))
-        problems = pose_problems(env.model, env.index, start, apple_location, env.embodiment)
+        problems = pose_problems(env.model, env.index, start, apple_location, env.embodiment, env.task_definition)
         if not problems:
             return start
     raise DemonstrationError(

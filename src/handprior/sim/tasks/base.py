@@ -160,7 +160,12 @@ class Task:
         return None if self.goal is None else copy.copy(self.goal)
 
     def expert(self, hand: str | None = None, chunk: int = 8, variation: float = 0.0, seed: int = 0):
-        """The task's scripted expert (a :class:`~handprior.sim.expert.ScriptedExpert` with this motion)."""
+        """The task's scripted expert: PickApple's :class:`~handprior.sim.expert.ScriptedExpert` itself for an
+        unchanged motion, else a :class:`~handprior.sim.tasks.expert.TaskExpert` with this motion."""
+        if self.motion == Motion():
+            from handprior.sim.expert import ScriptedExpert
+
+            return ScriptedExpert(hand=hand, chunk=chunk, variation=variation, seed=seed)
         from handprior.sim.tasks.expert import TaskExpert
 
         return TaskExpert(self.motion, hand=hand, chunk=chunk, variation=variation, seed=seed)

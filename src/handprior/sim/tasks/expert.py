@@ -6,8 +6,8 @@ that differ between tasks, and adds one phase:
 
 ``stroke``  the grasp site moves by a displacement, slowly: a fixed one (``stroke``; e.g. pull a drawer 10 cm
             towards the robot, press a button 2 cm down) or the one that takes the object to ``stroke_goal``
-            (push or slide an object to a mark: the object's offset from the goal, measured when the stroke
-            starts, plus ``stroke_overshoot`` along it for the gap between the hand and the object).
+            (push or slide an object to a mark: the object's offset from the goal plus ``stroke_overshoot``
+            along it, re-measured at every query, so the hand pushes until the object is there).
 
 Approach and contact points (``pre_grasp_offset``, ``grasp_offset``) are relative to the object slot's position,
 in the hand's heading frame (x along the fingers' heading, y sideways, z up) for grasps, or, with
@@ -47,6 +47,14 @@ class TaskExpert(pick.ScriptedExpert):
 
     def provenance(self) -> dict:
         return {**super().provenance(), "motion": {f.name: _plain(getattr(self.motion, f.name)) for f in fields(Motion)}}
+
+    def act(self, observation) -> np.ndarray:
+        # A push is closed-loop: at every query its target follows the object's measured offset from the goal.
+        plan = self._plan
+        if plan is not None and plan.phase == "stroke" and self.motion.stroke_goal is not None:
+            q = np.asarray(observation["agent_pos"], dtype=float)
+            plan.target = self._phase_target("stroke", q, np.asarray(observation["environment_state"], dtype=float))
+        return super().act(observation)
 
     def _stroke_vector(self, apple: np.ndarray) -> np.ndarray:
         m = self.motion

@@ -24,7 +24,8 @@ FIST = {
 }
 """Dex3-1 finger targets of a closed fist (hand-joint order of the layout), radians."""
 PUSH_PHASES = ("rise", "close", "approach", "descend", "stroke", "retreat", "hold")
-PUSH_GRIP = ("close", "approach", "descend", "stroke")
+PUSH_GRIP = ("close", "approach", "descend", "stroke", "retreat", "hold")
+"""A pushing fist stays closed to the end: fingers opening against the object would flick it away."""
 BLOCK = Shape("box", (0.025, 0.025, 0.025), (0.95, 0.8, 0.1, 1.0), mass=0.1)
 CUP = Shape("cylinder", (0.03, 0.035), (0.92, 0.92, 0.95, 1.0), mass=0.1)
 MARK_HALF_THICKNESS = 0.0008
@@ -240,27 +241,31 @@ class DrawerTask(Task):
 
 _PUSH = {
     "phases": PUSH_PHASES, "gripping_phases": PUSH_GRIP, "closed_hand": FIST, "offsets_frame": "stroke",
-    "pre_grasp_offset": (-0.09, 0.0, 0.06), "grasp_offset": (-0.075, 0.0, 0.0),
+    "pre_grasp_offset": (-0.075, 0.0, 0.06), "grasp_offset": (-0.06, 0.0, -0.005),
 }
-FORWARD_MARK_X = 0.35
-SIDE_XY = {"left": (0.26, 0.12), "right": (0.26, -0.12)}
-_DRAWER_XY = {"left": (0.27, 0.11), "center": (0.25, 0.0), "right": (0.27, -0.11)}
+FORWARD_MARK_X = 0.36
+FORWARD_XY = {"left": (0.24, 0.10), "center": (0.24, 0.0), "right": (0.24, -0.10)}
+SIDE_XY = {"left": (0.24, 0.12), "right": (0.24, -0.12)}
+_DRAWER_XY = {"left": (0.30, 0.11), "right": (0.30, -0.11)}
+SIDES = ("left", "right")
+"""Locations of tasks that the expert cannot do reliably in front of the torso (a hand behind a centred
+object or knob would have to be inside the torso)."""
 _CABINET_REST_Z = TABLE_TOP + KNOB_HEIGHT
 
 AUXILIARY_NONPICK_TASKS: tuple[Task, ...] = (
     MarkTask(
         name="PushBlockForward", kind="nonpick", instruction="push the yellow block forward onto the green stripe",
-        motion=Motion(**_PUSH, stroke_goal=(FORWARD_MARK_X, float("nan")), stroke_overshoot=0.0),
-        object_rest_z=resting_z(BLOCK), object_half_height=BLOCK.half_height,
+        motion=Motion(**_PUSH, stroke_goal=(FORWARD_MARK_X, float("nan"))),
+        object_rest_z=resting_z(BLOCK), object_half_height=BLOCK.half_height, object_xy=FORWARD_XY, locations=SIDES,
         target_xy=(FORWARD_MARK_X, 0.0), target_radius=0.03, goal=MarkGoal(axis=0, center=FORWARD_MARK_X, half_width=0.03),
     ),
     MarkTask(
         name="SlideBlockToMiddle", kind="nonpick", instruction="slide the yellow block sideways onto the blue line",
-        motion=Motion(**_PUSH, stroke_goal=(float("nan"), 0.0), stroke_overshoot=0.0),
+        motion=Motion(**_PUSH, stroke_goal=(float("nan"), 0.0)),
         object_rest_z=resting_z(BLOCK), object_half_height=BLOCK.half_height, object_xy=SIDE_XY,
-        locations=("left", "right"), target_xy=(0.28, 0.0), target_radius=0.025,
-        mark_half_size=(0.12, 0.025), mark_rgba=(0.15, 0.35, 0.9, 1.0),
-        goal=MarkGoal(axis=1, center=0.0, half_width=0.025),
+        locations=SIDES, target_xy=(0.26, 0.0), target_radius=0.035,
+        mark_half_size=(0.12, 0.035), mark_rgba=(0.15, 0.35, 0.9, 1.0),
+        goal=MarkGoal(axis=1, center=0.0, half_width=0.035),
     ),
     CupTask(
         name="LiftCupAndHold", kind="nonpick", instruction="lift the white cup and hold it up",
@@ -284,14 +289,14 @@ AUXILIARY_NONPICK_TASKS: tuple[Task, ...] = (
         name="OpenDrawer", kind="nonpick", instruction="pull the drawer open",
         motion=Motion(phases=("rise", "approach", "descend", "close", "stroke", "open", "retreat", "hold"),
                       gripping_phases=("close", "stroke"), stroke=(-0.09, 0.0, 0.0)),
-        object_rest_z=_CABINET_REST_Z, object_half_height=KNOB_HEIGHT, object_xy=_DRAWER_XY,
+        object_rest_z=_CABINET_REST_Z, object_half_height=KNOB_HEIGHT, object_xy=_DRAWER_XY, locations=SIDES,
         target_xy=(0.0, 0.0), target_radius=0.0, goal=JointGoal("drawer_joint", threshold=-0.07, sign=-1.0),
     ),
     DrawerTask(
         name="CloseDrawer", kind="nonpick", instruction="push the drawer closed",
-        motion=Motion(**{**_PUSH, "grasp_offset": (-0.06, 0.0, 0.0)}, stroke=(0.10, 0.0, 0.0)),
+        motion=Motion(**{**_PUSH, "stroke_overshoot": 0.0}, stroke=(0.10, 0.0, 0.0)),
         object_rest_z=_CABINET_REST_Z, object_half_height=KNOB_HEIGHT,
-        object_xy={k: (x - 0.08, y) for k, (x, y) in _DRAWER_XY.items()}, start_open=0.08,
+        object_xy={k: (x - 0.08, y) for k, (x, y) in _DRAWER_XY.items()}, locations=SIDES, start_open=0.08,
         target_xy=(0.0, 0.0), target_radius=0.0, goal=JointGoal("drawer_joint", threshold=0.075, sign=1.0),
     ),
 )

@@ -1,0 +1,72 @@
+"""``handprior collect-groups``: the paper's stand-in dataset groups (P_sim, P_real, 7-task, 13-common, 13-all).
+
+The work is :func:`handprior.groups.build_groups`; this module parses the flags, shows progress on stderr and
+prints where it wrote, each group's size and its ``handprior train --dataset`` arguments.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+from handprior.cli import app
+from handprior.cli._common import err, input_errors, progress
+
+out_console = Console()
+
+
+@app.command("collect-groups")
+def collect_groups(
+    out: Path = typer.Option(..., "--out", help="Directory of the groups (created, or resumed: re-run to resume)."),
+    quick: bool = typer.Option(
+        False, "--quick", help="Small sizes (a few episodes per dataset) to check the pipeline; docs/datasets.md."
+    ),
+    workers: int = typer.Option(
+        os.cpu_count() or 1, "--workers", min=1, help="Worker processes per dataset (default: the CPU count)."
+    ),
+    image_size: int = typer.Option(128, "--image-size", min=2, help="Camera image height and width, pixels (even)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the manifest (groups.json) on stdout."),
+) -> None:
+    """Collect the datasets of the five stand-in groups with the scripted experts and write OUT/groups.json.
+
+    P_sim (PickApple, head + wrist cameras), P_real (teleop-like PickApple, head camera), 7-task (the seven
+    pick-type auxiliary tasks, head camera), 13-common (those plus the six non-pick tasks, head camera) and 13-all
+    (the same with the non-pick tasks' wrist streams). Every dataset is a LeRobot v2.1 dataset that
+    ``handprior train --dataset`` reads; groups.json lists each group's --dataset arguments.
+    """
+    from handprior.groups import build_groups, planned_episodes
+
+    with input_errors():
+        planned = planned_episodes(quick)
+        with progress() as bar:
+            total = bar.add_task("collecting", total=sum(planned.values()), status="")
+            names = list(planned)
+
+            def before(name: str) -> int:
+                """Episodes of the datasets collected before ``name`` (they are collected in plan order)."""
+                return sum(planned[n] for n in names[: names.index(name)])
+
+            def started(name, config) -> None:
+                bar.update(total, completed=before(name), status=f"{name} ({config.cameras})")
+
+            def committed(name, summary) -> None:
+                bar.update(total, completed=before(name) + summary.skipped + summary.added)
+
+            manifest = build_groups(
+                out, quick=quick, workers=workers, image_size=(image_size, image_size),
+                on_dataset=started, on_episode=committed,
+            )
+    if as_json:
+        typer.echo(json.dumps(manifest))
+        return
+    err.print(f"wrote {out / 'groups.json'}", highlight=False)
+    for group, row in manifest["groups"].items():
+        out_console.print(
+            f"{group}: {len(row['dataset_args'])} datasets, {row['episodes']} episodes, {row['frames']} frames\n  "
+            + " ".join(f"--dataset {arg}" for arg in row["dataset_args"]),
+            highlight=False,
+        )

@@ -1,0 +1,182 @@
+"""The paper's stand-in dataset groups, collected in the built-in simulator: P_sim, P_real, 7-task, 13-common, 13-all.
+
+======== ================================================================= ==========================
+group    datasets                                                          ``--dataset`` formats
+======== ================================================================= ==========================
+P_sim    PickApple from pose01–08 × apple left/right (the diversified       H (A1) or W (A2)
+         design), head + wrist cameras
+P_real   the teleop-like PickApple set (the stand-in real design), head     H (or Z next to a W set)
+         camera only
+7-task   the seven pick-type auxiliary tasks, head camera only              H each
+13-common the 7 pick-type + the 6 non-pick auxiliary tasks, head camera     H each
+13-all   the same 13, with the non-pick tasks' wrist streams kept           H (pick), W (non-pick)
+======== ================================================================= ==========================
+
+Every dataset is a LeRobot v2.1 dataset written by :func:`handprior.data.collect.collect_dataset` (one per task,
+under ``ROOT/tasks/<Task>``; P_sim under ``ROOT/P_sim``, P_real under ``ROOT/P_real``), so the groups share data:
+13-common and 13-all are the same 13 datasets, read with or without the non-pick tasks' wrist cameras.
+Auxiliary tasks start from pose01–08 at each of their locations, with the task's clean expert and the
+PickApple collection defaults (apple jitter 1.5 cm). ``ROOT/groups.json`` lists every dataset (task,
+instruction, cameras, episodes, frames) and, per group, the ``handprior train --dataset`` arguments.
+
+Collecting again resumes: every dataset is resumable (:mod:`handprior.data.collect`), and datasets already complete
+add nothing.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from handprior.data.collect import CollectConfig, CollectSummary, collect_dataset
+from handprior.data.writer import _atomic_json
+from handprior.poses.builtin_datasets import DIVERSIFIED, REAL
+from handprior.poses.diversified import diversified_poses
+from handprior.sim.tasks import TARGET_TASK, TASKS, task_names
+
+GROUPS_SCHEMA = "handprior.groups/1"
+MANIFEST = "groups.json"
+GROUP_NAMES = ("P_sim", "P_real", "7-task", "13-common", "13-all")
+AUXILIARY_SEED = 7000
+"""Collection seed of the first auxiliary task; the k-th task in registry order uses AUXILIARY_SEED + k."""
+FULL_CELLS = 48
+"""Episodes per auxiliary task at full size: pose01–08 × its locations, ≥ 48 (3 per cell for two locations,
+2 for three)."""
+QUICK_POSES = ("pose01", "pose03", "pose05", "pose07")
+"""``--quick``: auxiliary tasks start from these four poses, one episode per (pose, location)."""
+QUICK_EPISODES = {"P_sim": 2, "P_real": 1}
+"""``--quick``: episodes per (pose, location) of P_sim and P_real."""
+
+
+@dataclass(frozen=True)
+class GroupDataset:
+    """One dataset of the groups: where it goes, what collects it, the format the groups read it in.
+
+    Attributes:
+        name: ``P_sim``, ``P_real`` or the auxiliary task's name.
+        config: its collection.
+        group_format: camera format the 7-task / 13-common groups use (``H``), or the 13-all one.
+        all_format: camera format in 13-all (``W`` for non-pick tasks, whose wrist streams it keeps).
+    """
+
+    name: str
+    config: CollectConfig
+    group_format: str = "H"
+    all_format: str = "H"
+
+
+def group_datasets(
+    root: str | Path, quick: bool = False, workers: int = 1, image_size: tuple[int, int] = (128, 128)
+) -> dict[str, GroupDataset]:
+    """Every dataset the five groups need, by name, configured to collect under ``root``."""
+    root = Path(root)
+    datasets: dict[str, GroupDataset] = {}
+    for name, design in (("P_sim", DIVERSIFIED), ("P_real", REAL)):
+        (config,) = design.collect_configs(root, workers=workers, image_size=image_size)
+        config = replace(config, out=root / name, episodes=QUICK_EPISODES[name] if quick else config.episodes)
+        datasets[name] = GroupDataset(name, config)
+    poses = diversified_poses()
+    if quick:
+        poses = {name: poses[name] for name in QUICK_POSES}
+    for k, name in enumerate(task_names(auxiliary=True)):
+        task = TASKS[name]
+        per_cell = 1 if quick else -(-FULL_CELLS // (len(poses) * len(task.locations)))
+        nonpick = task.kind == "nonpick"
+        config = CollectConfig(
+            poses={p: tuple(v) for p, v in poses.items()}, locations=task.locations, episodes=per_cell,
+            out=root / "tasks" / name, cameras="high,wrist" if nonpick else "high", image_size=image_size,
+            workers=workers, seed=AUXILIARY_SEED + k, task=name,
+        )
+        datasets[name] = GroupDataset(name, config, all_format="W" if nonpick else "H")
+    return datasets
+
+
+def group_members(datasets: dict[str, GroupDataset]) -> dict[str, list[str]]:
+    """Group name → its ``--dataset`` arguments (``PATH:FORMAT``), P_sim as W (use ``:H`` for A1)."""
+    pick = [d for d in datasets.values() if d.name in task_names("pick", auxiliary=True)]
+    aux = [d for d in datasets.values() if d.name in task_names(auxiliary=True)]
+    return {
+        "P_sim": [f"{datasets['P_sim'].config.out}:W"],
+        "P_real": [f"{datasets['P_real'].config.out}:H"],
+        "7-task": [f"{d.config.out}:{d.group_format}" for d in pick],
+        "13-common": [f"{d.config.out}:{d.group_format}" for d in aux],
+        "13-all": [f"{d.config.out}:{d.all_format}" for d in aux],
+    }
+
+
+def build_groups(
+    root: str | Path,
+    quick: bool = False,
+    workers: int = 1,
+    image_size: tuple[int, int] = (128, 128),
+    on_dataset: Callable[[str, CollectConfig], None] | None = None,
+    on_episode: Callable[[str, CollectSummary], None] | None = None,
+) -> dict:
+    """Collect every dataset of the groups under ``root`` (resuming what is there) and write ``groups.json``.
+
+    Args:
+        root: the groups' directory.
+        quick: small sizes (:data:`QUICK_EPISODES`, :data:`QUICK_POSES`) for a check of the whole pipeline.
+        workers: collection processes per dataset.
+        image_size: camera image size, pixels.
+        on_dataset: called with (name, config) before each dataset is collected.
+        on_episode: called with (name, running summary) after each committed episode.
+
+    Returns:
+        The manifest written to ``root/groups.json``.
+    """
+    root = Path(root)
+    datasets = group_datasets(root, quick, workers, image_size)
+    rows = {}
+    for name, dataset in datasets.items():
+        if on_dataset:
+            on_dataset(name, dataset.config)
+        summary = collect_dataset(
+            dataset.config, on_episode=(lambda _e, s, n=name: on_episode(n, s)) if on_episode else None
+        )
+        task = TASKS[dataset.config.task]
+        rows[name] = {
+            "path": str(dataset.config.out), "task": task.name, "kind": task.kind, "instruction": task.instruction,
+            "target_task": task.name == TARGET_TASK, "cameras": dataset.config.cameras,
+            "episodes": summary.total_episodes, "frames": summary.total_frames,
+        }
+    members = group_members(datasets)
+    manifest = {
+        "schema": GROUPS_SCHEMA,
+        "quick": quick,
+        "datasets": rows,
+        "groups": {
+            group: {
+                "dataset_args": args,
+                "episodes": sum(rows[_name(a, datasets)]["episodes"] for a in args),
+                "frames": sum(rows[_name(a, datasets)]["frames"] for a in args),
+            }
+            for group, args in members.items()
+        },
+    }
+    _atomic_json(root / MANIFEST, manifest)
+    return manifest
+
+
+def _name(dataset_arg: str, datasets: dict[str, GroupDataset]) -> str:
+    path = dataset_arg.rpartition(":")[0]
+    return next(name for name, d in datasets.items() if str(d.config.out) == path)
+
+
+def planned_episodes(quick: bool = False) -> dict[str, int]:
+    """Episodes each dataset of the groups holds once collected (no collection)."""
+    datasets = group_datasets(Path("."), quick)
+    return {
+        name: len(d.config.poses) * len(d.config.locations) * d.config.episodes for name, d in datasets.items()
+    }
+
+
+def load_manifest(root: str | Path) -> dict:
+    """``root/groups.json`` as written by :func:`build_groups`."""
+    path = Path(root) / MANIFEST
+    manifest = json.loads(path.read_text())
+    if manifest.get("schema") != GROUPS_SCHEMA:
+        raise ValueError(f"{path}: schema {manifest.get('schema')!r}, expected {GROUPS_SCHEMA!r}")
+    return manifest
