@@ -146,14 +146,7 @@ class ButtonTask(Task):
         set_geom(base, Shape("box", BUTTON_BASE, (0.35, 0.35, 0.38, 1.0)), mujoco)
         base.pos = [0.0, 0.0, -BUTTON_RISE - BUTTON_BASE[2]]
         base.mass = 1.0
-        cap_body = body.add_body()
-        cap_body.name = "button_cap"
-        joint = cap_body.add_joint()
-        joint.name = "button_joint"
-        joint.type = mujoco.mjtJoint.mjJNT_SLIDE
-        joint.axis = [0.0, 0.0, 1.0]
-        joint.range = [-BUTTON_TRAVEL, 0.0]
-        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        cap_body, joint = _sliding_body(body, "button_cap", "button_joint", (0.0, 0.0, 1.0), (-BUTTON_TRAVEL, 0.0))
         joint.stiffness = [150.0, 0.0, 0.0]
         joint.damping = [1.0, 0.0, 0.0]
         cap = cap_body.add_geom()
@@ -162,6 +155,21 @@ class ButtonTask(Task):
         cap.pos = [0.0, 0.0, -BUTTON_CAP[1]]
         cap.mass = 0.02
         spec.delete(spec.geom("plate"))
+
+
+def _sliding_body(parent, name: str, joint_name: str, axis, travel: tuple[float, float]):
+    """A child body of ``parent`` (at its origin) on a limited slide joint along ``axis``; (body, joint)."""
+    import mujoco
+
+    body = parent.add_body()
+    body.name = name
+    joint = body.add_joint()
+    joint.name = joint_name
+    joint.type = mujoco.mjtJoint.mjJNT_SLIDE
+    joint.axis = list(axis)
+    joint.range = list(travel)
+    joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    return body, joint
 
 
 CABINET = (0.07, 0.075, 0.035)
@@ -208,14 +216,8 @@ class DrawerTask(Task):
             geom.pos = list(pos)
             geom.mass = 0.7
         # The drawer's frame is the slot's at the start; closed is joint position +start_open.
-        drawer = body.add_body()
-        drawer.name = "drawer"
-        joint = drawer.add_joint()
-        joint.name = "drawer_joint"
-        joint.type = mujoco.mjtJoint.mjJNT_SLIDE
-        joint.axis = [1.0, 0.0, 0.0]
-        joint.range = [-DRAWER_TRAVEL + self.start_open, self.start_open]
-        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        travel = (-DRAWER_TRAVEL + self.start_open, self.start_open)
+        drawer, joint = _sliding_body(body, "drawer", "drawer_joint", (1.0, 0.0, 0.0), travel)
         joint.damping = [2.0, 0.0, 0.0]
         joint.frictionloss = 0.3
         inner = (hx - thick, hy - 2 * thick - 0.002, hz - 2 * thick - 0.002)
