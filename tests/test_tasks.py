@@ -13,7 +13,6 @@ import pytest
 from typer.testing import CliRunner
 
 from handprior.cli import _register, app
-from handprior.data import video
 from handprior.data.collect import CollectConfig, collect_dataset
 from handprior.data.lerobot import open_dataset
 from handprior.data.writer import DEFAULT_TASK
@@ -180,7 +179,7 @@ def test_every_expert_succeeds_in_95_percent_of_48_episodes_from_pose01_to_08(na
 
 @pytest.mark.parametrize(("name", "cameras"), [("PickCubeTray", "high"), ("LiftCupAndHold", "high,wrist")])
 def test_collect_task_writes_a_lerobot_dataset_with_the_task_instruction(tmp_path: Path, name: str, cameras: str) -> None:
-    from test_collect import data_path, video_path
+    from test_writer import check_dataset
 
     out = tmp_path / name
     config = CollectConfig(poses={"pose01": POSES["pose01"]}, locations=("left", "right"), episodes=1, out=out,
@@ -195,13 +194,8 @@ def test_collect_task_writes_a_lerobot_dataset_with_the_task_instruction(tmp_pat
     rows = [json.loads(x) for x in (out / "meta/episodes.jsonl").read_text().splitlines()]
     assert info["codebase_version"] == "v2.1" and info["total_episodes"] == 2
     assert info["total_frames"] == sum(r["length"] for r in rows)
-    for row in rows:
-        assert row["tasks"] == [instruction] and row["success"] is True
-        k = row["episode_index"]
-        assert data_path(out, k).is_file()
-        cams = ("cam_high",) if cameras == "high" else CAMERAS
-        for camera in cams:
-            assert video.count_frames(video_path(out, k, camera)) == row["length"]
+    check_dataset(out, [r["length"] for r in rows], ("cam_high",) if cameras == "high" else CAMERAS)
+    assert all(row["tasks"] == [instruction] and row["success"] is True for row in rows)
     dataset = open_dataset(out)
     assert dataset.tasks == {0: instruction}
     assert dataset.read_frames()["observation.state"].shape == (info["total_frames"], 28)
@@ -251,3 +245,14 @@ def test_collect_groups_quick_end_to_end(tmp_path: Path) -> None:
         entries = parse_dataset_args(row["dataset_args"])
         assert all(open_dataset(e.path).episodes for e in entries), group
         assert row["episodes"] == sum(len(open_dataset(e.path).episodes) for e in entries)
+
+
+def test_sim_check_task_renders_every_camera_and_runs_the_expert(tmp_path: Path) -> None:
+    result = RUNNER.invoke(app, ["sim", "check", "--task", "PressButton", "--image-size", "32", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    pngs = {p.name for p in tmp_path.glob("*.png")}
+    locations = TASKS["PressButton"].locations
+    assert pngs == {f"{x}_{c}{end}.png" for x in locations for c in CAMERAS for end in ("", "_end")}
+    assert result.stderr.count("True") == len(locations), result.stderr
+    unknown = RUNNER.invoke(app, ["sim", "check", "--task", "Nope", "--out", str(tmp_path)])
+    assert unknown.exit_code == 1 and "unknown task 'Nope'" in unknown.stderr
