@@ -44,9 +44,9 @@ AUXILIARY_SEED = 7000
 FULL_CELLS = 48
 """Episodes per auxiliary task at full size: pose01–08 × its locations, ≥ 48 (3 per cell for two locations,
 2 for three)."""
-QUICK_POSES = ("pose01", "pose03", "pose05", "pose07")
-"""``--quick``: auxiliary tasks start from these four poses, one episode per (pose, location)."""
-QUICK_EPISODES = {"P_sim": 2, "P_real": 1}
+QUICK_POSES = ("pose01", "pose05")
+"""``--quick``: auxiliary tasks start from these two poses, one episode per (pose, location)."""
+QUICK_EPISODES = {"P_sim": 1, "P_real": 1}
 """``--quick``: episodes per (pose, location) of P_sim and P_real."""
 
 
