@@ -177,6 +177,8 @@ CABINET = (0.07, 0.075, 0.035)
 KNOB_RADIUS = 0.022
 KNOB_STEM = 0.08
 """Length of the knob's horizontal stem from the drawer front towards the robot, metres."""
+OPEN_KNOB_STEM = 0.12
+"""OpenDrawer's longer stem: grasping the knob, the fingertips reach ~7 cm past it and hit a nearer cabinet."""
 DRAWER_TRAVEL = 0.10
 CABINET_WALL = 0.006
 KNOB_HEIGHT = 0.05
@@ -190,6 +192,7 @@ class DrawerTask(Task):
     of the travel are open at the start (the drawer body sits there, the joint range shifted)."""
 
     start_open: float = 0.0
+    knob_stem: float = KNOB_STEM
 
     def edit_scene(self, spec) -> None:
         import mujoco
@@ -198,7 +201,7 @@ class DrawerTask(Task):
         spec.delete(spec.geom("apple"))
         spec.delete(spec.geom("plate"))
         # Cabinet shell, in the slot frame: its front face KNOB_STEM + start_open in front of the knob.
-        front = KNOB_STEM + self.start_open
+        front = self.knob_stem + self.start_open
         cx, (hx, hy, hz) = front + CABINET[0], CABINET
         wood = (0.5, 0.36, 0.24, 1.0)
         z0 = hz - KNOB_HEIGHT  # cabinet centre height in the slot frame (knob at 0, table at -KNOB_HEIGHT)
@@ -224,12 +227,12 @@ class DrawerTask(Task):
         box = drawer.add_geom()
         box.name = "drawer_box"
         set_geom(box, Shape("box", inner, (0.85, 0.8, 0.7, 1.0)), mujoco)
-        box.pos = [KNOB_STEM + inner[0] - 0.004, 0.0, z0]  # its front stands 4 mm out of the cabinet
+        box.pos = [self.knob_stem + inner[0] - 0.004, 0.0, z0]  # its front stands 4 mm out of the cabinet
         box.mass = 0.3
         stem = drawer.add_geom()
         stem.name = "drawer_stem"
-        set_geom(stem, Shape("capsule", (0.006, KNOB_STEM / 2), (0.3, 0.3, 0.3, 1.0)), mujoco)
-        stem.pos = [KNOB_STEM / 2, 0.0, 0.0]
+        set_geom(stem, Shape("capsule", (0.006, self.knob_stem / 2), (0.3, 0.3, 0.3, 1.0)), mujoco)
+        stem.pos = [self.knob_stem / 2, 0.0, 0.0]
         stem.quat = [np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0]
         stem.mass = 0.02
         knob = drawer.add_geom()
@@ -293,6 +296,7 @@ AUXILIARY_NONPICK_TASKS: tuple[Task, ...] = (
                       gripping_phases=("close", "stroke"), stroke=(-0.09, 0.0, 0.0)),
         object_rest_z=_CABINET_REST_Z, object_half_height=KNOB_HEIGHT, object_xy=_DRAWER_XY, locations=SIDES,
         target_xy=(0.0, 0.0), target_radius=0.0, goal=JointGoal("drawer_joint", threshold=-0.07, sign=-1.0),
+        knob_stem=OPEN_KNOB_STEM,
     ),
     DrawerTask(
         name="CloseDrawer", kind="nonpick", instruction="push the drawer closed",
