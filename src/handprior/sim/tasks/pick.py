@@ -158,9 +158,10 @@ AUXILIARY_PICK_TASKS: tuple[PickTask, ...] = (
         Container("bowl", (0.36, 0.0), 0.07, (0.15, 0.3, 0.85, 1.0), floor_half_height=0.004, rim_height=0.02),
     ),
     pick_task(
-        # An ellipsoid rolls on a flat plate after release; the bowl's rim keeps it in.
+        # An ellipsoid rolls on a flat plate after release (the bowl's rim keeps it in), and a long one turned
+        # upright in the hand meets the floor before the release height.
         "PickLemonBowl", "pick up the lemon and put it in the white bowl",
-        Shape("ellipsoid", (0.036, 0.029, 0.029), (0.95, 0.88, 0.1, 1.0), mass=0.1),
+        Shape("ellipsoid", (0.034, 0.029, 0.029), (0.95, 0.88, 0.1, 1.0), mass=0.1),
         Container("bowl", (0.37, 0.0), 0.07, (0.93, 0.93, 0.9, 1.0), floor_half_height=0.004, rim_height=0.02),
     ),
     pick_task(
