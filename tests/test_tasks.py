@@ -16,7 +16,7 @@ from handprior.cli import _register, app
 from handprior.data.collect import CollectConfig, collect_dataset
 from handprior.data.lerobot import open_dataset
 from handprior.data.writer import DEFAULT_TASK
-from handprior.groups import (
+from handprior.poses.builtin_groups import (
     GROUP_NAMES,
     group_datasets,
     group_members,

@@ -1,6 +1,6 @@
 """``handprior collect-groups``: the paper's stand-in dataset groups (P_sim, P_real, 7-task, 13-common, 13-all).
 
-The work is :func:`handprior.groups.build_groups`; this module parses the flags, shows progress on stderr and
+The work is :func:`handprior.poses.builtin_groups.build_groups`; this module parses the flags, shows progress on stderr and
 prints where it wrote, each group's size and its ``handprior train --dataset`` arguments.
 """
 
@@ -38,7 +38,7 @@ def collect_groups(
     (the same with the non-pick tasks' wrist streams). Every dataset is a LeRobot v2.1 dataset that
     ``handprior train --dataset`` reads; groups.json lists each group's --dataset arguments.
     """
-    from handprior.groups import build_groups, planned_episodes
+    from handprior.poses.builtin_groups import build_groups, planned_episodes
 
     with input_errors():
         planned = planned_episodes(quick)

@@ -26,12 +26,12 @@ add nothing.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from handprior.data.collect import CollectConfig, CollectSummary, collect_dataset
-from handprior.data.writer import _atomic_json
 from handprior.poses.builtin_datasets import DIVERSIFIED, REAL
 from handprior.poses.diversified import diversified_poses
 from handprior.sim.tasks import TARGET_TASK, TASKS, task_names
@@ -156,8 +156,16 @@ def build_groups(
             for group, args in members.items()
         },
     }
-    _atomic_json(root / MANIFEST, manifest)
+    _write_json(root / MANIFEST, manifest)
     return manifest
+
+
+def _write_json(path: Path, value: dict) -> None:
+    """Write ``value`` to ``path`` through a temporary file and a rename, so a reader never sees half of it.
+    (On merge with handprior.fileio: ``fileio.write_json``.)"""
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(json.dumps(value, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def _name(dataset_arg: str, datasets: dict[str, GroupDataset]) -> str:
