@@ -6,6 +6,8 @@ odd, from its third query on, so one run mixes faulty and healthy episodes.
 
 from __future__ import annotations
 
+import os
+import sys
 import time
 
 import numpy as np
@@ -54,3 +56,55 @@ class HangingPolicy(_Faulty):
     def fault(self, chunk):
         time.sleep(120)
         return chunk
+
+
+class ExitingPolicy(_Faulty):
+    """Kills its own process (``os._exit``): a segfault or an OOM kill looks the same from outside."""
+
+    def fault(self, chunk):
+        os._exit(7)
+
+
+class SysExitPolicy(_Faulty):
+    """Raises ``SystemExit(3)``, which is not an ``Exception``."""
+
+    def fault(self, chunk):
+        sys.exit(3)
+
+
+class SwallowingHangPolicy(_Faulty):
+    """Hangs and swallows every ``Exception`` raised while it hangs (so an in-process timeout must not be one)."""
+
+    def fault(self, chunk):
+        for _ in range(40):
+            try:
+                time.sleep(1)
+            except Exception:
+                pass
+        return chunk
+
+
+class StubbornHangPolicy(_Faulty):
+    """Swallows everything, ``BaseException`` included: only killing its process stops it."""
+
+    def fault(self, chunk):
+        deadline = time.monotonic() + 40
+        while time.monotonic() < deadline:
+            try:
+                time.sleep(1)
+            except BaseException:
+                pass
+        return chunk
+
+
+class ConnectionLostPolicy(_Faulty):
+    """A policy whose (remote) backend drops the connection while the file ``down_file`` exists."""
+
+    def __init__(self, down_file="", **options):
+        super().__init__(**options)
+        self.down_file = down_file
+
+    def act(self, observation):
+        if os.path.exists(self.down_file):
+            raise ConnectionError("connection reset by peer")
+        return self.expert.act(observation)

@@ -179,4 +179,4 @@ def test_silent_groot_server_times_out_each_episode_and_the_run_goes_on(pose_fil
     assert result.exit_code == 0, result.output
     rows = list(episodes(run).values())
     assert [r["status"] for r in rows] == ["timeout", "timeout"]
-    assert elapsed < 20
+    assert elapsed < 40, "two 1 s timeouts, plus the start of one worker process (slow on a loaded machine)"

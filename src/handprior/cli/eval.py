@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import List, Optional
 
@@ -11,8 +12,12 @@ from handprior.cli import app
 from handprior.cli._common import err, fail, input_errors, progress
 
 
-def _split(text: str) -> list[str]:
-    return [part.strip() for part in text.split(",") if part.strip()]
+def _split(text: str, flag: str) -> list[str]:
+    """The comma-separated items of ``flag``'s value; an empty list (``--select ,``) is refused."""
+    parts = [part.strip() for part in text.split(",") if part.strip()]
+    if not parts:
+        raise ValueError(f"{flag}: {text!r} names nothing; give one or more comma-separated names")
+    return parts
 
 
 @app.command("eval")
@@ -25,12 +30,17 @@ def eval_command(
     select: Optional[str] = typer.Option(None, "--select", help="Comma-separated pose names to evaluate (default: all)."),
     locations: str = typer.Option("left,center,right", "--locations", help="Apple locations."),
     episodes: int = typer.Option(20, "--episodes", min=1, help="Episodes per (policy, pose, location, condition)."),
+    episode_start: int = typer.Option(
+        0, "--episode-start", min=0, help="Index of the first episode: runs indices K..K+N-1 of every cell for "
+        "--episodes N. Seeds depend only on (--seed, location, index), so a later K gives fresh episodes that still "
+        "pair across policies, poses and conditions (e.g. to confirm a pose chosen on episodes 0..N-1)."
+    ),
     mask: str = typer.Option("none", "--mask", help="Conditions: none and/or wrist masks left,right,both (comma-separated)."),
     interventions: Optional[Path] = typer.Option(
         None, "--interventions", help="Pose file of counterfactual poses (e.g. from `handprior poses swap`); each runs as a "
         "condition of the base pose named in its provenance."
     ),
-    workers: int = typer.Option(0, "--workers", help="Worker processes (default: one per CPU core)."),
+    workers: int = typer.Option(0, "--workers", help="Worker processes (default 0: one per CPU core)."),
     backend: str = typer.Option("local", "--backend", help="local (process pool) or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster address (default: start Ray locally)."),
     seed: int = typer.Option(0, "--seed", help="Base seed of episode seeds and execution order."),
@@ -38,24 +48,39 @@ def eval_command(
     max_steps: int = typer.Option(300, "--max-steps", min=1, help="Episode length limit in control steps (20 Hz)."),
     image_size: int = typer.Option(128, "--image-size", min=16, help="Camera image height and width, pixels."),
     cameras: str = typer.Option("cam_high,cam_left_wrist,cam_right_wrist", "--cameras", help="Cameras rendered for the policy."),
-    query_timeout: float = typer.Option(60.0, "--query-timeout", help="Seconds one policy query may take before the episode fails with `timeout`."),
+    query_timeout: float = typer.Option(
+        60.0, "--query-timeout",
+        help="Seconds one policy query may take before the episode fails with `timeout` (enforced from outside "
+        "the policy's process too).",
+    ),
+    retry_failed: bool = typer.Option(
+        False, "--retry-failed", help="On resume, re-run every committed episode that is not ok (by default only "
+        "timeout and connection_lost episodes are re-run)."
+    ),
+    no_retry: bool = typer.Option(False, "--no-retry", help="On resume, keep every committed episode, faults included."),
     representations: bool = typer.Option(
         True, "--representations/--no-representations",
         help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations.",
     ),
-    out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it."),
+    out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it (checking the "
+                             "committed files and re-running damaged and transiently failed episodes)."),
 ) -> None:
     """Evaluate policies closed loop; every finished episode is committed to RUN_DIR at once.
 
     Episode k of every cell shares its seed and apple placement, so conditions pair with their baseline
     episode by episode. A policy that returns NaN, a wrong shape, raises or hangs fails that episode with a
-    recorded status; the run goes on and exits 0.
+    recorded status, and a worker process that dies is replaced (its episode: worker_crashed); the run goes
+    on and exits 0.
     """
     from rich.table import Table
 
     from handprior.embodiment import load_embodiment
     from handprior.evaluation.backends import BACKENDS, default_workers
-    from handprior.evaluation.engine import EvaluationPlan, poses_from_names, run_evaluation
+    from handprior.evaluation.engine import (
+        EvaluationPlan,
+        poses_from_names,
+        run_evaluation,
+    )
     from handprior.evaluation.grid import NO_CONDITION
     from handprior.evaluation.rollout import RolloutSettings
     from handprior.interventions.wrist_mask import MASKS
@@ -67,17 +92,25 @@ def eval_command(
         specs = parse_policy_specs(policy)
         embodiment = load_embodiment()
         pose_set = load_pose_set(poses, embodiment)
-        names = _split(select) if select else list(pose_set)
-        chosen = poses_from_names(names, pose_set.values_by_name())
-        locs = tuple(_split(locations))
+        if not (math.isfinite(query_timeout) and query_timeout > 0):
+            raise ValueError(f"--query-timeout must be a positive number of seconds, got {query_timeout:g}")
+        if workers < 0:
+            raise ValueError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
+        if retry_failed and no_retry:
+            raise ValueError("--retry-failed and --no-retry contradict each other; give one")
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out}: is a file, not a RUN_DIR")
+        names = _split(select, "--select") if select is not None else list(pose_set)
+        chosen = poses_from_names(names, pose_set)
+        locs = tuple(_split(locations, "--locations"))
         bad = [loc for loc in locs if loc not in APPLE_LOCATIONS]
         if bad:
             raise ValueError(f"--locations: unknown apple location(s) {', '.join(bad)} (use {', '.join(APPLE_LOCATIONS)})")
-        masks = tuple(_split(mask))
+        masks = tuple(_split(mask, "--mask"))
         bad = [m for m in masks if m != NO_CONDITION and m not in MASKS]
         if bad:
             raise ValueError(f"--mask: unknown condition(s) {', '.join(bad)} (use none, {', '.join(MASKS)})")
-        cams = tuple(_split(cameras))
+        cams = tuple(_split(cameras, "--cameras"))
         bad = [c for c in cams if c not in CAMERAS]
         if bad:
             raise ValueError(f"--cameras: unknown camera(s) {', '.join(bad)} (use {', '.join(CAMERAS)})")
@@ -91,6 +124,7 @@ def eval_command(
             poses=chosen,
             locations=locs,
             episodes=episodes,
+            episode_start=episode_start,
             masks=masks,
             interventions=counterfactuals,
             seed=seed,
@@ -108,9 +142,13 @@ def eval_command(
     bar = progress()
     task_ids: dict[str, int] = {}
 
-    def on_start(pending: int, skipped: int) -> None:
-        if skipped:
-            err.print(f"resuming {out}: {skipped} episodes already committed, {pending} to run")
+    def on_start(summary, pending: int) -> None:
+        _report_repairs(summary, out)
+        if summary.skipped or summary.retried:
+            retried = sum(summary.retried.values())
+            why = f" ({retried} re-run: " + ", ".join(f"{k} {v}" for k, v in sorted(summary.retried.items())) + ")"
+            err.print(f"resuming {out}: {summary.skipped} episodes already committed, {pending} to run"
+                      + (why if retried else ""), highlight=False)
         task_ids["eval"] = bar.add_task("eval", total=pending, status="")
         bar.start()
 
@@ -120,16 +158,18 @@ def eval_command(
         bar.update(task_ids["eval"], advance=1, status=f"success {tallies}" + (f" faults {faults}" if faults else ""))
 
     from handprior.evaluation.engine import ManifestMismatch
-    from handprior.evaluation.store import StoreLockedError
+    from handprior.evaluation.store import StoreError, StoreLockedError
 
+    retry = "failed" if retry_failed else "none" if no_retry else "transient"
     try:
-        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result)
-    except (ManifestMismatch, StoreLockedError) as exc:
+        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result, retry=retry)
+    except (ManifestMismatch, StoreLockedError, StoreError) as exc:
         bar.stop()
         fail(str(exc))
     bar.stop()
 
-    table = Table(title=f"{out}: {summary.ran} episodes run, {summary.skipped} already there")
+    retried = sum(summary.retried.values())
+    table = Table(title=f"{out}: {summary.ran} episodes run ({retried} of them re-runs), {summary.skipped} already there")
     table.add_column("policy")
     table.add_column("success (ok episodes)", justify="right")
     for name, (ok, n) in sorted(summary.success.items()):
@@ -139,6 +179,19 @@ def eval_command(
     if faults:
         err.print("episodes that failed with a fault: " + ", ".join(f"{k} {v}" for k, v in sorted(faults.items())))
     err.print(f"wrote {out}  (read it with: handprior metrics {out})")
+
+
+def _report_repairs(summary, out: Path) -> None:
+    """Say which committed files did not read back and where they were moved."""
+    if summary.damaged:
+        err.print(f"[yellow]repaired:[/] {len(summary.damaged)} committed episode(s) of {out} did not read back "
+                  "and will run again:", highlight=False)
+        for problem in list(summary.damaged.values())[:10]:
+            err.print(f"  {problem}", highlight=False)
+    if summary.orphaned:
+        err.print(f"[yellow]repaired:[/] {summary.orphaned} step/reps file(s) without an episode row", highlight=False)
+    if summary.moved_to is not None:
+        err.print(f"  moved aside to {summary.moved_to}", highlight=False)
 
 
 def _interventions(file_poses, base_poses, path: Path):

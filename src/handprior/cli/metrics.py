@@ -157,6 +157,13 @@ def _load_dataset(
     return labels, steps, dataset.fps
 
 
+def metric_params(window: int, t0: int, lam: float) -> MetricParams:
+    """The HandPriorScore parameters of ``--window``, ``--t0`` and ``--lam``; ``ValueError`` naming a bad flag."""
+    if not (math.isfinite(lam) and lam >= 0):
+        raise ValueError(f"--lam must be a finite number ≥ 0, got {lam:g}")
+    return MetricParams(window=window, t0=t0, lam=lam)
+
+
 def _optional_flag(values) -> np.ndarray:
     return np.array([np.nan if v is None else float(bool(v)) for v in values], dtype=np.float64)
 
@@ -198,7 +205,7 @@ def metrics(
     σ is pooled over every full-observation episode of every PATH (or taken from --sigma-from).
     """
     with input_errors():
-        params = MetricParams(window=window, t0=t0, lam=lam)
+        params = metric_params(window, t0, lam)
         mapping = parse_field_map(field_map)
         sources = load_sources(paths, mapping, episodes_meta)
         sigma = None if sigma_from is None else _sigma_from(sigma_from, params, mapping, episodes_meta)

@@ -9,8 +9,11 @@ import typer
 
 from handprior.cli import app
 from handprior.cli._common import err, input_errors, progress
-from handprior.cli.metrics import load_sources
-from handprior.metrics.cells import MetricParams, compute_metrics
+import numpy as np
+
+from handprior.cli.metrics import load_sources, metric_params
+from handprior.embodiment import DOF
+from handprior.metrics.cells import compute_metrics
 from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW
 
 
@@ -29,15 +32,25 @@ def report(
 
     The numbers are those of `handprior metrics` on the same RUN_DIRs with the same --window/--t0/--lam.
     """
-    from handprior.report.build import SECTIONS, build_report
+    from handprior.report.build import SECTIONS, build_report, check_report_path
     from handprior.report.study import Study, load_study
 
     with input_errors():
+        check_report_path(out)
+        params = metric_params(window, t0, lam)
         the_study = load_study(study) if study is not None else Study()
         sources = load_sources(paths)
-        result = compute_metrics(sources.labels, sources.steps, MetricParams(window=window, t0=t0, lam=lam))
+        sigma = None
+        if not (sources.labels.ok & sources.labels.full_observation).any():
+            # Nothing to score, but the report still shows what happened (statuses, errors, manifests).
+            err.print("[yellow]note:[/] no full-observation episode is ok: the report shows the failures only")
+            sigma = np.full(DOF, np.nan)
+        result = compute_metrics(sources.labels, sources.steps, params, sigma)
         with progress(transient=True) as bar:
             task = bar.add_task("report", total=len(SECTIONS), status="")
-            files = build_report(paths, result, sources.control_hz, the_study, out,
-                                 on_section=lambda name: bar.update(task, advance=1, status=name))
+            try:
+                files = build_report(paths, result, sources.control_hz, the_study, out,
+                                     on_section=lambda name: bar.update(task, advance=1, status=name))
+            except OSError as exc:
+                raise ValueError(f"--out {out}: cannot write the report ({exc.strerror or exc})") from None
     err.print(f"wrote {files.html} and {files.json}")

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
@@ -296,6 +297,8 @@ class LeRobotDataset:
                 frame = int(np.argmax(bad))
                 raise DatasetError(f"{path}: column '{column}' has a NaN or infinite value in episode {k} at frame {frame}")
         timestamp = columns.get("timestamp")
+        if timestamp is not None:
+            _check_rate(self.fps, timestamp[order].astype(np.float64), self.root / "meta" / "info.json", path, k)
         task_index = columns.get("task_index")
         return {
             STATE: columns[STATE][order],
@@ -305,6 +308,23 @@ class LeRobotDataset:
             "episode_index": np.full(n, k, dtype=np.int64),
             "task_index": np.full(n, -1, dtype=np.int64) if task_index is None else task_index[order].astype(np.int64),
         }
+
+
+FPS_TOLERANCE = 0.05
+"""Largest relative difference between ``info.json``'s fps and the rate the timestamps show."""
+
+
+def _check_rate(dataset_fps: float, timestamp: np.ndarray, info_path: Path, path: str, k: int) -> None:
+    """``DatasetError`` when episode ``k``'s timestamps show another rate than ``info.json``'s fps."""
+    if len(timestamp) < 2:
+        return
+    step = float(np.median(np.diff(timestamp)))
+    if not step > 0 or abs(step * dataset_fps - 1) > FPS_TOLERANCE:
+        shown = f"{1 / step:g} Hz" if step > 0 else "no increasing timestamps"
+        raise DatasetError(
+            f"{info_path}: fps is {dataset_fps:g} but the timestamps of episode {k} in {path} step by {step:g} s "
+            f"({shown}); fix 'fps' or the timestamps, since the control rate sets the window T in seconds"
+        )
 
 
 def open_dataset(
@@ -331,6 +351,8 @@ def open_dataset(
         fps = float(info["fps"])
     except (KeyError, TypeError, ValueError):
         raise DatasetError(f"{info_path}: no numeric 'fps'") from None
+    if not (math.isfinite(fps) and fps > 0):
+        raise DatasetError(f"{info_path}: 'fps' must be a positive number, got {info['fps']!r}")
     features = _renamed(info.get("features") or {}, field_map, info_path, "feature")
     for column in VECTOR_COLUMNS:
         shape = (features.get(column) or {}).get("shape")

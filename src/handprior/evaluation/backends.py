@@ -1,4 +1,4 @@
-"""Where episodes run: in this process, in a local process pool, or on Ray (local or a cluster).
+"""Where episodes run: in a local pool of worker processes, or on Ray (local or a cluster).
 
 Every backend yields ``(task, result)`` pairs as episodes finish, in completion order; the engine commits them.
 Results do not depend on the backend: each episode's randomness comes from its own seed.
@@ -8,12 +8,19 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Iterable, Iterator
+import signal
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any, Iterator
 
 from handprior.evaluation import worker
 from handprior.evaluation.grid import EpisodeTask
-from handprior.evaluation.rollout import EpisodeResult
+from handprior.evaluation.rollout import (
+    EpisodeResult,
+    failed_before_start,
+    query_timeout_reason,
+)
 
 BACKENDS = ("local", "ray")
 
@@ -26,34 +33,112 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_in_process(tasks: Iterable[EpisodeTask], context: worker.WorkerContext) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Run episodes one after another in this process (``--workers 1``)."""
-    worker.initialize(context, single_threaded=False)
-    for task in tasks:
-        yield task, worker.execute(task)
+@dataclass
+class _Worker:
+    """One pool process, its end of the task pipe, and the deadline it announces for its current query."""
+
+    process: multiprocessing.process.BaseProcess
+    connection: Connection
+    deadline: Any
+    task: EpisodeTask | None = None
+
+
+def _start_worker(spawn, context: worker.WorkerContext) -> _Worker:
+    ours, theirs = spawn.Pipe()
+    deadline = spawn.RawValue("d", 0.0)
+    process = spawn.Process(target=worker.serve, args=(theirs, deadline, context), daemon=True)
+    process.start()
+    theirs.close()
+    return _Worker(process, ours, deadline)
+
+
+def _stop(w: _Worker) -> int | None:
+    """Kill ``w`` (if still alive) and return its exit code."""
+    if w.process.is_alive():
+        w.process.kill()
+    w.process.join()
+    w.connection.close()
+    return w.process.exitcode
+
+
+def describe_exit(code: int | None) -> str:
+    """A worker's exit code in words: ``exit code 3``, ``killed by SIGKILL (e.g. the kernel's OOM killer)``."""
+    if code is None or code >= 0:
+        return f"exit code {code}"
+    try:
+        name = signal.Signals(-code).name
+    except ValueError:
+        name = f"signal {-code}"
+    hint = " (e.g. the kernel's out-of-memory killer)" if -code == signal.SIGKILL else ""
+    return f"killed by {name}{hint}"
 
 
 def run_process_pool(
     tasks: list[EpisodeTask], context: worker.WorkerContext, workers: int
 ) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Run episodes on ``workers`` spawned processes (spawn: no GL or torch state is inherited)."""
+    """Run episodes on ``workers`` spawned processes (spawn: no GL or torch state is inherited).
+
+    A worker that dies mid-episode (any exit, a signal, an OOM kill) is replaced and its episode is recorded
+    as ``worker_crashed`` with the exit code; a worker whose announced query deadline passed by more than
+    :data:`TIMEOUT_GRACE_S` (a policy stuck in native code, or one that swallows the in-process alarm) is
+    killed, replaced, and its episode recorded as ``timeout``. The run goes on either way.
+    """
     spawn = multiprocessing.get_context("spawn")
-    in_flight_limit = 2 * workers
-    with ProcessPoolExecutor(workers, mp_context=spawn, initializer=worker.initialize, initargs=(context,)) as pool:
-        queue = iter(tasks)
-        running = {}
-        for task in queue:
-            running[pool.submit(worker.execute, task)] = task
-            if len(running) >= in_flight_limit:
-                break
-        while running:
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in done:
-                task = running.pop(future)
-                yield task, future.result()
-                nxt = next(queue, None)
-                if nxt is not None:
-                    running[pool.submit(worker.execute, nxt)] = nxt
+    queue = iter(tasks)
+    pool = [_start_worker(spawn, context) for _ in range(min(workers, len(tasks)))]
+    try:
+        for w in pool:
+            _assign(w, queue)
+        while any(w.task is not None for w in pool):
+            busy = [w for w in pool if w.task is not None]
+            ready = set(wait([w.connection for w in busy] + [w.process.sentinel for w in busy], timeout=0.2))
+            for i, w in enumerate(pool):
+                if w.task is None:
+                    continue
+                task, result = w.task, _outcome(w, ready, context.settings.query_timeout_s)
+                if result is None:
+                    continue
+                if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episode
+                    pool[i] = w = _start_worker(spawn, context)
+                w.task = None
+                yield task, result
+                _assign(w, queue)
+    finally:
+        for w in pool:
+            if w.process.is_alive() and w.task is None:
+                w.connection.send(None)
+                w.process.join(timeout=5)
+            _stop(w)
+
+
+TIMEOUT_GRACE_S = 2.0
+"""How long past a query's deadline the pool waits for the in-process alarm before killing the worker."""
+
+
+def _assign(w: _Worker, queue: Iterator[EpisodeTask]) -> None:
+    w.task = next(queue, None)
+    if w.task is not None:
+        w.connection.send(w.task)
+
+
+def _outcome(w: _Worker, ready: set, timeout_s: float) -> EpisodeResult | None:
+    """The result of ``w``'s episode if it is over (finished, worker died, or query killed), else ``None``."""
+    task = w.task
+    if w.connection in ready:
+        try:
+            return w.connection.recv()
+        except (EOFError, OSError):  # died while sending: fall through to the crash
+            pass
+    elif w.process.sentinel not in ready:
+        deadline = w.deadline.value
+        if not deadline or time.monotonic() < deadline + TIMEOUT_GRACE_S:
+            return None
+        _stop(w)
+        return failed_before_start(
+            task, "timeout", f"{query_timeout_reason(timeout_s)}; its worker did not respond and was killed"
+        )
+    code = _stop(w)
+    return failed_before_start(task, "worker_crashed", f"the worker process died during the episode ({describe_exit(code)})")
 
 
 def run_ray(
@@ -68,14 +153,20 @@ def run_ray(
     if started_here:
         kwargs = {"address": address} if address else {"num_cpus": workers}
         ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False, **kwargs)
-    remote_execute = ray.remote(num_cpus=1)(_ray_execute)
+    remote_execute = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)  # a crash is recorded, not repeated
     context_ref = ray.put(context)
     try:
         pending = {remote_execute.remote(task, context_ref): task for task in tasks}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
-                yield pending.pop(ref), ray.get(ref)
+                task = pending.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except ray.exceptions.RayError as exc:  # the worker died or the task raised past the runner
+                    reason = f"the Ray worker failed during the episode ({type(exc).__name__}: {exc})"
+                    result = failed_before_start(task, "worker_crashed", reason[:2000])
+                yield task, result
     finally:
         if started_here:
             ray.shutdown()
@@ -94,6 +185,4 @@ def run_tasks(
         return run_ray(tasks, context, workers, address)
     if backend != "local":
         raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
-    if workers <= 1:
-        return run_in_process(tasks, context)
-    return run_process_pool(tasks, context, workers)
+    return run_process_pool(tasks, context, max(1, workers))

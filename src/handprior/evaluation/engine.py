@@ -3,9 +3,15 @@
 Re-running the same evaluation on an existing ``RUN_DIR`` resumes it: episode ids are deterministic, committed
 episodes are skipped and each finished episode is committed atomically (``handprior.evaluation.store``), so a
 run killed at any point — even with ``kill -9`` — loses at most the episodes in flight and never duplicates one.
-A resumed run must agree with the manifest on everything that changes results (settings, seed, and the spec
-of every policy and the values of every pose it shares with the earlier run); it may add policies, poses,
-locations, conditions or episodes.
+A resumed run must agree with the manifest on everything that changes results (settings, seed, the spec
+and provenance of every policy and the values of every pose it shares with the earlier run); it may add
+policies, poses, locations, conditions or episodes.
+
+A resume trusts only what reads back (``handprior.evaluation.integrity``): damaged or orphaned files are moved
+aside and their episodes run again. It also re-runs, by default, episodes that ended in a fault a retry may
+cure (:data:`~handprior.evaluation.store.RETRIED_BY_DEFAULT`: a server that timed out or dropped the
+connection); ``retry="failed"`` re-runs every episode that is not ``ok``, ``retry="none"`` keeps them all.
+A re-run episode replaces the earlier one and records its ``attempt`` number.
 """
 
 from __future__ import annotations
@@ -22,12 +28,16 @@ from typing import Callable, Sequence
 from handprior import __version__
 from handprior.evaluation.backends import run_tasks
 from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
+from handprior.evaluation.integrity import check_store
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
-from handprior.evaluation.store import RolloutStore, episode_id
+from handprior.evaluation.store import RETRIED_BY_DEFAULT, RolloutStore, episode_id
 from handprior.evaluation.worker import WorkerContext
 from handprior.policies.registry import PolicySpec
+from handprior.poses.posefile import PoseSet
 
 MANIFEST_SCHEMA = "handprior.run/1"
+RETRY_MODES = ("transient", "failed", "none")
+"""Which committed non-ok episodes a resume runs again: those of :data:`RETRIED_BY_DEFAULT`, all, or none."""
 
 
 class ManifestMismatch(ValueError):
@@ -43,6 +53,7 @@ class EvaluationPlan:
         poses: base poses, name → 28 values (radians).
         locations: apple locations.
         episodes: episodes per (policy, pose, location, condition).
+        episode_start: index of the first of them (fresh, still paired episodes for a confirmation run).
         masks: ``none`` and/or wrist masks ``left``, ``right``, ``both``.
         interventions: counterfactual poses run as conditions of their base pose.
         seed: base seed of the episode seeds and of the execution order.
@@ -54,6 +65,7 @@ class EvaluationPlan:
     poses: dict[str, tuple[float, ...]]
     locations: tuple[str, ...]
     episodes: int
+    episode_start: int = 0
     masks: tuple[str, ...] = ("none",)
     interventions: tuple[PoseIntervention, ...] = ()
     seed: int = 0
@@ -69,6 +81,7 @@ class EvaluationPlan:
             self.masks,
             self.interventions,
             self.seed,
+            self.episode_start,
         )
 
 
@@ -79,6 +92,12 @@ class EvaluationSummary:
     planned: int = 0
     skipped: int = 0
     ran: int = 0
+    retried: Counter = field(default_factory=Counter)
+    """status of the earlier attempt → how many such episodes this call re-ran."""
+    damaged: dict[str, str] = field(default_factory=dict)
+    """id → problem of committed episodes whose files did not read back (moved aside, run again)."""
+    orphaned: int = 0
+    moved_to: Path | None = None
     status: Counter = field(default_factory=Counter)
     success: dict[str, list[int]] = field(default_factory=lambda: defaultdict(lambda: [0, 0]))
 
@@ -93,21 +112,38 @@ def run_evaluation(
     backend: str = "local",
     workers: int = 1,
     ray_address: str | None = None,
-    on_start: Callable[[int, int], None] | None = None,
+    on_start: Callable[[EvaluationSummary, int], None] | None = None,
     on_result: Callable[[EpisodeTask, EpisodeResult, EvaluationSummary], None] | None = None,
+    retry: str = "transient",
 ) -> EvaluationSummary:
-    """Run ``plan`` into ``out`` (resuming it) and return the summary of what this call ran."""
+    """Run ``plan`` into ``out`` (resuming it) and return the summary of what this call ran.
+
+    ``on_start(summary, pending)`` is called once the store is checked and the episodes to run are known.
+    """
+    if retry not in RETRY_MODES:
+        raise ValueError(f"unknown retry mode {retry!r}: expected one of {', '.join(RETRY_MODES)}")
     tasks = plan.tasks()
     summary = EvaluationSummary(planned=len(tasks))
     with RolloutStore(out) as store:
-        store.write_manifest(_merged_manifest(store.read_manifest(), plan))
-        committed = store.committed_ids()
-        pending = [t for t in tasks if task_id(t) not in committed]
+        manifest = _merged_manifest(store.read_manifest(), plan)
+        store.write_manifest(manifest)
+        check = check_store(store.root, repair=True)
+        summary.damaged, summary.orphaned, summary.moved_to = check.damaged, len(check.orphaned), check.moved_to
+        pending = []
+        for task in tasks:
+            status = check.valid.get(task_id(task))
+            if status is None or _retried(status, retry):
+                pending.append(task)
+                if status is not None:
+                    summary.retried[status] += 1
         summary.skipped = len(tasks) - len(pending)
         if on_start:
-            on_start(len(pending), summary.skipped)
+            on_start(summary, len(pending))
         context = WorkerContext(settings=plan.settings, policies={p.name: p for p in plan.policies})
         for task, result in run_tasks(pending, context, backend, workers, ray_address):
+            if _record_provenance(manifest, task.policy, result.extra.get("provenance")):
+                store.write_manifest(manifest)
+            result.row["attempt"] = check.attempts.get(task_id(task), 0) + 1
             store.commit_episode(result.row, result.steps, result.reps)
             summary.ran += 1
             summary.status[result.row["status"]] += 1
@@ -118,6 +154,31 @@ def run_evaluation(
             if on_result:
                 on_result(task, result, summary)
     return summary
+
+
+def _retried(status: str, retry: str) -> bool:
+    if status == "ok" or retry == "none":
+        return False
+    return retry == "failed" or status in RETRIED_BY_DEFAULT
+
+
+def _record_provenance(manifest: dict, policy: str, reported: dict | None) -> bool:
+    """Put what a policy reported about itself (its ``provenance()``) into the manifest under the policy's
+    ``model``; True if the manifest changed. A different report than the one recorded is refused: the same
+    address or spec now serves another model."""
+    if reported is None:
+        return False
+    entry = manifest["policies"][policy]
+    recorded = entry.get("model")
+    if recorded is None:
+        entry["model"] = reported
+        return True
+    if _comparable(recorded) != _comparable(reported):
+        raise ManifestMismatch(
+            f"manifest.json: policy {policy!r} was run with {_describe(recorded)}, but now reports "
+            f"{_describe(reported)}; use a new --out (or another policy name) for a different model"
+        )
+    return False
 
 
 def policy_provenance(spec: PolicySpec) -> dict:
@@ -155,6 +216,11 @@ def _merged_manifest(previous: dict, plan: EvaluationPlan) -> dict:
     interventions = {iv.name: {"base": iv.base, "values": list(iv.values)} for iv in plan.interventions}
     if previous:
         where = "manifest.json"
+        if previous.get("schema") != MANIFEST_SCHEMA or not isinstance(previous.get("policies", {}), dict):
+            raise ManifestMismatch(
+                f"{where}: not a {MANIFEST_SCHEMA} manifest (field 'schema' is {previous.get('schema')!r}); "
+                "this directory was not written by handprior eval: use a new --out"
+            )
         for key, now, old in (
             ("settings", _result_settings(settings), _result_settings(previous.get("settings"))),
             ("seed", plan.seed, previous.get("seed")),
@@ -167,12 +233,12 @@ def _merged_manifest(previous: dict, plan: EvaluationPlan) -> dict:
         for table, now in (("policies", policies), ("poses", poses), ("interventions", interventions)):
             for name, value in now.items():
                 old = previous.get(table, {}).get(name)
-                if old is not None and _comparable(old) != _comparable(value):
+                if old is not None and _comparable(_without_model(old)) != _comparable(value):
                     raise ManifestMismatch(
-                        f"{where}: {table[:-1]} {name!r} differs from the one this RUN_DIR was run with; "
+                        f"{where}: {table[:-1]} {name!r} was {_describe(old)}, this run has {_describe(value)}; "
                         "use a new --out or another name"
                     )
-        policies = {**previous.get("policies", {}), **policies}
+        policies = {**previous.get("policies", {}), **_keep_models(policies, previous.get("policies", {}))}
         poses = {**previous.get("poses", {}), **poses}
         interventions = {**previous.get("interventions", {}), **interventions}
     return {
@@ -188,8 +254,33 @@ def _merged_manifest(previous: dict, plan: EvaluationPlan) -> dict:
         "interventions": interventions,
         "locations": sorted(set(previous.get("locations", [])) | set(plan.locations)),
         "masks": sorted(set(previous.get("masks", [])) | set(plan.masks)),
-        "episodes": max(previous.get("episodes", 0), plan.episodes),
+        "episodes": max(previous.get("episodes", 0), plan.episode_start + plan.episodes),
     }
+
+
+def _without_model(entry):
+    return {k: v for k, v in entry.items() if k != "model"} if isinstance(entry, dict) else entry
+
+
+def _keep_models(policies: dict, previous: dict) -> dict:
+    """This run's policy entries, keeping the ``model`` an earlier run recorded for the same policy."""
+    kept = {}
+    for name, entry in policies.items():
+        model = previous.get(name, {}).get("model") if isinstance(previous.get(name), dict) else None
+        kept[name] = {**entry, "model": model} if model is not None else entry
+    return kept
+
+
+def _describe(value) -> str:
+    """A policy entry, a policy's self-description or a pose, short enough for an error message."""
+    if isinstance(value, dict):
+        digest = value.get("checkpoint_sha256") or value.get("modality_config_sha256")
+        shown = value.get("spec") or json.dumps(
+            {k: v for k, v in value.items() if k not in ("modality_config", "modality_config_sha256")}, sort_keys=True
+        )
+        return f"{shown}" + (f" (sha256 {digest[:16]})" if digest else "")
+    text = json.dumps(value)
+    return text if len(text) < 200 else text[:200] + "…"
 
 
 def _result_settings(settings: dict | None) -> dict | None:
@@ -205,9 +296,9 @@ def _comparable(value: dict | list) -> str:
     return json.dumps(value, sort_keys=True)
 
 
-def poses_from_names(names: Sequence[str], known: dict[str, Sequence[float]]) -> dict[str, tuple[float, ...]]:
+def poses_from_names(names: Sequence[str], pose_set: PoseSet) -> dict[str, tuple[float, ...]]:
     """The named poses (in the order given) as tuples; an unknown name raises ``KeyError`` naming it."""
-    missing = [n for n in names if n not in known]
+    missing = [n for n in names if n not in pose_set]
     if missing:
-        raise KeyError(f"unknown pose(s) {', '.join(missing)}: the pose set has {', '.join(known)}")
-    return {n: tuple(float(v) for v in known[n]) for n in names}
+        raise KeyError(f"--select: unknown pose(s) {', '.join(map(repr, missing))}: {pose_set.describe_names()}")
+    return {n: tuple(float(v) for v in pose_set[n].values) for n in names}

@@ -82,11 +82,16 @@ def build_grid(
     masks: Sequence[str] = (NO_CONDITION,),
     interventions: Iterable[PoseIntervention] = (),
     base_seed: int = 0,
+    episode_start: int = 0,
 ) -> list[EpisodeTask]:
-    """Every episode of the run, in a seeded shuffled order.
+    """Every episode of the run, in a seeded shuffled order: indices ``episode_start`` ..
+    ``episode_start + episodes - 1`` of every cell (a later start gives fresh episodes that still pair
+    across conditions, since a seed depends on the base seed, the location and the index only).
 
     Masks apply to the base poses; each pose intervention runs without a mask for every policy and location.
     """
+    if episode_start < 0:
+        raise ValueError(f"--episode-start must be 0 or more, got {episode_start}")
     conditions = [NO_CONDITION if m == NO_CONDITION else mask_condition(m) for m in masks]
     starts: list[tuple[str, tuple[float, ...], str]] = [
         (name, tuple(map(float, values)), c) for name, values in poses.items() for c in conditions
@@ -97,7 +102,7 @@ def build_grid(
         for policy in policies
         for pose, values, condition in starts
         for location in locations
-        for k in range(episodes)
+        for k in range(episode_start, episode_start + episodes)
     ]
     random.Random(base_seed).shuffle(tasks)
     return tasks

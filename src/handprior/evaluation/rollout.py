@@ -2,9 +2,14 @@
 
 The runner queries the policy every ``steps_per_query`` control steps (the env renders only then) and executes
 that many rows of the returned chunk. A policy that returns a non-finite target in the rows to execute
-(``nan_action``), a chunk of the wrong shape (``bad_shape``), raises (``policy_error``) or takes longer than
-``query_timeout_s`` (``timeout``) ends its episode with that status and the reason; an infeasible start pose
-is ``infeasible_pose``. Nothing here raises for a policy's fault.
+(``nan_action``), a chunk of the wrong shape (``bad_shape``), raises (``policy_error``), loses its server
+(``connection_lost``) or takes longer than ``query_timeout_s`` (``timeout``) ends its episode with that status
+and the reason; an infeasible start pose is ``infeasible_pose``. Nothing here raises for a policy's fault.
+
+The query timeout is enforced twice: here by ``SIGALRM`` raising an exception a policy's ``except Exception``
+cannot catch, and from outside the worker process by the process pool (``handprior.evaluation.backends``),
+which kills a worker whose announced query deadline has passed — a policy stuck in native code or swallowing
+every exception cannot outlast it.
 
 For baseline episodes of policies that expose ``representations()``, every query is also run open loop on
 the same observation with the wrist images zero-filled (left, right, both); the full and masked
@@ -19,7 +24,7 @@ import threading
 import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -27,11 +32,9 @@ from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
 from handprior.embodiment import DOF
 from handprior.evaluation.grid import NO_CONDITION, EpisodeTask
 from handprior.interventions.wrist_mask import MASKS, WristMask, mask_observation
-from handprior.policies.errors import PolicyError, PolicyTimeout
+from handprior.policies.errors import PolicyTimeout
 from handprior.sim.feasibility import InfeasiblePoseError
 from handprior.sim.scene import CAMERAS, WRIST_CAMERAS
-
-STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
 
 
 @dataclass(frozen=True)
@@ -44,7 +47,7 @@ class RolloutSettings:
         cameras: cameras rendered for the policy.
         image_size: (height, width) of every image, pixels.
         apple_jitter: uniform ± jitter of the apple's x and y, metres (drawn from the episode's seed).
-        query_timeout_s: wall-clock limit of one policy query, seconds.
+        query_timeout_s: wall-clock limit of one policy query, seconds (a positive finite number).
         representations: run the open-loop wrist-masked pass on baseline episodes when the policy exposes
             ``representations()``.
     """
@@ -56,6 +59,10 @@ class RolloutSettings:
     apple_jitter: float = 0.015
     query_timeout_s: float = 60.0
     representations: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.query_timeout_s, (int, float)) and 0 < self.query_timeout_s < float("inf")):
+            raise ValueError(f"--query-timeout must be a positive number of seconds, got {self.query_timeout_s!r}")
 
     def as_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -71,19 +78,30 @@ class EpisodeResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-class _QueryTimeout(Exception):
-    pass
+Announce = Callable[[float], None]
+"""Tells the process pool the ``time.monotonic()`` by which the current query must return (0: none running)."""
+
+
+class _QueryTimeout(BaseException):
+    """Raised by the alarm; a ``BaseException`` so that a policy's ``except Exception`` cannot swallow it."""
 
 
 @contextmanager
-def _deadline(seconds: float) -> Iterator[None]:
-    """Raise :class:`_QueryTimeout` in this thread after ``seconds`` (main thread only; elsewhere a no-op).
+def _deadline(seconds: float, announce: Announce | None) -> Iterator[None]:
+    """Raise :class:`_QueryTimeout` in this thread after ``seconds`` (main thread only), and announce the
+    deadline to whoever watches this process from outside.
 
     SIGALRM interrupts Python code, sleeps and blocking calls that release the GIL; remote clients (GR00T)
     additionally apply their own socket timeouts.
     """
-    if threading.current_thread() is not threading.main_thread() or seconds <= 0:
-        yield
+    if announce is not None:
+        announce(time.monotonic() + seconds)
+    if threading.current_thread() is not threading.main_thread():
+        try:
+            yield
+        finally:
+            if announce is not None:
+                announce(0.0)
         return
 
     def expire(signum, frame):
@@ -96,6 +114,8 @@ def _deadline(seconds: float) -> Iterator[None]:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        if announce is not None:
+            announce(0.0)
 
 
 class _EpisodeFault(Exception):
@@ -105,16 +125,22 @@ class _EpisodeFault(Exception):
         self.reason = reason
 
 
-def _query(policy, observation, settings: RolloutSettings) -> np.ndarray:
+def query_timeout_reason(seconds: float) -> str:
+    """The error of an episode whose policy query outlasted ``--query-timeout``."""
+    return f"policy query did not return within the query timeout of {seconds:g} s"
+
+
+def _query(policy, observation, settings: RolloutSettings, announce: Announce | None) -> np.ndarray:
     """One policy query, validated: an array of at least ``steps_per_query`` rows of 28 finite targets."""
     try:
-        with _deadline(settings.query_timeout_s):
+        with _deadline(settings.query_timeout_s, announce):
             chunk = policy.act(observation)
-    except (_QueryTimeout, PolicyTimeout) as exc:
-        detail = f": {exc}" if str(exc) else ""
-        raise _EpisodeFault("timeout", f"policy query exceeded {settings.query_timeout_s:g} s{detail}") from None
-    except PolicyError as exc:
-        raise _EpisodeFault("policy_error", f"{type(exc).__name__}: {exc}") from None
+    except _QueryTimeout:
+        raise _EpisodeFault("timeout", query_timeout_reason(settings.query_timeout_s)) from None
+    except PolicyTimeout as exc:  # the policy's own (e.g. a server's socket) timeout: its message says which
+        raise _EpisodeFault("timeout", f"{type(exc).__name__}: {exc}") from None
+    except ConnectionError as exc:
+        raise _EpisodeFault("connection_lost", f"{type(exc).__name__}: {exc}") from None
     except Exception as exc:  # a user's policy may raise anything; the run must go on
         raise _EpisodeFault("policy_error", f"{type(exc).__name__}: {exc}") from None
     try:
@@ -142,9 +168,11 @@ def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> 
             rows["values"].append(np.asarray(value, dtype=np.float32).ravel())
 
 
-def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings) -> EpisodeResult:
+def run_episode(
+    task: EpisodeTask, policy, env, settings: RolloutSettings, announce: Announce | None = None
+) -> EpisodeResult:
     """Run ``task`` with ``policy`` in ``env`` (a :class:`~handprior.sim.env.PickAppleEnv` whose
-    ``render_every`` equals ``settings.steps_per_query``)."""
+    ``render_every`` equals ``settings.steps_per_query``); ``announce`` receives each query's deadline."""
     base_env = env
     mask = task.wrist_mask
     if mask is not None:
@@ -182,7 +210,7 @@ def run_episode(task: EpisodeTask, policy, env, settings: RolloutSettings) -> Ep
             t = base_env.elapsed_steps
             tick = time.perf_counter()
             obs = {**obs, "task": base_env.task}  # the policy contract's instruction
-            chunk = _query(policy, obs, settings)
+            chunk = _query(policy, obs, settings, announce)
             if reps is not None:
                 try:
                     _representation_rows(policy, obs, t, reps)

@@ -42,7 +42,18 @@ from handprior.metrics.handprior_score import APPLE_LOCATIONS
 from handprior.metrics.rates import HANDS
 from handprior.metrics.representation import MASKS, REPRESENTATION_NAMES
 
-STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
+POLICY_FAULTS = ("nan_action", "bad_shape", "policy_error")
+"""Statuses that record the policy's own behaviour (a non-finite target, a wrong-shape chunk, an exception it
+raised): deterministic given the episode's seed, so a resume keeps them."""
+INFRASTRUCTURE_FAULTS = ("timeout", "connection_lost", "worker_crashed")
+"""Statuses of faults around the policy: a query that took longer than its timeout (usually a remote server),
+a lost connection to a server, a worker process that died (exit, signal, OOM kill). They say nothing about
+the policy's behaviour."""
+RETRIED_BY_DEFAULT = ("timeout", "connection_lost")
+"""Faults a resume re-runs without being asked: they usually pass (a server came back). A ``worker_crashed``
+episode is re-run only with ``--retry-failed``: a crash usually reproduces (a policy that exits, a segfault),
+and re-running it on every resume would only repeat it."""
+STATUSES = ("ok", *POLICY_FAULTS, *INFRASTRUCTURE_FAULTS, "infeasible_pose")
 """Episode status; anything but ``ok`` is excluded from scores and counted."""
 CONDITION_NONE = "none"
 """The full-observation condition."""
@@ -73,9 +84,13 @@ EPISODES_SCHEMA = pa.schema(
         ("control_hz", pa.float64()),
         ("wall_time_s", pa.float64()),
         ("policy_time_s", pa.float64()),
+        ("attempt", pa.int64()),
     ]
 )
 """One row per committed episode (docs/rollout_store.md, "episodes table")."""
+ADDED_EPISODE_FIELDS = ("attempt",)
+"""Columns added after the first version of the schema: an older store lacks them and reads them as null
+(``attempt`` null means 1)."""
 
 REQUIRED_EPISODE_FIELDS = (
     "policy", "pose", "pose_values", "apple_location", "condition", "full_observation", "episode_index", "seed",
@@ -133,8 +148,14 @@ class RolloutStore:
 
     def acquire(self) -> None:
         """Create the directories and take the lock (``StoreLockedError`` if another live process holds it)."""
-        for sub in ("episodes", "steps", "reps"):
-            (self.root / sub).mkdir(parents=True, exist_ok=True)
+        try:
+            for sub in ("episodes", "steps", "reps"):
+                (self.root / sub).mkdir(parents=True, exist_ok=True)
+            probe = self.root / f"{_TMP_PREFIX}probe-{os.getpid()}"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as exc:
+            raise StoreError(f"{self.root}: cannot write a rollout store here ({exc.strerror or exc})") from None
         lock = self.root / LOCK
         mine = {"pid": os.getpid(), "host": socket.gethostname()}
         for _ in range(3):
@@ -217,8 +238,11 @@ class RolloutStore:
         step_table = _steps_table(steps)
         row = _episode_row(episode, n_steps=step_table.num_rows)
         eid = row["episode_id"]
+        reps_path = self.root / "reps" / f"{eid}.parquet"
         if reps is not None:
-            _write_parquet(self.root / "reps" / f"{eid}.parquet", _reps_table(reps))
+            _write_parquet(reps_path, _reps_table(reps))
+        else:  # a re-run episode must not keep the representations of the attempt it replaces
+            reps_path.unlink(missing_ok=True)
         _write_parquet(self.root / "steps" / f"{eid}.parquet", step_table)
         _write_parquet(self.root / "episodes" / f"{eid}.parquet", pa.Table.from_pylist([row], schema=EPISODES_SCHEMA))
         return eid
@@ -239,9 +263,12 @@ def read_manifest(root: str | Path) -> dict:
     if not path.exists():
         return {}
     try:
-        return json.loads(path.read_text())
+        manifest = json.loads(path.read_text())
     except (OSError, ValueError) as exc:
         raise StoreError(f"{path}: unreadable manifest ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise StoreError(f"{path}: the manifest must be a JSON object, got {type(manifest).__name__}")
+    return manifest
 
 
 def committed_ids(root: str | Path) -> set[str]:
@@ -363,6 +390,7 @@ def _episode_row(episode: Mapping[str, Any], n_steps: int) -> dict:
     row = {name: episode.get(name) for name in EPISODES_SCHEMA.names}
     row["error"] = row["error"] or ""
     row["n_steps"] = n_steps if row["n_steps"] is None else int(row["n_steps"])
+    row["attempt"] = 1 if row["attempt"] is None else int(row["attempt"])
     eid = episode_id(row["policy"], row["pose"], row["apple_location"], row["condition"], row["episode_index"])
     if row["episode_id"] not in (None, eid):
         raise StoreError(f"episode_id {row['episode_id']!r} differs from the deterministic id {eid!r}")
@@ -437,6 +465,16 @@ def _read_files(files: list[str], schema: pa.Schema, with_filename: bool = False
 
 def _has_schema(path: str, schema: pa.Schema) -> bool:
     try:
-        return pq.read_schema(path).equals(schema)
+        return schema_matches(pq.read_schema(path), schema)
     except (pa.ArrowException, OSError):
         return False
+
+
+def schema_matches(found: pa.Schema, schema: pa.Schema) -> bool:
+    """Whether a file's schema is ``schema``, or an older version of it lacking only :data:`ADDED_EPISODE_FIELDS`."""
+    if found.equals(schema):
+        return True
+    missing = set(schema.names) - set(found.names)
+    return missing <= set(ADDED_EPISODE_FIELDS) and found.equals(
+        pa.schema([f for f in schema if f.name not in missing])
+    )

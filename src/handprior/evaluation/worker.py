@@ -10,10 +10,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from handprior.evaluation.grid import EpisodeTask
-from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, failed_before_start, run_episode
+from handprior.evaluation.rollout import (
+    Announce,
+    EpisodeResult,
+    RolloutSettings,
+    failed_before_start,
+    run_episode,
+)
 from handprior.policies.registry import PolicySpec
 from handprior.threads import make_single_threaded
-
 
 
 @dataclass(frozen=True)
@@ -28,6 +33,7 @@ _context: WorkerContext | None = None
 _env = None
 _policies: dict[str, object] = {}
 _failed_policies: dict[str, str] = {}
+_described: dict[str, dict | None] = {}
 
 
 def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
@@ -40,8 +46,33 @@ def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
         _context = context
 
 
-def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeResult:
-    """Run one episode in this process (building the env and the policy on first use)."""
+def serve(connection, deadline, context: WorkerContext) -> None:
+    """A pool worker's main loop: receive tasks on ``connection``, send back results, stop at ``None``.
+
+    Before each policy query the worker stores the query's ``time.monotonic()`` deadline in the shared
+    ``deadline`` value (0 between queries), so the parent can kill it when a query outlasts its timeout.
+    """
+    initialize(context)
+
+    def announce(when: float) -> None:
+        deadline.value = when
+
+    while True:
+        task = connection.recv()
+        if task is None:
+            break
+        connection.send(execute(task, announce=announce))
+    _close_all()
+
+
+def execute(
+    task: EpisodeTask, context: WorkerContext | None = None, announce: Announce | None = None
+) -> EpisodeResult:
+    """Run one episode in this process (building the env and the policy on first use).
+
+    The first ``ok`` episode of a policy that describes itself (``provenance()``, e.g. a GR00T server's
+    layout and modality-config hash) carries that description in ``result.extra["provenance"]``.
+    """
     global _env
     if context is not None:
         initialize(context)
@@ -59,7 +90,16 @@ def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeR
     policy = _policy(task.policy)
     if policy is None:
         return failed_before_start(task, "policy_error", _failed_policies[task.policy])
-    return run_episode(task, policy, _env, settings)
+    result = run_episode(task, policy, _env, settings, announce)
+    if result.row["status"] == "ok" and task.policy not in _described:
+        describe = getattr(policy, "provenance", None)
+        try:
+            _described[task.policy] = describe() if callable(describe) else None
+        except Exception:  # e.g. the server went away after the episode; ask again after the next one
+            pass
+        else:
+            result.extra["provenance"] = _described[task.policy]
+    return result
 
 
 def _policy(name: str):
@@ -87,6 +127,7 @@ def _close_all() -> None:
             close()
     _policies.clear()
     _failed_policies.clear()
+    _described.clear()
     if _env is not None:
         _env.close()
         _env = None

@@ -1,7 +1,8 @@
 """Failures of a policy that the evaluation engine records as an episode status instead of crashing.
 
-The engine maps :class:`PolicyTimeout` to status ``timeout`` and every other :class:`PolicyError` to
-``policy_error``; the exception message becomes the episode's error reason, so messages name the server
+The engine maps :class:`PolicyTimeout` to status ``timeout``, :class:`PolicyConnectionLost` (and any
+``ConnectionError``) to ``connection_lost`` — both infrastructure faults that a resume retries — and every other
+:class:`PolicyError` to ``policy_error``; the exception message becomes the episode's error reason, so messages name the server
 and what was wrong.
 """
 
@@ -14,6 +15,10 @@ class PolicyError(Exception):
 
 class PolicyTimeout(PolicyError, TimeoutError):
     """The policy (e.g. a remote inference server) did not answer within its configured time."""
+
+
+class PolicyConnectionLost(PolicyError, ConnectionError):
+    """The connection to a policy server failed while a request was in flight."""
 
 
 class PolicyProtocolError(PolicyError):

@@ -42,7 +42,7 @@ import zmq
 
 from handprior.embodiment import DOF, group_slice
 from handprior.policies.base import Observation
-from handprior.policies.errors import PolicyProtocolError, PolicyTimeout
+from handprior.policies.errors import PolicyConnectionLost, PolicyProtocolError, PolicyTimeout
 
 if TYPE_CHECKING:
     from handprior.policies.registry import PolicySpec
@@ -116,7 +116,7 @@ class GrootConfig:
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
             raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
-        if not self.timeout_s > 0:
+        if not 0 < self.timeout_s < float("inf"):  # nan and inf too: zmq needs finite milliseconds
             raise ValueError(f"timeout must be a positive number of seconds, got {self.timeout_s!r}")
         if not self.cameras:
             raise ValueError("the camera mapping is empty")
@@ -303,6 +303,9 @@ class GrootPolicy:
             raise PolicyTimeout(
                 f"GR00T server {self.config.address} did not answer {endpoint!r} within {self.config.timeout_s:g} s"
             ) from None
+        except zmq.ZMQError as exc:  # the transport failed (e.g. the peer's network went away): transient
+            self._replace_socket()
+            raise PolicyConnectionLost(f"GR00T server {self.config.address}, {endpoint!r}: {exc}") from None
         except BaseException:
             # Interrupted mid-exchange (e.g. Ctrl-C): the REQ socket is stuck waiting for a reply.
             self._replace_socket()

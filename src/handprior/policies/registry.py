@@ -196,6 +196,11 @@ def parse_policy_spec(text: str) -> PolicySpec:
     try:
         name, body = _split_name(text.strip())
         match = _SPEC.fullmatch(body)
+        head, sep, rest = text.strip().partition("=")
+        looks_named = sep and _KIND_START.match(rest) and not _KIND_START.match(head)
+        if name is None and looks_named and not _NAME.fullmatch(head):
+            raise ValueError(f"bad policy name {head!r}: a NAME starts with a letter or digit and may use letters, "
+                             "digits and _ . @ + - : [ ]")
         if match is None or match["kind"] not in POLICY_KINDS:
             known = ", ".join(POLICY_KINDS)
             raise ValueError(f"unknown policy kind (expected one of {known}: scripted | builtin:CKPT_DIR | "

@@ -17,6 +17,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Callable
 
+import matplotlib
 import numpy as np
 
 from handprior import __version__
@@ -101,14 +102,16 @@ def build_report(paths: list[Path], result: MetricsResult, control_hz: float | N
                  on_section: Callable[[str], None] | None = None) -> ReportFiles:
     """Write ``out`` (HTML) and ``out`` with suffix ``.json``; ``StudyError`` when the study names something the
     runs lack."""
+    check_report_path(out)
     runs = read_runs(paths)
     context = Context(result, control_hz, runs, study)
     check_study(study, context.cells)
     sections = []
-    for build in SECTIONS:
-        sections.append(build(context))
-        if on_section:
-            on_section(sections[-1].id)
+    with matplotlib.rc_context({"text.parse_math": False}):  # pose and policy names are shown literally ($, _)
+        for build in SECTIONS:
+            sections.append(build(context))
+            if on_section:
+                on_section(sections[-1].id)
     subtitle = [f"{len(paths)} source(s): " + ", ".join(str(p) for p in paths),
                 f"HandPriorScore {context.window}; handprior {__version__}"]
     document = {
@@ -538,8 +541,21 @@ def json_ready(value):
     return value
 
 
+def check_report_path(out: Path) -> None:
+    """Refuse an ``--out`` the report cannot be written to without losing something (``ValueError``)."""
+    out = Path(out)
+    if out.suffix == ".json":
+        raise ValueError(f"--out {out}: the HTML report must not end in .json (report.json is written beside it)")
+    for path in (out, out.with_suffix(".json")):
+        if path.is_dir():
+            raise ValueError(f"--out {out}: {path} is a directory; give the HTML file's path, e.g. {path / 'report.html'}")
+
+
 def _write_atomic(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
