@@ -19,7 +19,7 @@ class InputError(Exception):
 
 def fail(message: str) -> NoReturn:
     """Print ``message`` to stderr and exit 1, without a traceback."""
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)  # unwrapped: paths stay whole
     raise typer.Exit(1)
 
 

@@ -148,7 +148,7 @@ def eval_command(
             retried = sum(summary.retried.values())
             why = f" ({retried} re-run: " + ", ".join(f"{k} {v}" for k, v in sorted(summary.retried.items())) + ")"
             err.print(f"resuming {out}: {summary.skipped} episodes already committed, {pending} to run"
-                      + (why if retried else ""), highlight=False)
+                      + (why if retried else ""), highlight=False, soft_wrap=True)
         task_ids["eval"] = bar.add_task("eval", total=pending, status="")
         bar.start()
 
@@ -185,13 +185,13 @@ def _report_repairs(summary, out: Path) -> None:
     """Say which committed files did not read back and where they were moved."""
     if summary.damaged:
         err.print(f"[yellow]repaired:[/] {len(summary.damaged)} committed episode(s) of {out} did not read back "
-                  "and will run again:", highlight=False)
+                  "and will run again:", highlight=False, soft_wrap=True)
         for problem in list(summary.damaged.values())[:10]:
-            err.print(f"  {problem}", highlight=False)
+            err.print(f"  {problem}", highlight=False, soft_wrap=True)
     if summary.orphaned:
-        err.print(f"[yellow]repaired:[/] {summary.orphaned} step/reps file(s) without an episode row", highlight=False)
+        err.print(f"[yellow]repaired:[/] {summary.orphaned} step/reps file(s) without an episode row", highlight=False, soft_wrap=True)
     if summary.moved_to is not None:
-        err.print(f"  moved aside to {summary.moved_to}", highlight=False)
+        err.print(f"  moved aside to {summary.moved_to}", highlight=False, soft_wrap=True)
 
 
 def _interventions(file_poses, base_poses, path: Path):

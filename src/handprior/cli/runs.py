@@ -59,17 +59,17 @@ def check(
         typer.echo(json.dumps(document))
         return
     err.print(f"{run}: {len(found.valid)} sound episodes ("
-              + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())) + ")", highlight=False)
+              + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())) + ")", highlight=False, soft_wrap=True)
     for problem in found.damaged.values():
-        err.print(f"  damaged: {problem}", highlight=False)
+        err.print(f"  damaged: {problem}", highlight=False, soft_wrap=True)
     for path in found.orphaned:
-        err.print(f"  orphaned: {path} (no episode row)", highlight=False)
+        err.print(f"  orphaned: {path} (no episode row)", highlight=False, soft_wrap=True)
     if found.moved_to is not None:
         err.print(f"moved aside to {found.moved_to}; re-run the same `handprior eval` to run those episodes again",
-                  highlight=False)
+                  highlight=False, soft_wrap=True)
     elif not found.healthy:
         err.print("nothing moved (--dry-run)")
     transient = sum(v for k, v in statuses.items() if k in INFRASTRUCTURE_FAULTS)
     if transient:
         err.print(f"{transient} episode(s) ended in an infrastructure fault; `handprior eval` re-runs timeout and "
-                  "connection_lost episodes on resume, --retry-failed re-runs all of them", highlight=False)
+                  "connection_lost episodes on resume, --retry-failed re-runs all of them", highlight=False, soft_wrap=True)
