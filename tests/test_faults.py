@@ -71,7 +71,9 @@ def eval_args(pose_file: Path, run: Path, policy: str, *extra) -> list:
 # --- 3. a crashing episode is contained ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("factory", "code"), [("ExitingPolicy", "exit code 7"), ("SysExitPolicy", "exit code 3")])
+@pytest.mark.parametrize(("factory", "code"), [
+    ("ExitingPolicy", "exit code 7"), pytest.param("SysExitPolicy", "exit code 3", marks=pytest.mark.slow),
+])
 def test_a_worker_that_dies_is_replaced_and_its_episode_recorded(pose_file, tmp_path, faulty, factory, code):
     run = tmp_path / "run"
     args = eval_args(pose_file, run, f"bad=python:faulty_policies:{factory}", "--workers", "2",
@@ -328,6 +330,7 @@ def test_episode_start_gives_fresh_indices_with_the_same_seed_function():
         build_grid(["a"], {"p": [0.0] * 28}, ["left"], 1, episode_start=-1)
 
 
+@pytest.mark.slow
 def test_eval_episode_start_runs_those_indices_and_adds_to_the_run(pose_file, tmp_path):
     run = tmp_path / "run"
     common = ["eval", "--policy", "scripted", "--poses", pose_file, "--locations", "left", "--episodes", "1",
@@ -453,3 +456,14 @@ def test_pyarrow_reads_old_and_new_schema_files_together(tmp_path):
     table = store.read_episodes(run)
     assert sorted(table.column("attempt").to_pylist(), key=str) == [1, None]
     assert table.schema.field("attempt").type == pa.int64()
+
+
+def test_metrics_on_a_run_without_ok_episodes_or_with_damage_says_what_to_do(tmp_path):
+    failed, damaged = tmp_path / "failed", tmp_path / "damaged"
+    _commit(failed, statuses=("timeout", "timeout"))
+    result = cli("metrics", failed, "--json")
+    assert result.exit_code == 1 and "nothing to score" in result.output and "retries" in result.output
+    _commit(damaged, statuses=("ok",))
+    next((damaged / "steps").glob("*.parquet")).unlink()
+    result = cli("metrics", damaged)
+    assert result.exit_code == 1 and "runs check" in result.output and "missing" in result.output

@@ -22,7 +22,14 @@ from handprior.cli import app
 from handprior.cli._common import InputError, err, input_errors, progress
 from handprior.data.lerobot import is_dataset_dir, open_dataset, parse_field_map
 from handprior.embodiment import DOF
-from handprior.evaluation.store import CONDITION_NONE, WRIST_MASK_CONDITIONS, is_run_dir, read_episodes, read_steps
+from handprior.evaluation.store import (
+    CONDITION_NONE,
+    WRIST_MASK_CONDITIONS,
+    StoreError,
+    is_run_dir,
+    read_episodes,
+    read_steps,
+)
 from handprior.metrics.cells import (
     CellStats,
     EpisodeLabels,
@@ -87,10 +94,14 @@ def load_sources(
 
 
 def _load_run(path: Path) -> tuple[EpisodeLabels, RaggedSteps, float | None]:
-    table = read_episodes(path).to_pydict()
-    ok = np.array([s == "ok" for s in table["status"]], dtype=bool)
-    ids = np.array(table["episode_id"], dtype=object)
-    q, a, ok_lengths = read_steps(path, list(ids[ok]))
+    try:
+        table = read_episodes(path).to_pydict()
+        ok = np.array([s == "ok" for s in table["status"]], dtype=bool)
+        ids = np.array(table["episode_id"], dtype=object)
+        q, a, ok_lengths = read_steps(path, list(ids[ok]))
+    except StoreError as exc:
+        raise InputError(f"{exc}; `handprior runs check {path}` moves damaged files aside, and re-running the "
+                         "same `handprior eval` runs those episodes again") from None
     finite = np.isfinite(q).all(axis=1) & np.isfinite(a).all(axis=1)
     if not finite.all():
         row = int(np.argmin(finite))
@@ -208,6 +219,12 @@ def metrics(
         params = metric_params(window, t0, lam)
         mapping = parse_field_map(field_map)
         sources = load_sources(paths, mapping, episodes_meta)
+        if sigma_from is None and not (sources.labels.ok & sources.labels.full_observation).any():
+            raise InputError(
+                f"none of the {len(sources.labels.ok)} episodes of {', '.join(map(str, paths))} is an ok "
+                "full-observation episode, so there is nothing to score; re-running `handprior eval` retries "
+                "timeout and connection_lost episodes, and `handprior report` shows the failures"
+            )
         sigma = None if sigma_from is None else _sigma_from(sigma_from, params, mapping, episodes_meta)
         result = compute_metrics(sources.labels, sources.steps, params, sigma)
     _warn_short(result)

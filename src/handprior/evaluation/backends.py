@@ -52,8 +52,9 @@ def _start_worker(spawn, context: worker.WorkerContext) -> _Worker:
     return _Worker(process, ours, deadline)
 
 
-def _stop(w: _Worker) -> int | None:
-    """Kill ``w`` (if still alive) and return its exit code."""
+def _stop(w: _Worker, grace_s: float = 0.0) -> int | None:
+    """Give ``w`` ``grace_s`` to exit by itself, then kill it if still alive; return its exit code."""
+    w.process.join(timeout=grace_s)
     if w.process.is_alive():
         w.process.kill()
     w.process.join()
@@ -118,7 +119,10 @@ TIMEOUT_GRACE_S = 2.0
 def _assign(w: _Worker, queue: Iterator[EpisodeTask]) -> None:
     w.task = next(queue, None)
     if w.task is not None:
-        w.connection.send(w.task)
+        try:
+            w.connection.send(w.task)
+        except OSError:  # it died since its last result: the next wait sees its sentinel and records the crash
+            pass
 
 
 def _outcome(w: _Worker, ready: set, timeout_s: float) -> EpisodeResult | None:
@@ -137,7 +141,7 @@ def _outcome(w: _Worker, ready: set, timeout_s: float) -> EpisodeResult | None:
         return failed_before_start(
             task, "timeout", f"{query_timeout_reason(timeout_s)}; its worker did not respond and was killed"
         )
-    code = _stop(w)
+    code = _stop(w, grace_s=10.0)  # its pipe can close a moment before the process has exited
     return failed_before_start(task, "worker_crashed", f"the worker process died during the episode ({describe_exit(code)})")
 
 
