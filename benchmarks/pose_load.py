@@ -3,8 +3,10 @@
     python benchmarks/pose_load.py [--poses 100000] [--eval]
 
 ``load_s``: :func:`handprior.poses.posefile.load_pose_set` with joint-limit checks (target ≤ 2 s for 100,000
-poses). With ``--eval``: seconds from launching ``handprior eval --select <one pose>`` to its first committed
-episode being started, read from the episode's ``wall_time_s`` (target ≤ 5 s). Report ``uptime`` with it.
+poses); ``*_cpu_s`` is the CPU time of the same step, which a loaded machine inflates less than wall time;
+``hash_s``: the pose-set hash the manifest records. With ``--eval``: seconds from launching ``handprior eval --select <one pose>`` to its first committed
+episode being started, read from the episode's ``wall_time_s`` (target ≤ 5 s), beside the same for a
+one-pose file (the difference is the large file's cost). Report ``uptime`` with it.
 """
 
 from __future__ import annotations
@@ -61,11 +63,18 @@ def main() -> None:
         path = Path(tmp) / "poses.json"
         write_pose_file(path, args.poses)
         embodiment = load_embodiment()
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         poses = load_pose_set(path, embodiment)
-        load_s = time.perf_counter() - started
-        result = {"poses": len(poses), "file_mb": round(path.stat().st_size / 1e6, 1), "load_s": round(load_s, 3)}
-        if args.eval:
+        load_s, load_cpu_s = time.perf_counter() - started, time.process_time() - cpu
+        started, cpu = time.perf_counter(), time.process_time()
+        poses.content_hash()
+        hash_s, hash_cpu_s = time.perf_counter() - started, time.process_time() - cpu
+        result = {"poses": len(poses), "file_mb": round(path.stat().st_size / 1e6, 1), "load_s": round(load_s, 3),
+                  "load_cpu_s": round(load_cpu_s, 3), "hash_s": round(hash_s, 3), "hash_cpu_s": round(hash_cpu_s, 3)}
+        if args.eval:  # side by side with a one-pose file: the difference is what the large file costs
+            small = Path(tmp) / "one.json"
+            write_pose_file(small, 1)
+            result["eval_first_episode_one_pose_s"] = round(time_eval(small, Path(tmp) / "run1", "p000000"), 2)
             result["eval_first_episode_s"] = round(time_eval(path, Path(tmp) / "run", f"p{args.poses // 2:06d}"), 2)
         result["loadavg"] = [round(x, 2) for x in os.getloadavg()]
     print(json.dumps(result))
