@@ -52,7 +52,7 @@ def test_builtin_target_expands_home():
     [
         ("", "unknown policy kind"),
         ("torch:model.pt", "unknown policy kind"),
-        ("bad name=scripted", "unknown policy kind"),
+        ("bad name=scripted", "bad policy name 'bad name'"),
         ("scripted:fast", "takes no target"),
         ("scripted?noise=1", "scripted has no option 'noise'"),
         ("builtin", "needs a target"),
