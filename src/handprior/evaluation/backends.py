@@ -43,10 +43,10 @@ class _Worker:
     task: EpisodeTask | None = None
 
 
-def _start_worker(spawn, context: worker.WorkerContext) -> _Worker:
+def _start_worker(spawn, context: worker.WorkerContext, single_threaded: bool) -> _Worker:
     ours, theirs = spawn.Pipe()
     deadline = spawn.RawValue("d", 0.0)
-    process = spawn.Process(target=worker.serve, args=(theirs, deadline, context), daemon=True)
+    process = spawn.Process(target=worker.serve, args=(theirs, deadline, context, single_threaded), daemon=True)
     process.start()
     theirs.close()
     return _Worker(process, ours, deadline)
@@ -86,7 +86,8 @@ def run_process_pool(
     """
     spawn = multiprocessing.get_context("spawn")
     queue = iter(tasks)
-    pool = [_start_worker(spawn, context) for _ in range(min(workers, len(tasks)))]
+    single_threaded = workers > 1  # a lone worker may use every core (e.g. torch's intra-op threads)
+    pool = [_start_worker(spawn, context, single_threaded) for _ in range(min(workers, len(tasks)))]
     try:
         for w in pool:
             _assign(w, queue)
@@ -100,7 +101,7 @@ def run_process_pool(
                 if result is None:
                     continue
                 if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episode
-                    pool[i] = w = _start_worker(spawn, context)
+                    pool[i] = w = _start_worker(spawn, context, single_threaded)
                 w.task = None
                 yield task, result
                 _assign(w, queue)

@@ -82,18 +82,22 @@ def _parquet_stems(directory: Path) -> set[str]:
     return {p.stem for p in directory.iterdir() if p.suffix == ".parquet" and not p.name.startswith(".")}
 
 
+_ROW_FIELDS = ("episode_id", "status", "n_steps", "attempt")
+"""The episode-row fields a check needs (read alone: a resume checks thousands of files)."""
+
+
 def _check_episode(root: Path, eid: str, has_reps: bool) -> tuple[str, str, int]:
     """``(problem, status, attempt)``; ``problem`` is empty when the episode's files are sound."""
     path = root / "episodes" / f"{eid}.parquet"
     try:
-        table = pq.read_table(path)
+        file = pq.ParquetFile(path)
+        if not schema_matches(file.schema_arrow, EPISODES_SCHEMA):
+            return f"{path}: not the episodes schema", "", 0
+        if file.metadata.num_rows != 1:
+            return f"{path}: {file.metadata.num_rows} rows, expected 1", "", 0
+        row = file.read(columns=[f for f in _ROW_FIELDS if f in file.schema_arrow.names]).to_pylist()[0]
     except (pa.ArrowException, OSError) as exc:
         return f"{path}: unreadable ({exc})", "", 0
-    if not schema_matches(table.schema, EPISODES_SCHEMA):
-        return f"{path}: not the episodes schema", "", 0
-    if table.num_rows != 1:
-        return f"{path}: {table.num_rows} rows, expected 1", "", 0
-    row = table.to_pylist()[0]
     if row["episode_id"] != eid:
         return f"{path}: episode_id {row['episode_id']!r} does not match the file name", "", 0
     problem = _check_footer(root / "steps" / f"{eid}.parquet", STEPS_SCHEMA, row["n_steps"])

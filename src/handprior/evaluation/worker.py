@@ -46,13 +46,13 @@ def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
         _context = context
 
 
-def serve(connection, deadline, context: WorkerContext) -> None:
+def serve(connection, deadline, context: WorkerContext, single_threaded: bool = True) -> None:
     """A pool worker's main loop: receive tasks on ``connection``, send back results, stop at ``None``.
 
     Before each policy query the worker stores the query's ``time.monotonic()`` deadline in the shared
     ``deadline`` value (0 between queries), so the parent can kill it when a query outlasts its timeout.
     """
-    initialize(context)
+    initialize(context, single_threaded)
 
     def announce(when: float) -> None:
         deadline.value = when
