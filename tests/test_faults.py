@@ -168,6 +168,7 @@ def test_groot_outage_then_recovery_completes_the_run_and_metrics_reads_it(pose_
     down = cli(*args)
     assert down.exit_code == 0, down.output
     assert [r["status"] for r in rows(run)] == ["timeout", "timeout"]
+    assert all("within 1 s" in r["error"] and "60" not in r["error"] for r in rows(run)), "one timeout, stated once"
     assert cli(*args, "--no-retry").output.count("0 to run") == 1, "--no-retry keeps the timeouts"
 
     server = _server(port)
@@ -193,6 +194,24 @@ def test_groot_outage_then_recovery_completes_the_run_and_metrics_reads_it(pose_
     assert swapped.exit_code == 1
     assert model["modality_config_sha256"][:16] in swapped.output and "now reports" in swapped.output
     assert len(rows(run)) == 2, "nothing from the other model was committed"
+
+
+def test_a_different_builtin_checkpoint_is_refused_naming_both(tmp_path):
+    from handprior.evaluation.engine import EvaluationPlan, ManifestMismatch, _merged_manifest
+    from handprior.policies.registry import parse_policy_spec
+
+    checkpoint = tmp_path / "ckpt"
+    checkpoint.mkdir()
+    (checkpoint / "config.json").write_text('{"version": 1}')
+    plan = EvaluationPlan(policies=(parse_policy_spec(f"b=builtin:{checkpoint}"),),
+                          poses={"default": tuple(DEFAULT_POSE)}, locations=("left",), episodes=1)
+    first = _merged_manifest({}, plan)
+    old_hash = first["policies"]["b"]["checkpoint_sha256"]
+    (checkpoint / "config.json").write_text('{"version": 2}')
+    with pytest.raises(ManifestMismatch) as caught:
+        _merged_manifest(first, plan)
+    new_hash = _merged_manifest({}, plan)["policies"]["b"]["checkpoint_sha256"]
+    assert old_hash[:16] in str(caught.value) and new_hash[:16] in str(caught.value)
 
 
 @pytest.mark.slow
