@@ -38,6 +38,8 @@ GROUPS = ("left_arm", "right_arm", "left_hand", "right_hand")
 OFFSETS = {"left_arm": 1.0, "right_arm": 2.0, "left_hand": 3.0, "right_hand": 4.0}
 STEP = 0.01
 HORIZON = 16
+TASK = "pick the apple"
+"""The instruction every request must carry (``--task``; the PickApple env sends its own)."""
 LANGUAGE_KEY = "annotation.human.task_description"
 
 
@@ -106,7 +108,7 @@ def _check_observation(video: dict, state: dict, language, cameras: list[str], b
     for group in GROUPS:
         if state[group].dtype != np.float32 or state[group].shape != (*lead, 7):
             raise ValueError(f"state {group}: bad array {state[group].dtype} {state[group].shape}")
-    if language != ([["pick the apple"]] if batched else ["pick the apple"]):
+    if language != ([[TASK]] if batched else [TASK]):
         raise ValueError(f"unexpected task {language!r}")
 
 
@@ -209,16 +211,19 @@ def serve(args: argparse.Namespace) -> None:
 
 
 def main() -> None:
+    global TASK
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--port", type=int, default=0, help="port on 127.0.0.1; 0 picks a free one")
     parser.add_argument("--mode", default="ok")
     parser.add_argument("--video", default="cam_high,cam_left_wrist,cam_right_wrist", help="server camera names")
     parser.add_argument("--no-modality-config", action="store_true", help="answer get_modality_config as unknown")
     parser.add_argument("--marker", default="", help="file the pickle modes' payload creates when unpickled")
+    parser.add_argument("--task", default=TASK, help="the language instruction requests must carry")
     parser.add_argument("--lifetime", type=float, default=30.0, help="seconds before the server exits by itself")
     args = parser.parse_args()
     if args.mode.startswith("pickle") and not args.marker:
         sys.exit("the pickle modes need --marker")
+    TASK = args.task
     serve(args)
 
 

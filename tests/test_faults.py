@@ -148,8 +148,10 @@ def _free_port() -> int:
 
 
 def _server(port: int, *extra: str) -> subprocess.Popen:
+    from handprior.sim.env import TASK
+
     server = subprocess.Popen([sys.executable, str(TESTS / "groot_server.py"), "--port", str(port), "--lifetime",
-                               "120", *extra], stdout=subprocess.PIPE, text=True)
+                               "120", "--task", TASK, *extra], stdout=subprocess.PIPE, text=True)
     assert server.stdout.readline().startswith("READY")
     return server
 
