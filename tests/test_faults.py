@@ -284,6 +284,7 @@ def _commit(run: Path, statuses=("ok",), pose="default") -> None:
             s.commit_episode({"policy": "p", "pose": pose, "pose_values": DEFAULT_POSE, "apple_location": "left",
                               "condition": "none", "full_observation": True, "episode_index": k, "seed": k,
                               "status": status, "control_hz": 20.0, "hand": "left" if n else None,
+                              "error": "" if n else "server did not answer",
                               "success": bool(n)}, {"q": q, "a": q})
 
 
@@ -465,6 +466,7 @@ def test_the_report_shows_pose_names_literally_and_a_run_whose_episodes_all_fail
     assert "failures only" in result.output
     page = (tmp_path / "failed.html").read_text()
     assert "worker_crashed" in page and "timeout" in page
+    assert "server did not answer" in page, "the report says why the episodes failed"
     doc = json.loads((tmp_path / "failed.json").read_text())
     assert doc["metrics"]["cells"][0]["n_episodes"] == 0
 

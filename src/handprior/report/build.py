@@ -12,6 +12,7 @@ import datetime
 import json
 import math
 import os
+from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -28,7 +29,12 @@ from handprior.metrics.rates import Rate
 from handprior.metrics.representation import REPRESENTATION_NAMES
 from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
-from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
+from handprior.report.runs import (
+    RunRecords,
+    find_videos,
+    read_representations,
+    read_runs,
+)
 from handprior.report.study import Study, StudyError, read_pca_map
 from handprior.sim.labels import STAGES
 
@@ -436,8 +442,22 @@ def _stages(c: Context) -> html.Section:
     seen_status = {s for counter in statuses.values() for s in counter}
     body += tables.counts_table(statuses, [s for s in STATUSES if s in seen_status] + sorted(
         seen_status - set(STATUSES)), "Episodes per status, every condition (only ok episodes are scored)")
-    data = {"stages": {p: dict(k) for p, k in counts.items()}, "statuses": {p: dict(k) for p, k in statuses.items()}}
+    errors = _frequent_errors(c.runs)
+    if errors:
+        body += html.table(["policy", "status", "episodes", "error (first of its kind)"],
+                           [[p, s, str(n), e] for (p, s, e), n in errors],
+                           "The most frequent reasons episodes were not ok", keys=2)
+    data = {"stages": {p: dict(k) for p, k in counts.items()}, "statuses": {p: dict(k) for p, k in statuses.items()},
+            "errors": [{"policy": p, "status": s, "error": e, "episodes": n} for (p, s, e), n in errors]}
     return html.Section("stages", title, body, data)
+
+
+def _frequent_errors(runs: list[RunRecords], limit: int = 10) -> list[tuple[tuple[str, str, str], int]]:
+    """The ``limit`` most frequent (policy, status, error) of the episodes that are not ok, errors cut to 300
+    characters (a reason names its server or episode, so near-identical reasons still differ)."""
+    counter = Counter((e["policy"], e["status"], (e.get("error") or "")[:300])
+                      for run in runs for e in run.episodes if e["status"] != "ok")
+    return counter.most_common(limit)
 
 
 def _videos(c: Context) -> html.Section:

@@ -16,7 +16,8 @@ import numpy as np
 from handprior.evaluation.store import CONDITION_NONE, is_run_dir, read_episodes, read_manifest, read_reps
 
 VIDEO_DIR = "videos"
-EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "status", "stage")
+EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "status", "stage",
+                   "error")
 
 
 @dataclass(frozen=True)
