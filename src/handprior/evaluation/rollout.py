@@ -88,20 +88,27 @@ class _QueryTimeout(BaseException):
 
 @contextmanager
 def _deadline(seconds: float, announce: Announce | None) -> Iterator[None]:
-    """Raise :class:`_QueryTimeout` in this thread after ``seconds`` (main thread only), and announce the
-    deadline to whoever watches this process from outside.
+    """Announce the query's deadline to whoever watches this process from outside, and raise
+    :class:`_QueryTimeout` here once it has passed."""
+    if announce is not None:
+        announce(time.monotonic() + seconds)
+    try:
+        with _alarm(seconds):
+            yield
+    finally:
+        if announce is not None:
+            announce(0.0)
+
+
+@contextmanager
+def _alarm(seconds: float) -> Iterator[None]:
+    """Raise :class:`_QueryTimeout` in this thread after ``seconds`` (main thread only; elsewhere a no-op).
 
     SIGALRM interrupts Python code, sleeps and blocking calls that release the GIL; remote clients (GR00T)
     additionally apply their own socket timeouts.
     """
-    if announce is not None:
-        announce(time.monotonic() + seconds)
     if threading.current_thread() is not threading.main_thread():
-        try:
-            yield
-        finally:
-            if announce is not None:
-                announce(0.0)
+        yield
         return
 
     def expire(signum, frame):
@@ -114,8 +121,6 @@ def _deadline(seconds: float, announce: Announce | None) -> Iterator[None]:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
-        if announce is not None:
-            announce(0.0)
 
 
 class _EpisodeFault(Exception):
