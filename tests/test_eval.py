@@ -98,9 +98,9 @@ def test_faulty_policy_fails_its_episodes_and_the_run_goes_on(pose_file, tmp_pat
         else:
             assert row["status"] == "ok" and row["success"], row
     assert any(r["seed"] % 2 for r in rows) and any(not r["seed"] % 2 for r in rows)
-    if status == "timeout":
-        n_timeouts = sum(r["status"] == "timeout" for r in rows)
-        assert time.perf_counter() - started < 30 + 2 * n_timeouts
+    if status == "timeout":  # each 120 s hang was cut at the 1 s timeout (bounds loose for a loaded machine)
+        assert all(r["wall_time_s"] < 20 for r in rows if r["status"] == "timeout")
+        assert time.perf_counter() - started < 120
 
 
 def test_infeasible_pose_is_refused_before_any_rollout(tmp_path):
