@@ -72,14 +72,12 @@ def eval_command(
     recorded status, and a worker process that dies is replaced (its episode: worker_crashed); the run goes
     on and exits 0.
     """
-    from rich.table import Table
-
     from handprior.embodiment import load_embodiment
-    from handprior.evaluation.backends import BACKENDS, default_workers
+    from handprior.evaluation.backends import BACKENDS, WorkerPool, default_workers
     from handprior.evaluation.engine import (
         EvaluationPlan,
         poses_from_names,
-        run_evaluation,
+        worker_context,
     )
     from handprior.evaluation.grid import NO_CONDITION
     from handprior.evaluation.rollout import RolloutSettings
@@ -90,8 +88,6 @@ def eval_command(
 
     with input_errors():
         specs = parse_policy_specs(policy)
-        embodiment = load_embodiment()
-        pose_set = load_pose_set(poses, embodiment)
         if not (math.isfinite(query_timeout) and query_timeout > 0):
             raise ValueError(f"--query-timeout must be a positive number of seconds, got {query_timeout:g}")
         if workers < 0:
@@ -100,8 +96,6 @@ def eval_command(
             raise ValueError("--retry-failed and --no-retry contradict each other; give one")
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out {out}: is a file, not a RUN_DIR")
-        names = _split(select, "--select") if select is not None else list(pose_set)
-        chosen = poses_from_names(names, pose_set)
         locs = tuple(_split(locations, "--locations"))
         bad = [loc for loc in locs if loc not in APPLE_LOCATIONS]
         if bad:
@@ -116,29 +110,48 @@ def eval_command(
             raise ValueError(f"--cameras: unknown camera(s) {', '.join(bad)} (use {', '.join(CAMERAS)})")
         if backend not in BACKENDS:
             raise ValueError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
-        counterfactuals = ()
-        if interventions is not None:
-            counterfactuals = tuple(_interventions(load_pose_set(interventions, embodiment), pose_set, interventions))
-        plan = EvaluationPlan(
-            policies=tuple(specs),
-            poses=chosen,
-            locations=locs,
-            episodes=episodes,
-            episode_start=episode_start,
-            masks=masks,
-            interventions=counterfactuals,
-            seed=seed,
-            settings=RolloutSettings(
-                steps_per_query=steps_per_query,
-                max_steps=max_steps,
-                cameras=cams,
-                image_size=(image_size, image_size),
-                query_timeout_s=query_timeout,
-                representations=representations,
-            ),
-            pose_set_hash=pose_set.content_hash(),
+        settings = RolloutSettings(
+            steps_per_query=steps_per_query,
+            max_steps=max_steps,
+            cameras=cams,
+            image_size=(image_size, image_size),
+            query_timeout_s=query_timeout,
+            representations=representations,
         )
     n_workers = workers or default_workers()
+    # The workers start (imports, scene) while this process reads the pose file, which can be large.
+    pool = WorkerPool(worker_context(settings, specs), n_workers) if backend == "local" else None
+    try:
+        with input_errors():
+            embodiment = load_embodiment()
+            pose_set = load_pose_set(poses, embodiment)
+            names = _split(select, "--select") if select is not None else list(pose_set)
+            counterfactuals = ()
+            if interventions is not None:
+                file_poses = load_pose_set(interventions, embodiment)
+                counterfactuals = tuple(_interventions(file_poses, pose_set, interventions))
+            plan = EvaluationPlan(
+                policies=tuple(specs), poses=poses_from_names(names, pose_set), locations=locs, episodes=episodes,
+                episode_start=episode_start, masks=masks, interventions=counterfactuals, seed=seed,
+                settings=settings, pose_set_hash=pose_set.content_hash(),
+            )
+        _run(plan, out, backend, n_workers, ray_address, retry_failed, no_retry, pool)
+    except BaseException:
+        if pool is not None:
+            pool.terminate()
+        raise
+    if pool is not None:
+        pool.close()
+
+
+def _run(plan, out: Path, backend: str, n_workers: int, ray_address, retry_failed: bool, no_retry: bool,
+         pool) -> None:
+    """Run ``plan`` with a progress bar and print the summary."""
+    from rich.table import Table
+
+    from handprior.evaluation.engine import ManifestMismatch, run_evaluation
+    from handprior.evaluation.store import StoreError, StoreLockedError
+
     bar = progress()
     task_ids: dict[str, int] = {}
 
@@ -157,12 +170,10 @@ def eval_command(
         faults = sum(v for k, v in summary.status.items() if k != "ok")
         bar.update(task_ids["eval"], advance=1, status=f"success {tallies}" + (f" faults {faults}" if faults else ""))
 
-    from handprior.evaluation.engine import ManifestMismatch
-    from handprior.evaluation.store import StoreError, StoreLockedError
-
     retry = "failed" if retry_failed else "none" if no_retry else "transient"
     try:
-        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result, retry=retry)
+        summary = run_evaluation(plan, out, backend, n_workers, ray_address, on_start, on_result, retry=retry,
+                                 pool=pool)
     except (ManifestMismatch, StoreLockedError, StoreError) as exc:
         bar.stop()
         fail(str(exc))

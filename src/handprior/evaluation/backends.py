@@ -41,6 +41,7 @@ class _Worker:
     connection: Connection
     deadline: Any
     task: EpisodeTask | None = None
+    used: bool = False
 
 
 def _start_worker(spawn, context: worker.WorkerContext, single_threaded: bool) -> _Worker:
@@ -74,21 +75,31 @@ def describe_exit(code: int | None) -> str:
     return f"killed by {name}{hint}"
 
 
-def run_process_pool(
-    tasks: list[EpisodeTask], context: worker.WorkerContext, workers: int
-) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Run episodes on ``workers`` spawned processes (spawn: no GL or torch state is inherited).
+class WorkerPool:
+    """Spawned worker processes (spawn: no GL or torch state is inherited), each with its env built.
+
+    Start one before preparing a large run (e.g. before loading a big pose file): the workers' start-up
+    overlaps the caller's work. :meth:`run` runs episodes on them; close the pool (or use it as a context
+    manager) when done.
 
     A worker that dies mid-episode (any exit, a signal, an OOM kill) is replaced and its episode is recorded
     as ``worker_crashed`` with the exit code; a worker whose announced query deadline passed by more than
     :data:`TIMEOUT_GRACE_S` (a policy stuck in native code, or one that swallows the in-process alarm) is
     killed, replaced, and its episode recorded as ``timeout``. The run goes on either way.
     """
-    spawn = multiprocessing.get_context("spawn")
-    queue = iter(tasks)
-    single_threaded = workers > 1  # a lone worker may use every core (e.g. torch's intra-op threads)
-    pool = [_start_worker(spawn, context, single_threaded) for _ in range(min(workers, len(tasks)))]
-    try:
+
+    def __init__(self, context: worker.WorkerContext, workers: int):
+        self.context = context
+        self._spawn = multiprocessing.get_context("spawn")
+        self._single_threaded = workers > 1  # a lone worker may use every core (e.g. torch's intra-op threads)
+        self._workers = [self._start() for _ in range(max(1, workers))]
+
+    def _start(self) -> _Worker:
+        return _start_worker(self._spawn, self.context, self._single_threaded)
+
+    def run(self, tasks: list[EpisodeTask]) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
+        """Run ``tasks``; yields ``(task, result)`` in completion order."""
+        pool, queue = self._workers, iter(tasks)
         for w in pool:
             _assign(w, queue)
         while any(w.task is not None for w in pool):
@@ -97,20 +108,44 @@ def run_process_pool(
             for i, w in enumerate(pool):
                 if w.task is None:
                     continue
-                task, result = w.task, _outcome(w, ready, context.settings.query_timeout_s)
+                task, result = w.task, _outcome(w, ready, self.context.settings.query_timeout_s)
                 if result is None:
                     continue
                 if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episode
-                    pool[i] = w = _start_worker(spawn, context, single_threaded)
+                    pool[i] = w = self._start()
                 w.task = None
                 yield task, result
                 _assign(w, queue)
-    finally:
-        for w in pool:
-            if w.process.is_alive() and w.task is None:
+
+    def close(self) -> None:
+        """Stop every worker: idle ones that ran episodes are asked to exit (their policies close their
+        connections), the others are killed."""
+        for w in self._workers:
+            if w.process.is_alive() and w.task is None and w.used:
                 w.connection.send(None)
                 w.process.join(timeout=5)
             _stop(w)
+
+    def terminate(self) -> None:
+        """Kill every worker at once (the run was abandoned, e.g. on bad input)."""
+        for w in self._workers:
+            _stop(w)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def run_process_pool(
+    tasks: list[EpisodeTask], context: worker.WorkerContext, workers: int
+) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
+    """Run episodes on a :class:`WorkerPool` of ``workers`` processes started for them."""
+    if not tasks:
+        return
+    with WorkerPool(context, min(workers, len(tasks))) as pool:
+        yield from pool.run(tasks)
 
 
 TIMEOUT_GRACE_S = 2.0
@@ -120,6 +155,7 @@ TIMEOUT_GRACE_S = 2.0
 def _assign(w: _Worker, queue: Iterator[EpisodeTask]) -> None:
     w.task = next(queue, None)
     if w.task is not None:
+        w.used = True
         try:
             w.connection.send(w.task)
         except OSError:  # it died since its last result: the next wait sees its sentinel and records the crash
@@ -183,11 +219,14 @@ def _ray_execute(task: EpisodeTask, context: worker.WorkerContext) -> EpisodeRes
 
 
 def run_tasks(
-    tasks: list[EpisodeTask], context: worker.WorkerContext, backend: str, workers: int, address: str | None = None
+    tasks: list[EpisodeTask], context: worker.WorkerContext, backend: str, workers: int, address: str | None = None,
+    pool: WorkerPool | None = None,
 ) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Dispatch to the backend named ``backend``."""
+    """Dispatch to the backend named ``backend`` (on ``pool`` when one was started for the local backend)."""
     if backend == "ray":
         return run_ray(tasks, context, workers, address)
     if backend != "local":
         raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if pool is not None:
+        return pool.run(tasks)
     return run_process_pool(tasks, context, max(1, workers))

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from handprior import __version__
-from handprior.evaluation.backends import run_tasks
+from handprior.evaluation.backends import WorkerPool, run_tasks
 from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
 from handprior.evaluation.integrity import check_store
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
@@ -115,10 +115,13 @@ def run_evaluation(
     on_start: Callable[[EvaluationSummary, int], None] | None = None,
     on_result: Callable[[EpisodeTask, EpisodeResult, EvaluationSummary], None] | None = None,
     retry: str = "transient",
+    pool: WorkerPool | None = None,
 ) -> EvaluationSummary:
     """Run ``plan`` into ``out`` (resuming it) and return the summary of what this call ran.
 
     ``on_start(summary, pending)`` is called once the store is checked and the episodes to run are known.
+    ``pool``: workers started ahead for the local backend (with this plan's settings and policies); the
+    caller closes it.
     """
     if retry not in RETRY_MODES:
         raise ValueError(f"unknown retry mode {retry!r}: expected one of {', '.join(RETRY_MODES)}")
@@ -139,8 +142,8 @@ def run_evaluation(
         summary.skipped = len(tasks) - len(pending)
         if on_start:
             on_start(summary, len(pending))
-        context = WorkerContext(settings=plan.settings, policies={p.name: p for p in plan.policies})
-        for task, result in run_tasks(pending, context, backend, workers, ray_address):
+        context = worker_context(plan.settings, plan.policies)
+        for task, result in run_tasks(pending, context, backend, workers, ray_address, pool):
             if _record_provenance(manifest, task.policy, result.extra.get("provenance")):
                 store.write_manifest(manifest)
             result.row["attempt"] = check.attempts.get(task_id(task), 0) + 1
@@ -154,6 +157,11 @@ def run_evaluation(
             if on_result:
                 on_result(task, result, summary)
     return summary
+
+
+def worker_context(settings: RolloutSettings, policies: Sequence[PolicySpec]) -> WorkerContext:
+    """What every worker of a run gets: the settings and the policies by name."""
+    return WorkerContext(settings=settings, policies={p.name: p for p in policies})
 
 
 def _retried(status: str, retry: str) -> bool:

@@ -53,6 +53,7 @@ def serve(connection, deadline, context: WorkerContext, single_threaded: bool = 
     ``deadline`` value (0 between queries), so the parent can kill it when a query outlasts its timeout.
     """
     initialize(context, single_threaded)
+    _environment()  # built before the first task arrives: the pool may be started ahead of the run
 
     def announce(when: float) -> None:
         deadline.value = when
@@ -73,24 +74,13 @@ def execute(
     The first ``ok`` episode of a policy that describes itself (``provenance()``, e.g. a GR00T server's
     layout and modality-config hash) carries that description in ``result.extra["provenance"]``.
     """
-    global _env
     if context is not None:
         initialize(context)
-    settings = _context.settings
-    if _env is None:
-        from handprior.sim.env import PickAppleEnv
-
-        _env = PickAppleEnv(
-            cameras=settings.cameras,
-            image_size=settings.image_size,
-            render_every=settings.steps_per_query,
-            apple_jitter=settings.apple_jitter,
-            max_episode_steps=settings.max_steps,
-        )
+    env = _environment()
     policy = _policy(task.policy)
     if policy is None:
         return failed_before_start(task, "policy_error", _failed_policies[task.policy])
-    result = run_episode(task, policy, _env, settings, announce)
+    result = run_episode(task, policy, env, _context.settings, announce)
     if result.row["status"] == "ok" and task.policy not in _described:
         describe = getattr(policy, "provenance", None)
         try:
@@ -100,6 +90,23 @@ def execute(
         else:
             result.extra["provenance"] = _described[task.policy]
     return result
+
+
+def _environment():
+    """This process's env for the context's settings (built on first use)."""
+    global _env
+    if _env is None:
+        from handprior.sim.env import PickAppleEnv
+
+        settings = _context.settings
+        _env = PickAppleEnv(
+            cameras=settings.cameras,
+            image_size=settings.image_size,
+            render_every=settings.steps_per_query,
+            apple_jitter=settings.apple_jitter,
+            max_episode_steps=settings.max_steps,
+        )
+    return _env
 
 
 def _policy(name: str):
