@@ -49,6 +49,8 @@ GROUPS = ("left_arm", "right_arm", "left_hand", "right_hand")
 OFFSETS = {"left_arm": 1.0, "right_arm": 2.0, "left_hand": 3.0, "right_hand": 4.0}
 STEP = 0.01
 HORIZON = 16
+TASK: str | None = None
+"""The instruction every request must carry (``--task``); ``None``: any non-empty one (the env sends its own)."""
 LANGUAGE_KEY = "annotation.human.task_description"
 
 
@@ -136,7 +138,7 @@ def _check_observation(video: dict, state: dict, language, cameras: list[str], b
         if state[group].dtype != np.float32 or state[group].shape != (*lead, 7):
             raise ValueError(f"state {group}: bad array {state[group].dtype} {state[group].shape}")
     task = language[0][0] if batched and isinstance(language[0], list) else language[0]
-    if not (isinstance(task, str) and task and language == ([[task]] if batched else [task])):
+    if not (isinstance(task, str) and task and (TASK is None or task == TASK) and language == ([[task]] if batched else [task])):
         raise ValueError(f"unexpected task {language!r}")
 
 
@@ -270,6 +272,7 @@ def serve(args: argparse.Namespace) -> None:
 
 
 def main() -> None:
+    global TASK
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--port", type=int, default=0, help="port on 127.0.0.1; 0 picks a free one")
     parser.add_argument("--mode", default="ok")
@@ -277,10 +280,12 @@ def main() -> None:
     parser.add_argument("--no-modality-config", action="store_true", help="answer get_modality_config as unknown")
     parser.add_argument("--expect-rgb", default="", help="R,G,B: every frame's mean colour must be within 6 of it")
     parser.add_argument("--marker", default="", help="file the pickle modes' payload creates when unpickled")
+    parser.add_argument("--task", default=None, help="the language instruction requests must carry (default: any)")
     parser.add_argument("--lifetime", type=float, default=30.0, help="seconds before the server exits by itself")
     args = parser.parse_args()
     if args.mode.startswith("pickle") and not args.marker:
         sys.exit("the pickle modes need --marker")
+    TASK = args.task
     serve(args)
 
 

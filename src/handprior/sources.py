@@ -17,7 +17,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from handprior.data.lerobot import LeRobotDataset, is_dataset_dir, open_dataset
-from handprior.evaluation.store import is_run_dir, read_episodes, read_manifest, read_steps
+from handprior.evaluation.store import StoreError, is_run_dir, read_episodes, read_manifest, read_steps
 from handprior.metrics.cells import EpisodeLabels
 from handprior.metrics.handprior_score import RaggedSteps
 from handprior.metrics.rates import contralateral_hand
@@ -28,7 +28,7 @@ DATASET_POLICY = "dataset"
 DATASET_EPISODE_FIELDS = ("pose", "apple_location")
 """Episode fields the metrics cannot do without (a dataset lacking them needs ``--episodes-meta``)."""
 RUN_EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "seed",
-                       "status", "stage", "hand", "wrong_hand", "success")
+                       "status", "stage", "hand", "wrong_hand", "success", "error")
 """The episode columns kept per run for the report (:class:`RunRecords`)."""
 
 
@@ -123,11 +123,15 @@ def read_runs(paths: list[Path]) -> list[RunRecords]:
 
 
 def _load_run(path: Path) -> tuple[EpisodeLabels, RaggedSteps, float | None, RunRecords]:
-    episodes = read_episodes(path)
-    table = episodes.to_pydict()
-    ok = np.array([s == "ok" for s in table["status"]], dtype=bool)
-    ids = np.array(table["episode_id"], dtype=object)
-    q, a, ok_lengths = read_steps(path, list(ids[ok]))
+    try:
+        episodes = read_episodes(path)
+        table = episodes.to_pydict()
+        ok = np.array([s == "ok" for s in table["status"]], dtype=bool)
+        ids = np.array(table["episode_id"], dtype=object)
+        q, a, ok_lengths = read_steps(path, list(ids[ok]))
+    except StoreError as exc:
+        raise SourceError(f"{exc}; `handprior runs check {path}` moves damaged files aside, and re-running the "
+                          "same `handprior eval` runs those episodes again") from None
     finite = np.isfinite(q).all(axis=1) & np.isfinite(a).all(axis=1)
     if not finite.all():
         row = int(np.argmin(finite))

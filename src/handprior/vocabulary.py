@@ -70,7 +70,18 @@ counterfactual pose (an intervention named after it)."""
 
 # --- episode outcomes ---------------------------------------------------------------------------------------
 
-STATUSES = ("ok", "nan_action", "bad_shape", "policy_error", "timeout", "infeasible_pose")
+POLICY_FAULTS = ("nan_action", "bad_shape", "policy_error")
+"""Statuses that record the policy's own behaviour (a non-finite target, a wrong-shape chunk, an exception it
+raised): deterministic given the episode's seed, so a resume keeps them."""
+INFRASTRUCTURE_FAULTS = ("timeout", "connection_lost", "worker_crashed")
+"""Statuses of faults around the policy: a query that took longer than its timeout (usually a remote server),
+a lost connection to a server, a worker process that died (exit, signal, OOM kill). They say nothing about
+the policy's behaviour."""
+RETRIED_BY_DEFAULT = ("timeout", "connection_lost")
+"""Faults a resume re-runs without being asked: they usually pass (a server came back). A ``worker_crashed``
+episode is re-run only with ``--retry-failed``: a crash usually reproduces (a policy that exits, a segfault),
+and re-running it on every resume would only repeat it."""
+STATUSES = ("ok", *POLICY_FAULTS, *INFRASTRUCTURE_FAULTS, "infeasible_pose")
 """Episode status; anything but ``ok`` is excluded from scores and counted."""
 STAGES = ("reach", "transport", "release", "lift", "done")
 """Task stages in order; an episode's ``stage`` is the furthest reached (``done``: the apple rests on the

@@ -32,6 +32,13 @@ from handprior.metrics.cells import (
 from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW
 from handprior.metrics.rates import Rate
 
+def metric_params(window: int, t0: int, lam: float) -> MetricParams:
+    """The HandPriorScore parameters of ``--window``, ``--t0`` and ``--lam``; ``ValueError`` naming a bad flag."""
+    if not (math.isfinite(lam) and lam >= 0):
+        raise ValueError(f"--lam must be a finite number ≥ 0, got {lam:g}")
+    return MetricParams(window=window, t0=t0, lam=lam)
+
+
 def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], episodes_meta: Path | None) -> np.ndarray:
     """σ from a ``metrics --json`` output file, or pooled over a RUN_DIR / dataset with the same window."""
     if path.is_file():
@@ -69,9 +76,15 @@ def metrics(
     σ is pooled over every full-observation episode of every PATH (or taken from --sigma-from).
     """
     with input_errors():
-        params = MetricParams(window=window, t0=t0, lam=lam)
+        params = metric_params(window, t0, lam)
         mapping = parse_field_map(field_map)
         sources = read_sources(paths, mapping, episodes_meta)
+        if sigma_from is None and not (sources.labels.ok & sources.labels.full_observation).any():
+            raise InputError(
+                f"none of the {len(sources.labels.ok)} episodes of {', '.join(map(str, paths))} is an ok "
+                "full-observation episode, so there is nothing to score; re-running `handprior eval` retries "
+                "timeout and connection_lost episodes, and `handprior report` shows the failures"
+            )
         sigma = None if sigma_from is None else _sigma_from(sigma_from, params, mapping, episodes_meta)
         result = compute_metrics(sources.labels, sources.steps, params, sigma)
     _warn_short(result)

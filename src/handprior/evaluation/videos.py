@@ -36,7 +36,7 @@ from typing import Any, Mapping, Protocol
 from handprior import fileio
 from handprior.evaluation.grid import EpisodeTask
 from handprior.evaluation.store import VIDEO_DIR, video_path
-from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, run_episode
+from handprior.evaluation.rollout import Announce, EpisodeResult, RolloutSettings, run_episode
 
 NO_FRAMES_STATUSES = ("infeasible_pose",)
 """Statuses whose episodes never rendered a frame."""
@@ -61,12 +61,12 @@ class Recording(Protocol):
     def recorder(self, env, settings: RolloutSettings) -> EpisodeObserver: ...
 
 
-def run_recorded_episode(task: EpisodeTask, policy, env, settings: RolloutSettings,
-                         recording: Recording) -> EpisodeResult:
+def run_recorded_episode(task: EpisodeTask, policy, env, settings: RolloutSettings, recording: Recording,
+                         announce: Announce | None = None) -> EpisodeResult:
     """:func:`~handprior.evaluation.rollout.run_episode` with a recorder: the result carries the episode's MP4
     in ``extra["video"]`` when it is a candidate."""
     recorder = recording.recorder(env, settings)
-    result = run_episode(task, policy, env, settings, recorder)
+    result = run_episode(task, policy, env, settings, announce, recorder)
     video = recorder.finish(result.row, result.steps, recording.per_cell)
     if video is not None:
         result.extra["video"] = video

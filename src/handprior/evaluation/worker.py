@@ -10,11 +10,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from handprior.evaluation.grid import EpisodeTask
-from handprior.evaluation.rollout import EpisodeResult, RolloutSettings, failed_before_start, run_episode
+from handprior.evaluation.rollout import (
+    Announce,
+    EpisodeResult,
+    RolloutSettings,
+    failed_before_start,
+    run_episode,
+)
 from handprior.evaluation.videos import Recording, run_recorded_episode
 from handprior.policies.registry import PolicySpec
 from handprior.threads import make_single_threaded
-
 
 
 @dataclass(frozen=True)
@@ -31,6 +36,7 @@ _context: WorkerContext | None = None
 _env = None
 _policies: dict[str, object] = {}
 _failed_policies: dict[str, str] = {}
+_described: dict[str, dict | None] = {}
 
 
 def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
@@ -43,15 +49,62 @@ def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
         _context = context
 
 
-def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeResult:
-    """Run one episode in this process (building the env and the policy on first use)."""
-    global _env
+def serve(connection, deadline, context: WorkerContext, single_threaded: bool = True) -> None:
+    """A pool worker's main loop: receive tasks on ``connection``, send back results, stop at ``None``.
+
+    Before each policy query the worker stores the query's ``time.monotonic()`` deadline in the shared
+    ``deadline`` value (0 between queries), so the parent can kill it when a query outlasts its timeout.
+    """
+    initialize(context, single_threaded)
+    _environment()  # built before the first task arrives: the pool may be started ahead of the run
+
+    def announce(when: float) -> None:
+        deadline.value = when
+
+    while True:
+        task = connection.recv()
+        if task is None:
+            break
+        connection.send(execute(task, announce=announce))
+    _close_all()
+
+
+def execute(
+    task: EpisodeTask, context: WorkerContext | None = None, announce: Announce | None = None
+) -> EpisodeResult:
+    """Run one episode in this process (building the env and the policy on first use).
+
+    The first ``ok`` episode of a policy that describes itself (``provenance()``, e.g. a GR00T server's
+    layout and modality-config hash) carries that description in ``result.extra["provenance"]``.
+    """
     if context is not None:
         initialize(context)
-    settings = _context.settings
+    env = _environment()
+    policy = _policy(task.policy)
+    if policy is None:
+        return failed_before_start(task, "policy_error", _failed_policies[task.policy])
+    if _context.recording is not None:
+        result = run_recorded_episode(task, policy, env, _context.settings, _context.recording, announce)
+    else:
+        result = run_episode(task, policy, env, _context.settings, announce)
+    if result.row["status"] == "ok" and task.policy not in _described:
+        describe = getattr(policy, "provenance", None)
+        try:
+            _described[task.policy] = describe() if callable(describe) else None
+        except Exception:  # e.g. the server went away after the episode; ask again after the next one
+            pass
+        else:
+            result.extra["provenance"] = _described[task.policy]
+    return result
+
+
+def _environment():
+    """This process's env for the context's settings (built on first use)."""
+    global _env
     if _env is None:
         from handprior.sim.env import PickAppleEnv
 
+        settings = _context.settings
         _env = PickAppleEnv(
             cameras=settings.cameras,
             image_size=settings.image_size,
@@ -59,12 +112,7 @@ def execute(task: EpisodeTask, context: WorkerContext | None = None) -> EpisodeR
             apple_jitter=settings.apple_jitter,
             max_episode_steps=settings.max_steps,
         )
-    policy = _policy(task.policy)
-    if policy is None:
-        return failed_before_start(task, "policy_error", _failed_policies[task.policy])
-    if _context.recording is not None:
-        return run_recorded_episode(task, policy, _env, settings, _context.recording)
-    return run_episode(task, policy, _env, settings)
+    return _env
 
 
 def _policy(name: str):
@@ -92,6 +140,7 @@ def _close_all() -> None:
             close()
     _policies.clear()
     _failed_policies.clear()
+    _described.clear()
     if _env is not None:
         _env.close()
         _env = None

@@ -48,7 +48,7 @@ import zmq
 
 from handprior.embodiment import DOF, group_slice
 from handprior.policies.base import Observation
-from handprior.policies.errors import PolicyProtocolError, PolicyTimeout
+from handprior.policies.errors import PolicyConnectionLost, PolicyProtocolError, PolicyTimeout
 from handprior.policies.groot_wire import (
     ARRAY_ENCODINGS,
     JPEG_QUALITY_RANGE,
@@ -129,7 +129,7 @@ class GrootConfig:
         if self.layout not in (AUTO, *LAYOUTS):
             spellings = ", ".join((AUTO, *LAYOUTS, *LAYOUT_SPELLINGS))
             raise ValueError(f"layout must be one of {spellings}, got {self.layout!r}")
-        if not self.timeout_s > 0:
+        if not 0 < self.timeout_s < float("inf"):  # nan and inf too: zmq needs finite milliseconds
             raise ValueError(f"timeout must be a positive number of seconds, got {self.timeout_s!r}")
         if self.jpeg_quality is not None:
             low, high = JPEG_QUALITY_RANGE
@@ -280,6 +280,9 @@ class GrootPolicy:
             raise PolicyTimeout(
                 f"GR00T server {self.config.address} did not answer {endpoint!r} within {self.config.timeout_s:g} s"
             ) from None
+        except zmq.ZMQError as exc:  # the transport failed (e.g. the peer's network went away): transient
+            self._replace_socket()
+            raise PolicyConnectionLost(f"GR00T server {self.config.address}, {endpoint!r}: {exc}") from None
         except BaseException:
             # Interrupted mid-exchange (e.g. Ctrl-C): the REQ socket is stuck waiting for a reply.
             self._replace_socket()

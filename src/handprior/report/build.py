@@ -11,11 +11,13 @@ from __future__ import annotations
 import datetime
 import json
 import math
+from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Callable
 
+import matplotlib
 import numpy as np
 
 from handprior import __version__, fileio
@@ -101,15 +103,17 @@ def build_report(paths: list[Path], result: MetricsResult, control_hz: float | N
     """Write ``out`` (HTML) and ``out`` with suffix ``.json``; ``StudyError`` when the study names something the
     runs lack. ``runs``: the PATHs' records as :func:`handprior.sources.load_sources` returned them (read again
     from ``paths`` when not given)."""
+    check_report_path(out)
     runs = read_runs(paths) if runs is None else runs
     context = Context(result, control_hz, runs, study)
     context.out = Path(out)  # sections that write beside the page (drill-down videos) need to know where
     check_study(study, context.cells)
     sections = []
-    for build in SECTIONS:
-        sections.append(build(context))
-        if on_section:
-            on_section(sections[-1].id)
+    with matplotlib.rc_context({"text.parse_math": False}):  # pose and policy names are shown literally ($, _)
+        for build in SECTIONS:
+            sections.append(build(context))
+            if on_section:
+                on_section(sections[-1].id)
     subtitle = [f"{len(paths)} source(s): " + ", ".join(str(p) for p in paths),
                 f"HandPriorScore {context.window}; handprior {__version__}"]
     document = {
@@ -413,8 +417,22 @@ def _stages(c: Context) -> html.Section:
     seen_status = {s for counter in statuses.values() for s in counter}
     body += tables.counts_table(statuses, [s for s in STATUSES if s in seen_status] + sorted(
         seen_status - set(STATUSES)), "Episodes per status, every condition (only ok episodes are scored)")
-    data = {"stages": {p: dict(k) for p, k in counts.items()}, "statuses": {p: dict(k) for p, k in statuses.items()}}
+    errors = _frequent_errors(c.runs)
+    if errors:
+        body += html.table(["policy", "status", "episodes", "error (first of its kind)"],
+                           [[p, s, str(n), e] for (p, s, e), n in errors],
+                           "The most frequent reasons episodes were not ok", keys=2)
+    data = {"stages": {p: dict(k) for p, k in counts.items()}, "statuses": {p: dict(k) for p, k in statuses.items()},
+            "errors": [{"policy": p, "status": s, "error": e, "episodes": n} for (p, s, e), n in errors]}
     return html.Section("stages", title, body, data)
+
+
+def _frequent_errors(runs: list[RunRecords], limit: int = 10) -> list[tuple[tuple[str, str, str], int]]:
+    """The ``limit`` most frequent (policy, status, error) of the episodes that are not ok, errors cut to 300
+    characters (a reason names its server or episode, so near-identical reasons still differ)."""
+    counter = Counter((e["policy"], e["status"], (e.get("error") or "")[:300])
+                      for run in runs for e in run.episodes if e["status"] != "ok")
+    return counter.most_common(limit)
 
 
 def _manifests(c: Context) -> html.Section:
@@ -505,3 +523,11 @@ def json_ready(value):
     return value
 
 
+def check_report_path(out: Path) -> None:
+    """Refuse an ``--out`` the report cannot be written to without losing something (``ValueError``)."""
+    out = Path(out)
+    if out.suffix == ".json":
+        raise ValueError(f"--out {out}: the HTML report must not end in .json (report.json is written beside it)")
+    for path in (out, out.with_suffix(".json")):
+        if path.is_dir():
+            raise ValueError(f"--out {out}: {path} is a directory; give the HTML file's path, e.g. {path / 'report.html'}")
