@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from handprior.embodiment import DEFAULT_POSE
+from handprior.evaluation.grid import episode_seed
+from handprior.poses.defaults import shipped_default_set
 from handprior.poses.diversified import diversified_poses
 from handprior.sim.env import PickAppleEnv
 from handprior.sim.expert import ScriptedExpert, choose_hand
@@ -64,6 +66,17 @@ def test_teleop_like_variant_still_succeeds_and_varies(env):
                 lengths.append(env.elapsed_steps)
     assert np.mean(outcomes) >= 0.95
     assert np.std(lengths) > 5, "variation should change the pace of demonstrations"
+
+
+@pytest.mark.parametrize("location", ["left", "right"])
+def test_expert_frees_a_hand_that_starts_on_the_apple_without_knocking_it_off(env, location):
+    """pose03 (wrists rolled outward) puts a thumb on the jittered apple of eval episode 1; the expert used to
+    flick it off the table within 17 steps."""
+    pose03 = shipped_default_set()["pose03"].values
+    seed = episode_seed(0, location, 1)
+    expert = ScriptedExpert()
+    label = run_episode(env, expert, pose03, location, seed)
+    assert label.success, f"stage {label.stage} after {env.elapsed_steps} steps"
 
 
 def test_hand_rule():

@@ -9,7 +9,9 @@ every other joint (the idle arm, all fingers) frozen. Fingers follow scripted op
 Phases (the grasp site is the point between palm and fingers, see :mod:`handprior.sim.scene`):
 
 ``rise``      straight up to :data:`CLEAR_HEIGHT` above the apple, if the hand starts lower (so it cannot
-              sweep through the apple)
+              sweep through the apple); a hand that starts within :data:`NEAR_APPLE` of the apple (a start pose
+              can put a finger on the jittered apple) also backs away from it horizontally and moves at
+              :data:`SLOW_SPEED`, so it frees itself without flicking the light apple off the table
 ``approach``  to a pre-grasp point above and behind the apple, palm tilted :data:`PALM_TILT_DEG` down
 ``descend``   to the grasp point at the apple
 ``close``     Dex3 closure, arm still
@@ -84,6 +86,10 @@ PARK_STEPS = 15
 
 CLEAR_HEIGHT = 0.14
 """Before approaching, the grasp site first rises to this height above the apple centre if it is lower."""
+NEAR_APPLE = 0.02
+"""A hand whose collision geoms start within this many metres of the apple's surface frees itself carefully."""
+BACK_OFF = 0.04
+"""Horizontal distance, metres, a hand that starts near the apple backs away from it while rising."""
 
 PHASES = ("rise", "approach", "descend", "close", "lift", "carry", "lower", "open", "retreat", "hold")
 PHASE_STEPS = {"close": 12, "open": 8}
@@ -130,6 +136,7 @@ class _Plan:
     via_point: np.ndarray | None = None
     speed_scale: float = 1.0
     hesitation: int = 0
+    near_apple: bool = False
     finger: np.ndarray = field(default_factory=lambda: np.zeros(7))
     target_yaw: float = 0.0
     start_rotation: np.ndarray | None = None
@@ -160,8 +167,14 @@ class ScriptedExpert:
         self._seed = int(seed)
         self._rng = np.random.default_rng(seed)
         spec = build_spec(SceneConfig())
-        spec.delete(spec.body("apple"))
+        # The apple stays as a fixed, non-colliding body moved to the observed apple centre at each query, so
+        # the planner can measure the hand's clearance from it; without its free joint, q is the robot's alone.
+        spec.delete(spec.joint("apple_joint"))
+        apple_geom = spec.geom("apple")
+        apple_geom.contype = apple_geom.conaffinity = 0
         self.model = spec.compile()
+        self._apple_body = self.model.body("apple").id
+        self._apple_geom = self.model.geom("apple").id
         self._config = mink.Configuration(self.model)
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in _joint_names()])
         self._dadr = np.array([self.model.joint(n).dofadr[0] for n in _joint_names()])
@@ -173,6 +186,7 @@ class ScriptedExpert:
         for side in ("left", "right"):
             self._shoulder_xy[side] = data.xpos[self.model.body(f"{side}_shoulder_pitch_link").id][:2].copy()
         self._site = {s: self.model.site(f"{s}_grasp_site").id for s in ("left", "right")}
+        self._hand_geoms = {s: sorted(subtree_collision_geoms(self.model, f"{s}_wrist_roll_link")) for s in ("left", "right")}
         self._tasks = {
             s: mink.FrameTask(f"{s}_grasp_site", "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
             for s in ("left", "right")
@@ -205,7 +219,7 @@ class ScriptedExpert:
         """Keep the moving arm off the torso and off the idle arm's forearm and hand."""
         idle = "right" if side == "left" else "left"
         moving_arm = sorted(subtree_collision_geoms(self.model, f"{side}_shoulder_yaw_link"))
-        moving_hand = sorted(subtree_collision_geoms(self.model, f"{side}_wrist_roll_link"))
+        moving_hand = self._hand_geoms[side]
         body = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] in (
             self.model.body("torso_link").id, self.model.body("pelvis").id) and self.model.geom_contype[g]]
         idle_forearm = sorted(subtree_collision_geoms(self.model, f"{idle}_elbow_link"))
@@ -258,10 +272,19 @@ class ScriptedExpert:
         mujoco.mj_kinematics(self.model, data)
         return data.site_xpos[self._site[side]].copy()
 
+    def _apple_clearance(self, q: np.ndarray, side: str, apple: np.ndarray) -> float:
+        """Smallest distance, metres, between ``side``'s hand collision geoms and the apple's surface."""
+        self.model.body_pos[self._apple_body] = apple
+        self._site_position(q, side)  # forward kinematics with the apple moved
+        return min(
+            mujoco.mj_geomDistance(self.model, self._config.data, g, self._apple_geom, NEAR_APPLE * 4, None)
+            for g in self._hand_geoms[side]
+        )
+
     def _begin(self, q: np.ndarray, apple: np.ndarray) -> None:
         self._start_pose = q.copy()
         hand = self.hand or choose_hand(apple, self._site_position(q, "left"), self._site_position(q, "right"))
-        plan = _Plan(hand=hand)
+        plan = _Plan(hand=hand, near_apple=self._apple_clearance(q, hand, apple) < NEAR_APPLE)
         plan.finger = q[group_slice(hand, "hand")].copy()
         if self.variation > 0:
             v = self.variation
@@ -294,7 +317,11 @@ class ScriptedExpert:
         plan = self._plan
         site = self._site_position(q, plan.hand)
         if phase == "rise":
-            return np.array([site[0], site[1], max(site[2], apple[2] + CLEAR_HEIGHT)])
+            target = np.array([site[0], site[1], max(site[2], apple[2] + CLEAR_HEIGHT)])
+            if plan.near_apple:
+                away = np.r_[site[:2] - apple[:2], 0.0]
+                target += BACK_OFF * away / max(float(np.linalg.norm(away)), 1e-9)
+            return target
         if phase == "approach":
             return apple + self._heading_frame(plan.target_yaw) @ PRE_GRASP_OFFSET
         if phase == "descend":
@@ -334,7 +361,7 @@ class ScriptedExpert:
         return float(np.clip(np.arctan2(dy, dx), -MAX_YAW, MAX_YAW))
 
     def _speed(self) -> float:
-        slow = self._plan.phase in ("descend", "lower")
+        slow = self._plan.phase in ("descend", "lower") or (self._plan.phase == "rise" and self._plan.near_apple)
         return (SLOW_SPEED if slow else SPEED) * self._plan.speed_scale
 
     def _advance(self, q: np.ndarray, apple: np.ndarray) -> np.ndarray:
