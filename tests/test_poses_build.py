@@ -62,7 +62,7 @@ def test_provenance_names_inputs_and_holds_no_pose_arrays():
         "teleop_default": "initial_state", "dataset_mean": "initial_state_mean", "left_real": "initial_state",
         "right_real": "initial_state", "synthetic_unseen": "pca_extrapolation",
     }
-    assert poses["teleop_default"].provenance["episode"]["dataset"] == "builtin:coupled/right_sim"
+    assert poses["teleop_default"].provenance["episode"]["dataset"] == "builtin:coupled/teleop_system_default"
     assert poses["right_real"].provenance["dataset"] == "builtin:real"
 
 
@@ -80,10 +80,13 @@ def test_the_shipped_first_frames_are_the_builtin_designs_at_derivation_size():
         assert set(states.sources) == {f"builtin:{design.name}/{part.name}" for part in design.parts}
     coupled = roles["coupled"]
     right_targets = coupled.at_location("right")
-    assert {ref.dataset for ref in right_targets.episodes} == {"builtin:coupled/right_sim"}
+    assert {ref.dataset for ref in right_targets.episodes} == {
+        "builtin:coupled/right_sim", "builtin:coupled/teleop_system_default"}
     poses = defaults.shipped_default_set()
     np.testing.assert_allclose(poses["right_sim"].values, right_targets.states.mean(axis=0))
-    np.testing.assert_array_equal(poses["teleop_default"].values, right_targets.states[0])
+    arm = group_indices("right", "arm")
+    distance = np.linalg.norm(right_targets.states[:, arm] - right_targets.states[:, arm].mean(axis=0), axis=1)
+    np.testing.assert_array_equal(poses["teleop_default"].values, right_targets.states[np.argmax(distance)])
     np.testing.assert_allclose(poses["dataset_mean"].values, coupled.states.mean(axis=0))
     # Without jitter the diversified first frames are pose01–08 themselves (float32-rounded).
     training = roles["training"].states
@@ -91,11 +94,17 @@ def test_the_shipped_first_frames_are_the_builtin_designs_at_derivation_size():
     assert np.abs(training[:, None, :] - pose_values[None]).min(axis=1).max() < 1e-6
 
 
-def test_teleop_default_differs_from_right_sim_on_a_few_right_arm_joints():
+def test_teleop_default_differs_from_right_sim_as_in_the_paper_and_the_auto_swap_picks_r3_r5():
+    from handprior.poses.swap import plan_swap
+
     poses = defaults.shipped_default_set()
-    diff = np.abs(poses["teleop_default"].values - poses["right_sim"].values)
-    right_arm = diff[group_indices("right", "arm")]
-    assert np.count_nonzero(right_arm > 0.15) >= 3, np.round(right_arm, 3)
+    teleop, right_sim = poses["teleop_default"].values, poses["right_sim"].values
+    right_arm = np.abs(teleop - right_sim)[group_indices("right", "arm")]
+    # The paper: |ΔR3| = 1.269, |ΔR5| = 1.389, every other right-arm joint < 0.39.
+    assert abs(right_arm[3] - 1.269) < 0.15 and abs(right_arm[5] - 1.389) < 0.15, np.round(right_arm, 3)
+    assert np.delete(right_arm, [3, 5]).max() < 0.39, np.round(right_arm, 3)
+    assert plan_swap(teleop, right_sim, k=2).short_names == ["R3", "R5"]
+    assert plan_swap(teleop, right_sim, k=2, control=True).short_names == ["R0", "R6"]
 
 
 def test_synthetic_unseen_lies_beyond_the_training_range_with_pose_means_hands():

@@ -15,6 +15,8 @@ from handprior.poses.builtin_datasets import (
     REAL_POSE_JITTER,
     REAL_START_POSES,
     RIGHT_SIM_NOMINAL,
+    TELEOP_POSE_JITTER,
+    TELEOP_SYSTEM_DEFAULT,
 )
 from handprior.poses.diversified import diversified_poses
 from handprior.poses.initial_states import EpisodeRef, InitialStates
@@ -60,14 +62,38 @@ def test_means_and_chosen_episodes_of_target_locations():
     assert right.provenance == {"method": "initial_state_mean", "dataset": "ds", "target": "right", "episodes": 2}
     np.testing.assert_allclose(derive.initial_state_mean("dataset_mean", ds).values, values.mean(axis=0))
 
-    teleop = derive.chosen_initial_state("teleop_default", ds, "right")
-    np.testing.assert_array_equal(teleop.values, values[1])
-    assert teleop.provenance["episode"] == {"dataset": "ds", "episode_index": 1, "seed": 101}
+    first = derive.chosen_initial_state("right_real", ds, "right")
+    np.testing.assert_array_equal(first.values, values[1])
+    assert first.provenance["episode"] == {"dataset": "ds", "episode_index": 1, "seed": 101}
     np.testing.assert_array_equal(derive.chosen_initial_state("left_real", ds, "left", 1).values, values[4])
     with pytest.raises(ValueError, match="no episode at position 2"):
         derive.chosen_initial_state("left_real", ds, "left", 2)
     with pytest.raises(ValueError, match="no episodes with apple_location 'nowhere'"):
         derive.initial_state_mean("x", ds, "nowhere")
+
+
+def test_teleop_default_is_the_right_target_start_farthest_from_their_mean_in_the_right_arm():
+    rng = np.random.default_rng(0)
+    near = RIGHT_SIM_NOMINAL + rng.normal(0.0, 0.3, (20, DOF))
+    far_left_arm = RIGHT_SIM_NOMINAL.copy()
+    far_left_arm[0:7] += 3.0  # far in the left arm only: not the rule's distance
+    values = np.vstack([near[:10], far_left_arm, TELEOP_SYSTEM_DEFAULT, near[10:], TELEOP_SYSTEM_DEFAULT + 0.01])
+    ds = states(values, ["right"] * 11 + ["center"] + ["right"] * 11)
+    teleop = derive.outlying_initial_state("teleop_default", ds, "right", "right")
+    # The centre-target start at the default posture is not a candidate; the right-target one (last) is.
+    np.testing.assert_array_equal(teleop.values, values[-1])
+    assert teleop.provenance["episode"]["episode_index"] == len(values) - 1
+    assert "farthest from their mean in the right arm" in teleop.provenance["rule"]
+    with pytest.raises(ValueError, match="no episodes with apple_location 'left'"):
+        derive.outlying_initial_state("teleop_default", ds, "left", "right")
+
+
+def test_the_teleop_default_posture_differs_from_right_sim_on_the_elbow_and_wrist_pitch():
+    diff = np.abs(TELEOP_SYSTEM_DEFAULT - RIGHT_SIM_NOMINAL)
+    assert diff[10] > 1.3 and diff[12] > 1.3  # R3 right_elbow_joint, R5 right_wrist_pitch_joint
+    others = [7, 8, 9, 11, 13]
+    assert diff[others].max() < 0.39 and diff[[7, 13]].max() < diff[[8, 9, 11]].min()
+    assert not diff[:7].any() and not load_embodiment().limit_violations(TELEOP_SYSTEM_DEFAULT)
 
 
 def test_synthetic_unseen_extrapolates_the_arms_beyond_the_farthest_training_state_and_keeps_the_hands():
@@ -118,8 +144,10 @@ def test_designs_have_the_papers_sizes_and_fixed_seeds():
     assert COUPLED.num_episodes() == 306 and DIVERSIFIED.num_episodes() == 304
     assert {p.name: (p.locations, p.hand) for p in COUPLED.parts} == {
         "left_sim": (("left", "center"), "left"), "right_sim": (("right", "center"), "right"),
+        "teleop_system_default": (("right",), "right"),
     }
-    assert all(p.pose_jitter == COUPLED_POSE_JITTER for p in COUPLED.parts)
+    assert [p.pose_jitter for p in COUPLED.parts] == [COUPLED_POSE_JITTER, COUPLED_POSE_JITTER, TELEOP_POSE_JITTER]
+    assert COUPLED.num_episodes("derivation") == COUPLED.num_episodes(), "the coupled poses are the trained data's"
     assert REAL.cameras == "high" and REAL.parts[0].pose_jitter == REAL_POSE_JITTER > COUPLED_POSE_JITTER
     assert REAL.parts[0].variation > 0 and set(REAL.parts[0].poses) == set(REAL_START_POSES)
     seeds = [part.seed for design in DESIGNS.values() for part in design.parts]
@@ -128,10 +156,11 @@ def test_designs_have_the_papers_sizes_and_fixed_seeds():
 
 def test_collect_configs_point_each_part_at_its_own_directory(tmp_path):
     configs = COUPLED.collect_configs(tmp_path, size="derivation", cameras="none")
-    assert [c.out for c in configs] == [tmp_path / "coupled" / "left_sim", tmp_path / "coupled" / "right_sim"]
+    assert [c.out for c in configs] == [tmp_path / "coupled" / part for part in
+                                        ("left_sim", "right_sim", "teleop_system_default")]
     assert [c.episodes for c in configs] == [p.derivation_episodes for p in COUPLED.parts]
-    assert all(c.cameras == "none" and c.pose_jitter == COUPLED_POSE_JITTER for c in configs)
-    assert [c.hand for c in configs] == ["left", "right"]
+    assert all(c.cameras == "none" for c in configs)
+    assert [c.hand for c in configs] == ["left", "right", "right"]
     assert REAL.collect_configs(tmp_path)[0].cameras == "high"
     np.testing.assert_allclose(configs[1].poses["right_sim"], RIGHT_SIM_NOMINAL)
 

@@ -64,6 +64,13 @@ def _write(poses: PoseSet, path: Path) -> None:
     _say(f"wrote {len(poses)} poses to {path}")
 
 
+def _show_contrast(poses: PoseSet) -> None:
+    from handprior.poses.defaults import teleop_contrast
+
+    contrast = ", ".join(f"{joint} {value:.3f}" for joint, value in teleop_contrast(poses).items())
+    _say(f"|teleop_default − right_sim| per right-arm joint (rad): {contrast}")
+
+
 def _parse_joints(spec: str) -> list[int] | None:
     if spec.strip().lower() == "auto":
         return None
@@ -140,6 +147,7 @@ def build(
             if inputs_out is not None:
                 raise InputError("--inputs-out needs --regenerate or --from-dataset")
             _write(defaults.shipped_default_set(), out_path)
+            _show_contrast(defaults.shipped_default_set())
             return
         simulator = _simulator()
         if regenerate:
@@ -165,6 +173,7 @@ def build(
                 err.print(f"roles {', '.join(kept)}: the built-in first frames", highlight=False)
         poses = defaults.derive_default_set(inputs, simulator.problems)
         _write(poses, out_path)
+        _show_contrast(poses)
         if inputs_out is not None:
             from handprior.poses.initial_states import save_initial_states
 

@@ -6,11 +6,17 @@ DESIGN.md "The paper's study, mapped onto the built-in simulator":
     Two target-coupled nominal poses. ``left_sim`` (left arm raised forward towards the left apple region) with the
     apple left or centre and the **left** hand; ``right_sim`` (its mirror) with the apple right or centre and the
     **right** hand — the expert always uses the pose's own side, also for the centre, so pose and hand are coupled.
-    Start poses are jittered per episode like teleoperation starts: independent Gaussian noise of
-    :data:`COUPLED_POSE_JITTER` = 0.30 rad std on each arm joint and half of it (0.15 rad) on each hand joint,
-    clipped to the limits and redrawn while infeasible (≈ 20 % of draws). The jitter is large enough that one
-    episode's first frame (``teleop_default``) differs from the mean of all right-target first frames
-    (``right_sim``) by 0.2–0.35 rad on a few right-arm joints (and more on the idle left arm).
+    Start poses are jittered per episode like teleoperated starts near a nominal posture: independent Gaussian noise
+    of :data:`COUPLED_POSE_JITTER` = 0.30 rad std on each arm joint and half of it (0.15 rad) on each hand joint,
+    clipped to the limits and redrawn while infeasible (≈ 20 % of draws). A third part, ``teleop_system_default``,
+    holds the right-target demonstrations that started from the teleoperation system's default posture
+    (:data:`TELEOP_SYSTEM_DEFAULT`: the right elbow flexed and the right wrist pitched back by about 1.5 and 1.6 rad
+    more than in ``right_sim``, the other right-arm joints within 0.3 rad of it, jitter
+    :data:`TELEOP_POSE_JITTER`): 12 of the dataset's 82 right-target episodes. The derived ``teleop_default`` is
+    one of them (:func:`handprior.poses.derive.outlying_initial_state`) and ``right_sim`` the mean of all 82, so
+    they differ by ≈ 1.3 / 1.4 rad on R3 / R5 and by < 0.39 rad on the other right-arm joints, as in the paper.
+    The coupled design's derivation size is its full size: the shipped ``left_sim``, ``right_sim``,
+    ``teleop_default`` and ``dataset_mean`` are those of the dataset the policies are trained on.
 ``DIVERSIFIED`` (the diversified P_sim, 304 episodes)
     ``pose01``…``pose08`` × apple left/right × 19, the hand chosen by the expert's default rule, no jitter (the
     paper's eight distinct start poses), so the first frames are the poses themselves.
@@ -45,6 +51,8 @@ Size = Literal["full", "derivation"]
 
 COUPLED_POSE_JITTER = 0.30
 """Std of the per-episode start-pose jitter of the coupled design, radians, on arm joints (half on hand joints)."""
+TELEOP_POSE_JITTER = 0.02
+"""Std of the start-pose jitter, radians, of the demonstrations started from the teleoperation default posture."""
 REAL_POSE_JITTER = 0.35
 """Std of the per-episode start-pose jitter of the stand-in real design, radians, on arm joints (half on hands)."""
 REAL_VARIATION = 1.0
@@ -75,6 +83,21 @@ RIGHT_SIM_NOMINAL: np.ndarray = _right_sim_nominal()
 """Nominal ``right_sim`` collection pose: right arm raised forward towards the right apple region, hands open."""
 LEFT_SIM_NOMINAL: np.ndarray = _mirror(RIGHT_SIM_NOMINAL)
 """Nominal ``left_sim`` collection pose: the mirror image of :data:`RIGHT_SIM_NOMINAL`."""
+
+TELEOP_RIGHT_ARM_OFFSET = np.array([0.05, -0.3, 0.2, 1.49, 0.3, 1.62, 0.05])
+"""The teleoperation default posture's right arm minus :data:`RIGHT_SIM_NOMINAL`'s (R0…R6, radians): the elbow
+(R3) flexed and the wrist pitched back (R5) much further, the shoulder roll and yaw and the wrist roll a little,
+the shoulder pitch (R0) and wrist yaw (R6) hardly. Feasible at every apple location; the expert succeeds from it."""
+
+
+def _teleop_system_default() -> np.ndarray:
+    q = RIGHT_SIM_NOMINAL.copy()
+    q[7:14] += TELEOP_RIGHT_ARM_OFFSET
+    return q
+
+
+TELEOP_SYSTEM_DEFAULT: np.ndarray = _teleop_system_default()
+"""The teleoperation system's default posture, from which some right-target coupled demonstrations started."""
 
 _RELAXED_LEFT_HAND = np.array([0.0, 0.3, 0.4, -0.3, -0.3, -0.3, -0.3])
 """A relaxed, slightly closed Dex3 hand (left-hand joint order), as an operator's hand rests between episodes."""
@@ -184,14 +207,19 @@ COUPLED = DemonstrationDesign(
     name="coupled",
     cameras="high,wrist",
     parts=(
-        # 77 + 76 episodes per location: 154 + 152 = 306, the paper's size.
+        # 77 × 2 + 70 × 2 + 12 = 306 episodes, the paper's size; 70 + 12 = 82 right-target episodes.
         DemonstrationPart(
             name="left_sim", poses=_as_tuples({"left_sim": LEFT_SIM_NOMINAL}), locations=("left", "center"),
-            episodes=77, derivation_episodes=8, seed=6100, hand="left", pose_jitter=COUPLED_POSE_JITTER,
+            episodes=77, derivation_episodes=77, seed=6100, hand="left", pose_jitter=COUPLED_POSE_JITTER,
         ),
         DemonstrationPart(
             name="right_sim", poses=_as_tuples({"right_sim": RIGHT_SIM_NOMINAL}), locations=("right", "center"),
-            episodes=76, derivation_episodes=8, seed=6200, hand="right", pose_jitter=COUPLED_POSE_JITTER,
+            episodes=70, derivation_episodes=70, seed=6200, hand="right", pose_jitter=COUPLED_POSE_JITTER,
+        ),
+        DemonstrationPart(
+            name="teleop_system_default", poses=_as_tuples({"teleop_system_default": TELEOP_SYSTEM_DEFAULT}),
+            locations=("right",), episodes=12, derivation_episodes=12, seed=6150, hand="right",
+            pose_jitter=TELEOP_POSE_JITTER,
         ),
     ),
 )

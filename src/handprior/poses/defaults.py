@@ -5,13 +5,16 @@ left_real, right_real, synthetic_unseen. It is a pure function (:func:`derive_de
 :class:`~handprior.poses.initial_states.InitialStates` roles:
 
 ``coupled``   the coupled two-pose dataset → left_sim, right_sim (means of the left / right-target first frames),
-              teleop_default (first right-target episode), dataset_mean (mean of all first frames);
+              teleop_default (the right-target first frame farthest from right_sim in the right arm: a start
+              from the teleoperation system's default posture), dataset_mean (mean of all first frames, the
+              paper's sim-neutral candidate);
 ``real``      the (stand-in) real dataset → left_real / right_real (first left / right-target episodes);
 ``training``  the diversified training dataset → the arm-only PCA along whose first component synthetic_unseen
               extrapolates pose_mean (1.5 × the farthest training state).
 
 ``default_poses.json`` is the set derived from the built-in designs of :mod:`handprior.poses.builtin_datasets` at
-their derivation sizes (collected with fixed seeds and no cameras); ``default_initial_states.json`` holds those
+their derivation sizes (collected with fixed seeds and no cameras; the coupled design's derivation size is its full
+size, so its poses are those of the dataset the demo trains on); ``default_initial_states.json`` holds those
 first frames, so the shipped set can be re-derived without the simulator's rollouts.
 """
 
@@ -23,7 +26,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Callable, Mapping
 
-from handprior.embodiment import DEFAULT_POSE
+import numpy as np
+
+from handprior.embodiment import DEFAULT_POSE, group_indices, short_name
 from handprior.poses import derive
 from handprior.poses.builtin_datasets import COUPLED, DIVERSIFIED, REAL, DemonstrationDesign
 from handprior.poses.diversified import DIVERSIFIED as DIVERSIFIED_POSES
@@ -45,8 +50,6 @@ DEFAULT_POSE_NAMES = (
 )
 """The 17 poses, in the order the set lists them."""
 ROLES = ("coupled", "real", "training")
-TELEOP_EPISODE = 0
-"""teleop_default is the first frame of the right-target episode at this position (dataset order)."""
 REAL_EPISODE = 0
 """left_real / right_real are the first frames of the left / right-target episodes at this position."""
 SYNTHETIC_FACTOR = 1.5
@@ -81,13 +84,20 @@ def derive_default_set(inputs: DerivationInputs, feasible: derive.Feasibility) -
             derive.zero_pose(feasible, toward=DEFAULT_POSE, toward_name="default"),
             derive.initial_state_mean("left_sim", coupled, "left"),
             derive.initial_state_mean("right_sim", coupled, "right"),
-            derive.chosen_initial_state("teleop_default", coupled, "right", TELEOP_EPISODE),
+            derive.outlying_initial_state("teleop_default", coupled, "right", "right"),
             derive.initial_state_mean("dataset_mean", coupled),
             derive.chosen_initial_state("left_real", real, "left", REAL_EPISODE),
             derive.chosen_initial_state("right_real", real, "right", REAL_EPISODE),
             derive.pca_extrapolation("synthetic_unseen", pose_mean, inputs.training, feasible, 1, SYNTHETIC_FACTOR),
         ]
     )
+
+
+def teleop_contrast(poses: PoseSet) -> dict[str, float]:
+    """|teleop_default − right_sim| per right-arm joint (``R0`` … ``R6``, radians): the paper's 1.269 / 1.389 on
+    R3 / R5 and < 0.39 elsewhere are what the joint swap is built on."""
+    diff = np.abs(poses["teleop_default"].values - poses["right_sim"].values)
+    return {short_name(j): float(diff[j]) for j in group_indices("right", "arm")}
 
 
 def shipped_default_set() -> PoseSet:

@@ -2,7 +2,8 @@
 
 The paper's "Initial-Pose Set and Evaluation Protocol": ``pose_mean`` is the joint-wise mean of pose01–08;
 ``zero`` the all-zero configuration; ``right_sim`` (``left_sim``) the joint-wise mean of the right-target
-(left-target) first frames of the coupled dataset; ``teleop_default`` one right-target episode's first frame;
+(left-target) first frames of the coupled dataset; ``teleop_default`` one right-target episode's first frame (the
+one farthest from that mean in the right arm: the start from the teleoperation system's default posture);
 ``dataset_mean`` the mean first frame of the coupled dataset; ``left_real`` / ``right_real`` chosen first frames of
 the real dataset; ``synthetic_unseen`` pose_mean's arm joints extrapolated along a principal direction of the
 training initial states beyond the data range.
@@ -19,7 +20,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from handprior.embodiment import DOF
+from handprior.embodiment import DOF, group_slice
 from handprior.poses.initial_states import InitialStates
 from handprior.poses.pca import fit_pca
 from handprior.poses.posefile import Pose
@@ -98,6 +99,32 @@ def chosen_initial_state(name: str, states: InitialStates, location: str, positi
         "target": location,
         "rule": f"episode at position {position} among the {location}-target episodes, in dataset order",
         "episode": ref.as_json(),
+    }
+    return Pose(name, chosen.states[position].copy(), provenance)
+
+
+def outlying_initial_state(name: str, states: InitialStates, location: str, side: str) -> Pose:
+    """The first frame, among the episodes with the apple at ``location``, farthest from their mean in ``side``'s arm.
+
+    Distance: Euclidean over the 7 arm joints of ``side`` (radians); ties go to the earlier episode. The paper's
+    ``teleop_default`` is "an initial configuration selected from one right-target demonstration" whose right arm
+    differs sharply from ``right_sim`` on two joints: among the coupled dataset's right-target starts, most lie near
+    the nominal posture and some at the teleoperation system's default posture, and this rule picks one of the
+    latter without naming it.
+    """
+    chosen = states.at_location(location)
+    if not len(chosen):
+        raise ValueError(f"{name}: {states.name} has no episodes with apple_location {location!r}")
+    arm = group_slice(side, "arm")
+    distance = np.linalg.norm(chosen.states[:, arm] - chosen.states[:, arm].mean(axis=0), axis=1)
+    position = int(np.argmax(distance))
+    provenance = {
+        "method": "initial_state",
+        "dataset": states.name,
+        "target": location,
+        "rule": f"the {location}-target episode whose first frame is farthest from their mean in the {side} arm",
+        "distance_rad": round(float(distance[position]), 6),
+        "episode": chosen.episodes[position].as_json(),
     }
     return Pose(name, chosen.states[position].copy(), provenance)
 
