@@ -246,3 +246,22 @@ def test_python_dash_m_prints_only_json_on_stdout(tmp_path, content):
                             capture_output=True, text=True, env=env, timeout=120)
     assert failed.returncode == 1 and failed.stdout == ""
     assert "episode_000002.parquet" in failed.stderr and "Traceback" not in failed.stderr
+
+
+def test_a_window_in_seconds_is_the_same_window_in_steps_and_the_default_is_the_sim_window(run_dir):
+    from handprior.metrics.window import SIM_DEFAULT_WINDOW, parse_window
+
+    in_seconds = json.loads(run(run_dir, "--json", "--window", "1.25s").stdout)
+    in_steps = json.loads(run(run_dir, "--json", "--window", 25).stdout)
+    assert in_seconds["params"]["window"] == 25
+    assert in_seconds["cells"] == in_steps["cells"]
+    default = json.loads(run(run_dir, "--json").stdout)
+    assert default["params"]["window"] == parse_window(SIM_DEFAULT_WINDOW).in_steps(20.0)
+    assert json.loads(run(run_dir, "--json", "--window", 120).stdout)["params"]["window"] == 120
+
+
+@pytest.mark.parametrize("bad", ["0", "-3", "2.5", "two", "0s", "nans"])
+def test_a_malformed_window_is_a_usage_error(run_dir, bad, monkeypatch):
+    result = run(run_dir, "--window", bad, monkeypatch=monkeypatch)
+    assert result.exit_code == 2
+    assert "window" in result.output and "2.0s" in result.output

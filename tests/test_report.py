@@ -26,7 +26,7 @@ from handprior.poses.posefile import Pose, PoseSet, save_pose_set
 TESTS = Path(__file__).parent
 FAST = ["--cameras", "cam_high", "--image-size", "32", "--no-representations"]
 """The scripted expert needs no images: one tiny camera, so the runs spend their time on physics."""
-SECTION_IDS = ("overview", "findings", "success", "hand_prior", "pose_groups", "behaviour", "interventions",
+SECTION_IDS = ("overview", "findings", "success", "hand_prior", "window_curve", "pose_groups", "behaviour", "interventions",
                "transfer", "wrist_masks", "pca", "diversification", "augmentation", "stages", "videos", "manifests")
 IMAGE = re.compile(r'<img [^>]*src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
@@ -176,6 +176,13 @@ def test_report_json_has_the_numbers_of_metrics_json(runs, report):
     hand_prior = report.json["sections"]["hand_prior"]
     assert hand_prior["window_steps"] == 60 and hand_prior["window_s"] == 3.0
     assert "T = 60 steps = 3 s at 20 Hz" in section(report.html, "hand_prior")
+    curve = report.json["sections"]["window_curve"]
+    assert curve["chosen_window"] == 60
+    at = {(p["policy"], p["window_steps"]): p for p in curve["points"]}
+    assert {w for _, w in at} >= {5, 30, 60, 120} and {p for p, _ in at} >= {"lefty", "scripted"}
+    diagnostic = next(g for g in expected["summary"]["groups"]
+                      if (g["policy"], g["group"], g["condition"]) == ("scripted", "diagnostic", "none"))
+    assert at[("scripted", 60)]["h_prior"] == pytest.approx(diagnostic["h_prior"])
 
 
 def test_interventions_use_the_paper_format_and_the_bias_side(runs, report):

@@ -32,7 +32,8 @@ from handprior.metrics.cells import (
     metrics_document,
     pooled_sigma,
 )
-from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW, RaggedSteps
+from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, RaggedSteps
+from handprior.metrics.window import SIM_DEFAULT_WINDOW, WindowError, parse_window
 from handprior.metrics.rates import Rate, contralateral_hand
 
 DATASET_POLICY = "dataset"
@@ -176,10 +177,26 @@ def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], epi
     return pooled_sigma(sources.labels, sources.steps, params)
 
 
+WINDOW_HELP = (
+    "T: decision-window length in control steps (120, the paper's T) or seconds (1.5s, converted with the "
+    "sources' control rate); the default ends before the scripted expert's median first contact (docs/metrics.md)."
+)
+
+
+
+def check_window(value: str) -> str:
+    """Typer callback: a malformed ``--window`` is a usage error (exit 2)."""
+    try:
+        parse_window(value)
+    except WindowError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    return value
+
+
 @app.command()
 def metrics(
     paths: list[Path] = typer.Argument(..., metavar="PATH", help="RUN_DIRs and/or LeRobot dataset directories."),
-    window: int = typer.Option(DEFAULT_WINDOW, "--window", min=1, help="T: decision-window length in control steps."),
+    window: str = typer.Option(SIM_DEFAULT_WINDOW, "--window", help=WINDOW_HELP, callback=check_window),
     t0: int = typer.Option(DEFAULT_T0, "--t0", min=0, help="First step of the window."),
     lam: float = typer.Option(DEFAULT_LAM, "--lam", help="λ: weight of hand magnitude in the side activity."),
     sigma_from: Optional[Path] = typer.Option(
@@ -198,9 +215,10 @@ def metrics(
     σ is pooled over every full-observation episode of every PATH (or taken from --sigma-from).
     """
     with input_errors():
-        params = MetricParams(window=window, t0=t0, lam=lam)
+        length = parse_window(window)
         mapping = parse_field_map(field_map)
         sources = load_sources(paths, mapping, episodes_meta)
+        params = MetricParams(window=length.in_steps(sources.control_hz), t0=t0, lam=lam)
         sigma = None if sigma_from is None else _sigma_from(sigma_from, params, mapping, episodes_meta)
         result = compute_metrics(sources.labels, sources.steps, params, sigma)
     _warn_short(result)

@@ -9,9 +9,10 @@ import typer
 
 from handprior.cli import app
 from handprior.cli._common import err, input_errors, progress
-from handprior.cli.metrics import load_sources
+from handprior.cli.metrics import WINDOW_HELP, check_window, load_sources
 from handprior.metrics.cells import MetricParams, compute_metrics
-from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW
+from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0
+from handprior.metrics.window import SIM_DEFAULT_WINDOW, parse_window
 
 
 @app.command()
@@ -21,7 +22,7 @@ def report(
                              "(same name, .json)."),
     study: Optional[Path] = typer.Option(None, "--study", help="study.json: title, PCA map, which policies are "
                                          "before/after, the swap and its control (docs/report.md)."),
-    window: int = typer.Option(DEFAULT_WINDOW, "--window", min=1, help="T: decision-window length in control steps."),
+    window: str = typer.Option(SIM_DEFAULT_WINDOW, "--window", help=WINDOW_HELP, callback=check_window),
     t0: int = typer.Option(DEFAULT_T0, "--t0", min=0, help="First step of the window."),
     lam: float = typer.Option(DEFAULT_LAM, "--lam", help="λ: weight of hand magnitude in the side activity."),
 ) -> None:
@@ -34,10 +35,12 @@ def report(
 
     with input_errors():
         the_study = load_study(study) if study is not None else Study()
+        length = parse_window(window)
         sources = load_sources(paths)
-        result = compute_metrics(sources.labels, sources.steps, MetricParams(window=window, t0=t0, lam=lam))
+        params = MetricParams(window=length.in_steps(sources.control_hz), t0=t0, lam=lam)
+        result = compute_metrics(sources.labels, sources.steps, params)
         with progress(transient=True) as bar:
             task = bar.add_task("report", total=len(SECTIONS), status="")
             files = build_report(paths, result, sources.control_hz, the_study, out,
-                                 on_section=lambda name: bar.update(task, advance=1, status=name))
+                                 on_section=lambda name: bar.update(task, advance=1, status=name), steps=sources.steps)
     err.print(f"wrote {files.html} and {files.json}")

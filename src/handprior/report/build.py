@@ -22,6 +22,7 @@ import numpy as np
 from handprior import __version__
 from handprior.evaluation.store import STATUSES
 from handprior.metrics.cells import MetricsResult, metrics_document
+from handprior.metrics.handprior_score import RaggedSteps
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.metrics.representation import REPRESENTATION_NAMES
@@ -29,6 +30,7 @@ from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
 from handprior.report.study import Study, StudyError, read_pca_map
+from handprior.report.window_curve import window_curve_section
 from handprior.sim.labels import STAGES
 
 SCHEMA = "handprior.report/1"
@@ -48,8 +50,10 @@ class ReportFiles:
 class Context:
     """The report's inputs and the analyses that several sections share (each computed once)."""
 
-    def __init__(self, result: MetricsResult, control_hz: float | None, runs: list[RunRecords], study: Study):
+    def __init__(self, result: MetricsResult, control_hz: float | None, runs: list[RunRecords], study: Study,
+                 steps: RaggedSteps | None = None):
         self.result, self.control_hz, self.runs, self.study = result, control_hz, runs, study
+        self.steps = steps  # the episodes' steps in the sources' order (sections that recompute the metrics)
         self.labels = result.labels
         pose_order = [pose for run in runs for pose in run.manifest.get("poses", {})]
         self.cells = Cells(result, list(dict.fromkeys(pose_order)))
@@ -98,11 +102,11 @@ class Context:
 
 
 def build_report(paths: list[Path], result: MetricsResult, control_hz: float | None, study: Study, out: Path,
-                 on_section: Callable[[str], None] | None = None) -> ReportFiles:
+                 on_section: Callable[[str], None] | None = None, steps: RaggedSteps | None = None) -> ReportFiles:
     """Write ``out`` (HTML) and ``out`` with suffix ``.json``; ``StudyError`` when the study names something the
-    runs lack."""
+    runs lack. ``steps`` (those ``result`` was computed from) lets sections recompute the metrics."""
     runs = read_runs(paths)
-    context = Context(result, control_hz, runs, study)
+    context = Context(result, control_hz, runs, study, steps)
     check_study(study, context.cells)
     sections = []
     for build in SECTIONS:
@@ -487,8 +491,9 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
     return html.Section(section_id, title, html.missing(reason), {"note": reason}, available=False)
 
 
-SECTIONS = (_overview, _findings, _success, _hand_prior, _pose_groups, _behaviour, _interventions, _transfer,
-            _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos, _manifests)
+SECTIONS = (_overview, _findings, _success, _hand_prior, window_curve_section, _pose_groups, _behaviour,
+            _interventions, _transfer, _wrist_masks, _pca, _diversification, _augmentation, _stages, _videos,
+            _manifests)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------
