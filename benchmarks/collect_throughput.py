@@ -1,14 +1,17 @@
-"""Collection throughput of ``handprior collect`` with three cameras, on 2 workers and on 1 worker, in one run.
+"""Collection throughput of ``handprior collect`` with three cameras, per worker count, in one run.
 
-Prints one JSON object: per worker count, the frames collected, the wall time and ``frames_per_second``
-(frames over the whole run, as a user sees it: the parent's feasibility check, worker start-up, demonstrations,
-encoding and commits) and ``steady_frames_per_second`` (frames committed after the first commit over the time
-since it: without start-up); ``speedup`` is the 2-worker rate over the 1-worker rate, both ways. Each
-measurement runs in a fresh interpreter (so neither inherits the other's mesh cache) with the thread limits a
-pool worker sets, so the in-process 1-worker run is single-threaded too. The machine's load average is recorded
-because other processes on a shared machine take cores from the measurement.
+The default run is representative of the study's collections: pose01…pose08 × apple left, right × 13
+demonstrations = 208 episodes (≈ 26,000 frames, two thirds of the recipe's 304-episode diversified collection)
+at the recipe's 64 px. Prints one JSON object: per worker count, the frames collected, the wall time and
+``frames_per_second`` (frames over the whole run, as a user sees it: the parent's feasibility check, worker
+start-up, demonstrations, encoding and commits), ``steady_frames_per_second`` (frames committed after the first
+commit over the time since it: without start-up) and ``cpu_ms_per_frame`` (CPU time of the parent and all its
+workers — rendering, physics, the expert's IK, encoding, staging, committing — per frame). On a shared machine the
+wall rates depend on what else runs (the load average is recorded); the CPU cost per frame does not, and
+``2 × 1000 / cpu_ms_per_frame`` is the rate two otherwise idle cores could reach. Each measurement runs in a fresh
+interpreter with the thread limits a pool worker sets, so an in-process 1-worker run is single-threaded too.
 
-Usage: ``python benchmarks/collect_throughput.py [--poses 2] [--episodes 2] [--image-size 128]``
+Usage: ``python benchmarks/collect_throughput.py [--poses 8] [--episodes 13] [--image-size 64] [--workers 2,1]``
 (the grid: that many of pose01…pose08 × apple left, right × that many episodes).
 """
 
@@ -18,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -44,6 +48,8 @@ def measure(workers: int, poses: int, episodes: int, image_size: int, out: Path)
 
     summary = collect_dataset(config, on_episode=committed)
     after_first = time.monotonic() - first["at"]
+    usage = [resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    cpu_s = sum(u.ru_utime + u.ru_stime for u in usage)
     return {
         "workers": workers,
         "episodes": summary.added,
@@ -53,11 +59,13 @@ def measure(workers: int, poses: int, episodes: int, image_size: int, out: Path)
         "frames_per_second": round(summary.frames_per_second, 1),
         "steady_frames_per_second": round((summary.frames - first["frames"]) / after_first, 1),
         "first_commit_s": round(first["at"] - started, 2),
+        "cpu_s": round(cpu_s, 1),
+        "cpu_ms_per_frame": round(1000 * cpu_s / summary.frames, 2),
     }
 
 
 def run_child(workers: int, args: argparse.Namespace, out: Path) -> dict:
-    from handprior.data.collect import SINGLE_THREAD_ENV
+    from handprior.threads import SINGLE_THREAD_ENV
 
     env = {**os.environ, **SINGLE_THREAD_ENV}
     env.setdefault("MUJOCO_GL", "egl")
@@ -72,9 +80,10 @@ def run_child(workers: int, args: argparse.Namespace, out: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--poses", type=int, default=2, help="how many of pose01…pose08")
-    parser.add_argument("--episodes", type=int, default=2, help="episodes per (pose, location)")
-    parser.add_argument("--image-size", type=int, default=128, help="camera height and width, pixels")
+    parser.add_argument("--poses", type=int, default=8, help="how many of pose01…pose08")
+    parser.add_argument("--episodes", type=int, default=13, help="episodes per (pose, location)")
+    parser.add_argument("--image-size", type=int, default=64, help="camera height and width, pixels")
+    parser.add_argument("--workers", default="2,1", help="worker counts to measure, comma-separated")
     parser.add_argument("--child-workers", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--child-out", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -84,21 +93,27 @@ def main() -> None:
 
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="collect_throughput-") as tmp:
-        runs = {f"workers_{n}": run_child(n, args, Path(tmp) / f"workers_{n}") for n in (2, 1)}
+        counts = [int(n) for n in args.workers.split(",")]
+        runs = {f"workers_{n}": run_child(n, args, Path(tmp) / f"workers_{n}") for n in counts}
     print(json.dumps({
         "benchmark": "collect_throughput",
         "cameras": ["cam_high", "cam_left_wrist", "cam_right_wrist"],
         "image_size": args.image_size,
         "grid": {"poses": args.poses, "locations": ["left", "right"], "episodes_per_cell": args.episodes},
         **runs,
-        "speedup": round(runs["workers_2"]["frames_per_second"] / runs["workers_1"]["frames_per_second"], 2),
-        "steady_speedup": round(
-            runs["workers_2"]["steady_frames_per_second"] / runs["workers_1"]["steady_frames_per_second"], 2
-        ),
+        **_speedups(runs),
         "cpu_count": os.cpu_count(),
         "load_average_before_after": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
         "python": platform.python_version(),
     }, indent=1))
+
+
+def _speedups(runs: dict) -> dict:
+    if not {"workers_1", "workers_2"} <= set(runs):
+        return {}
+    two, one = runs["workers_2"], runs["workers_1"]
+    return {"speedup": round(two["frames_per_second"] / one["frames_per_second"], 2),
+            "steady_speedup": round(two["steady_frames_per_second"] / one["steady_frames_per_second"], 2)}
 
 
 if __name__ == "__main__":

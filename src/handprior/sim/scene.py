@@ -64,7 +64,7 @@ class SceneConfig:
     """
 
     image_size: tuple[int, int] = (128, 128)
-    visual_mesh_ratio: float = 0.1
+    visual_mesh_ratio: float = 0.05
     timestep: float = 0.002
 
 
