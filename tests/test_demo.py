@@ -50,7 +50,7 @@ def test_tiny_demo_runs_every_step_and_writes_a_report_that_opens(tmp_path):
     picks = json.loads((out / "picks.json").read_text())
     assert picks["biased_pose"] in json.dumps(report["sections"]["interventions"])
     commands = (out / "commands.sh").read_text().splitlines()
-    assert sum(line.startswith("handprior train") for line in commands) == 4
+    assert sum(line.startswith("handprior train") for line in commands) == 5
 
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "[run]" not in again.stderr, "a finished demo resumes to nothing"

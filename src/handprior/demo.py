@@ -6,14 +6,18 @@ output, and a finished step leaves a marker in ``DEMO_DIR/.steps/``, so re-runni
 interruption continues where it stopped. Decisions between steps (which pose to intervene on, which pose to
 augment) are read from the measurements, never fixed in advance:
 
-1. the shipped 17-pose evaluation set; the nominal collection poses of the built-in designs;
+1. the nominal collection poses of the built-in designs;
 2. demonstrations: the coupled two-pose set (high camera), the diversified eight-pose set (high + wrist), the
-   stand-in real set (high camera, teleoperation-like expert);
-3. the built-in policy trained on coupled-H, diversified-H and diversified-W (the paper's pre-diversification
-   A1, A1 and A2);
-4. all three evaluated on the 17 poses × apple left/center/right;
-5. at the pose with the strongest residual bias |H_prior| of the W policy: the joint swap with its control
-   (both directions) for the W and H policies, and the wrist masks for the W policy;
+   stand-in real set (high camera, teleoperation-like expert); then the 17-pose evaluation set derived from
+   these datasets' first frames (``poses build --from-dataset``);
+3. the built-in policy trained on coupled-H, coupled-W, diversified-H and diversified-W (the paper's A1 and A2
+   before and after pose diversification);
+4. all four evaluated on the 17 poses × apple left/center/right;
+5. the paper's interventions whatever the data say: teleop_default ↔ right_sim swapping R3,R5, its control
+   (R0,R6) and R3 alone, both directions, for the W policies; the pose08 ↔ teleop_default swap (feasibility-
+   extended) for all four policies; then, at the pose with the strongest residual bias |H_prior| of the W policy:
+   the data-driven joint swap with its control (both directions) for the W and H policies, and the wrist masks
+   for the W policy;
 6. targeted augmentation: two poses at ±δ along PC1 around the H policy's weakest pose, collected, the H policy
    retrained with them, and both evaluated again at that pose;
 7. the PCA pose map and the HTML report.
@@ -33,6 +37,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 POLICY_COUPLED_H = "coupled_H"
+POLICY_COUPLED_W = "coupled_W"
 POLICY_DIVERSIFIED_H = "diversified_H"
 POLICY_DIVERSIFIED_W = "diversified_W"
 POLICY_AUGMENTED_H = "augmented_H"
@@ -130,12 +135,15 @@ class Demo:
     def run(self) -> Path:
         self.out.mkdir(parents=True, exist_ok=True)
         started = time.perf_counter()
-        self._pose_sets()
+        self._collection_poses()
         self._collect_builtin_datasets()
+        self._evaluation_poses()
         self._train(POLICY_COUPLED_H, [f"{self.data / 'coupled'}:H"])
+        self._train(POLICY_COUPLED_W, [f"{self.data / 'coupled'}:W"])
         self._train(POLICY_DIVERSIFIED_H, [f"{self.data / 'diversified'}:H"])
         self._train(POLICY_DIVERSIFIED_W, [f"{self.data / 'diversified'}:W"])
         picks = self._picks(self._evaluate_main())
+        self._paper_interventions()
         self._probe_swap(picks)
         self._probe_masks(picks)
         self._augment(picks)
@@ -154,8 +162,15 @@ class Demo:
         self._save_json(path.name, picks)
         return picks
 
-    def _pose_sets(self) -> None:
-        self._step("poses", ["poses", "build", "--out", self.poses])
+    def _evaluation_poses(self) -> None:
+        """The 17 poses, derived from the datasets this demo trains on: left_sim, right_sim, teleop_default and
+        dataset_mean from its coupled data, left_real / right_real from its real data, synthetic_unseen from the
+        PCA of its diversified data (at the full sizes these are the shipped poses)."""
+        self._step("poses", ["poses", "build", "--from-dataset", f"coupled={self.data / 'coupled'}",
+                             "--from-dataset", f"real={self.data / 'real'}",
+                             "--from-dataset", f"training={self.data / 'diversified'}", "--out", self.poses])
+
+    def _collection_poses(self) -> None:
         if not self.designs.exists():
             from handprior.poses.builtin_datasets import DESIGNS
             from handprior.poses.posefile import Pose, PoseSet, save_pose_set
@@ -174,8 +189,12 @@ class Demo:
         sizes = {"coupled": self.sizes.coupled_episodes, "diversified": self.sizes.diversified_episodes,
                  "real": self.sizes.real_episodes}
         for design in DESIGNS.values():
+            largest = max(part.episodes for part in design.parts)
             for part in design.parts:
-                episodes = sizes[design.name] or part.episodes
+                # A smaller size keeps the parts' proportions (e.g. the coupled design's share of right-target
+                # starts from the teleoperation default posture, which sets teleop_default − right_sim).
+                size = sizes[design.name]
+                episodes = part.episodes if size is None else max(1, round(size * part.episodes / largest))
                 self._step(f"collect_{design.name}_{part.name}", [
                     "collect", "--poses", self.designs, "--select", ",".join(part.poses),
                     "--locations", ",".join(part.locations), "--episodes", episodes,
@@ -208,9 +227,21 @@ class Demo:
         run = self.study_run
         self._step("eval_main", [
             *self._eval_args(run, self.sizes.eval_episodes, "left,center,right"), "--no-representations",
-            *self._policy_args(POLICY_COUPLED_H, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W),
+            *self._policy_args(*A_GROUP),
         ])
         return run
+
+    def _paper_interventions(self) -> None:
+        """The paper's joint-level interventions, run for the W policies whatever the main run shows (Table III),
+        and the four-joint pose08 ↔ teleop_default swap for every A-group policy (its transfer, Table IV)."""
+        for name, base, source, joints, policies in PAPER_SWAPS:
+            swaps = self.out / "poses" / f"paper_{name}.json"
+            self._step(f"paper_swap_{name}", ["poses", "swap", "--base", base, "--source", source, *joints,
+                                              "--both-directions", "--poses", self.poses, "--out", swaps])
+            self._step(f"eval_paper_{name}", [
+                *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [base, source]),
+                "--interventions", swaps, "--no-representations", *self._policy_args(*policies),
+            ])
 
     def _probe_swap(self, picks: dict) -> None:
         swaps = self.out / "poses" / "swaps.json"
@@ -260,7 +291,8 @@ class Demo:
             "quick": self.quick,
             "pca_png": str(self.out / "pca.png"),
             "pca_json": str(self.out / "pca.json"),
-            "diversification": {"before": [POLICY_COUPLED_H], "after": [POLICY_DIVERSIFIED_H]},
+            "diversification": {"before": [POLICY_COUPLED_H, POLICY_COUPLED_W],
+                                "after": [POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W]},
             "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H},
             "swap": {"policy": POLICY_DIVERSIFIED_W, "base": picks["biased_pose"], "source": picks["source_pose"],
                      **self._swap_conditions(picks["biased_pose"])},
@@ -296,6 +328,21 @@ class Demo:
         path = self.out / name
         path.write_text(json.dumps(doc, indent=2) + "\n")
         return path
+
+
+A_GROUP = (POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W)
+"""The paper's A group: A1 (high camera) and A2 (high + wrist cameras), before and after pose diversification."""
+W_POLICIES = (POLICY_COUPLED_W, POLICY_DIVERSIFIED_W)
+PAPER_SWAPS = (
+    # teleop_default ↔ right_sim: R3,R5 (intervention) with the control (the two least divergent right-arm
+    # joints: R0,R6 for the shipped poses), both directions; R3 alone.
+    ("r3_r5", "teleop_default", "right_sim", ["--joints", "R3,R5", "--control"], W_POLICIES),
+    ("r3", "teleop_default", "right_sim", ["--joints", "R3"], W_POLICIES),
+    # pose08 ↔ teleop_default: the two most divergent arm joints, extended until both directions are feasible
+    # (the paper's swap became R3,R5,L0,L6), for every A-group policy.
+    ("pose08", "pose08", "teleop_default", ["--joints", "auto", "--k", "2"], A_GROUP),
+)
+"""The paper's interventions: (step name, base pose, source pose, ``poses swap`` options, policies)."""
 
 
 class DemoStepFailed(RuntimeError):

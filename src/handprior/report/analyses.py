@@ -294,7 +294,7 @@ class DistanceCurve:
 
 
 def distance_curves(episodes: list[EpisodeRepresentations]) -> list[DistanceCurve]:
-    """Fig. 7: per (policy, pose), mask, apple location and representation name."""
+    """Fig. 6: per (policy, pose), mask, apple location and representation name."""
     curves = []
     units = sorted({(e.policy, e.pose) for e in episodes})
     for policy, pose in units:

@@ -333,7 +333,7 @@ def _transfer(c: Context) -> html.Section:
 
 
 def _wrist_masks(c: Context) -> html.Section:
-    title = "Wrist-camera masks (Fig. 7)"
+    title = "Wrist-camera masks (Fig. 6)"
     rows, curves = c.masks, c.curves
     if not rows and not curves:
         return _unavailable("wrist_masks", title, "No wrist-mask condition and no representation rows in the runs "

@@ -2,7 +2,7 @@
 
 Heatmaps follow the paper's Fig. 2 (rows: initial poses, columns: policies; success with an average row and
 column; H_prior and H_target on a diverging map centred at 0), bars carry Wilson 95 % intervals, and the
-cosine-distance curves follow Fig. 7 (rows: which wrist is masked, columns: apple side).
+cosine-distance curves follow Fig. 6 (rows: which wrist is masked, columns: apple side).
 """
 
 from __future__ import annotations
@@ -173,7 +173,7 @@ def _stage_colours(stages: list[str]) -> dict[str, tuple]:
 
 
 def distance_figure(curves: list[DistanceCurve], control_hz: float | None, title: str) -> bytes:
-    """Fig. 7 for one (policy, pose): cosine distance to the full observation over time, per representation."""
+    """Fig. 6 for one (policy, pose): cosine distance to the full observation over time, per representation."""
     masks = [m for m in MASK_TITLES if any(c.mask == m for c in curves)]
     locations = [loc for loc in ("left", "center", "right") if any(c.location == loc for c in curves)]
     fig = Figure(figsize=(4.2 * len(locations) + 1.8, 2.5 * len(masks) + 0.8), layout="constrained")
