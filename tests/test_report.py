@@ -249,7 +249,8 @@ def test_sections_without_their_inputs_say_so(runs, tmp_path):
     result = cli("report", runs.masks, "--out", out)
     assert result.exit_code == 0, result.output
     doc = json.loads(out.with_suffix(".json").read_text())
-    for section_id in ("interventions", "transfer", "pca", "diversification", "augmentation", "videos"):
+    for section_id in ("datasets", "training", "interventions", "transfer", "pca", "diversification", "augmentation",
+                       "videos"):
         assert not doc["sections"][section_id]["available"], section_id
         assert doc["sections"][section_id]["note"]
     assert "No episode videos were recorded" in section(out.read_text(), "videos")

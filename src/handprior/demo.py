@@ -227,7 +227,7 @@ class Demo:
         run = self.study_run
         self._step("eval_main", [
             *self._eval_args(run, self.sizes.eval_episodes, "left,center,right"), "--no-representations",
-            *self._policy_args(*A_GROUP),
+            *self._policy_args(*A_GROUP), "--policy", f"{EXPERT}=scripted",
         ])
         return run
 
@@ -330,6 +330,8 @@ class Demo:
         return path
 
 
+EXPERT = "expert"
+"""The scripted expert's name in the main run: the reference column of Fig. 2a (what is achievable per pose)."""
 A_GROUP = (POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W)
 """The paper's A group: A1 (high camera) and A2 (high + wrist cameras), before and after pose diversification."""
 W_POLICIES = (POLICY_COUPLED_W, POLICY_DIVERSIFIED_W)
