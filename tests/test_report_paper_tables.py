@@ -47,3 +47,29 @@ def test_tables_come_from_the_mixture_files_and_dataset_metadata(tmp_path):
 def test_without_checkpoints_the_tables_say_so(tmp_path):
     context = SimpleNamespace(runs=[RunRecords(tmp_path, True, {"policies": {"e": {"spec": "scripted"}}}, [])])
     assert not table1_section(context).available and not table2_section(context).available
+
+
+def test_fig1_embeds_the_grid_that_poses_render_writes(tmp_path):
+    from typer.testing import CliRunner
+
+    from handprior.cli import _register, app
+    from handprior.poses.defaults import shipped_default_set
+    from handprior.poses.posefile import PoseSet, save_pose_set
+    from handprior.report.paper_figures import fig1_section
+    from handprior.report.study import load_study
+
+    _register()
+    poses = shipped_default_set()
+    pose_file = save_pose_set(PoseSet([poses["teleop_default"], poses["right_sim"]]), tmp_path / "p.json")
+    result = CliRunner().invoke(app, ["poses", "render", str(pose_file), "--size", "64", "--out",
+                                      str(tmp_path / "poses.png")])
+    assert result.exit_code == 0, result.output
+    (tmp_path / "study.json").write_text(json.dumps({"poses_png": "poses.png"}))
+    section = fig1_section(SimpleNamespace(study=load_study(tmp_path / "study.json")))
+    assert section.available and 'src="data:image/png;base64,' in section.body
+    assert not fig1_section(SimpleNamespace(study=load_study(_empty_study(tmp_path)))).available
+
+
+def _empty_study(tmp_path):
+    (tmp_path / "empty.json").write_text("{}")
+    return tmp_path / "empty.json"

@@ -286,11 +286,14 @@ class Demo:
         ])
 
     def _report(self, picks: dict) -> Path:
+        poses_png = self.out / "poses.png"
+        self._step("render_poses", ["poses", "render", self.poses, "--out", poses_png])
         study = {
             "title": "handprior demo" + (" (quick)" if self.quick else ""),
             "quick": self.quick,
             "pca_png": str(self.out / "pca.png"),
             "pca_json": str(self.out / "pca.json"),
+            "poses_png": str(poses_png),
             "diversification": {"before": [POLICY_COUPLED_H, POLICY_COUPLED_W],
                                 "after": [POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W]},
             "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H},

@@ -302,6 +302,29 @@ def pca(
     _say(f"wrote {png} and {json_path}")
 
 
+# -- render -----------------------------------------------------------------------------------------------------
+
+
+@poses_app.command()
+def render(
+    poses_file: Path = typer.Argument(..., metavar="POSES", help="Pose file."),
+    select: Optional[str] = typer.Option(None, help="Comma-separated pose names (default: all)."),
+    size: int = typer.Option(256, min=32, help="Picture height and width per pose, pixels."),
+    out_path: Path = typer.Option(Path("poses.png"), "--out", help="PNG to write (the paper's Fig. 1 grid)."),
+) -> None:
+    """A labelled grid of the poses rendered from one fixed viewpoint (the paper's Fig. 1), as a PNG."""
+    from handprior.sim.pose_grid import pose_grid_png
+
+    with input_errors():
+        poses = _load(poses_file)
+        names = [n.strip() for n in select.split(",") if n.strip()] if select else list(poses)
+        chosen = {name: _pose(poses, name, poses_file).values for name in names}
+        png = pose_grid_png(chosen, size, f"{len(chosen)} start poses of {poses_file.name}")
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        out_path.write_bytes(png)
+    _say(f"wrote {out_path}")
+
+
 # -- swap -------------------------------------------------------------------------------------------------------
 
 

@@ -30,6 +30,7 @@ from handprior.report import analyses, figures, findings, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.runs import RunRecords, find_videos, read_representations, read_runs
 from handprior.report.study import Study, StudyError, read_pca_map
+from handprior.report.paper_figures import fig1_section
 from handprior.report.paper_tables import table1_section, table2_section
 from handprior.report.window_curve import window_curve_section
 from handprior.sim.labels import STAGES
@@ -492,9 +493,9 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
     return html.Section(section_id, title, html.missing(reason), {"note": reason}, available=False)
 
 
-SECTIONS = (_overview, _findings, table1_section, table2_section, _success, _hand_prior, window_curve_section,
-            _pose_groups, _behaviour, _interventions, _transfer, _wrist_masks, _pca, _diversification, _augmentation,
-            _stages, _videos, _manifests)
+SECTIONS = (_overview, _findings, table1_section, table2_section, fig1_section, _success, _hand_prior,
+            window_curve_section, _pose_groups, _behaviour, _interventions, _transfer, _wrist_masks, _pca,
+            _diversification, _augmentation, _stages, _videos, _manifests)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------

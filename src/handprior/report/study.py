@@ -2,7 +2,7 @@
 
 ::
 
-    {"title": str, "quick": bool, "pca_png": path, "pca_json": path,
+    {"title": str, "quick": bool, "pca_png": path, "pca_json": path, "poses_png": path,
      "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
      "augmentation": {"pose": pose, "before": policy, "after": policy},
      "swap": {"policy": policy, "base": pose, "source": pose, "intervention": condition, "control": condition},
@@ -71,13 +71,14 @@ class Study:
     quick: bool = False
     pca_png: Path | None = None
     pca_json: Path | None = None
+    poses_png: Path | None = None
     diversification: Diversification | None = None
     augmentation: Augmentation | None = None
     swap: Swap | None = None
     notes: tuple[str, ...] = ()
 
 
-_KEYS = ("title", "quick", "pca_png", "pca_json", "diversification", "augmentation", "swap", "notes")
+_KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "diversification", "augmentation", "swap", "notes")
 
 
 def load_study(path: str | Path) -> Study:
@@ -96,6 +97,7 @@ def load_study(path: str | Path) -> Study:
         quick=fields.flag("quick"),
         pca_png=fields.path("pca_png", path.parent),
         pca_json=fields.path("pca_json", path.parent),
+        poses_png=fields.path("poses_png", path.parent),
         diversification=fields.nested("diversification", _diversification),
         augmentation=fields.nested("augmentation", _augmentation),
         swap=fields.nested("swap", _swap),
@@ -201,6 +203,16 @@ def read_pca_map(study: Study) -> tuple[bytes | None, dict | None]:
             raise StudyError(f"{study.path}: pca_json {study.pca_json} is not a {PCA_SCHEMA} document with points "
                              "{name, kind, pc1, pc2}")
     return png, doc
+
+
+def read_png(study: Study, key: str) -> bytes | None:
+    """The PNG a study key names (``poses_png``: ``handprior poses render``'s grid), ``None`` when it names none."""
+    if getattr(study, key) is None:
+        return None
+    png = _read_bytes(study, key)
+    if not png.startswith(PNG_SIGNATURE):
+        raise StudyError(f"{study.path}: {key} {getattr(study, key)} is not a PNG file")
+    return png
 
 
 def _read_bytes(study: Study, key: str) -> bytes:
