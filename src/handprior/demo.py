@@ -13,9 +13,9 @@ augment) are read from the measurements, never fixed in advance:
 3. the built-in policy trained on coupled-H, coupled-W, diversified-H and diversified-W (the paper's A1 and A2
    before and after pose diversification);
 4. all four evaluated on the 17 poses × apple left/center/right;
-5. the paper's interventions whatever the data say: teleop_default ↔ right_sim swapping R3,R5, its control
-   (R0,R6) and R3 alone, both directions, for the W policies; the pose08 ↔ teleop_default swap (feasibility-
-   extended) for all four policies; then, at the pose with the strongest residual bias |H_prior| of the W policy:
+5. the paper's interventions whatever the data say: teleop_default ↔ right_sim swapping R3,R5 and its
+   control (R0,R6), both directions, for the W policies (R3 alone is infeasible in this scene); the
+   pose08 ↔ teleop_default swap of the four most divergent arm joints for all four policies; then, at the pose with the strongest residual bias |H_prior| of the W policy:
    the data-driven joint swap with its control (both directions) for the W and H policies, and the wrist masks
    for the W policy;
 6. targeted augmentation: two poses at ±δ along PC1 around the H policy's weakest pose, collected, the H policy
@@ -236,12 +236,21 @@ class Demo:
         and the four-joint pose08 ↔ teleop_default swap for every A-group policy (its transfer, Table IV)."""
         for name, base, source, joints, policies in PAPER_SWAPS:
             swaps = self.out / "poses" / f"paper_{name}.json"
+            if joints is None:  # the paper's "four arm joints with the largest absolute position differences"
+                joints = ["--joints", ",".join(self._most_divergent_arm_joints(base, source, 4))]
             self._step(f"paper_swap_{name}", ["poses", "swap", "--base", base, "--source", source, *joints,
                                               "--both-directions", "--poses", self.poses, "--out", swaps])
             self._step(f"eval_paper_{name}", [
                 *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [base, source]),
                 "--interventions", swaps, "--no-representations", *self._policy_args(*policies),
             ])
+
+    def _most_divergent_arm_joints(self, a: str, b: str, k: int) -> list[str]:
+        from handprior.embodiment import short_name
+        from handprior.poses.swap import ARM_JOINTS, ranked
+
+        values = self._pose_values()
+        return [short_name(j) for j in ranked(values[a], values[b], ARM_JOINTS)[:k]]
 
     def _probe_swap(self, picks: dict) -> None:
         swaps = self.out / "poses" / "swaps.json"
@@ -340,14 +349,15 @@ A_GROUP = (POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVE
 W_POLICIES = (POLICY_COUPLED_W, POLICY_DIVERSIFIED_W)
 PAPER_SWAPS = (
     # teleop_default ↔ right_sim: R3,R5 (intervention) with the control (the two least divergent right-arm
-    # joints: R0,R6 for the shipped poses), both directions; R3 alone.
+    # joints: R0,R6 for the shipped poses), both directions. The paper's third row, R3 alone, has no feasible
+    # counterpart here: either direction puts the right hand into the table, so `poses swap --joints R3` extends
+    # it to R3,R5 (the intervention itself).
     ("r3_r5", "teleop_default", "right_sim", ["--joints", "R3,R5", "--control"], W_POLICIES),
-    ("r3", "teleop_default", "right_sim", ["--joints", "R3"], W_POLICIES),
-    # pose08 ↔ teleop_default: the two most divergent arm joints, extended until both directions are feasible
-    # (the paper's swap became R3,R5,L0,L6), for every A-group policy.
-    ("pose08", "pose08", "teleop_default", ["--joints", "auto", "--k", "2"], A_GROUP),
+    # pose08 ↔ teleop_default: the four most divergent arm joints of both arms (None: computed from the poses),
+    # extended if a direction is infeasible (the paper's were R3,R5,L0,L6), for every A-group policy.
+    ("pose08", "pose08", "teleop_default", None, A_GROUP),
 )
-"""The paper's interventions: (step name, base pose, source pose, ``poses swap`` options, policies)."""
+"""The paper's interventions: (step name, base pose, source pose, ``poses swap`` joint options, policies)."""
 
 
 class DemoStepFailed(RuntimeError):
