@@ -64,9 +64,11 @@ def _write(poses: PoseSet, path: Path) -> None:
     _say(f"wrote {len(poses)} poses to {path}")
 
 
-def _show_contrast(poses: PoseSet) -> None:
+def _write_default_set(poses: PoseSet, path: Path) -> None:
+    """Write the 17-pose set and show |teleop_default − right_sim| per right-arm joint."""
     from handprior.poses.defaults import teleop_contrast
 
+    _write(poses, path)
     contrast = ", ".join(f"{joint} {value:.3f}" for joint, value in teleop_contrast(poses).items())
     _say(f"|teleop_default − right_sim| per right-arm joint (rad): {contrast}")
 
@@ -146,8 +148,7 @@ def build(
         if not regenerate and not from_dataset:
             if inputs_out is not None:
                 raise InputError("--inputs-out needs --regenerate or --from-dataset")
-            _write(defaults.shipped_default_set(), out_path)
-            _show_contrast(defaults.shipped_default_set())
+            _write_default_set(defaults.shipped_default_set(), out_path)
             return
         simulator = _simulator()
         if regenerate:
@@ -172,8 +173,7 @@ def build(
             if kept:
                 err.print(f"roles {', '.join(kept)}: the built-in first frames", highlight=False)
         poses = defaults.derive_default_set(inputs, simulator.problems)
-        _write(poses, out_path)
-        _show_contrast(poses)
+        _write_default_set(poses, out_path)
         if inputs_out is not None:
             from handprior.poses.initial_states import save_initial_states
 

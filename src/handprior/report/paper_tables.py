@@ -14,10 +14,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from handprior.policies.builtin import MIXTURE_FILE
 from handprior.report import html
 
 BUILTIN_PREFIX = "builtin:"
+MIXTURE_FILE = "mixture.json"
+"""The checkpoint's mixture file, as ``handprior.policies.builtin.MIXTURE_FILE`` writes it (the report may not import
+the policies; the name belongs in the shared vocabulary once it exists)."""
 TABLE1_TITLE = "Training datasets and observation configurations (Table I)"
 TABLE2_TITLE = "Training configurations (Table II)"
 
