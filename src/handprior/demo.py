@@ -238,8 +238,13 @@ class Demo:
             swaps = self.out / "poses" / f"paper_{name}.json"
             if joints is None:  # the paper's "four arm joints with the largest absolute position differences"
                 joints = ["--joints", ",".join(self._most_divergent_arm_joints(base, source, 4))]
-            self._step(f"paper_swap_{name}", ["poses", "swap", "--base", base, "--source", source, *joints,
-                                              "--both-directions", "--poses", self.poses, "--out", swaps])
+            try:
+                self._step(f"paper_swap_{name}", ["poses", "swap", "--base", base, "--source", source, *joints,
+                                                  "--both-directions", "--poses", self.poses, "--out", swaps])
+            except DemoStepFailed as exc:
+                # Poses derived from small datasets can admit no feasible swap; the shipped ones do.
+                self.log(f"[skip] paper intervention {name}: {exc}")
+                continue
             self._step(f"eval_paper_{name}", [
                 *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [base, source]),
                 "--interventions", swaps, "--no-representations", *self._policy_args(*policies),
