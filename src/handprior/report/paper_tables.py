@@ -43,9 +43,12 @@ def policy_mixtures(runs) -> dict[str, dict | None]:
     out: dict[str, dict | None] = {}
     for run in runs:
         for name, info in run.manifest.get("policies", {}).items():
-            spec = str(info.get("spec", ""))
-            mixture_file = Path(spec[len(BUILTIN_PREFIX):].split("?")[0]) / MIXTURE_FILE
-            if not spec.startswith(BUILTIN_PREFIX) or not mixture_file.is_file():
+            # The manifest records a built-in policy's checkpoint; its spec reads [NAME=]builtin:DIR[?options].
+            spec = str(info.get("spec", "")).partition("=")[2] or str(info.get("spec", ""))
+            checkpoint = info.get("checkpoint") or (spec[len(BUILTIN_PREFIX):].split("?")[0]
+                                                     if spec.startswith(BUILTIN_PREFIX) else "")
+            mixture_file = Path(checkpoint) / MIXTURE_FILE
+            if not checkpoint or not mixture_file.is_file():
                 out.setdefault(name, None)
                 continue
             try:
