@@ -27,7 +27,7 @@ from handprior.report.verdicts import FINDINGS, VERDICTS
 TESTS = Path(__file__).parent
 FAST = ["--cameras", "cam_high", "--image-size", "32", "--no-representations"]
 """The scripted expert needs no images: one tiny camera, so the runs spend their time on physics."""
-SECTION_IDS = ("overview", "findings", "success", "hand_prior", "pose_groups", "behaviour", "interventions",
+SECTION_IDS = ("overview", "findings", "success", "hand_prior", "window_curve", "pose_groups", "behaviour", "interventions",
                "transfer", "wrist_masks", "pca", "diversification", "augmentation", "stages", "videos", "manifests")
 IMAGE = re.compile(r'<img [^>]*src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
@@ -177,6 +177,13 @@ def test_report_json_has_the_numbers_of_metrics_json(runs, report):
     hand_prior = report.json["sections"]["hand_prior"]
     assert hand_prior["window_steps"] == 60 and hand_prior["window_s"] == 3.0
     assert "T = 60 steps = 3 s at 20 Hz" in section(report.html, "hand_prior")
+    curve = report.json["sections"]["window_curve"]
+    assert curve["chosen_window"] == 60
+    at = {(p["policy"], p["window_steps"]): p for p in curve["points"]}
+    assert {w for _, w in at} >= {5, 30, 60, 120} and {p for p, _ in at} >= {"lefty", "scripted"}
+    diagnostic = next(g for g in expected["summary"]["groups"]
+                      if (g["policy"], g["group"], g["condition"]) == ("scripted", "diagnostic", "none"))
+    assert at[("scripted", 60)]["h_prior"] == pytest.approx(diagnostic["h_prior"])
 
 
 def test_interventions_use_the_paper_format_and_the_bias_side(runs, report):
@@ -246,7 +253,8 @@ def test_sections_without_their_inputs_say_so(runs, tmp_path):
     result = cli("report", runs.masks, "--out", out)
     assert result.exit_code == 0, result.output
     doc = json.loads(out.with_suffix(".json").read_text())
-    for section_id in ("interventions", "transfer", "pca", "diversification", "augmentation", "videos"):
+    for section_id in ("datasets", "training", "interventions", "transfer", "pca", "diversification", "augmentation",
+                       "videos"):
         assert not doc["sections"][section_id]["available"], section_id
         assert doc["sections"][section_id]["note"]
     assert "No episode videos were recorded" in section(out.read_text(), "videos")

@@ -29,7 +29,8 @@ from handprior.metrics.cells import (
     metrics_document,
     pooled_sigma,
 )
-from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0, DEFAULT_WINDOW
+from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0
+from handprior.metrics.window import SIM_DEFAULT_WINDOW, WindowError, parse_window
 from handprior.metrics.rates import Rate
 
 def metric_params(window: int, t0: int, lam: float) -> MetricParams:
@@ -54,10 +55,26 @@ def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], epi
     return pooled_sigma(sources.labels, sources.steps, params)
 
 
+WINDOW_HELP = (
+    "T: decision-window length in control steps (120, the paper's T) or seconds (1.5s, converted with the "
+    "sources' control rate); the default ends before the scripted expert's median first contact (docs/metrics.md)."
+)
+
+
+
+def check_window(value: str) -> str:
+    """Typer callback: a malformed ``--window`` is a usage error (exit 2)."""
+    try:
+        parse_window(value)
+    except WindowError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    return value
+
+
 @app.command()
 def metrics(
     paths: list[Path] = typer.Argument(..., metavar="PATH", help="RUN_DIRs and/or LeRobot dataset directories."),
-    window: int = typer.Option(DEFAULT_WINDOW, "--window", min=1, help="T: decision-window length in control steps."),
+    window: str = typer.Option(SIM_DEFAULT_WINDOW, "--window", help=WINDOW_HELP, callback=check_window),
     t0: int = typer.Option(DEFAULT_T0, "--t0", min=0, help="First step of the window."),
     lam: float = typer.Option(DEFAULT_LAM, "--lam", help="λ: weight of hand magnitude in the side activity."),
     sigma_from: Optional[Path] = typer.Option(
@@ -76,9 +93,10 @@ def metrics(
     σ is pooled over every full-observation episode of every PATH (or taken from --sigma-from).
     """
     with input_errors():
-        params = metric_params(window, t0, lam)
+        length = parse_window(window)
         mapping = parse_field_map(field_map)
         sources = read_sources(paths, mapping, episodes_meta)
+        params = metric_params(length.in_steps(sources.control_hz), t0, lam)
         if sigma_from is None and not (sources.labels.ok & sources.labels.full_observation).any():
             raise InputError(
                 f"none of the {len(sources.labels.ok)} episodes of {', '.join(map(str, paths))} is an ok "

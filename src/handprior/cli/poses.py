@@ -64,6 +64,15 @@ def _write(poses: PoseSet, path: Path) -> None:
     _say(f"wrote {len(poses)} poses to {path}")
 
 
+def _write_default_set(poses: PoseSet, path: Path) -> None:
+    """Write the 17-pose set and show |teleop_default − right_sim| per right-arm joint."""
+    from handprior.poses.defaults import teleop_contrast
+
+    _write(poses, path)
+    contrast = ", ".join(f"{joint} {value:.3f}" for joint, value in teleop_contrast(poses).items())
+    _say(f"|teleop_default − right_sim| per right-arm joint (rad): {contrast}")
+
+
 def _parse_joints(spec: str) -> list[int] | None:
     if spec.strip().lower() == "auto":
         return None
@@ -139,7 +148,7 @@ def build(
         if not regenerate and not from_dataset:
             if inputs_out is not None:
                 raise InputError("--inputs-out needs --regenerate or --from-dataset")
-            _write(defaults.shipped_default_set(), out_path)
+            _write_default_set(defaults.shipped_default_set(), out_path)
             return
         simulator = _simulator()
         if regenerate:
@@ -164,7 +173,7 @@ def build(
             if kept:
                 err.print(f"roles {', '.join(kept)}: the built-in first frames", highlight=False)
         poses = defaults.derive_default_set(inputs, simulator.problems)
-        _write(poses, out_path)
+        _write_default_set(poses, out_path)
         if inputs_out is not None:
             from handprior.poses.initial_states import save_initial_states
 
@@ -291,6 +300,29 @@ def pca(
             title = f"PCA ({space}) fitted on the pose set itself ({fit.n_samples} poses; no --dataset given)"
         png, json_path = save_pose_map(pose_map(poses, fit, fit_on, means, names), out_path, title)
     _say(f"wrote {png} and {json_path}")
+
+
+# -- render -----------------------------------------------------------------------------------------------------
+
+
+@poses_app.command()
+def render(
+    poses_file: Path = typer.Argument(..., metavar="POSES", help="Pose file."),
+    select: Optional[str] = typer.Option(None, help="Comma-separated pose names (default: all)."),
+    size: int = typer.Option(256, min=32, help="Picture height and width per pose, pixels."),
+    out_path: Path = typer.Option(Path("poses.png"), "--out", help="PNG to write (the paper's Fig. 1 grid)."),
+) -> None:
+    """A labelled grid of the poses rendered from one fixed viewpoint (the paper's Fig. 1), as a PNG."""
+    from handprior.sim.pose_grid import pose_grid_png
+
+    with input_errors():
+        poses = _load(poses_file)
+        names = [n.strip() for n in select.split(",") if n.strip()] if select else list(poses)
+        chosen = {name: _pose(poses, name, poses_file).values for name in names}
+        png = pose_grid_png(chosen, size, f"{len(chosen)} start poses of {poses_file.name}")
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        out_path.write_bytes(png)
+    _say(f"wrote {out_path}")
 
 
 # -- swap -------------------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import numpy as np
 
 from handprior import __version__, fileio
 from handprior.metrics.cells import MetricsResult, metrics_document
+from handprior.metrics.handprior_score import RaggedSteps
 from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.report import analyses, drilldown, figures, html, tables
@@ -29,7 +30,10 @@ from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.runs import read_representations
 from handprior.report.sensitivity import build_section as pose_sensitivity
 from handprior.report.study import Study, StudyError, read_pca_map
+from handprior.report.paper_figures import fig1_section
+from handprior.report.paper_tables import table1_section, table2_section
 from handprior.report.verdict_sections import findings_section, reading_section
+from handprior.report.window_curve import window_curve_section
 from handprior.sources import RunRecords, read_runs
 from handprior.vocabulary import REPRESENTATION_NAMES, STAGES, STATUSES
 
@@ -47,10 +51,12 @@ class ReportFiles:
 class Context:
     """The report's inputs and the analyses that several sections share (each computed once)."""
 
-    def __init__(self, result: MetricsResult, control_hz: float | None, runs: list[RunRecords], study: Study):
+    def __init__(self, result: MetricsResult, control_hz: float | None, runs: list[RunRecords], study: Study,
+                 steps: RaggedSteps | None = None):
         self.result, self.control_hz, self.runs, self.study = result, control_hz, runs, study
         self.out: Path | None = None
         """Where the page is written (set by :func:`build_report`)."""
+        self.steps = steps  # the episodes' steps in the sources' order (sections that recompute the metrics)
         self.labels = result.labels
         pose_order = [pose for run in runs for pose in run.manifest.get("poses", {})]
         self.cells = Cells(result, list(dict.fromkeys(pose_order)))
@@ -99,13 +105,15 @@ class Context:
 
 
 def build_report(paths: list[Path], result: MetricsResult, control_hz: float | None, study: Study, out: Path,
-                 on_section: Callable[[str], None] | None = None, runs: list[RunRecords] | None = None) -> ReportFiles:
+                 on_section: Callable[[str], None] | None = None, runs: list[RunRecords] | None = None,
+                 steps: RaggedSteps | None = None) -> ReportFiles:
     """Write ``out`` (HTML) and ``out`` with suffix ``.json``; ``StudyError`` when the study names something the
     runs lack. ``runs``: the PATHs' records as :func:`handprior.sources.load_sources` returned them (read again
-    from ``paths`` when not given)."""
+    from ``paths`` when not given); ``steps`` (those ``result`` was computed from) lets sections recompute the
+    metrics."""
     check_report_path(out)
     runs = read_runs(paths) if runs is None else runs
-    context = Context(result, control_hz, runs, study)
+    context = Context(result, control_hz, runs, study, steps)
     context.out = Path(out)  # sections that write beside the page (drill-down videos) need to know where
     check_study(study, context.cells)
     sections = []
@@ -313,7 +321,7 @@ def _transfer(c: Context) -> html.Section:
 
 
 def _wrist_masks(c: Context) -> html.Section:
-    title = "Wrist-camera masks (Fig. 7)"
+    title = "Wrist-camera masks (Fig. 6)"
     rows, curves = c.masks, c.curves
     if not rows and not curves:
         return _unavailable("wrist_masks", title, "No wrist-mask condition and no representation rows in the runs "
@@ -471,9 +479,9 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
     return html.Section(section_id, title, html.missing(reason), {"note": reason}, available=False)
 
 
-SECTIONS = (_overview, findings_section, reading_section, _success, _hand_prior, _pose_groups, _behaviour,
-            _interventions, _transfer, _wrist_masks, _pca, _diversification, _augmentation, _stages, drilldown.section, _manifests,
-            pose_sensitivity)
+SECTIONS = (_overview, findings_section, reading_section, table1_section, table2_section, fig1_section, _success,
+            _hand_prior, window_curve_section, _pose_groups, _behaviour, _interventions, _transfer, _wrist_masks, _pca,
+            _diversification, _augmentation, _stages, drilldown.section, _manifests, pose_sensitivity)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 
 ::
 
-    {"title": str, "quick": bool, "pca_png": path, "pca_json": path,
+    {"title": str, "quick": bool, "pca_png": path, "pca_json": path, "poses_png": path,
      "main_episodes": [lo, hi],
      "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
      "wrist": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
@@ -116,6 +116,7 @@ class Study:
     pca_png: Path | None = None
     pca_json: Path | None = None
     main_episodes: EpisodeRange | None = None
+    poses_png: Path | None = None
     diversification: Diversification | None = None
     wrist: Diversification | None = None
     augmentation: Augmentation | None = None
@@ -135,7 +136,7 @@ class SensitivityFiles:
     sweep: Path | None = None
 
 
-_KEYS = ("title", "quick", "pca_png", "pca_json", "main_episodes", "diversification", "wrist", "augmentation",
+_KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "main_episodes", "diversification", "wrist", "augmentation",
          "swap", "wrist_masks", "sensitivity", "notes")
 
 
@@ -156,6 +157,7 @@ def load_study(path: str | Path) -> Study:
         pca_png=fields.path("pca_png", path.parent),
         pca_json=fields.path("pca_json", path.parent),
         main_episodes=fields.episodes("main_episodes"),
+        poses_png=fields.path("poses_png", path.parent),
         diversification=fields.nested("diversification", _diversification),
         wrist=fields.nested("wrist", _diversification),
         augmentation=fields.nested("augmentation", _augmentation),
@@ -295,6 +297,16 @@ def read_pca_map(study: Study) -> tuple[bytes | None, dict | None]:
             raise StudyError(f"{study.path}: pca_json {study.pca_json} is not a {PCA_SCHEMA} document with points "
                              "{name, kind, pc1, pc2}")
     return png, doc
+
+
+def read_png(study: Study, key: str) -> bytes | None:
+    """The PNG a study key names (``poses_png``: ``handprior poses render``'s grid), ``None`` when it names none."""
+    if getattr(study, key) is None:
+        return None
+    png = _read_bytes(study, key)
+    if not png.startswith(PNG_SIGNATURE):
+        raise StudyError(f"{study.path}: {key} {getattr(study, key)} is not a PNG file")
+    return png
 
 
 def _read_bytes(study: Study, key: str) -> bytes:
