@@ -37,6 +37,7 @@ def test_probes_follow_the_measurements():
     assert picks["weakest_pose"] == "c"  # lowest success of the H policy; the tie goes to the larger |H_prior|
 
 
+@pytest.mark.slow  # every step of the study (five trainings, the paper's swaps, sweeps): ~8 min on 2 cores
 def test_tiny_demo_runs_every_step_and_writes_a_report_that_opens(tmp_path):
     sizes = tmp_path / "sizes.json"
     sizes.write_text(json.dumps(TINY))

@@ -53,7 +53,8 @@ def test_a_refused_point_keeps_its_reason_and_the_rest_are_checked():
 def test_sweep_refuses_infeasible_points_and_draws_both_heat_maps(monkeypatch, tmp_path):
     monkeypatch.setattr(_common.err, "width", 10_000)
     out = tmp_path / "sweep"
-    # ±1.2 rad of R3 around teleop_default leaves the elbow's lower limit: those points are refused, the rest run.
+    # +1.2 rad of R3 from teleop_default (elbow at 1.50 rad) leaves the elbow's upper limit (2.09 rad): those points
+    # are refused, naming the joint; the rest run.
     result = RUNNER.invoke(app, ["sweep", "--policy", "scripted", "--joints", "R3,R5", "--base", "teleop_default",
                                  "--grid", "3x2", "--span", "1.2", "--episodes", "1", "--max-steps", "20",
                                  "--cameras", "cam_high", "--image-size", "32", "--workers", "1", "--out", str(out)])
@@ -62,8 +63,8 @@ def test_sweep_refuses_infeasible_points_and_draws_both_heat_maps(monkeypatch, t
     refused = [p for p in doc["points"] if "refused" in p]
     evaluated = [p for p in doc["points"] if "refused" not in p]
     assert refused and evaluated
-    assert all("right_elbow_joint (R3)" in p["refused"] for p in refused if p["col"] == 0)
+    assert all("right_elbow_joint (R3)" in p["refused"] for p in refused if p["col"] == 2)
     assert all(p["n"] == 2 and p["success_rate"] == 0.0 for p in evaluated)  # 20 steps: nobody finishes
-    assert "refused sweep_r0_c0: right_elbow_joint (R3)" in result.stderr
+    assert "refused sweep_r0_c2: right_elbow_joint (R3)" in result.stderr
     for name in ("success.png", "h_prior.png"):
         assert (out / name).read_bytes().startswith(b"\x89PNG")

@@ -102,7 +102,7 @@ def _evaluate(plan, run: Path, workers: int, status: str) -> None:
     bar = progress()
     ids: dict[str, int] = {}
 
-    def on_start(pending: int, skipped: int) -> None:
+    def on_start(summary, pending: int) -> None:
         ids["eval"] = bar.add_task("sweep", total=pending, status=status)
         bar.start()
 

@@ -28,9 +28,10 @@ ENCODER = "libx264"
 PIX_FMT = "yuv420p"
 CRF = 16
 """x264 constant rate factor: lower is higher fidelity. 16 keeps 128 px renders visually lossless."""
-PRESET = "veryfast"
-"""x264 speed preset. Measured on 125 frames of 64 px: "veryfast" takes 0.25 ms of CPU per frame against 0.47 ms for
-"fast", at the same PSNR and file size (at this CRF the presets differ in speed, not fidelity)."""
+PRESET = "fast"
+"""x264 speed preset. "veryfast" takes 0.25 ms of CPU per frame against 0.47 ms for "fast" on 125 frames of 64 px,
+but on rendered wrist frames its mean error exceeds the dataset's fidelity bound (3.27 > 3.0 grey levels,
+tests/test_video.py), so datasets keep "fast"."""
 KEYFRAME_INTERVAL_S = 1.0
 """At most this many seconds between keyframes (plus every file starts with one)."""
 def fps_fraction(fps: float) -> Fraction:

@@ -80,8 +80,11 @@ def curve_figure(points: list[CurvePoint], chosen: int, control_hz: float | None
 
 def window_curve_section(c) -> html.Section:
     """The sweep for the report's :class:`~handprior.report.build.Context` (needs its steps)."""
-    if c.steps is None or not any(g.group == DIAGNOSTIC_GROUP for g in c.result.groups):
-        reason = "No diagnostic pose in the runs." if c.steps is not None else "The report was built without steps."
+    scored = bool((c.result.labels.ok & c.result.labels.full_observation).any())
+    if c.steps is None or not scored or not any(g.group == DIAGNOSTIC_GROUP for g in c.result.groups):
+        reason = ("The report was built without steps." if c.steps is None else
+                  "No full-observation episode is ok, so there is nothing to score." if not scored else
+                  "No diagnostic pose in the runs.")
         return html.Section("window_curve", TITLE, html.missing(reason), {"note": reason}, available=False)
     chosen = c.result.params.window
     points = window_sweep(c.result, c.steps, (*SWEEP_STEPS, chosen))
