@@ -249,11 +249,16 @@ class Demo:
             swaps = self.out / "poses" / f"paper_{name}.json"
             if joints is None:  # the paper's "four arm joints with the largest absolute position differences"
                 joints = ["--joints", ",".join(self._most_divergent_arm_joints(base, source, 4))]
+            skipped = self.out / ".steps" / f"paper_swap_{name}.skipped"
+            if skipped.exists():  # decided once, like the picks: a resume does not try again
+                self.log(f"[skip] paper intervention {name}: {skipped.read_text().strip()}")
+                continue
             try:
                 self._step(f"paper_swap_{name}", ["poses", "swap", "--base", base, "--source", source, *joints,
                                                   "--both-directions", "--poses", self.poses, "--out", swaps])
             except DemoStepFailed as exc:
                 # Poses derived from small datasets can admit no feasible swap; the shipped ones do.
+                fileio.write_text(skipped, f"{exc}\n")
                 self.log(f"[skip] paper intervention {name}: {exc}")
                 continue
             self._step(f"eval_paper_{name}", [
