@@ -86,3 +86,8 @@ STATUSES = ("ok", *POLICY_FAULTS, *INFRASTRUCTURE_FAULTS, "infeasible_pose")
 STAGES = ("reach", "transport", "release", "lift", "done")
 """Task stages in order; an episode's ``stage`` is the furthest reached (``done``: the apple rests on the
 plate and the arm is lifted)."""
+
+# --- checkpoint files -----------------------------------------------------------------------------------
+
+MIXTURE_FILE = "mixture.json"
+"""A built-in checkpoint's training mixture (written by training, read by the report's Table II)."""

@@ -34,12 +34,11 @@ from torch import nn
 
 from handprior import fileio
 from handprior.embodiment import DOF
-from handprior.vocabulary import CAMERAS, HIGH_CAMERA
+from handprior.vocabulary import CAMERAS, HIGH_CAMERA, MIXTURE_FILE
 
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 NORMALIZATION_FILE = "normalization.json"
-MIXTURE_FILE = "mixture.json"
 CONFIG_SCHEMA = "handprior.builtin_policy/1"
 NORMALIZATION_SCHEMA = "handprior.normalization/1"
 OBSERVATION_TASK = "task"

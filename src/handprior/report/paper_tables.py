@@ -15,11 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from handprior.report import html
+from handprior.vocabulary import MIXTURE_FILE
 
 BUILTIN_PREFIX = "builtin:"
-MIXTURE_FILE = "mixture.json"
-"""The checkpoint's mixture file, as ``handprior.policies.builtin.MIXTURE_FILE`` writes it (the report may not import
-the policies; the name belongs in the shared vocabulary once it exists)."""
 TABLE1_TITLE = "Training datasets and observation configurations (Table I)"
 TABLE2_TITLE = "Training configurations (Table II)"
 
