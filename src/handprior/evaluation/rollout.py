@@ -6,6 +6,12 @@ that many rows of the returned chunk. A policy that returns a non-finite target 
 (``connection_lost``) or takes longer than ``query_timeout_s`` (``timeout``) ends its episode with that status
 and the reason; an infeasible start pose is ``infeasible_pose``. Nothing here raises for a policy's fault.
 
+A worker may step several episodes side by side (``eval --envs-per-worker K``): each is an :class:`Episode`
+with its own env and policy instance, and :func:`step_episodes` sends one batched query per policy and control
+round for all of them (:func:`query_batch`). An episode's result does not depend on its companions: it equals
+the same episode run alone, row for row and step for step (as long as the policy's batch method returns what
+``act`` would).
+
 The query timeout is enforced twice: here by ``SIGALRM`` raising an exception a policy's ``except Exception``
 cannot catch, and from outside the worker process by the process pool (``handprior.evaluation.backends``),
 which kills a worker whose announced query deadline has passed — a policy stuck in native code or swallowing
@@ -24,7 +30,7 @@ import threading
 import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -135,11 +141,12 @@ def query_timeout_reason(seconds: float) -> str:
     return f"policy query did not return within the query timeout of {seconds:g} s"
 
 
-def _query(policy, observation, settings: RolloutSettings, announce: Announce | None) -> np.ndarray:
-    """One policy query, validated: an array of at least ``steps_per_query`` rows of 28 finite targets."""
+def _call(ask: Callable[[], Any], settings: RolloutSettings, announce: Announce | None) -> Any:
+    """Run one (possibly batched) policy query under the query deadline, turning its faults into
+    :class:`_EpisodeFault`."""
     try:
         with _deadline(settings.query_timeout_s, announce):
-            chunk = policy.act(observation)
+            return ask()
     except _QueryTimeout:
         raise _EpisodeFault("timeout", query_timeout_reason(settings.query_timeout_s)) from None
     except PolicyTimeout as exc:  # the policy's own (e.g. a server's socket) timeout: its message says which
@@ -148,6 +155,10 @@ def _query(policy, observation, settings: RolloutSettings, announce: Announce | 
         raise _EpisodeFault("connection_lost", f"{type(exc).__name__}: {exc}") from None
     except Exception as exc:  # a user's policy may raise anything; the run must go on
         raise _EpisodeFault("policy_error", f"{type(exc).__name__}: {exc}") from None
+
+
+def _validated(chunk, settings: RolloutSettings) -> np.ndarray:
+    """The rows to execute of a chunk: an array of at least ``steps_per_query`` rows of 28 finite targets."""
     try:
         chunk = np.asarray(chunk, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -164,6 +175,45 @@ def _query(policy, observation, settings: RolloutSettings, announce: Announce | 
     return executed
 
 
+def _query_one(policy, observation, settings: RolloutSettings, announce: Announce | None):
+    try:
+        return _validated(_call(lambda: policy.act(observation), settings, announce), settings)
+    except _EpisodeFault as fault:
+        return fault
+
+
+def query_batch(policies: Sequence, observations: Sequence, settings: RolloutSettings,
+                announce: Announce | None = None) -> list:
+    """One query for several episodes of the same policy (``policies[i]`` is episode i's instance, reset for
+    it): one outcome per observation, the rows to execute or the fault that ends that episode.
+
+    A policy class with a batch method (:class:`~handprior.policies.base.BatchPolicy`) answers all of them at
+    once; others are asked one by one (each under its own deadline). A batched query that times out or loses
+    its connection fails every episode in it (a transient fault, re-run on resume); one that raises anything
+    else is asked again one by one, so that the fault lands on the episode whose observation caused it.
+    """
+    batch = getattr(type(policies[0]), "act_batch", None)
+    if len(policies) == 1 or not callable(batch):
+        return [_query_one(p, o, settings, announce) for p, o in zip(policies, observations)]
+    try:
+        chunks = _call(lambda: list(batch(policies, observations)), settings, announce)
+    except _EpisodeFault as fault:
+        if fault.status == "policy_error":
+            return [_query_one(p, o, settings, announce) for p, o in zip(policies, observations)]
+        return [fault] * len(policies)
+    if len(chunks) != len(observations):
+        fault = _EpisodeFault("bad_shape", f"act_batch returned {len(chunks)} chunks for {len(observations)} "
+                                           "observations")
+        return [fault] * len(policies)
+    outcomes = []
+    for chunk in chunks:
+        try:
+            outcomes.append(_validated(chunk, settings))
+        except _EpisodeFault as fault:
+            outcomes.append(fault)
+    return outcomes
+
+
 def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> None:
     for mask, obs in [(NO_MASK, observation)] + [(m, mask_observation(observation, m)) for m in WRIST_MASKS]:
         for name, value in policy.representations(obs).items():
@@ -173,87 +223,135 @@ def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> 
             rows["values"].append(np.asarray(value, dtype=np.float32).ravel())
 
 
+class Episode:
+    """One episode in progress: its env (wrist-masked for a mask condition), its policy instance and its logs.
+
+    Construction resets the env and the policy (an infeasible start pose or a failing reset ends the episode at
+    once). Then, until :attr:`done`: :meth:`observation` gives the next query's observation, the caller queries
+    the policy (:func:`query_batch`, possibly with other episodes), and :meth:`advance` executes the outcome.
+    :meth:`result` is the finished episode. A ``recorder``
+    (:class:`~handprior.evaluation.videos.EpisodeObserver`) sees every query's observation and step's info.
+    """
+
+    def __init__(self, task: EpisodeTask, policy, env, settings: RolloutSettings, recorder=None) -> None:
+        self.task, self.policy, self.settings, self.recorder = task, policy, settings, recorder
+        self.base_env = env
+        self.env = WristMask(env, task.wrist_mask) if task.wrist_mask is not None else env
+        self.started = time.perf_counter()
+        self.policy_time = 0.0
+        self.q_log: list[np.ndarray] = []
+        self.a_log: list[np.ndarray] = []
+        wants_reps = (
+            settings.representations
+            and task.condition == NO_CONDITION
+            and callable(getattr(policy, "representations", None))
+            and any(c in settings.cameras for c in WRIST_CAMERAS)
+        )
+        self.reps: dict[str, list] | None = {"t": [], "mask": [], "name": [], "values": []} if wants_reps else None
+        self.status, self.error = "ok", ""
+        self.apple_start: list[float] | None = None
+        self.done = False
+        try:
+            try:
+                self._obs, reset_info = self.env.reset(
+                    seed=task.seed, options={"pose": list(task.pose_values), "apple_location": task.apple_location}
+                )
+                self.apple_start = [float(x) for x in reset_info["apple_position"]]
+            except InfeasiblePoseError as exc:
+                raise _EpisodeFault("infeasible_pose", str(exc)) from None
+            try:
+                _reset_policy(policy, task.seed)
+            except Exception as exc:
+                raise _EpisodeFault("policy_error", f"reset failed: {type(exc).__name__}: {exc}") from None
+        except _EpisodeFault as fault:
+            self._end(fault)
+
+    def observation(self) -> dict[str, Any]:
+        """The observation of the next query, with the policy contract's instruction."""
+        obs = {**self._obs, "task": self.base_env.task}
+        if self.recorder is not None:
+            self.recorder.observe(self.base_env.elapsed_steps, obs)
+        return obs
+
+    def advance(self, observation: dict[str, Any], outcome, query_time_s: float) -> None:
+        """Execute a query's outcome for ``observation`` (its rows, or the fault that ends the episode);
+        ``query_time_s`` is this episode's share of the query's wall time."""
+        tick = time.perf_counter()
+        try:
+            if isinstance(outcome, _EpisodeFault):
+                raise outcome
+            if self.reps is not None:
+                try:
+                    _representation_rows(self.policy, observation, self.base_env.elapsed_steps, self.reps)
+                except Exception as exc:
+                    raise _EpisodeFault("policy_error", f"representations: {type(exc).__name__}: {exc}") from None
+        except _EpisodeFault as fault:
+            self._end(fault)
+            return
+        finally:
+            self.policy_time += query_time_s + time.perf_counter() - tick
+        for action in outcome:
+            self.q_log.append(self.base_env.joint_positions)
+            self.a_log.append(self.base_env.embodiment.clip(action))
+            self._obs, _, terminated, truncated, info = self.env.step(action)
+            if self.recorder is not None:
+                self.recorder.step(info)
+            if terminated or truncated or self.base_env.elapsed_steps >= self.settings.max_steps:
+                self.done = True
+                return
+
+    def _end(self, fault: _EpisodeFault) -> None:
+        self.status, self.error, self.done = fault.status, fault.reason, True
+
+    def result(self) -> EpisodeResult:
+        """The finished episode's row (with its label, unless the start pose was infeasible) and steps."""
+        row = episode_row(self.task, self.status, self.error, len(self.q_log), self.apple_start,
+                          time.perf_counter() - self.started, self.policy_time)
+        if self.status != "infeasible_pose":
+            label = self.base_env.episode_label()
+            row.update(
+                success=bool(label.success),
+                stage=label.stage,
+                hand=label.hand,
+                wrong_hand=bool(label.wrong_hand),
+                bimanual_indecision=bool(label.bimanual_indecision),
+            )
+        empty = np.zeros((0, DOF), dtype=np.float32)
+        steps = {
+            "q": np.asarray(self.q_log, dtype=np.float32) if self.q_log else empty,
+            "a": np.asarray(self.a_log, dtype=np.float32) if self.a_log else empty,
+        }
+        reps = self.reps if self.reps and self.reps["t"] else None
+        return EpisodeResult(row=row, steps=steps, reps=reps)
+
+
+def step_episodes(episodes: Sequence[Episode], settings: RolloutSettings, announce: Announce | None = None) -> None:
+    """One control round: every running episode queries its policy — one batched query per policy
+    (:func:`query_batch`) — and executes the returned rows (``steps_per_query`` control steps)."""
+    by_policy: dict[str, list[Episode]] = {}
+    for episode in episodes:
+        if not episode.done:
+            by_policy.setdefault(episode.task.policy, []).append(episode)
+    for group in by_policy.values():
+        tick = time.perf_counter()
+        observations = [episode.observation() for episode in group]
+        outcomes = query_batch([episode.policy for episode in group], observations, settings, announce)
+        share = (time.perf_counter() - tick) / len(group)
+        for episode, observation, outcome in zip(group, observations, outcomes):
+            episode.advance(observation, outcome, share)
+
+
 def run_episode(
     task: EpisodeTask, policy, env, settings: RolloutSettings, announce: Announce | None = None, recorder=None
 ) -> EpisodeResult:
     """Run ``task`` with ``policy`` in ``env`` (a :class:`~handprior.sim.env.PickAppleEnv` whose
-    ``render_every`` equals ``settings.steps_per_query``); ``announce`` receives each query's deadline; a
-    ``recorder`` (:class:`~handprior.evaluation.videos.EpisodeObserver`) sees every query's observation and step's
-    info."""
-    base_env = env
-    mask = task.wrist_mask
-    if mask is not None:
-        env = WristMask(base_env, mask)
-    started = time.perf_counter()
-    policy_time = 0.0
-    q_log: list[np.ndarray] = []
-    a_log: list[np.ndarray] = []
-    reps: dict[str, list] | None = None
-    wants_reps = (
-        settings.representations
-        and task.condition == NO_CONDITION
-        and callable(getattr(policy, "representations", None))
-        and any(c in settings.cameras for c in WRIST_CAMERAS)
-    )
-    if wants_reps:
-        reps = {"t": [], "mask": [], "name": [], "values": []}
-    status, error = "ok", ""
-    label = None
-    apple_start = None
-    try:
-        try:
-            obs, reset_info = env.reset(
-                seed=task.seed, options={"pose": list(task.pose_values), "apple_location": task.apple_location}
-            )
-            apple_start = [float(x) for x in reset_info["apple_position"]]
-        except InfeasiblePoseError as exc:
-            raise _EpisodeFault("infeasible_pose", str(exc)) from None
-        try:
-            _reset_policy(policy, task.seed)
-        except Exception as exc:
-            raise _EpisodeFault("policy_error", f"reset failed: {type(exc).__name__}: {exc}") from None
-        done = False
-        while not done:
-            t = base_env.elapsed_steps
-            tick = time.perf_counter()
-            obs = {**obs, "task": base_env.task}  # the policy contract's instruction
-            if recorder is not None:
-                recorder.observe(t, obs)
-            chunk = _query(policy, obs, settings, announce)
-            if reps is not None:
-                try:
-                    _representation_rows(policy, obs, t, reps)
-                except Exception as exc:
-                    raise _EpisodeFault("policy_error", f"representations: {type(exc).__name__}: {exc}") from None
-            policy_time += time.perf_counter() - tick
-            for action in chunk:
-                q_log.append(base_env.joint_positions)
-                a_log.append(base_env.embodiment.clip(action))
-                obs, _, terminated, truncated, info = env.step(action)
-                if recorder is not None:
-                    recorder.step(info)
-                if terminated or truncated or base_env.elapsed_steps >= settings.max_steps:
-                    done = True
-                    break
-    except _EpisodeFault as fault:
-        status, error = fault.status, fault.reason
-    if status != "infeasible_pose":
-        label = base_env.episode_label()
-    row = episode_row(task, status, error, len(q_log), apple_start, time.perf_counter() - started, policy_time)
-    if label is not None:
-        row.update(
-            success=bool(label.success),
-            stage=label.stage,
-            hand=label.hand,
-            wrong_hand=bool(label.wrong_hand),
-            bimanual_indecision=bool(label.bimanual_indecision),
-        )
-    empty = np.zeros((0, DOF), dtype=np.float32)
-    steps = {
-        "q": np.asarray(q_log, dtype=np.float32) if q_log else empty,
-        "a": np.asarray(a_log, dtype=np.float32) if a_log else empty,
-    }
-    return EpisodeResult(row=row, steps=steps, reps=reps if reps and reps["t"] else None)
+    ``render_every`` equals ``settings.steps_per_query``) alone; ``announce`` receives each query's deadline; a
+    ``recorder`` (:class:`~handprior.evaluation.videos.EpisodeObserver`) sees every query's observation and
+    step's info."""
+    episode = Episode(task, policy, env, settings, recorder)
+    while not episode.done:
+        step_episodes([episode], settings, announce)
+    return episode.result()
 
 
 def episode_row(
