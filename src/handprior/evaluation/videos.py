@@ -34,16 +34,15 @@ from pathlib import Path
 from typing import Any, Mapping, Protocol
 
 from handprior import fileio
-from handprior.evaluation.grid import EpisodeTask
 from handprior.evaluation.store import VIDEO_DIR, video_path
-from handprior.evaluation.rollout import Announce, EpisodeResult, RolloutSettings, run_episode
+from handprior.evaluation.rollout import RolloutSettings
 
 NO_FRAMES_STATUSES = ("infeasible_pose",)
 """Statuses whose episodes never rendered a frame."""
 
 
 class EpisodeObserver(Protocol):
-    """Sees every policy query's observation and every step's info of one episode (``run_episode``'s observer)."""
+    """Sees every policy query's observation and every step's info of one episode (an :class:`~handprior.evaluation.rollout.Episode`'s observer)."""
 
     def observe(self, t: int, observation: Mapping[str, Any]) -> None: ...
 
@@ -59,18 +58,6 @@ class Recording(Protocol):
     """K: episodes per cell kept besides the failure and wrong-hand examples."""
 
     def recorder(self, env, settings: RolloutSettings) -> EpisodeObserver: ...
-
-
-def run_recorded_episode(task: EpisodeTask, policy, env, settings: RolloutSettings, recording: Recording,
-                         announce: Announce | None = None) -> EpisodeResult:
-    """:func:`~handprior.evaluation.rollout.run_episode` with a recorder: the result carries the episode's MP4
-    in ``extra["video"]`` when it is a candidate."""
-    recorder = recording.recorder(env, settings)
-    result = run_episode(task, policy, env, settings, announce, recorder)
-    video = recorder.finish(result.row, result.steps, recording.per_cell)
-    if video is not None:
-        result.extra["video"] = video
-    return result
 
 
 def is_candidate(row: Mapping[str, Any], per_cell: int) -> bool:
