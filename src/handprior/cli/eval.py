@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import List, Optional
 
@@ -41,6 +42,11 @@ def eval_command(
         "condition of the base pose named in its provenance."
     ),
     workers: int = typer.Option(0, "--workers", help="Worker processes (default 0: one per CPU core)."),
+    envs_per_worker: int = typer.Option(
+        1, "--envs-per-worker", help="Episodes each worker steps side by side, with one batched policy query per "
+        "control round (a GR00T server gets one request for all of them). Episodes are identical for every value; "
+        "local backend only."
+    ),
     backend: str = typer.Option("local", "--backend", help="local (process pool) or ray."),
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster address (default: start Ray locally)."),
     seed: int = typer.Option(0, "--seed", help="Base seed of episode seeds and execution order."),
@@ -90,6 +96,9 @@ def eval_command(
             raise ValueError(f"--query-timeout must be a positive number of seconds, got {query_timeout:g}")
         if workers < 0:
             raise ValueError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
+        if envs_per_worker < 1 or (envs_per_worker > 1 and backend != "local"):
+            raise ValueError(f"--envs-per-worker must be 1 or more (more than 1 on the local backend only), "
+                             f"got {envs_per_worker}")
         if retry_failed and no_retry:
             raise ValueError("--retry-failed and --no-retry contradict each other; give one")
         if out.exists() and not out.is_dir():
@@ -121,7 +130,8 @@ def eval_command(
     from handprior.rollout_video import RolloutVideo
 
     recording = RolloutVideo(record_video) if record_video else None
-    pool = WorkerPool(worker_context(settings, specs, recording), n_workers) if backend == "local" else None
+    context = replace(worker_context(settings, specs, recording), envs_per_worker=envs_per_worker)
+    pool = WorkerPool(context, n_workers) if backend == "local" else None
     try:
         with input_errors():
             embodiment = load_embodiment()

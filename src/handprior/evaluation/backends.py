@@ -10,7 +10,8 @@ import multiprocessing
 import os
 import signal
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any, Iterator
 
@@ -35,12 +36,14 @@ def default_workers() -> int:
 
 @dataclass
 class _Worker:
-    """One pool process, its end of the task pipe, and the deadline it announces for its current query."""
+    """One pool process, its end of the task pipe, the deadline it announces for its current query, and the
+    tasks it holds (up to ``envs_per_worker``; exactly one while it re-runs a task alone)."""
 
     process: multiprocessing.process.BaseProcess
     connection: Connection
     deadline: Any
-    task: EpisodeTask | None = None
+    tasks: list[EpisodeTask] = field(default_factory=list)
+    alone: bool = False
     used: bool = False
 
 
@@ -86,6 +89,11 @@ class WorkerPool:
     as ``worker_crashed`` with the exit code; a worker whose announced query deadline passed by more than
     :data:`TIMEOUT_GRACE_S` (a policy stuck in native code, or one that swallows the in-process alarm) is
     killed, replaced, and its episode recorded as ``timeout``. The run goes on either way.
+
+    Each worker holds up to ``context.envs_per_worker`` episodes. When one holding several dies or is killed,
+    which of them caused it is unknown: each of them is run again *alone* on a worker (after the others
+    drained), so only the episode that crashes on its own is recorded, and its companions complete as they
+    would have (episodes are deterministic given their seed).
     """
 
     def __init__(self, context: worker.WorkerContext, workers: int):
@@ -99,29 +107,29 @@ class WorkerPool:
 
     def run(self, tasks: list[EpisodeTask]) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
         """Run ``tasks``; yields ``(task, result)`` in completion order."""
-        pool, queue = self._workers, iter(tasks)
+        pool, queue, suspects = self._workers, deque(tasks), deque()
+        capacity, timeout_s = self.context.envs_per_worker, self.context.settings.query_timeout_s
         for w in pool:
-            _assign(w, queue)
-        while any(w.task is not None for w in pool):
-            busy = [w for w in pool if w.task is not None]
+            _assign(w, queue, suspects, capacity)
+        while any(w.tasks for w in pool):
+            busy = [w for w in pool if w.tasks]
             ready = set(wait([w.connection for w in busy] + [w.process.sentinel for w in busy], timeout=0.2))
             for i, w in enumerate(pool):
-                if w.task is None:
+                if not w.tasks:
                     continue
-                task, result = w.task, _outcome(w, ready, self.context.settings.query_timeout_s)
-                if result is None:
-                    continue
-                if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episode
-                    pool[i] = w = self._start()
-                w.task = None
-                yield task, result
-                _assign(w, queue)
+                finished, lost = _collect(w, ready, timeout_s)
+                suspects.extend(lost)
+                if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episodes
+                    pool[i] = self._start()
+                yield from finished
+            for w in pool:
+                _assign(w, queue, suspects, capacity)
 
     def close(self) -> None:
         """Stop every worker: idle ones that ran episodes are asked to exit (their policies close their
         connections), the others are killed."""
         for w in self._workers:
-            if w.process.is_alive() and w.task is None and w.used:
+            if w.process.is_alive() and not w.tasks and w.used:
                 w.connection.send(None)
                 w.process.join(timeout=5)
             _stop(w)
@@ -152,34 +160,59 @@ TIMEOUT_GRACE_S = 2.0
 """How long past a query's deadline the pool waits for the in-process alarm before killing the worker."""
 
 
-def _assign(w: _Worker, queue: Iterator[EpisodeTask]) -> None:
-    w.task = next(queue, None)
-    if w.task is not None:
+def _assign(w: _Worker, queue: deque, suspects: deque, capacity: int) -> None:
+    """Top ``w`` up to ``capacity`` tasks from ``queue``; while tasks wait to be re-run alone (``suspects``),
+    workers drain instead, and an empty one takes a single suspect."""
+    if suspects:
+        if w.tasks:
+            return
+        w.tasks, w.alone = [suspects.popleft()], True
+        new = w.tasks
+    elif w.alone and w.tasks:
+        return
+    else:
+        w.alone = False
+        new = [queue.popleft() for _ in range(min(capacity - len(w.tasks), len(queue)))]
+        w.tasks += new
+    for task in new:
         w.used = True
         try:
-            w.connection.send(w.task)
+            w.connection.send(task)
         except OSError:  # it died since its last result: the next wait sees its sentinel and records the crash
-            pass
+            break
 
 
-def _outcome(w: _Worker, ready: set, timeout_s: float) -> EpisodeResult | None:
-    """The result of ``w``'s episode if it is over (finished, worker died, or query killed), else ``None``."""
-    task = w.task
+def _collect(w: _Worker, ready: set, timeout_s: float) -> tuple[list[tuple[EpisodeTask, EpisodeResult]], list]:
+    """The episodes ``w`` finished since the last look, and the tasks to re-run alone (those it held when it
+    died or was killed holding several); a lone task of a dead or killed worker is recorded as its fault."""
+    finished = []
     if w.connection in ready:
         try:
-            return w.connection.recv()
+            while w.connection.poll():
+                task, result = w.connection.recv()
+                w.tasks.remove(task)
+                finished.append((task, result))
         except (EOFError, OSError):  # died while sending: fall through to the crash
             pass
+        else:
+            if w.process.sentinel not in ready and w.process.is_alive():
+                return finished, []
     elif w.process.sentinel not in ready:
         deadline = w.deadline.value
         if not deadline or time.monotonic() < deadline + TIMEOUT_GRACE_S:
-            return None
+            return finished, []
         _stop(w)
-        return failed_before_start(
-            task, "timeout", f"{query_timeout_reason(timeout_s)}; its worker did not respond and was killed"
-        )
+        return _lost(w, finished, "timeout",
+                     f"{query_timeout_reason(timeout_s)}; its worker did not respond and was killed")
     code = _stop(w, grace_s=10.0)  # its pipe can close a moment before the process has exited
-    return failed_before_start(task, "worker_crashed", f"the worker process died during the episode ({describe_exit(code)})")
+    return _lost(w, finished, "worker_crashed", f"the worker process died during the episode ({describe_exit(code)})")
+
+
+def _lost(w: _Worker, finished: list, status: str, reason: str) -> tuple[list, list]:
+    held, w.tasks = w.tasks, []
+    if len(held) == 1:
+        return finished + [(held[0], failed_before_start(held[0], status, reason))], []
+    return finished, held
 
 
 def run_ray(
