@@ -22,6 +22,9 @@ layout gets that server's own complaint):
     pickle_npy      get_action replies with an object ndarray whose loading (with pickle) would create ``--marker``
     token=SECRET    like ok, but every request must carry api_token SECRET
 
+Batches: an N1.5 request whose state has rank 3 (``(B, 1, 7)``, video ``(B, 1, H, W, 3)``, B instructions) is
+answered with ``(B, k, 7)`` groups, as GR00T N1.5 does; N1.6 requests carry their batch axis B always.
+
 Every mode also answers a ``stats`` endpoint (not GR00T's) with ``{"get_action": N}``, the get_action requests
 received so far, so a test can count the client's requests.
 
@@ -121,14 +124,20 @@ def modality_config(nested: bool, cameras: list[str], marker: str = "__ModalityC
     }
 
 
-def _check_observation(video: dict, state: dict, language, cameras: list[str], batched: bool,
-                       expect_rgb: tuple[float, ...] | None = None) -> None:
-    lead = (1, 1) if batched else (1,)
+def _check_observation(video: dict, state: dict, language, cameras: list[str], nested: bool,
+                       expect_rgb: tuple[float, ...] | None = None) -> int | None:
+    """Check one request's observation; returns its batch size B, or ``None`` for an unbatched N1.5 request
+    (as GR00T N1.5 decides: a state of rank 3, ``(B, T, D)``, is a batch; N1.6 requests always have B)."""
     if sorted(video) != sorted(cameras):
         raise ValueError(f"expected cameras {sorted(cameras)}, got {sorted(video)}")
+    for name, value in [*video.items(), *state.items()]:
+        if not isinstance(value, np.ndarray):
+            raise ValueError(f"camera {name}: a {type(value).__name__}, not an image array" if name in video
+                             else f"state {name}: a {type(value).__name__}, not an array")
+    first = state[GROUPS[0]]
+    batch = first.shape[0] if nested or first.ndim == 3 else None
+    lead = (1,) if batch is None else (batch, 1)
     for name, image in video.items():
-        if not isinstance(image, np.ndarray):
-            raise ValueError(f"camera {name}: a {type(image).__name__}, not an image array")
         if image.dtype != np.uint8 or image.ndim != len(lead) + 3 or image.shape[: len(lead)] != lead:
             raise ValueError(f"camera {name}: bad image {image.dtype} {image.shape}")
         mean = image.reshape(-1, 3).mean(axis=0)
@@ -137,21 +146,25 @@ def _check_observation(video: dict, state: dict, language, cameras: list[str], b
     for group in GROUPS:
         if state[group].dtype != np.float32 or state[group].shape != (*lead, 7):
             raise ValueError(f"state {group}: bad array {state[group].dtype} {state[group].shape}")
-    task = language[0][0] if batched and isinstance(language[0], list) else language[0]
-    if not (isinstance(task, str) and task and (TASK is None or task == TASK) and language == ([[task]] if batched else [task])):
+    tasks = [t[0] if nested and isinstance(t, list) and len(t) == 1 else t for t in language]
+    expected = [[t] for t in tasks] if nested else tasks
+    if not (len(tasks) == (batch or 1) and language == expected
+            and all(isinstance(t, str) and t and (TASK is None or t == TASK) for t in tasks)):
         raise ValueError(f"unexpected task {language!r}")
+    return batch
 
 
 def _actions(state: dict) -> dict:
+    """Action groups ``(B, k, 7)``: each sample's state plus the group's offset plus STEP per row."""
     rows = STEP * np.arange(HORIZON, dtype=np.float32)[:, None]
-    return {group: (state[group].reshape(7) + OFFSETS[group] + rows).astype(np.float32) for group in GROUPS}
+    return {group: (state[group].reshape(-1, 1, 7) + OFFSETS[group] + rows).astype(np.float32) for group in GROUPS}
 
 
 def flat_action(data: dict, cameras: list[str], expect_rgb=None) -> dict:
     video = {key.removeprefix("video."): value for key, value in data.items() if key.startswith("video.")}
     state = {group: data[f"state.{group}"] for group in GROUPS}
-    _check_observation(video, state, data[LANGUAGE_KEY], cameras, batched=False, expect_rgb=expect_rgb)
-    return {f"action.{group}": chunk for group, chunk in _actions(state).items()}
+    batch = _check_observation(video, state, data[LANGUAGE_KEY], cameras, nested=False, expect_rgb=expect_rgb)
+    return {f"action.{group}": chunk if batch else chunk[0] for group, chunk in _actions(state).items()}
 
 
 def _imdecode_color(frame: bytes) -> np.ndarray:
@@ -177,7 +190,7 @@ def nested_action(data: dict, cameras: list[str], expect_rgb=None) -> list:
     def get_action(observation: dict, options: dict | None = None) -> list:
         video, state = observation["video"], observation["state"]
         _check_observation(video, state, observation["language"][LANGUAGE_KEY], cameras, True, expect_rgb)
-        return [{group: chunk[None] for group, chunk in _actions(state).items()}, {}]
+        return [_actions(state), {}]
 
     return get_action(**data)  # as N1.6's server calls its handler: a foreign key is Python's TypeError
 

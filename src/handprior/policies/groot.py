@@ -41,7 +41,7 @@ import os
 import re
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 import zmq
@@ -446,27 +446,33 @@ class GrootPolicy:
         return ("n1.6", "n1.5", "n1.5-obs") if nested else LAYOUTS
 
     def _get_action(self, layout: Layout, keys: _Keys, state: np.ndarray, images: dict[str, np.ndarray],
-                    task: str) -> dict[str, np.ndarray]:
-        """One ``get_action`` in ``layout``; the reply's action groups."""
+                    task: str | list[str]) -> dict[str, np.ndarray]:
+        """One ``get_action`` in ``layout``; the reply's action groups, ``(k, 7)`` each. A batch — ``state``
+        ``(B, 28)``, images ``(B, H, W, 3)``, ``task`` a list of B instructions — gets ``(B, k, 7)`` groups."""
+        batch = len(task) if isinstance(task, list) else None
         if layout == "n1.6":
             if not self._reset_sent:  # the episode began before the layout was known to be N1.6
                 self._call("reset", {"options": None})
                 self._reset_sent = True
+            lead = (lambda a: a[:, None]) if batch else (lambda a: a[None, None])
             nested = {
-                "video": {target: images[source][None, None] for source, target in keys.cameras.items()},
-                "state": {group: state[None, None, GROOT_GROUPS[group]] for group in keys.state_groups},
-                "language": {keys.language_key: [[task]]},
+                "video": {target: lead(images[source]) for source, target in keys.cameras.items()},
+                "state": {group: lead(state[..., GROOT_GROUPS[group]]) for group in keys.state_groups},
+                "language": {keys.language_key: [[t] for t in task] if batch else [[task]]},
             }
-            return self._nested_action(self._call("get_action", {"observation": nested, "options": None}))
+            reply = self._call("get_action", {"observation": nested, "options": None})
+            blocks = self._nested_action(reply, batch or 1)
+            return blocks if batch else {group: block[0] for group, block in blocks.items()}
         quality = self.config.jpeg_quality
+        lead = (lambda a: a[:, None]) if batch else (lambda a: a[None])  # N1.5 batches have a rank-3 state
         flat: dict[str, Any] = {
-            f"video.{target}": [jpeg_frame(images[source], quality)] if quality else images[source][None]
+            f"video.{target}": [jpeg_frame(images[source], quality)] if quality else lead(images[source])
             for source, target in keys.cameras.items()
         }
-        flat.update({f"state.{group}": state[None, GROOT_GROUPS[group]] for group in keys.state_groups})
-        flat[keys.language_key] = [task]
+        flat.update({f"state.{group}": lead(state[..., GROOT_GROUPS[group]]) for group in keys.state_groups})
+        flat[keys.language_key] = list(task) if batch else [task]
         data = flat if layout == "n1.5" else {"observations": flat, "config": None}
-        return self._flat_action(self._call("get_action", data))
+        return self._flat_action(self._call("get_action", data), batch)
 
     # -- the Policy protocol --
 
@@ -490,6 +496,37 @@ class GrootPolicy:
         Raises ``ValueError`` for an observation that does not follow the policy contract,
         :class:`PolicyTimeout` and :class:`PolicyProtocolError` for the server's failures.
         """
+        state, images, task = self._observation(observation)
+        return self._join(self._in_layout(lambda layout, keys: self._get_action(layout, keys, state, images, task)))
+
+    @classmethod
+    def act_batch(cls, policies: Sequence[GrootPolicy], observations: Sequence[Observation]) -> list[np.ndarray]:
+        """One ``get_action`` for the observations of several episodes (``policies[i]`` holds episode i), sent
+        on the first policy's connection: the flat N1.5 layouts with a leading batch axis B (video
+        ``(B, 1, H, W, 3)``, state ``(B, 1, 7)``, B instructions; GR00T N1.5 takes a rank-3 state for a batch),
+        N1.6 nested with batch axis B. An N1.6 episode whose ``reset`` was not sent yet gets it first. JPEG
+        frames have no batch axis in GR00T's client, so with ``jpeg`` each observation is its own request."""
+        first = policies[0]
+        if first.config.jpeg_quality is not None:
+            return [first.act(observation) for observation in observations]
+        parsed = [first._observation(observation) for observation in observations]
+        state = np.stack([p[0] for p in parsed])
+        images = {camera: np.stack([p[1][camera] for p in parsed]) for camera in first._request_keys().cameras}
+        tasks = [p[2] for p in parsed]
+
+        def send(layout: Layout, keys: _Keys) -> dict[str, np.ndarray]:
+            if layout == "n1.6":
+                for policy in policies:
+                    if not policy._reset_sent:
+                        first._call("reset", {"options": None})
+                        policy._reset_sent = True
+            return first._get_action(layout, keys, state, images, tasks)
+
+        blocks = first._in_layout(send)
+        return [first._join({group: block[i] for group, block in blocks.items()}) for i in range(len(tasks))]
+
+    def _observation(self, observation: Observation) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
+        """The checked observation; ``ValueError`` if it lacks an image the camera mapping sends."""
         state, images, task = _checked_observation(observation)
         keys = self._request_keys()
         missing = [source for source in keys.cameras if source not in images]
@@ -498,19 +535,25 @@ class GrootPolicy:
                 f"the observation has no {missing} image(s), which the camera mapping {dict(keys.cameras)} sends; "
                 "render them or map only the cameras the server uses (cameras option)"
             )
+        return state, images, task
+
+    def _in_layout(self, send: Callable[[Layout, _Keys], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+        """``send(layout, keys)`` in the layout in use; with ``auto`` not yet decided, in each candidate until
+        the server accepts one (which is kept)."""
+        keys = self._request_keys()
         if self._layout is not None:
-            return self._join(self._get_action(self._layout, keys, state, images, task))
+            return send(self._layout, keys)
         rejections = []
         for layout in self._layout_candidates():
             try:
-                blocks = self._get_action(layout, keys, state, images, task)
+                blocks = send(layout, keys)
             except GrootServerError as exc:
                 if not _WRONG_LAYOUT.search(exc.server_message):
                     raise
                 rejections.append(f"{layout}: {exc.server_message}")
                 continue
             self._layout = layout
-            return self._join(blocks)
+            return blocks
         raise PolicyProtocolError(
             f"GR00T server {self.config.address} rejected every request layout ({'; '.join(rejections)}); "
             "is it a GR00T N1.5 or N1.6 policy server?"
@@ -518,35 +561,34 @@ class GrootPolicy:
 
     # -- replies --
 
-    def _flat_action(self, reply: Any) -> dict[str, np.ndarray]:
+    def _flat_action(self, reply: Any, batch: int | None) -> dict[str, np.ndarray]:
         if not isinstance(reply, dict):
             raise self._bad_reply(f"expected a map of action.* arrays, got {type(reply).__name__}")
         missing = [f"action.{group}" for group in GROOT_GROUPS if f"action.{group}" not in reply]
         if missing:
             raise self._bad_reply(f"missing {missing} (reply keys: {sorted(map(str, reply))})")
-        return {group: self._block(reply[f"action.{group}"], f"action.{group}", batched=False)
-                for group in GROOT_GROUPS}
+        return {group: self._block(reply[f"action.{group}"], f"action.{group}", batch) for group in GROOT_GROUPS}
 
-    def _nested_action(self, reply: Any) -> dict[str, np.ndarray]:
+    def _nested_action(self, reply: Any, batch: int) -> dict[str, np.ndarray]:
         if not (isinstance(reply, list) and len(reply) == 2 and isinstance(reply[0], dict)):
             raise self._bad_reply("expected [action, info] with action a map of arrays (layout n1.6)")
         action = reply[0]
         missing = [group for group in GROOT_GROUPS if group not in action]
         if missing:
             raise self._bad_reply(f"action lacks {missing} (action keys: {sorted(map(str, action))})")
-        return {group: self._block(action[group], group, batched=True) for group in GROOT_GROUPS}
+        return {group: self._block(action[group], group, batch) for group in GROOT_GROUPS}
 
-    def _block(self, value: Any, key: str, *, batched: bool) -> np.ndarray:
+    def _block(self, value: Any, key: str, batch: int | None) -> np.ndarray:
+        """An action group: ``(k, 7)``, or ``(batch, k, 7)`` when the request had a batch axis."""
         if not isinstance(value, np.ndarray):
             raise self._bad_reply(f"{key} is a {type(value).__name__}, expected an ndarray")
         if value.dtype.kind != "f":
             raise self._bad_reply(f"{key} has dtype {value.dtype}, expected floating point")
-        expected = "(1, k, 7)" if batched else "(k, 7)"
-        if batched:
-            if value.ndim != 3 or value.shape[0] != 1:
-                raise self._bad_reply(f"{key} has shape {value.shape}, expected {expected}")
-            value = value[0]
-        if value.ndim != 2 or value.shape[1] != _GROUP_WIDTH or value.shape[0] == 0:
+        expected = "(k, 7)" if batch is None else f"({batch}, k, 7)"
+        lead = () if batch is None else (batch,)
+        if value.ndim != len(lead) + 2 or value.shape[: len(lead)] != lead:
+            raise self._bad_reply(f"{key} has shape {value.shape}, expected {expected}")
+        if value.shape[-1] != _GROUP_WIDTH or value.shape[-2] == 0:
             raise self._bad_reply(f"{key} has shape {value.shape}, expected {expected} with 7 joints")
         return value
 
