@@ -108,3 +108,22 @@ class ConnectionLostPolicy(_Faulty):
         if os.path.exists(self.down_file):
             raise ConnectionError("connection reset by peer")
         return self.expert.act(observation)
+
+
+class BatchNaNPolicy(NaNPolicy):
+    """NaNPolicy with a batch method (``eval --envs-per-worker``): the batch's chunks are each episode's own."""
+
+    @classmethod
+    def act_batch(cls, policies, observations):
+        return [policy.act(observation) for policy, observation in zip(policies, observations)]
+
+
+class BatchRaisingPolicy(RaisingPolicy):
+    """RaisingPolicy with a batch method that raises for the whole batch when one of its episodes is due to
+    fail, before changing any episode's state (as the batch contract asks)."""
+
+    @classmethod
+    def act_batch(cls, policies, observations):
+        if any(policy.seed % 2 == 1 and policy.queries + 1 >= 3 for policy in policies):
+            raise RuntimeError("the model crashed on one episode of the batch")
+        return [policy.act(observation) for policy, observation in zip(policies, observations)]

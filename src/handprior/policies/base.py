@@ -12,7 +12,7 @@ and returns an action chunk: a float array of shape ``(k, 28)`` of *absolute* jo
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Protocol, runtime_checkable
+from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -43,6 +43,26 @@ class RepresentationPolicy(Policy, Protocol):
 
         Must not change the policy's state: the runner calls it on masked copies of an observation.
         """
+
+
+class BatchPolicy(Policy, Protocol):
+    """A policy class that answers the observations of several episodes in one query (``eval
+    --envs-per-worker K``, where a worker steps K episodes side by side).
+
+    The worker holds one instance per episode (each reset for its episode, keeping that episode's state) and
+    calls ``type(policies[0]).act_batch(policies, observations)`` — define it as a ``classmethod`` or
+    ``staticmethod`` — with the instances of one policy and their observations. It returns one chunk per
+    observation, *the chunks* ``policies[i].act(observations[i])`` *would return*: an episode must not depend
+    on which episodes share its worker. A policy class without ``act_batch`` is asked one episode at a time.
+
+    If ``act_batch`` raises, the runner asks each episode again with ``act``, so the fault fails only the
+    episode that causes it: an ``act_batch`` that raises must not have changed any episode's state. A timeout
+    or a lost connection fails every episode of the batch (both are re-run on resume).
+    """
+
+    @classmethod
+    def act_batch(cls, policies: Sequence[Policy], observations: Sequence[Observation]) -> Sequence[np.ndarray]:
+        """One ``(k, 28)`` chunk per observation; ``policies[i]`` is the instance of ``observations[i]``'s episode."""
 
 
 def reset_policy(policy: Policy, seed: int | None) -> None:

@@ -350,9 +350,16 @@ class BuiltinPolicy:
     def from_spec(cls, spec, **context: Any) -> BuiltinPolicy:
         """Build from a ``builtin:CKPT_DIR`` spec inside an evaluation worker, with one torch thread (DESIGN's
         workers run single-threaded). ``context["chunk"]``, the run's steps per query, if given, sets how many rows
-        ``act`` returns."""
+        ``act`` returns.
+
+        The instances of one checkpoint in a process (a worker's slots, ``eval --envs-per-worker``) share one
+        loaded model: inference never changes it, and each instance keeps its own episode state.
+
+        No batch method (``act_batch``): batched forward passes differ from single ones in the last float bits
+        (convolution and matmul kernels are chosen by batch size; measured up to 6e-7 rad in the chunk), and
+        an episode must not depend on its companions in the worker."""
         torch.set_num_threads(1)
-        return cls.load(spec.target, steps_per_query=context.get("chunk"))
+        return cls(*_loaded(spec.target, context.get("chunk")))
 
     @property
     def config(self) -> BuiltinConfig:
@@ -436,3 +443,20 @@ class BuiltinPolicy:
                 raise ValueError(f"camera {camera!r}: expected uint8 (H, W, 3), got {image.dtype} {image.shape}")
             images[camera] = resize_images(torch.from_numpy(np.ascontiguousarray(image))[None], size)
         return images
+
+
+_LOADED: dict[tuple, tuple[BuiltinModel, Normalization, dict]] = {}
+"""Checkpoints loaded in this process, by (directory, weights file's mtime, steps per query)."""
+
+
+def _loaded(directory: str | Path, steps_per_query: int | None) -> tuple[BuiltinModel, Normalization, dict]:
+    """The model, normalization and mixture of a checkpoint, loaded once per process (reloaded when its
+    weights file changes); ``steps_per_query`` as in :meth:`BuiltinPolicy.load`."""
+    path = Path(directory).resolve()
+    weights = path / WEIGHTS_FILE
+    key = (str(path), weights.stat().st_mtime_ns if weights.is_file() else None, steps_per_query)
+    if key not in _LOADED:
+        policy = BuiltinPolicy.load(path, steps_per_query=steps_per_query)
+        _LOADED[key] = (policy.model, policy.normalization, policy.mixture)
+    return _LOADED[key]
+
