@@ -28,6 +28,10 @@ the config is missing, the server's own complaint about a request of the wrong l
 argument: observations``, an unexpected keyword argument, a missing key) selects the next candidate. An error
 that does not name the request's layout is the server's real answer and is raised as it is.
 
+:meth:`GrootPolicy.act_batch` sends the observations of several episodes as one request: the same layouts with
+a leading batch axis B (N1.5: video ``(B, 1, H, W, 3)``, state ``(B, 1, 7)``, a list of B instructions — N1.5
+takes a rank-3 state for a batch; N1.6: B instead of 1), reply groups ``(B, k, 7)``.
+
 Every reply is joined into one ``(k, 28)`` float64 chunk of absolute joint targets in DESIGN order. When the
 server offers ``get_modality_config``, its declared video, state, action and language keys decide what is
 sent and checked, so a mismatch is reported before any inference.

@@ -13,7 +13,9 @@ Scripted options (``hand``, ``variation``, ``chunk``, ``seed``) are interpreted 
 
 ``python:`` imports ``FACTORY`` (a class or function, dotted attributes allowed) from ``MODULE`` inside the worker
 and calls it with the options as string keyword arguments; it must return an object with ``reset()`` and
-``act(observation)`` (see :mod:`handprior.policies.base`). The module must be importable in the workers.
+``act(observation)`` (see :mod:`handprior.policies.base`); its class may define ``act_batch`` to answer several
+episodes in one call (``eval --envs-per-worker``, :class:`~handprior.policies.base.BatchPolicy`). The module must be
+importable in the workers.
 
 GR00T options (see ``docs/groot.md``):
 
