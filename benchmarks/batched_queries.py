@@ -26,9 +26,6 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import msgpack
-import zmq
-
 from handprior.embodiment import DEFAULT_POSE
 from handprior.evaluation.backends import WorkerPool
 from handprior.evaluation.engine import EvaluationPlan, run_evaluation, worker_context
@@ -37,19 +34,14 @@ from handprior.evaluation.store import read_episodes
 from handprior.policies.registry import parse_policy_spec
 
 SERVER = Path(__file__).resolve().parents[1] / "tests" / "groot_server.py"
+sys.path.insert(0, str(SERVER.parent))
+from groot_server import get_action_count  # noqa: E402  (the test server's own client of its stats endpoint)
+
 DEMO_W = Path("/work/artifacts/s3/demo-quick/policies/diversified_W")
 
 
 def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-
-
-def get_action_requests(address: str) -> int:
-    with zmq.Context() as context, context.socket(zmq.REQ) as socket:
-        socket.setsockopt(zmq.RCVTIMEO, 10_000)
-        socket.connect(address)
-        socket.send(msgpack.packb({"endpoint": "stats"}))
-        return msgpack.unpackb(socket.recv())["get_action"]
 
 
 def measure(spec: str, k: int, workers: int, episodes: int, max_steps: int, address: str | None) -> dict:
@@ -63,7 +55,7 @@ def measure(spec: str, k: int, workers: int, episodes: int, max_steps: int, addr
     context = replace(worker_context(settings, (policy,)), envs_per_worker=k)
     with tempfile.TemporaryDirectory() as out, WorkerPool(context, workers) as pool:
         run_evaluation(EvaluationPlan(**grid, episodes=k * workers // 2, seed=1), Path(out) / "warm-up", pool=pool)
-        requests_before = get_action_requests(address) if address else 0
+        requests_before = get_action_count(address) if address else 0
         started = time.perf_counter()
         summary = run_evaluation(EvaluationPlan(**grid, episodes=episodes), Path(out) / "run", pool=pool)
         seconds = time.perf_counter() - started
@@ -76,7 +68,7 @@ def measure(spec: str, k: int, workers: int, episodes: int, max_steps: int, addr
         "control_steps": sum(r["n_steps"] for r in rows),
     }
     if address:
-        result["get_action_requests"] = get_action_requests(address) - requests_before
+        result["get_action_requests"] = get_action_count(address) - requests_before
     return result
 
 
@@ -102,6 +94,7 @@ def main() -> None:
             for name, (spec, server_address) in policies.items():
                 for k in ks:
                     runs[name][k].append(measure(spec, k, args.workers, args.episodes, args.max_steps, server_address))
+                    print(name, json.dumps(runs[name][k][-1]), file=sys.stderr, flush=True)  # progress
         load_after = uptime()
     finally:
         server.kill()

@@ -284,6 +284,15 @@ def serve(args: argparse.Namespace) -> None:
     context.term()
 
 
+def get_action_count(address: str) -> int:
+    """Ask a running server at ``address`` (``tcp://HOST:PORT``) how many get_action requests it received."""
+    with zmq.Context() as context, context.socket(zmq.REQ) as socket:
+        socket.setsockopt(zmq.RCVTIMEO, 10_000)
+        socket.connect(address)
+        socket.send(msgpack.packb({"endpoint": "stats"}))
+        return msgpack.unpackb(socket.recv())["get_action"]
+
+
 def main() -> None:
     global TASK
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

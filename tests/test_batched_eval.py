@@ -5,12 +5,11 @@ server gets one request per round instead of K.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-import msgpack
 import numpy as np
 import pytest
-import zmq
 from typer.testing import CliRunner
 
 from handprior.cli import _register, app
@@ -18,6 +17,7 @@ from handprior.embodiment import DEFAULT_POSE, DOF
 from handprior.evaluation import store
 from handprior.poses.diversified import diversified_poses
 from handprior.poses.posefile import Pose, PoseSet, save_pose_set
+from groot_server import get_action_count
 from test_faults import one_odd_seed
 from test_groot_client import groot_server
 
@@ -128,14 +128,6 @@ def test_a_worker_that_dies_holding_several_episodes_pins_the_crash_on_its_episo
     assert crashed["seed"] % 2 == 1 and "exit code 7" in crashed["error"]
 
 
-def get_action_requests(address: str) -> int:
-    with zmq.Context() as context, context.socket(zmq.REQ) as socket:
-        socket.setsockopt(zmq.RCVTIMEO, 5000)
-        socket.connect(address)
-        socket.send(msgpack.packb({"endpoint": "stats"}))
-        return msgpack.unpackb(socket.recv())["get_action"]
-
-
 @pytest.mark.parametrize(("mode", "layout"), [("ok", "n1.5"), ("n16", "n1.6"), ("n15-obs", "auto")])
 def test_a_groot_server_gets_one_request_per_round_for_all_episodes_of_a_worker(pose_file, tmp_path, mode, layout):
     rounds, episodes = 3, 4  # --max-steps 24 at 8 steps per query
@@ -147,9 +139,12 @@ def test_a_groot_server_gets_one_request_per_round_for_all_episodes_of_a_worker(
                          "--max-steps", 8 * rounds, "--workers", "1", "--image-size", "32", "--no-representations",
                          "--envs-per-worker", k, "--out", tmp_path / f"k{k}")
             assert result.exit_code == 0, result.output
-            counts.append(get_action_requests(server.address))
+            counts.append(get_action_count(server.address))
     rows = assert_same_episodes(tmp_path / "k1", tmp_path / "k4")
     assert {r["status"] for r in rows} == {"ok"}
+    models = [json.loads((tmp_path / f"k{k}" / "manifest.json").read_text())["policies"]["g"]["model"] for k in (1, 4)]
+    assert models[0]["layout"] == {"n1.5": "n1.5", "n1.6": "n1.6", "auto": "n1.5-obs"}[layout]
+    assert {k: v for k, v in models[0].items() if k != "address"} == {k: v for k, v in models[1].items() if k != "address"}
     queries = [-(-r["n_steps"] // 8) for r in rows]  # the server's actions may end an episode early
     if layout == "auto":  # n15-obs rejects the first guess (n1.5) once per connection
         assert counts[0] == sum(queries) + 1 and max(queries) + 1 <= counts[1] <= max(queries) + episodes

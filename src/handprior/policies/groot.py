@@ -527,6 +527,8 @@ class GrootPolicy:
             return first._get_action(layout, keys, state, images, tasks)
 
         blocks = first._in_layout(send)
+        for policy in policies:  # the layout is the server's: every episode's instance reports and uses it
+            policy._layout = first._layout
         return [first._join({group: block[i] for group, block in blocks.items()}) for i in range(len(tasks))]
 
     def _observation(self, observation: Observation) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
