@@ -1,13 +1,13 @@
 """Time of ``handprior sensitivity`` on one policy, and whether its top-2 joints survive a change of seeds.
 
-Runs the command twice as a user would (fresh interpreters, 14 arm joints, apple left and right, default δ and
-seed count), the second time with seeds that share none with the first, and prints one JSON object: per run the
-wall time (including model and policy loading), the queries, the command's own measurement time, the top-2
-joints; ``same_top2`` compares them as sets. The load average before and after is recorded because the machine is
+Runs the command once per first seed as a user would (fresh interpreters, 14 arm joints, apple left and right,
+default δ and seed count; the default first seeds 0, 1000, 2000 give seed sets that share nothing), and prints
+one JSON object: per run the wall time (including model and policy loading), the queries, the command's own
+measurement time, the top-2 joints; ``same_top2`` says whether every run has the same top-2 set. The load average before and after is recorded because the machine is
 shared.
 
 Usage: ``python benchmarks/sensitivity_timing.py --policy W=builtin:CKPT --pose teleop_default [--poses poses.json]
-[--seeds 4] [--out DIR]``
+[--seeds 4] [--first-seeds 0,1000,2000] [--out DIR]``
 """
 
 from __future__ import annotations
@@ -46,16 +46,17 @@ def main() -> None:
     parser.add_argument("--pose", required=True)
     parser.add_argument("--poses")
     parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--first-seeds", default="0,1000,2000", help="comma-separated; one run each")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="sensitivity-timing-"))
     out.mkdir(parents=True, exist_ok=True)
     load_before = os.getloadavg()
     runs = [run(args.policy, args.pose, args.poses, args.seeds, first, out / f"seed{first}.json")
-            for first in (0, 1000)]
+            for first in (int(f) for f in args.first_seeds.split(","))]
     print(json.dumps({"policy": args.policy, "pose": args.pose, "cpus": os.cpu_count(),
                       "load_before": load_before, "load_after": os.getloadavg(), "runs": runs,
-                      "same_top2": set(runs[0]["top2"]) == set(runs[1]["top2"]), "out": str(out)}, indent=1))
+                      "same_top2": len({frozenset(r["top2"]) for r in runs}) == 1, "out": str(out)}, indent=1))
 
 
 if __name__ == "__main__":

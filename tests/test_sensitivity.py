@@ -95,7 +95,7 @@ def _report_section_reads_it(path):
     part = section(Study(path=path.parent / "study.json", sensitivity=SensitivityFiles(open_loop=path)), _Cells({}))
     assert part.available and part.data["open_loop"]["ranking"][0] == "right_elbow_joint"
     assert part.body.count("<img") == 1 and "not testable" in part.body
-    assert part.data["validation"]["tests"]["rank_agreement"]["p"] is None
+    assert part.data["tests"]["rank_agreement"]["p"] is None and part.data["validation"]["verdict"] == "inconclusive"
 
 
 def test_a_side_refused_as_infeasible_gives_a_one_sided_difference_with_its_reason(monkeypatch, tmp_path):
@@ -149,25 +149,57 @@ class _Cells:
         return self.stats.get((policy, pose, condition))
 
 
-def test_open_loop_vs_closed_loop_agreement_is_two_exact_tests_with_holm():
-    from handprior.report.sensitivity import agreement_tests, validation_rows
+def test_the_sections_two_pre_specified_tests_are_one_holm_family():
+    from handprior.report.sensitivity import section_tests, separation, validation_rows
+    from handprior.report.verdicts import INCONCLUSIVE, SUPPORTED
 
     predicted = [0.6, -0.5, 0.4, 0.03, -0.02, 0.01]
     doc = _validation_doc(predicted)
     measured = {("W", "base", "none"): 0.1, **{("W", "base", f"swap{i}"): 0.1 + p for i, p in enumerate(predicted)}}
     rows = validation_rows(doc, _Cells(measured))
     assert [r["measured_dH_prior"] for r in rows] == pytest.approx(predicted)
-    tests = agreement_tests(rows)
-    assert tests["rank_agreement"]["statistic"] == pytest.approx(1.0)
-    assert tests["rank_agreement"]["p"] == pytest.approx(1 / 720)
-    assert tests["separation"]["p"] == pytest.approx(1 / 20)
-    assert tests["separation"]["p_holm"] == pytest.approx(1 / 20)  # the larger p keeps its value under Holm
-    assert tests["rank_agreement"]["p_holm"] == pytest.approx(2 / 720)
+    # The far held-out poses fail, the near ones succeed: ρ(distance, success) = −1 over 8 poses.
+    risk = _risk_doc(distances=[1, 2, 3, 4, 5, 6, 7, 8], success=[1, 1, 1, 0.5, 0.5, 0, 0, 0])
+    tests = section_tests(rows, risk)
+    agreement, distance = tests["rank_agreement"], tests["distance_held_out"]
+    assert agreement["statistic"] == pytest.approx(1.0) and agreement["p"] == pytest.approx(1 / 720)
+    assert distance["statistic"] < -0.9 and distance["p"] < 0.01
+    assert agreement["p_holm"] == pytest.approx(2 / 720)  # the smaller p doubles under Holm over the two
+    assert agreement["verdict"] == distance["verdict"] == SUPPORTED
+    assert separation(rows)["difference"] == pytest.approx(np.mean([0.6, 0.5, 0.4]) - np.mean([0.03, 0.02, 0.01]))
 
     reversed_measurements = {**measured, **{("W", "base", f"swap{i}"): 0.1 - p for i, p in enumerate(predicted)}}
-    against = agreement_tests(validation_rows(doc, _Cells(reversed_measurements)))
-    assert against["rank_agreement"]["p"] == pytest.approx(1.0)
+    against = section_tests(validation_rows(doc, _Cells(reversed_measurements)),
+                            _risk_doc(distances=[1, 2, 3, 4, 5], success=[0, 0, 0.5, 1, 1]))
+    assert against["rank_agreement"]["p"] == pytest.approx(1.0) and against["distance_held_out"]["p"] > 0.9
+    assert against["rank_agreement"]["verdict"] == against["distance_held_out"]["verdict"] == INCONCLUSIVE
 
-    missing = {k: v for k, v in measured.items() if k[2] not in ("swap0", "swap1", "swap2")}
-    untestable = agreement_tests(validation_rows(doc, _Cells(missing)))
-    assert untestable["separation"]["p"] is None and untestable["separation"]["p_holm"] is None
+    missing = {k: v for k, v in measured.items() if k[2] not in ("swap0", "swap1", "swap2", "swap3")}
+    untestable = section_tests(validation_rows(doc, _Cells(missing)), _risk_doc([1, 2, 3], [0, 0, 0]))
+    assert untestable["rank_agreement"]["p"] is None and untestable["rank_agreement"]["p_holm"] is None
+    assert "same success rate" in untestable["distance_held_out"]["reason"]
+    assert separation(validation_rows(doc, _Cells(missing)))["difference"] is None
+    # Alone in the family, a p keeps its value.
+    alone = section_tests(None, risk)
+    assert alone["distance_held_out"]["p_holm"] == pytest.approx(alone["distance_held_out"]["p"])
+    assert "no validation swaps" in alone["rank_agreement"]["reason"]
+
+
+def test_the_held_out_distance_test_keeps_its_false_positive_rate():
+    """Under no relation (success rates drawn independently of distance) the test rejects at most α of the time."""
+    from handprior.report.sensitivity import section_tests
+
+    rng = np.random.default_rng(1)
+    rejections = 0
+    for _ in range(200):
+        success = rng.integers(0, 3, size=12) / 2
+        risk = _risk_doc(distances=list(rng.uniform(0, 10, size=12)), success=list(success))
+        p = section_tests(None, risk)["distance_held_out"]["p"]
+        rejections += p is not None and p < 0.05
+    assert rejections / 200 <= 0.05 + 2 * math.sqrt(0.05 * 0.95 / 200)
+
+
+def _risk_doc(distances: list[float], success: list[float]) -> dict:
+    points = [{"policy": "W", "pose": f"p{i}", "mahalanobis": d, "knn": d / 10, "k": 0, "n": 2, "success_rate": s}
+              for i, (d, s) in enumerate(zip(distances, success))]
+    return {"fit": {"distance": "mahalanobis"}, "held_out": {"points": points}}

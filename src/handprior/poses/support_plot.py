@@ -45,8 +45,8 @@ def save_risk_plot(doc: dict, png: str | Path) -> Path:
     for ax, y, title in ((ax_success, "success_rate", "success rate per pose"),
                          (ax_bias, "abs_h_prior", "|H_prior| per pose")):
         c = corr[f"{y}_vs_{kind}"]
-        rho = "n/a" if c["rho"] is None else f"{c['rho']:+.2f} (p = {c['p']:.2g}, n = {c['n']})"
-        ax.set_title(f"{title}; Spearman ρ = {rho}", fontsize=9)
+        rho = "n/a" if c["rho"] is None else f"{c['rho']:+.2f} (n = {c['n']})"
+        ax.set_title(f"{title}; in-sample Spearman ρ = {rho}, measured", fontsize=9)
         ax.set_xlabel(f"{kind} distance to the training initial states ({unit})")
         ax.grid(True, linewidth=0.4, alpha=0.5)
     ax_success.set_ylim(-0.05, 1.05)

@@ -2,17 +2,22 @@
 support against success, and the sweep's heat maps — read from the files the commands wrote (named in the study
 file's ``sensitivity``), never recomputed from the simulator.
 
-Validation (pre-specified; the swaps come from ``handprior sensitivity --validation-swaps``): for every validated
-joint j, the measured closed-loop change ΔH_prior = H_prior(base with j from the source) − H_prior(base), and the
-open-loop prediction ∂H_prior/∂q_j · Δq_j. Two one-sided exact tests form one family (Holm):
+Two pre-specified one-sided tests form the section's family (Holm over both; each judged at α = 0.05, so under no
+effect the section claims either with probability ≤ 0.05):
 
-* rank agreement: Spearman's ρ between prediction and measurement > 0, p from every permutation of the
-  measurements (n = 6 joints: the smallest attainable p is 1/720);
-* separation: the top-ranked joints' mean |ΔH_prior| exceeds the bottom-ranked joints', p from every split of the
-  six into two groups of three (the smallest attainable p is 1/20).
+* **rank agreement** (open loop vs closed loop; the swaps come from ``handprior sensitivity --validation-swaps``):
+  for every validated joint j (the top-3 and bottom-3 of the ranking), the measured closed-loop change
+  ΔH_prior = H_prior(base with j from the source) − H_prior(base) against the open-loop prediction
+  ∂H_prior/∂q_j · Δq_j. Claim: Spearman's ρ(predicted, measured) > 0; p exact, from every permutation of the
+  measurements (six joints: the smallest attainable p is 1/720).
+* **distance predicts held-out success** (``handprior poses risk --held-out``, e.g. the sweep's points): claim:
+  Spearman's ρ(distance to the training support, success rate) < 0 over the held-out start poses, with the fit's
+  own distance; p from :data:`PERMUTATIONS` random permutations of the success rates, (1 + #{ρ* ≤ ρ}) / (1 + B).
 
-The verdict vocabulary of :mod:`handprior.report.findings` is not applied here yet: every figure carries
-``measured``, and the tests carry their p values and the α they would be judged at.
+A test whose Holm-adjusted p < α is ``supported``; otherwise ``inconclusive`` (no equivalence margin, so never
+``absent``). Everything else in the section is ``measured`` — descriptive, no claim: the ranking and its bootstrap
+intervals, the separation of the top and bottom joints' |ΔH_prior| (with three joints a side its exact p cannot go
+below 1/20 = α, so it is not tested), the logistic fit, the in-sample rank correlations, the held-out Brier score.
 """
 
 from __future__ import annotations
@@ -28,10 +33,18 @@ from handprior.report import html, tables
 from handprior.metrics.significance import holm
 from handprior.report.analyses import Cells
 from handprior.report.study import PNG_SIGNATURE, Study, StudyError
-from handprior.report.verdicts import ALPHA, MEASURED
+from handprior.report.verdicts import ALPHA, INCONCLUSIVE, MEASURED, SUPPORTED
 
 TITLE = "Pose sensitivity"
 PNG_WIDTH = 900
+PERMUTATIONS = 9999
+"""Random permutations of the held-out distance test (its smallest attainable p is 1 / (1 + PERMUTATIONS))."""
+PERMUTATION_SEED = 0
+TESTS = {"rank_agreement": "rank agreement: Spearman ρ(predicted ΔH_prior, measured ΔH_prior) > 0 over the "
+                           "validated joints",
+         "distance_held_out": "distance predicts held-out success: Spearman ρ(distance, success rate) < 0 over the "
+                              "held-out start poses"}
+"""The section's pre-specified tests (one Holm family), each a one-sided claim."""
 
 
 def build_section(context) -> html.Section:
@@ -47,16 +60,20 @@ def section(study: Study, cells: Cells) -> html.Section:
             "The study names no sensitivity results (study.json: sensitivity.open_loop / risk / sweep, written by "
             "`handprior sensitivity`, `handprior poses risk` and `handprior sweep`)."), {"note": "not given"},
             available=False)
-    body, data = "", {}
-    if files.open_loop:
-        doc = _read_json(study, files.open_loop, "sensitivity.open_loop", "handprior.sensitivity/1")
-        part, data["open_loop"] = _open_loop(doc, files.open_loop)
+    open_loop = files.open_loop and _read_json(study, files.open_loop, "sensitivity.open_loop",
+                                               "handprior.sensitivity/1")
+    risk = files.risk and _read_json(study, files.risk, "sensitivity.risk", "handprior.risk/1")
+    rows = validation_rows(open_loop, cells) if open_loop and "validation" in open_loop else None
+    tests = section_tests(rows, risk)
+    body, data = html.heading("Pre-specified tests") + _tests_list(tests), {"tests": tests}
+    if open_loop:
+        part, data["open_loop"] = _open_loop(open_loop, files.open_loop)
         body += part
-        if "validation" in doc:
-            part, data["validation"] = _validation(doc, cells)
+        if rows is not None:
+            part, data["validation"] = _validation(open_loop, rows, tests["rank_agreement"])
             body += part
-    if files.risk:
-        part, data["risk"] = _risk(_read_json(study, files.risk, "sensitivity.risk", "handprior.risk/1"), files.risk)
+    if risk:
+        part, data["risk"] = _risk(risk, files.risk, tests["distance_held_out"])
         body += part
     if files.sweep:
         part, data["sweep"] = _sweep(_read_json(study, files.sweep, "sensitivity.sweep", "handprior.sweep/1"),
@@ -103,24 +120,50 @@ def validation_rows(doc: dict, cells: Cells) -> list[dict]:
     return out
 
 
-def agreement_tests(rows: list[dict]) -> dict:
-    """The two pre-specified exact tests over the rows with a prediction and a measurement, Holm-adjusted."""
-    usable = [r for r in rows if r["measured_dH_prior"] is not None and r["predicted_dH_prior"] is not None]
-    predicted = np.array([r["predicted_dH_prior"] for r in usable])
-    measured = np.array([r["measured_dH_prior"] for r in usable])
-    top = np.array([r["group"] == "top" for r in usable])
-    tests = {"rank_agreement": _spearman_exact(predicted, measured),
-             "separation": _separation_exact(np.abs(measured), top)}
+def section_tests(rows: list[dict] | None, risk: dict | None) -> dict[str, dict]:
+    """The section's two pre-specified tests (:data:`TESTS`), Holm-adjusted together, each with its verdict.
+
+    ``rows``: :func:`validation_rows` (``None``: no validation); ``risk``: a ``handprior.risk/1`` document."""
+    usable = [r for r in rows or [] if r["measured_dH_prior"] is not None and r["predicted_dH_prior"] is not None]
+    tests = {"rank_agreement": _spearman_exact(np.array([r["predicted_dH_prior"] for r in usable]),
+                                               np.array([r["measured_dH_prior"] for r in usable]))
+             if rows is not None else _untestable(0, "no validation swaps in the sensitivity result"),
+             "distance_held_out": _distance_test(risk)}
     p_values = [np.nan if t["p"] is None else t["p"] for t in tests.values()]
     for name, adjusted in zip(tests, holm(p_values)):
-        tests[name]["p_holm"] = float(adjusted) if np.isfinite(adjusted) else None
-        tests[name]["alpha"] = ALPHA
+        t = tests[name]
+        t.update(claim=TESTS[name], alpha=ALPHA, p_holm=float(adjusted) if np.isfinite(adjusted) else None)
+        t["verdict"] = SUPPORTED if t["p_holm"] is not None and t["p_holm"] < ALPHA else INCONCLUSIVE
     return tests
 
 
-def _validation(doc: dict, cells: Cells) -> tuple[str, dict]:
-    rows = validation_rows(doc, cells)
-    tests = agreement_tests(rows)
+def separation(rows: list[dict]) -> dict:
+    """Mean |ΔH_prior| of the measured top joints minus that of the bottom joints (``measured``: not tested)."""
+    measured = {g: [abs(r["measured_dH_prior"]) for r in rows if r["group"] == g and r["measured_dH_prior"] is not None]
+                for g in ("top", "bottom")}
+    means = {g: float(np.mean(v)) if v else None for g, v in measured.items()}
+    difference = None if None in means.values() else means["top"] - means["bottom"]
+    return {"top_mean_abs": means["top"], "bottom_mean_abs": means["bottom"], "difference": difference,
+            "n_top": len(measured["top"]), "n_bottom": len(measured["bottom"]), "verdict": MEASURED}
+
+
+def _tests_list(tests: dict[str, dict]) -> str:
+    items = []
+    for t in tests.values():
+        if t["p"] is None:
+            items.append(html.escape(f"{t['claim']}: not testable ({t['reason']}); verdict: {t['verdict']}"))
+            continue
+        items.append(html.escape(
+            f"{t['claim']}: ρ = {t['statistic']:+.3f} over n = {t['n']}, one-sided p = {t['p']:.3g} (smallest "
+            f"attainable {t['p_min']:.2g}), Holm-adjusted over these {len(tests)} tests p = {t['p_holm']:.3g}, "
+            f"α = {ALPHA:g}; verdict: {t['verdict']}"))
+    return html.bullet_list(items) + html.paragraph(
+        "Both tests are one-sided and fixed before the data (module docstring of report/sensitivity.py): under no "
+        f"agreement and no distance effect the section claims either with probability ≤ {ALPHA:g}. Every other "
+        f"figure below is {MEASURED}: descriptive, no claim.", "note")
+
+
+def _validation(doc: dict, rows: list[dict], test: dict) -> tuple[str, dict]:
     body = html.heading(f"Does the open-loop ranking predict closed-loop single-joint swaps? ({doc['pose']} ← "
                         f"{doc['validation']['source']})")
     table_rows = [[r["group"], str(r["rank"]), f"{r['short']} {r['joint']}", f"{r['delta_q']:+.3f}",
@@ -131,41 +174,46 @@ def _validation(doc: dict, cells: Cells) -> tuple[str, dict]:
                         "swap episodes"], table_rows,
                        f"predicted = ∂H_prior/∂q_j · Δq_j; measured = closed-loop H_prior(swap) − H_prior({doc['pose']})"
                        f" ({MEASURED})", keys=3)
-    items = []
-    for name, label, claim in (("rank_agreement", "rank agreement", "Spearman ρ(predicted, measured) > 0"),
-                               ("separation", "separation", "mean |ΔH_prior| of the top joints > of the bottom")):
-        t = tests[name]
-        if t["p"] is None:
-            items.append(html.escape(f"{label}: not testable ({t['reason']})"))
-            continue
-        items.append(html.escape(
-            f"{label} — one-sided exact test of {claim}: statistic {t['statistic']:+.3f}, p = {t['p']:.3g} (smallest "
-            f"attainable {t['p_min']:.3g}), Holm-adjusted p = {t['p_holm']:.3g} over these 2 tests, judged at "
-            f"α = {ALPHA:g} (false-positive rate {ALPHA:g} under no agreement); verdict: {MEASURED}"))
-    body += html.bullet_list(items)
-    return body, {"rows": rows, "tests": tests, "verdict": MEASURED}
+    sep = separation(rows)
+    agreement = ("not testable" if test["p"] is None else
+                 f"ρ = {test['statistic']:+.3f}, Holm-adjusted p = {test['p_holm']:.3g}")
+    spread = ("—" if sep["difference"] is None else
+              f"top {sep['top_mean_abs']:.3f} vs bottom {sep['bottom_mean_abs']:.3f} (difference "
+              f"{sep['difference']:+.3f}; {sep['n_top']} + {sep['n_bottom']} joints)")
+    body += html.bullet_list([html.escape(f"rank agreement (pre-specified test): {agreement}; verdict: "
+                                          f"{test['verdict']}"),
+                              html.escape(f"mean |measured ΔH_prior|: {spread} ({MEASURED}; not tested: with three "
+                                          "joints a side no split can reach p < α)")])
+    return body, {"rows": rows, "rank_agreement": test, "separation": sep, "verdict": test["verdict"]}
 
 
-def _risk(doc: dict, path: Path) -> tuple[str, dict]:
-    fit = doc["fit"]
+def _risk(doc: dict, path: Path, test: dict) -> tuple[str, dict]:
+    fit, support = doc["fit"], doc["support"]
     body = html.heading("Distance to the training initial states against success")
     body += _figure(path.with_suffix(".png"), "distance vs success")
-    slope = "none (one outcome only)" if fit["slope"] is None else f"{fit['slope']:+.4f}"
-    facts = [("support", f"{doc['support']['n_states']} training first frames, {doc['support']['space']}, "
-                         f"Ledoit–Wolf shrinkage {doc['support']['shrinkage']:.3f}, kNN k = {doc['support']['k']}"),
-             ("logistic fit", f"P(success) = σ({fit['intercept']:+.3f} + slope · d_{fit['distance']}), slope {slope}; "
-                              f"{fit['n_episodes']} episodes at {fit['n_poses']} start poses ({MEASURED})")]
+    slope = "none (one outcome only)" if fit["slope"] is None else f"{fit['slope']:+.4f} per unit of distance"
+    facts = [("training support", f"{support['n_states']} first frames, {support['space']}"),
+             ("Mahalanobis", f"Ledoit–Wolf shrinkage {support['shrinkage']:.3f} (unitless: training SDs)"),
+             ("kNN", f"mean distance to the k = {support['k']} nearest first frames (rad)"),
+             ("logistic fit", f"P(success) = σ(a + b · d_{fit['distance']}) ({MEASURED})"),
+             ("intercept a", f"{fit['intercept']:+.3f}"), ("slope b", slope),
+             ("fitted on", f"{fit['n_episodes']} episodes ({fit['n_success']} successes) at {fit['n_poses']} "
+                           "(policy, start pose) points")]
     for key, c in doc["rank_correlation"].items():
-        text = "n/a" if c["rho"] is None else f"ρ = {c['rho']:+.3f}, two-sided p = {c['p']:.3g}, n = {c['n']}"
-        facts.append((f"Spearman {key.replace('_vs_', ' vs ')}", text + f" ({MEASURED})"))
+        facts.append((f"Spearman {key.replace('_vs_', ' vs ')}", _rho(c) + f" ({MEASURED}, in sample)"))
     held = doc.get("held_out")
     if held and held.get("brier") is not None:
         skill = "n/a" if held["skill"] is None else f"{held['skill']:+.3f}"
-        facts.append(("held-out poses", f"{held['n_episodes']} episodes: Brier {held['brier']:.3f} vs "
-                                        f"{held['brier_base_rate']:.3f} for their own base rate (skill {skill}); "
-                                        f"Spearman {_rho(held['rank_correlation'])} ({MEASURED})"))
+        facts += [("held-out episodes", f"{held['n_episodes']} ({held.get('n_success', '?')} successes) at "
+                                        f"{len(held.get('points', []))} start poses"),
+                  ("held-out Brier", f"{held['brier']:.3f} vs {held['brier_base_rate']:.3f} for their own base rate "
+                                     f"(skill {skill}; {MEASURED})"),
+                  ("held-out Spearman", ("not testable" if test["p"] is None else
+                                         f"ρ = {test['statistic']:+.3f}, Holm-adjusted p = {test['p_holm']:.3g}")
+                   + f" (pre-specified test; verdict: {test['verdict']})")]
     body += tables.key_value_table(facts)
-    return body, {"fit": fit, "rank_correlation": doc["rank_correlation"], "held_out": held, "verdict": MEASURED}
+    return body, {"fit": fit, "rank_correlation": doc["rank_correlation"], "held_out": held,
+                  "distance_held_out": test, "verdict": test["verdict"]}
 
 
 def _sweep(doc: dict, path: Path) -> tuple[str, dict]:
@@ -183,7 +231,8 @@ def _spearman_exact(x: np.ndarray, y: np.ndarray) -> dict:
 
     n = len(x)
     if n < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
-        return {"statistic": None, "p": None, "p_min": None, "n": n, "reason": f"{n} joints with both numbers"}
+        return _untestable(n, f"{n} validated joints with a prediction and a measurement"
+                           + (", without spread" if n >= 3 else ""))
     rx, ry = rankdata(x), rankdata(y)
     observed = float(np.corrcoef(rx, ry)[0, 1])
     null = np.array([np.corrcoef(rx, ry[list(p)])[0, 1] for p in itertools.permutations(range(n))])
@@ -191,14 +240,35 @@ def _spearman_exact(x: np.ndarray, y: np.ndarray) -> dict:
             "n": n}
 
 
-def _separation_exact(values: np.ndarray, top: np.ndarray) -> dict:
-    n, k = len(values), int(top.sum())
-    if k == 0 or k == n:
-        return {"statistic": None, "p": None, "p_min": None, "n": n, "reason": "both groups need a measured joint"}
-    observed = float(values[top].mean() - values[~top].mean())
-    splits = [np.isin(np.arange(n), c) for c in itertools.combinations(range(n), k)]
-    null = np.array([values[s].mean() - values[~s].mean() for s in splits])
-    return {"statistic": observed, "p": float(np.mean(null >= observed - 1e-12)), "p_min": 1 / len(splits), "n": n}
+def _distance_test(risk: dict | None) -> dict:
+    """One-sided permutation test of Spearman ρ(distance, success rate) < 0 over the held-out start poses."""
+    from scipy.stats import rankdata
+
+    if risk is None:
+        return _untestable(0, "no risk result (handprior poses risk)")
+    points = (risk.get("held_out") or {}).get("points") or []
+    if not points:
+        return _untestable(0, "no held-out poses (handprior poses risk --held-out)")
+    kind = risk["fit"]["distance"]
+    d = np.array([p[kind] for p in points], dtype=float)
+    success = np.array([p["success_rate"] for p in points], dtype=float)
+    if len(points) < 3 or np.ptp(d) == 0 or np.ptp(success) == 0:
+        return _untestable(len(points), f"{len(points)} held-out start poses, "
+                           + ("every one with the same success rate" if np.ptp(success) == 0 else "too few"))
+    zd, zs = (_standardized(rankdata(v)) for v in (d, success))
+    observed = float(np.mean(zd * zs))  # Pearson's r of the ranks: Spearman's ρ with ties averaged
+    order = np.argsort(np.random.default_rng(PERMUTATION_SEED).random((PERMUTATIONS, len(zs))), axis=1)
+    null = (zs[order] * zd).mean(axis=1)
+    p = (1 + int(np.sum(null <= observed + 1e-12))) / (1 + PERMUTATIONS)
+    return {"statistic": observed, "p": p, "p_min": 1 / (1 + PERMUTATIONS), "n": len(points), "distance": kind}
+
+
+def _standardized(x: np.ndarray) -> np.ndarray:
+    return (x - x.mean()) / x.std()
+
+
+def _untestable(n: int, reason: str) -> dict:
+    return {"statistic": None, "p": None, "p_min": None, "n": n, "reason": reason}
 
 
 def _read_json(study: Study, path: Path, field: str, schema: str) -> dict:
@@ -228,7 +298,7 @@ def _with_ci(x, ci) -> str:
 
 
 def _rho(c: dict) -> str:
-    return "n/a" if c["rho"] is None else f"ρ = {c['rho']:+.3f} (p = {c['p']:.3g}, n = {c['n']})"
+    return "n/a" if c["rho"] is None else f"ρ = {c['rho']:+.3f}, n = {c['n']}"
 
 
 def _figure(png: Path, alt: str, width: int = PNG_WIDTH) -> str:
