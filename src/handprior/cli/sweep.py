@@ -64,8 +64,10 @@ def sweep_command(
             checked = sweep.checked_grid("joints" if joints else "plane", axes, coordinates, checks.problems,
                                          lambda done, total: bar.update(task, completed=done))
         refused = checked.refused()
-        for name, reason in refused.items():
-            err.print(f"refused {name}: {reason}", highlight=False, soft_wrap=True)
+        for name, problems in checked.refused_problems().items():
+            # a point in the table lists every link that touches it; sweep.json keeps them all
+            shown = "; ".join(problems[:3]) + (f"; and {len(problems) - 3} more" if len(problems) > 3 else "")
+            err.print(f"refused {name}: {shown}", highlight=False, soft_wrap=True)
         points = checked.pose_set()
         if not len(points):
             raise InputError(f"every one of the {shape[0] * shape[1]} grid points is infeasible; choose a smaller --span")

@@ -65,8 +65,13 @@ class SweepGrid:
                                            "x": float(self.x[col]), "y": float(self.y[row])})
                        for row, col, name, values, problems in self.points() if not problems)
 
+    def refused_problems(self) -> dict[str, tuple[str, ...]]:
+        """Per refused point, its problems."""
+        return {name: problems for _, _, name, _, problems in self.points() if problems}
+
     def refused(self) -> dict[str, str]:
-        return {name: "; ".join(problems) for _, _, name, _, problems in self.points() if problems}
+        """Per refused point, its problems joined into one reason."""
+        return {name: "; ".join(problems) for name, problems in self.refused_problems().items()}
 
 
 def parse_grid(text: str) -> tuple[int, int]:
@@ -191,14 +196,17 @@ def save_heatmaps(doc: dict, out_dir: str | Path, overlay: Mapping[str, list[tup
 
 
 def _annotate(ax, doc: dict, key: str) -> None:
-    """Each evaluated point's value (and k/n for success) in its cell, small and grey, so a pale colour still reads."""
+    """Each evaluated point's value (and k/n for success) in its cell, small and grey, so a pale colour still reads;
+    low in the cell, where it collides less with the pose names drawn over the plane."""
+    y = np.asarray(doc["y"])
+    below = 0.3 * (y[-1] - y[0]) / (len(y) - 1)
     for p in doc["points"]:
         value = p.get(key)
         if value is None:
             continue
         text = f"{p['k']}/{p['n']}" if key == "success_rate" else f"{value:+.2f}"
         dark = key == "success_rate" and value < 0.5  # viridis is dark at the low end
-        ax.text(p["x"], p["y"], text, fontsize=6.5, color="#dddddd" if dark else "#444444", ha="center", va="top",
+        ax.text(p["x"], p["y"] - below, text, fontsize=6.5, color="#dddddd" if dark else "#444444", ha="center", va="top",
                 zorder=3)
 
 
@@ -208,8 +216,9 @@ def _extent(axis: np.ndarray) -> tuple[float, float]:
 
 
 _OVERLAY_STYLE = {
-    "training_states": {"marker": ".", "s": 12, "color": "#333333", "edgecolor": "none", "alpha": 0.6,
-                        "label": "training first frames"},
+    # on top of the pose markers: a dataset collected without start jitter puts its first frames on its poses
+    "training_states": {"marker": "o", "s": 9, "color": "white", "edgecolor": "black", "linewidth": 0.5,
+                        "zorder": 6, "label": "training first frames"},
     "training": {"marker": "D", "s": 55, "color": "#1f4e9c", "edgecolor": "white", "linewidth": 0.8,
                  "label": "training poses"},
     "evaluation": {"marker": "o", "s": 45, "color": "#6fa8dc", "edgecolor": "black", "linewidth": 0.8,
@@ -222,7 +231,8 @@ def _overlay(ax, doc: dict, overlay: Mapping[str, list[tuple[str, float, float]]
 
     for kind, points in overlay.items():
         if points:
-            ax.scatter([p[1] for p in points], [p[2] for p in points], zorder=4, **_OVERLAY_STYLE[kind])
+            style = {**_OVERLAY_STYLE[kind], "label": f"{_OVERLAY_STYLE[kind]['label']} ({len(points)})"}
+            ax.scatter([p[1] for p in points], [p[2] for p in points], **{"zorder": 4, **style})
             if kind != "training_states":
                 for name, px, py in points:
                     ax.annotate(name, (px, py), xytext=(4, 3), textcoords="offset points", fontsize=6.5, zorder=5,
