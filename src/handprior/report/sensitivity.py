@@ -116,7 +116,9 @@ def validation_rows(doc: dict, cells: Cells) -> list[dict]:
         out.append({**row, "measured_dH_prior": measured,
                     "swap_h_prior": None if swap is None else _finite(swap.h_prior),
                     "swap_h_prior_ci95": None if swap is None else [_finite(v) for v in swap.h_prior_ci95],
-                    "n_episodes": 0 if swap is None else swap.n_episodes})
+                    "n_episodes": 0 if swap is None else swap.n_episodes,
+                    "base_h_prior": None if baseline is None else _finite(baseline.h_prior),
+                    "base_n_episodes": 0 if baseline is None else baseline.n_episodes})
     return out
 
 
@@ -166,14 +168,16 @@ def _tests_list(tests: dict[str, dict]) -> str:
 def _validation(doc: dict, rows: list[dict], test: dict) -> tuple[str, dict]:
     body = html.heading(f"Does the open-loop ranking predict closed-loop single-joint swaps? ({doc['pose']} ← "
                         f"{doc['validation']['source']})")
+    # a refusal lists every link in contact: the reason goes in the tooltip, so the table keeps its width
     table_rows = [[r["group"], str(r["rank"]), f"{r['short']} {r['joint']}", f"{r['delta_q']:+.3f}",
                    _signed(r["predicted_dH_prior"]),
-                   r.get("refused", "") and "refused: " + r["refused"] or _signed(r["measured_dH_prior"]),
-                   str(r["n_episodes"])] for r in rows]
+                   html.Cell("refused: infeasible", title=r["refused"]) if "refused" in r
+                   else _signed(r["measured_dH_prior"]), str(r["n_episodes"])] for r in rows]
     body += html.table(["group", "open-loop rank", "joint", "Δq_j (rad)", "predicted ΔH_prior", "measured ΔH_prior",
                         "swap episodes"], table_rows,
                        f"predicted = ∂H_prior/∂q_j · Δq_j; measured = closed-loop H_prior(swap) − H_prior({doc['pose']})"
-                       f" ({MEASURED})", keys=3)
+                       f", H_prior({doc['pose']}) = {_signed(rows[0]['base_h_prior'] if rows else None)} from "
+                       f"{rows[0]['base_n_episodes'] if rows else 0} episodes ({MEASURED})", keys=3)
     sep = separation(rows)
     agreement = ("not testable" if test["p"] is None else
                  f"ρ = {test['statistic']:+.3f}, Holm-adjusted p = {test['p_holm']:.3g}")
@@ -292,9 +296,10 @@ def _signed(x) -> str:
 
 
 def _with_ci(x, ci) -> str:
+    """Three significant digits: a derivative of a joint the policy barely reads is small, not zero."""
     if x is None:
         return "—"
-    return f"{x:+.3f} [{ci[0]:+.3f}, {ci[1]:+.3f}]" if ci and None not in ci else f"{x:+.3f}"
+    return f"{x:+.3g} [{ci[0]:+.3g}, {ci[1]:+.3g}]" if ci and None not in ci else f"{x:+.3g}"
 
 
 def _rho(c: dict) -> str:

@@ -19,6 +19,7 @@ def save_sensitivity_chart(result: SensitivityResult, png: str | Path) -> Path:
     """Draw the chart of ``result`` to ``png`` (joints in the order of |∂H/∂q_j|, largest at the top)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     ranked = result.ranked()
     labels = [f"{short_name(js.joint)} {js.name.removesuffix('_joint')}" for js in ranked]
@@ -37,6 +38,8 @@ def save_sensitivity_chart(result: SensitivityResult, png: str | Path) -> Path:
         for yi in y[~finite]:
             ax.text(0, yi, "infeasible both ways", fontsize=7, va="center", ha="center", color="gray")
         ax.axvline(0, color="black", linewidth=0.6)
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(-2, 3))  # tiny derivatives get an offset, not overlap
         ax.set_title(TITLES[quantity] + " (per rad)", fontsize=9.5)
         ax.grid(True, axis="x", linewidth=0.4, alpha=0.5)
     axes[0].set_yticks(y, labels, fontsize=8)
