@@ -3,8 +3,8 @@
 Runs the command once per first seed as a user would (fresh interpreters, 14 arm joints, apple left and right,
 default δ and seed count; the default first seeds 0, 1000, 2000 give seed sets that share nothing), and prints
 one JSON object: per run the wall time (including model and policy loading), the queries, the command's own
-measurement time, the top-2 joints; ``same_top2`` says whether every run has the same top-2 set. The load average before and after is recorded because the machine is
-shared.
+measurement time, the top-2 joints; ``same_top2`` says whether every run has the same top-2 set. The load
+average before and after is recorded because the machine is shared.
 
 Usage: ``python benchmarks/sensitivity_timing.py --policy W=builtin:CKPT --pose teleop_default [--poses poses.json]
 [--seeds 4] [--first-seeds 0,1000,2000] [--out DIR]``
