@@ -176,8 +176,10 @@ def _validation(doc: dict, rows: list[dict], test: dict) -> tuple[str, dict]:
     body += html.table(["group", "open-loop rank", "joint", "Δq_j (rad)", "predicted ΔH_prior", "measured ΔH_prior",
                         "swap episodes"], table_rows,
                        f"predicted = ∂H_prior/∂q_j · Δq_j; measured = closed-loop H_prior(swap) − H_prior({doc['pose']})"
-                       f", H_prior({doc['pose']}) = {_signed(rows[0]['base_h_prior'] if rows else None)} from "
-                       f"{rows[0]['base_n_episodes'] if rows else 0} episodes ({MEASURED})", keys=3)
+                       f" ({MEASURED})", keys=3)
+    if rows:
+        body += html.paragraph(f"Closed loop at {doc['pose']} itself: H_prior = {_signed(rows[0]['base_h_prior'])} from "
+                               f"{rows[0]['base_n_episodes']} episodes.", "note")
     sep = separation(rows)
     agreement = ("not testable" if test["p"] is None else
                  f"ρ = {test['statistic']:+.3f}, Holm-adjusted p = {test['p_holm']:.3g}")
