@@ -26,9 +26,11 @@ from typer.testing import CliRunner
 
 import handprior
 from handprior.cli import _common, _register, app
-from handprior.data import collect as collect_module
+from handprior.evaluation import demonstration as collect_module
 from handprior.data import video
-from handprior.data.collect import CollectConfig, DemonstrationError, collect_dataset, demonstration_seed
+from handprior.evaluation.collect import CollectConfig, collect_dataset
+from handprior.evaluation.demonstration import DemonstrationError
+from handprior.evaluation.grid import demonstration_seed
 from handprior.data.lerobot import DatasetError, open_dataset
 from handprior.data.check import check_dataset
 from handprior.data.v30 import write_v30_copy

@@ -172,7 +172,7 @@ def test_poses_derivations_do_not_import_the_simulator():
     probe = (
         "import sys\n"
         "import handprior.poses.defaults, handprior.poses.swap, handprior.poses.augment, handprior.poses.pca_map\n"
-        "print(sorted(m for m in ('mujoco', 'handprior.sim.env', 'handprior.data.collect') if m in sys.modules))"
+        "print(sorted(m for m in ('mujoco', 'handprior.sim.env', 'handprior.evaluation.collect') if m in sys.modules))"
     )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr

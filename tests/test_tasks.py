@@ -13,7 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from handprior.cli import _register, app
-from handprior.data.collect import CollectConfig, collect_dataset
+from handprior.evaluation.collect import CollectConfig, collect_dataset
 from handprior.data.lerobot import open_dataset
 from handprior.data.writer import DEFAULT_TASK
 from handprior.poses.builtin_groups import (

@@ -1,13 +1,12 @@
 """``handprior collect``: scripted-expert demonstrations from a pose set into a LeRobot v2.1 dataset.
 
-The work is :func:`handprior.data.collect.collect_dataset`; this module parses the flags, shows progress on
-stderr and prints where it wrote and what.
+The work is :func:`handprior.evaluation.collect.collect_dataset`; this module parses the flags, shows progress
+on stderr and prints where it wrote and what.
 """
 
 from __future__ import annotations
 
 import os
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Optional
 
@@ -15,14 +14,9 @@ import typer
 from rich.console import Console
 
 from handprior.cli import app
-from handprior.cli._common import InputError, err, fail, input_errors, progress
-from handprior.data.collect import (
-    HAND_JITTER_SCALE,
-    CollectConfig,
-    CollectedEpisode,
-    CollectSummary,
-    collect_dataset,
-)
+from handprior.cli._common import InputError, err, input_errors, progress
+from handprior.evaluation.collect import CollectConfig, CollectedEpisode, CollectSummary, collect_dataset
+from handprior.evaluation.demonstration import HAND_JITTER_SCALE
 from handprior.poses.posefile import load_pose_set
 from handprior.sim.tasks import TARGET_TASK
 
@@ -52,7 +46,16 @@ def collect(
     ),
     workers: int = typer.Option(
         os.cpu_count() or 1, "--workers", min=1,
-        help="Parallel worker processes (default: the CPU count); 1 runs in this process.",
+        help="Parallel worker processes, or CPUs of a local Ray instance (default: the CPU count); 1 runs in this "
+        "process.",
+    ),
+    backend: str = typer.Option(
+        "local", "--backend", help="local (process pool) or ray (the same dataset for the same seeds)."
+    ),
+    ray_address: Optional[str] = typer.Option(
+        None, "--ray-address", "--address",
+        help="Ray cluster address (default: start Ray locally); the dataset directory must be on storage every "
+        "node sees.",
     ),
     hand: str = typer.Option(
         "auto", "--hand",
@@ -107,6 +110,8 @@ def collect(
             apple_jitter=apple_jitter,
             max_retries=max_retries,
             task=task,
+            backend=backend,
+            ray_address=ray_address,
         )
         summary = _collect_with_progress(config)
     _print_summary(summary, config)
@@ -129,8 +134,6 @@ def _collect_with_progress(config: CollectConfig) -> CollectSummary:
 
         try:
             return collect_dataset(config, on_episode=committed, on_start=started)
-        except BrokenProcessPool:
-            fail("a worker process died (out of memory or killed?); run the same command again to resume")
         except KeyboardInterrupt:
             err.print("interrupted; run the same command again to resume", highlight=False)
             raise typer.Exit(130) from None

@@ -153,7 +153,7 @@ def build(
         simulator = _simulator()
         if regenerate:
             try:
-                from handprior.data.collect import collect_dataset
+                from handprior.evaluation.collect import collect_dataset
             except ImportError as exc:
                 raise InputError(f"--regenerate needs handprior collect, which is not available here ({exc})") from None
             total = sum(d.num_episodes("derivation") for d in defaults.BUILTIN_ROLE_DESIGNS.values())

@@ -1,7 +1,12 @@
-"""Where episodes run: in a local pool of worker processes, or on Ray (local or a cluster).
+"""Where episodes run: in a local pool of worker processes, on Ray (local or a cluster), or in this process.
 
-Every backend yields ``(task, result)`` pairs as episodes finish, in completion order; the engine commits them.
-Results do not depend on the backend: each episode's randomness comes from its own seed.
+Every backend yields ``(task, result)`` pairs as episodes finish, in completion order; the runner
+(:mod:`handprior.evaluation.runner`) hands them to its sink. Results do not depend on the backend: each
+episode's randomness comes from its own seed.
+
+What a worker runs is a :class:`WorkerProgram`: :data:`EPISODES` (closed-loop policy episodes,
+:mod:`handprior.evaluation.worker`) for ``eval``, or the scripted expert's demonstrations
+(:data:`handprior.evaluation.demonstration.DEMONSTRATIONS`) for ``collect``.
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ import signal
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 from handprior.evaluation import worker
 from handprior.evaluation.grid import EpisodeTask
@@ -23,6 +28,31 @@ from handprior.evaluation.rollout import (
 )
 
 BACKENDS = ("local", "ray")
+RAY_NODE_LOST = 3
+"""Times an episode whose Ray node died (or whose result was lost with it) is submitted again elsewhere."""
+
+
+@dataclass(frozen=True)
+class WorkerProgram:
+    """What a backend's workers run: module-level functions, so spawned processes and Ray workers import them.
+
+    Attributes:
+        serve: a pool process's main loop, ``serve(connection, deadline, context, single_threaded)``: receive a
+            task, send back its result, stop at ``None``; before each policy query store its
+            ``time.monotonic()`` deadline in ``deadline`` (0 between queries).
+        execute: one task in the calling process, ``execute(task, context) -> result`` (Ray tasks, in-process
+            runs).
+        failed: the result of a task whose worker died or whose query was killed, ``failed(task, status, reason)``.
+        query_timeout_s: the context's query timeout, seconds (the reason recorded for a killed query).
+        in_process: whether one worker runs in the calling process instead of a spawned one (a program without
+            policy queries that might hang needs no process to kill).
+    """
+
+    serve: Callable[..., None]
+    execute: Callable[[Any, Any], Any]
+    failed: Callable[[Any, str, str], Any]
+    query_timeout_s: Callable[[Any], float]
+    in_process: bool = False
 
 
 def default_workers() -> int:
@@ -44,10 +74,10 @@ class _Worker:
     used: bool = False
 
 
-def _start_worker(spawn, context: worker.WorkerContext, single_threaded: bool) -> _Worker:
+def _start_worker(spawn, program: WorkerProgram, context, single_threaded: bool) -> _Worker:
     ours, theirs = spawn.Pipe()
     deadline = spawn.RawValue("d", 0.0)
-    process = spawn.Process(target=worker.serve, args=(theirs, deadline, context, single_threaded), daemon=True)
+    process = spawn.Process(target=program.serve, args=(theirs, deadline, context, single_threaded), daemon=True)
     process.start()
     theirs.close()
     return _Worker(process, ours, deadline)
@@ -88,18 +118,20 @@ class WorkerPool:
     killed, replaced, and its episode recorded as ``timeout``. The run goes on either way.
     """
 
-    def __init__(self, context: worker.WorkerContext, workers: int):
+    def __init__(self, context, workers: int, program: WorkerProgram | None = None):
         self.context = context
+        self.program = program or EPISODES
         self._spawn = multiprocessing.get_context("spawn")
         self._single_threaded = workers > 1  # a lone worker may use every core (e.g. torch's intra-op threads)
         self._workers = [self._start() for _ in range(max(1, workers))]
 
     def _start(self) -> _Worker:
-        return _start_worker(self._spawn, self.context, self._single_threaded)
+        return _start_worker(self._spawn, self.program, self.context, self._single_threaded)
 
-    def run(self, tasks: list[EpisodeTask]) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
+    def run(self, tasks: list) -> Iterator[tuple[Any, Any]]:
         """Run ``tasks``; yields ``(task, result)`` in completion order."""
         pool, queue = self._workers, iter(tasks)
+        failed, timeout_s = self.program.failed, self.program.query_timeout_s(self.context)
         for w in pool:
             _assign(w, queue)
         while any(w.task is not None for w in pool):
@@ -108,7 +140,7 @@ class WorkerPool:
             for i, w in enumerate(pool):
                 if w.task is None:
                     continue
-                task, result = w.task, _outcome(w, ready, self.context.settings.query_timeout_s)
+                task, result = w.task, _outcome(w, ready, failed, timeout_s)
                 if result is None:
                     continue
                 if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episode
@@ -139,20 +171,26 @@ class WorkerPool:
 
 
 def run_process_pool(
-    tasks: list[EpisodeTask], context: worker.WorkerContext, workers: int
-) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Run episodes on a :class:`WorkerPool` of ``workers`` processes started for them."""
+    tasks: list, context, workers: int, program: WorkerProgram | None = None
+) -> Iterator[tuple[Any, Any]]:
+    """Run tasks on a :class:`WorkerPool` of ``workers`` processes started for them."""
     if not tasks:
         return
-    with WorkerPool(context, min(workers, len(tasks))) as pool:
+    with WorkerPool(context, min(workers, len(tasks)), program) as pool:
         yield from pool.run(tasks)
+
+
+def run_in_process(tasks: list, context, program: WorkerProgram) -> Iterator[tuple[Any, Any]]:
+    """Run tasks one after the other in the calling process (no spawn cost; see :attr:`WorkerProgram.in_process`)."""
+    for task in tasks:
+        yield task, program.execute(task, context)
 
 
 TIMEOUT_GRACE_S = 2.0
 """How long past a query's deadline the pool waits for the in-process alarm before killing the worker."""
 
 
-def _assign(w: _Worker, queue: Iterator[EpisodeTask]) -> None:
+def _assign(w: _Worker, queue: Iterator) -> None:
     w.task = next(queue, None)
     if w.task is not None:
         w.used = True
@@ -162,8 +200,9 @@ def _assign(w: _Worker, queue: Iterator[EpisodeTask]) -> None:
             pass
 
 
-def _outcome(w: _Worker, ready: set, timeout_s: float) -> EpisodeResult | None:
-    """The result of ``w``'s episode if it is over (finished, worker died, or query killed), else ``None``."""
+def _outcome(w: _Worker, ready: set, failed: Callable, timeout_s: float) -> EpisodeResult | None:
+    """The result of ``w``'s episode if it is over (finished, worker died, or query killed), else ``None``;
+    ``failed`` makes the result of a killed query or a dead worker."""
     task = w.task
     if w.connection in ready:
         try:
@@ -175,42 +214,61 @@ def _outcome(w: _Worker, ready: set, timeout_s: float) -> EpisodeResult | None:
         if not deadline or time.monotonic() < deadline + TIMEOUT_GRACE_S:
             return None
         _stop(w)
-        return failed_before_start(
-            task, "timeout", f"{query_timeout_reason(timeout_s)}; its worker did not respond and was killed"
-        )
+        return failed(task, "timeout", f"{query_timeout_reason(timeout_s)}; its worker did not respond and was killed")
     code = _stop(w, grace_s=10.0)  # its pipe can close a moment before the process has exited
-    return failed_before_start(task, "worker_crashed", f"the worker process died during the episode ({describe_exit(code)})")
+    return failed(task, "worker_crashed", f"the worker process died during the episode ({describe_exit(code)})")
+
+
+RAY_FORWARDED_ENV = ("MENAGERIE_ROOT", "MUJOCO_GL")
+"""The driver's environment variables its Ray workers get too (runtime_env): where the G1 model is, which GL."""
 
 
 def run_ray(
-    tasks: list[EpisodeTask], context: worker.WorkerContext, workers: int, address: str | None = None
-) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Run episodes as Ray tasks: on a local Ray instance with ``workers`` CPUs, or on the cluster at ``address``."""
+    tasks: list, context, workers: int, address: str | None = None, program: WorkerProgram | None = None
+) -> Iterator[tuple[Any, Any]]:
+    """Run tasks as Ray tasks: on a local Ray instance with ``workers`` CPUs, or on the cluster at ``address``.
+
+    A task whose node died, or whose result was lost with its node, is submitted again (at most
+    :data:`RAY_NODE_LOST` times): it was never yielded, so nothing was committed for it and nothing is
+    committed twice. Any other failure of a Ray worker is the task's result (``worker_crashed``), not repeated.
+    """
     try:
         import ray
     except ImportError:
         raise ValueError("--backend ray needs Ray: pip install 'handprior[ray]'") from None
+    program = program or EPISODES
     started_here = not ray.is_initialized()
     if started_here:
+        env = {name: os.environ[name] for name in RAY_FORWARDED_ENV if name in os.environ}
         kwargs = {"address": address} if address else {"num_cpus": workers}
+        if env:
+            kwargs["runtime_env"] = {"env_vars": env}
         ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False, **kwargs)
-    remote_execute = ray.remote(num_cpus=1, max_retries=0)(_ray_execute)  # a crash is recorded, not repeated
+    remote_execute = ray.remote(num_cpus=1, max_retries=0)(program.execute)  # we decide what is repeated
     context_ref = ray.put(context)
     try:
-        pending = {remote_execute.remote(task, context_ref): task for task in tasks}
+        pending = {remote_execute.remote(task, context_ref): (task, 0) for task in tasks}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
-                task = pending.pop(ref)
+                task, lost = pending.pop(ref)
                 try:
                     result = ray.get(ref)
+                except (ray.exceptions.NodeDiedError, ray.exceptions.ObjectLostError) as exc:
+                    if lost < RAY_NODE_LOST:
+                        pending[remote_execute.remote(task, context_ref)] = (task, lost + 1)
+                        continue
+                    result = program.failed(task, "worker_crashed", _ray_failure(exc))
                 except ray.exceptions.RayError as exc:  # the worker died or the task raised past the runner
-                    reason = f"the Ray worker failed during the episode ({type(exc).__name__}: {exc})"
-                    result = failed_before_start(task, "worker_crashed", reason[:2000])
+                    result = program.failed(task, "worker_crashed", _ray_failure(exc))
                 yield task, result
     finally:
         if started_here:
             ray.shutdown()
+
+
+def _ray_failure(exc: Exception) -> str:
+    return f"the Ray worker failed during the episode ({type(exc).__name__}: {exc})"[:2000]
 
 
 def _ray_execute(task: EpisodeTask, context: worker.WorkerContext) -> EpisodeResult:
@@ -218,15 +276,28 @@ def _ray_execute(task: EpisodeTask, context: worker.WorkerContext) -> EpisodeRes
     return worker.execute(task)
 
 
+EPISODES = WorkerProgram(
+    serve=worker.serve,
+    execute=_ray_execute,
+    failed=failed_before_start,
+    query_timeout_s=lambda context: context.settings.query_timeout_s,
+)
+"""Closed-loop policy episodes into a rollout store (``eval``): :mod:`handprior.evaluation.worker`."""
+
+
 def run_tasks(
-    tasks: list[EpisodeTask], context: worker.WorkerContext, backend: str, workers: int, address: str | None = None,
-    pool: WorkerPool | None = None,
-) -> Iterator[tuple[EpisodeTask, EpisodeResult]]:
-    """Dispatch to the backend named ``backend`` (on ``pool`` when one was started for the local backend)."""
+    tasks: list, context, backend: str, workers: int, address: str | None = None,
+    pool: WorkerPool | None = None, program: WorkerProgram | None = None,
+) -> Iterator[tuple[Any, Any]]:
+    """Dispatch to the backend named ``backend`` (on ``pool`` when one was started for the local backend);
+    ``program`` is what the workers run (default :data:`EPISODES`)."""
+    program = program or EPISODES
     if backend == "ray":
-        return run_ray(tasks, context, workers, address)
+        return run_ray(tasks, context, workers, address, program)
     if backend != "local":
         raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
     if pool is not None:
         return pool.run(tasks)
-    return run_process_pool(tasks, context, max(1, workers))
+    if program.in_process and workers <= 1:
+        return run_in_process(tasks, context, program)
+    return run_process_pool(tasks, context, max(1, workers), program)

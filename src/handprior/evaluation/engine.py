@@ -26,10 +26,11 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from handprior import __version__
-from handprior.evaluation.backends import WorkerPool, run_tasks
+from handprior.evaluation.backends import EPISODES, WorkerPool
 from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
 from handprior.evaluation.integrity import check_store
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
+from handprior.evaluation.runner import run_plan
 from handprior.evaluation import videos
 from handprior.evaluation.store import RolloutStore, episode_id, read_episodes
 from handprior.evaluation.worker import WorkerContext
@@ -133,36 +134,58 @@ def run_evaluation(
     with RolloutStore(out) as store:
         manifest = _merged_manifest(store.read_manifest(), plan)
         store.write_manifest(manifest)
-        check = check_store(store.root, repair=True)
+        sink = _StoreSink(store, manifest, summary, retry, on_start, on_result)
+        context = worker_context(plan.settings, plan.policies, recording)
+        run_plan(sink, tasks, context, EPISODES, backend, workers, ray_address, pool)
+        if recording is not None:
+            videos.prune_videos(out, read_episodes(out).to_pylist(), recording.per_cell)
+    return summary
+
+
+class _StoreSink:
+    """The rollout store as the runner's sink: it runs what is not committed (or is to be retried) and commits
+    each episode with its attempt number, its video and the policy's reported provenance."""
+
+    def __init__(self, store: RolloutStore, manifest: dict, summary: EvaluationSummary, retry: str,
+                 on_start: Callable | None, on_result: Callable | None) -> None:
+        self.store, self.manifest, self.summary, self.retry = store, manifest, summary, retry
+        self.on_start, self.on_result = on_start, on_result
+        self.attempts: dict[str, int] = {}
+
+    def pending(self, tasks: Sequence[EpisodeTask]) -> list[EpisodeTask]:
+        """Checks the store (moving damaged files aside); the tasks not committed, or committed with a status
+        that ``retry`` runs again."""
+        summary = self.summary
+        check = check_store(self.store.root, repair=True)
         summary.damaged, summary.orphaned, summary.moved_to = check.damaged, len(check.orphaned), check.moved_to
+        self.attempts = check.attempts
         pending = []
         for task in tasks:
             status = check.valid.get(task_id(task))
-            if status is None or _retried(status, retry):
+            if status is None or _retried(status, self.retry):
                 pending.append(task)
                 if status is not None:
                     summary.retried[status] += 1
         summary.skipped = len(tasks) - len(pending)
-        if on_start:
-            on_start(summary, len(pending))
-        context = worker_context(plan.settings, plan.policies, recording)
-        for task, result in run_tasks(pending, context, backend, workers, ray_address, pool):
-            if _record_provenance(manifest, task.policy, result.extra.get("provenance")):
-                store.write_manifest(manifest)
-            videos.commit_video(out, task_id(task), result.extra)
-            result.row["attempt"] = check.attempts.get(task_id(task), 0) + 1
-            store.commit_episode(result.row, result.steps, result.reps)
-            summary.ran += 1
-            summary.status[result.row["status"]] += 1
-            if result.row["status"] == "ok":
-                tally = summary.success[task.policy]
-                tally[0] += bool(result.row.get("success"))
-                tally[1] += 1
-            if on_result:
-                on_result(task, result, summary)
-        if recording is not None:
-            videos.prune_videos(out, read_episodes(out).to_pylist(), recording.per_cell)
-    return summary
+        if self.on_start:
+            self.on_start(summary, len(pending))
+        return pending
+
+    def commit(self, task: EpisodeTask, result: EpisodeResult) -> None:
+        if _record_provenance(self.manifest, task.policy, result.extra.get("provenance")):
+            self.store.write_manifest(self.manifest)
+        videos.commit_video(self.store.root, task_id(task), result.extra)
+        result.row["attempt"] = self.attempts.get(task_id(task), 0) + 1
+        self.store.commit_episode(result.row, result.steps, result.reps)
+        summary = self.summary
+        summary.ran += 1
+        summary.status[result.row["status"]] += 1
+        if result.row["status"] == "ok":
+            tally = summary.success[task.policy]
+            tally[0] += bool(result.row.get("success"))
+            tally[1] += 1
+        if self.on_result:
+            self.on_result(task, result, summary)
 
 
 def worker_context(settings: RolloutSettings, policies: Sequence[PolicySpec],

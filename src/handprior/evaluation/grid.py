@@ -1,4 +1,6 @@
-"""The condition grid: policies × poses × apple locations × conditions × episodes, paired by seed.
+"""The runner's planner and its one seed rule: the evaluation grid and the demonstration grid.
+
+The evaluation grid is policies × poses × apple locations × conditions × episodes, paired by seed.
 
 Episode ``k`` of every cell gets the same seed — a function of the run's base seed, the apple location and
 ``k`` only — so the apple placement (the env's seeded jitter) is identical across policies, poses and
@@ -8,6 +10,13 @@ with a seeded generator so slow drift (thermal throttling, a server warming up) 
 Conditions: ``none`` (full observation), the wrist masks ``wrist_mask_left|right|both``, and pose
 interventions — named poses (e.g. ``teleop_default+swap[R3,R5]<-right_sim``) whose provenance names their
 base pose; such an episode is recorded under its base pose with the intervention's name as its condition.
+
+The demonstration grid (``handprior collect``) is poses × apple locations × demonstrations k, in that order;
+a demonstration that fails is redrawn with the next attempt's seed (:func:`demonstration_seed`).
+
+Seeds. Every seed is :func:`derived_seed` of a key naming what it seeds, so it depends on nothing but that key
+(not on the worker, the backend or what ran before): an evaluation episode's key is (base seed, apple location,
+k), a demonstration attempt's is (collect seed, pose, apple location, k, attempt).
 """
 
 from __future__ import annotations
@@ -59,10 +68,21 @@ class PoseIntervention:
     values: tuple[float, ...]
 
 
+def derived_seed(key: str) -> int:
+    """The seed named by ``key``: a 32-bit integer, the first four bytes of its SHA-256 (little-endian)."""
+    return int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "little")
+
+
 def episode_seed(base_seed: int, apple_location: str, episode_index: int) -> int:
     """The seed of episode ``episode_index`` with the apple at ``apple_location`` (stable across processes)."""
-    digest = hashlib.sha256(f"{base_seed}|{apple_location}|{episode_index}".encode()).digest()
-    return int.from_bytes(digest[:4], "little")
+    return derived_seed(f"{base_seed}|{apple_location}|{episode_index}")
+
+
+def demonstration_seed(collect_seed: int, pose: str, apple_location: str, demo_index: int, attempt: int) -> int:
+    """The seed of one demonstration attempt, determined by its arguments alone."""
+    return derived_seed(
+        f"handprior.collect/{int(collect_seed)}/{pose}/{apple_location}/{int(demo_index)}/{int(attempt)}"
+    )
 
 
 def mask_condition(mask: str) -> str:
@@ -104,3 +124,39 @@ def build_grid(
     ]
     random.Random(base_seed).shuffle(tasks)
     return tasks
+
+
+@dataclass(frozen=True)
+class DemonstrationTask:
+    """One demonstration to record: a cell of the demonstration grid and the dataset index it commits under.
+
+    Attributes:
+        pose: the pose's name.
+        pose_values: its 28 joint positions (radians, DESIGN order).
+        apple_location: ``left``, ``center`` or ``right``.
+        demo_index: k within the (pose, location) cell.
+        episode_index: the dataset episode index (assigned when the plan meets the dataset; -1 before).
+    """
+
+    pose: str
+    pose_values: tuple[float, ...]
+    apple_location: str
+    demo_index: int
+    episode_index: int = -1
+
+    @property
+    def cell(self) -> tuple[str, str, int]:
+        """(pose, apple location, k): what identifies the demonstration in the dataset."""
+        return self.pose, self.apple_location, self.demo_index
+
+
+def build_demonstration_grid(
+    poses: dict[str, Sequence[float]], locations: Sequence[str], episodes: int
+) -> list[DemonstrationTask]:
+    """Every demonstration of a collection, in plan order: pose, then location, then k."""
+    return [
+        DemonstrationTask(pose, tuple(map(float, values)), location, k)
+        for pose, values in poses.items()
+        for location in locations
+        for k in range(episodes)
+    ]

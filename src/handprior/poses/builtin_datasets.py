@@ -173,12 +173,12 @@ class DemonstrationDesign:
         workers: int = 1,
         image_size: tuple[int, int] = (128, 128),
     ) -> list:
-        """One ``handprior.data.collect.CollectConfig`` per part, writing to :meth:`part_dirs`.
+        """One ``handprior.evaluation.collect.CollectConfig`` per part, writing to :meth:`part_dirs`.
 
         ``cameras`` defaults to the design's own camera set; ``"none"`` collects state and action only (enough for
         first frames, and fast).
         """
-        from handprior.data.collect import CollectConfig  # the data layer is downstream of poses
+        from handprior.evaluation.collect import CollectConfig  # the data layer is downstream of poses
 
         dirs = self.part_dirs(root)
         return [

@@ -12,14 +12,14 @@ P_real   the teleop-like PickApple set (the stand-in real design), head     H (o
 13-all   the same 13, with the non-pick tasks' wrist streams kept           H (pick), W (non-pick)
 ======== ================================================================= ==========================
 
-Every dataset is a LeRobot v2.1 dataset written by :func:`handprior.data.collect.collect_dataset` (one per task,
+Every dataset is a LeRobot v2.1 dataset written by :func:`handprior.evaluation.collect.collect_dataset` (one per task,
 under ``ROOT/tasks/<Task>``; P_sim under ``ROOT/P_sim``, P_real under ``ROOT/P_real``), so the groups share data:
 13-common and 13-all are the same 13 datasets, read with or without the non-pick tasks' wrist cameras.
 Auxiliary tasks start from pose01–08 at each of their locations, with the task's clean expert and the
 PickApple collection defaults (apple jitter 1.5 cm). ``ROOT/groups.json`` lists every dataset (task,
 instruction, cameras, episodes, frames) and, per group, the ``handprior train --dataset`` arguments.
 
-Collecting again resumes: every dataset is resumable (:mod:`handprior.data.collect`), and datasets already complete
+Collecting again resumes: every dataset is resumable (:mod:`handprior.evaluation.collect`), and datasets already complete
 add nothing.
 """
 
@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from handprior import fileio
-from handprior.data.collect import CollectConfig, CollectSummary, collect_dataset
+from handprior.evaluation.collect import CollectConfig, CollectSummary, collect_dataset
 from handprior.poses.builtin_datasets import DIVERSIFIED, REAL
 from handprior.poses.diversified import diversified_poses
 from handprior.sim.tasks import TARGET_TASK, TASKS, task_names
