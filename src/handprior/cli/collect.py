@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
@@ -27,6 +27,45 @@ def _names(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()]
 
 
+_Cameras = Annotated[
+    str, typer.Option("--cameras",
+        help="high (head camera: the paper's H), high,wrist (head + both wrists: W) or none (state/action only)."),
+]
+
+_Workers = Annotated[
+    int, typer.Option("--workers", min=1,
+        help="Parallel worker processes, or CPUs of a local Ray instance (default: the CPU count); 1 runs in this "
+        "process."),
+]
+
+_Backend = Annotated[
+    str, typer.Option("--backend", help="local (process pool) or ray (the same dataset for the same seeds)."),
+]
+
+_RayAddress = Annotated[
+    Optional[str], typer.Option("--ray-address", "--address",
+        help="Ray cluster address (default: start Ray locally); the dataset directory must be on storage every "
+        "node sees."),
+]
+
+_Hand = Annotated[
+    str, typer.Option("--hand",
+        help="auto: the expert's hand rule (the apple's side; at the centre the nearer hand); "
+        "left / right: that hand for every location (the coupled two-pose set)."),
+]
+
+_PoseJitter = Annotated[
+    float, typer.Option("--pose-jitter", min=0.0,
+        help=f"Teleop-like start-pose jitter: standard deviation in radians for the arm joints ({HAND_JITTER_SCALE:g}× "
+        "for the hand joints), clipped to the limits; infeasible draws are redrawn. 0: start exactly at the pose."),
+]
+
+_Variation = Annotated[
+    float, typer.Option("--variation", min=0.0, max=1.0,
+        help="The expert's teleop-like variation, 0 (clean) to 1: uneven speed, detours, hesitation, joint noise."),
+]
+
+
 @app.command()
 def collect(
     poses: Path = typer.Option(..., "--poses", help="Pose-set file (schema handprior.poses/1)."),
@@ -40,37 +79,13 @@ def collect(
     out: Path = typer.Option(
         ..., "--out", help="Dataset directory: created, or resumed if it holds a dataset (re-run to resume)."
     ),
-    cameras: str = typer.Option(
-        "high,wrist", "--cameras",
-        help="high (head camera: the paper's H), high,wrist (head + both wrists: W) or none (state/action only).",
-    ),
-    workers: int = typer.Option(
-        os.cpu_count() or 1, "--workers", min=1,
-        help="Parallel worker processes, or CPUs of a local Ray instance (default: the CPU count); 1 runs in this "
-        "process.",
-    ),
-    backend: str = typer.Option(
-        "local", "--backend", help="local (process pool) or ray (the same dataset for the same seeds)."
-    ),
-    ray_address: Optional[str] = typer.Option(
-        None, "--ray-address", "--address",
-        help="Ray cluster address (default: start Ray locally); the dataset directory must be on storage every "
-        "node sees.",
-    ),
-    hand: str = typer.Option(
-        "auto", "--hand",
-        help="auto: the expert's hand rule (the apple's side; at the centre the nearer hand); "
-        "left / right: that hand for every location (the coupled two-pose set).",
-    ),
-    pose_jitter: float = typer.Option(
-        0.0, "--pose-jitter", min=0.0,
-        help=f"Teleop-like start-pose jitter: standard deviation in radians for the arm joints ({HAND_JITTER_SCALE:g}× "
-        "for the hand joints), clipped to the limits; infeasible draws are redrawn. 0: start exactly at the pose.",
-    ),
-    variation: float = typer.Option(
-        0.0, "--variation", min=0.0, max=1.0,
-        help="The expert's teleop-like variation, 0 (clean) to 1: uneven speed, detours, hesitation, joint noise.",
-    ),
+    cameras: _Cameras = "high,wrist",
+    workers: _Workers = os.cpu_count() or 1,
+    backend: _Backend = "local",
+    ray_address: _RayAddress = None,
+    hand: _Hand = "auto",
+    pose_jitter: _PoseJitter = 0.0,
+    variation: _Variation = 0.0,
     seed: int = typer.Option(0, "--seed", help="Collection seed; each demonstration's seed derives from it."),
     apple_jitter: float = typer.Option(
         0.015, "--apple-jitter", min=0.0, help="Standard deviation of the apple's placement around its location, metres."

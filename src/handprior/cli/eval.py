@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
-from typing import List, Optional
+from typing import Annotated, List, Optional
 
 import typer
 
@@ -20,6 +19,39 @@ def _split(text: str, flag: str) -> list[str]:
     return parts
 
 
+_EpisodeStart = Annotated[
+    int, typer.Option("--episode-start", min=0, help="Index of the first episode: runs indices K..K+N-1 of every cell for "
+        "--episodes N. Seeds depend only on (--seed, location, index), so a later K gives fresh episodes that still "
+        "pair across policies, poses and conditions (e.g. to confirm a pose chosen on episodes 0..N-1)."),
+]
+
+_Interventions = Annotated[
+    Optional[Path], typer.Option("--interventions", help="Pose file of counterfactual poses (e.g. from `handprior poses swap`); each runs as a "
+        "condition of the base pose named in its provenance."),
+]
+
+_QueryTimeout = Annotated[
+    float, typer.Option("--query-timeout",
+        help="Seconds one policy query may take before the episode fails with `timeout` (enforced from outside "
+        "the policy's process too)."),
+]
+
+_RetryFailed = Annotated[
+    bool, typer.Option("--retry-failed", help="On resume, re-run every committed episode that is not ok (by default only "
+        "timeout and connection_lost episodes are re-run)."),
+]
+
+_Representations = Annotated[
+    bool, typer.Option("--representations/--no-representations",
+        help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations."),
+]
+
+_RecordVideo = Annotated[
+    int, typer.Option("--record-video", min=0, help="Keep H.264 videos of K episodes per cell, plus the first of every failure "
+        "stage and every wrong-hand episode (RUN_DIR/videos/; docs/rollout_store.md)."),
+]
+
+
 @app.command("eval")
 def eval_command(
     policy: List[str] = typer.Option(
@@ -30,42 +62,24 @@ def eval_command(
     select: Optional[str] = typer.Option(None, "--select", help="Comma-separated pose names to evaluate (default: all)."),
     locations: str = typer.Option("left,center,right", "--locations", help="Apple locations."),
     episodes: int = typer.Option(20, "--episodes", min=1, help="Episodes per (policy, pose, location, condition)."),
-    episode_start: int = typer.Option(
-        0, "--episode-start", min=0, help="Index of the first episode: runs indices K..K+N-1 of every cell for "
-        "--episodes N. Seeds depend only on (--seed, location, index), so a later K gives fresh episodes that still "
-        "pair across policies, poses and conditions (e.g. to confirm a pose chosen on episodes 0..N-1)."
-    ),
+    episode_start: _EpisodeStart = 0,
     mask: str = typer.Option("none", "--mask", help="Conditions: none and/or wrist masks left,right,both (comma-separated)."),
-    interventions: Optional[Path] = typer.Option(
-        None, "--interventions", help="Pose file of counterfactual poses (e.g. from `handprior poses swap`); each runs as a "
-        "condition of the base pose named in its provenance."
-    ),
+    interventions: _Interventions = None,
     workers: int = typer.Option(0, "--workers", help="Worker processes (default 0: one per CPU core)."),
     backend: str = typer.Option("local", "--backend", help="local (process pool) or ray."),
-    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="Ray cluster address (default: start Ray locally)."),
+    ray_address: Optional[str] = typer.Option(
+        None, "--ray-address", "--address", help="Ray cluster address (default: start Ray locally; docs/running.md)."
+    ),
     seed: int = typer.Option(0, "--seed", help="Base seed of episode seeds and execution order."),
     steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Control steps executed per policy query."),
     max_steps: int = typer.Option(300, "--max-steps", min=1, help="Episode length limit in control steps (20 Hz)."),
     image_size: int = typer.Option(128, "--image-size", min=16, help="Camera image height and width, pixels."),
     cameras: str = typer.Option("cam_high,cam_left_wrist,cam_right_wrist", "--cameras", help="Cameras rendered for the policy."),
-    query_timeout: float = typer.Option(
-        60.0, "--query-timeout",
-        help="Seconds one policy query may take before the episode fails with `timeout` (enforced from outside "
-        "the policy's process too).",
-    ),
-    retry_failed: bool = typer.Option(
-        False, "--retry-failed", help="On resume, re-run every committed episode that is not ok (by default only "
-        "timeout and connection_lost episodes are re-run)."
-    ),
+    query_timeout: _QueryTimeout = 60.0,
+    retry_failed: _RetryFailed = False,
     no_retry: bool = typer.Option(False, "--no-retry", help="On resume, keep every committed episode, faults included."),
-    representations: bool = typer.Option(
-        True, "--representations/--no-representations",
-        help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations.",
-    ),
-    record_video: int = typer.Option(
-        0, "--record-video", min=0, help="Keep H.264 videos of K episodes per cell, plus the first of every failure "
-        "stage and every wrong-hand episode (RUN_DIR/videos/; docs/rollout_store.md).",
-    ),
+    representations: _Representations = True,
+    record_video: _RecordVideo = 0,
     out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it (checking the "
                              "committed files and re-running damaged and transiently failed episodes)."),
 ) -> None:
@@ -76,66 +90,31 @@ def eval_command(
     recorded status, and a worker process that dies is replaced (its episode: worker_crashed); the run goes
     on and exits 0.
     """
-    from handprior.embodiment import load_embodiment
-    from handprior.evaluation.backends import BACKENDS, WorkerPool, default_workers
-    from handprior.evaluation.engine import EvaluationPlan, worker_context
+    from handprior.evaluation.backends import WorkerPool, default_workers
+    from handprior.evaluation.engine import check_run_options, worker_context
     from handprior.evaluation.rollout import RolloutSettings
     from handprior.policies.registry import parse_policy_specs
-    from handprior.poses.posefile import load_pose_set, poses_from_names
-    from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, NO_CONDITION, WRIST_MASKS
+    from handprior.rollout_video import RolloutVideo
 
     with input_errors():
         specs = parse_policy_specs(policy)
-        if not (math.isfinite(query_timeout) and query_timeout > 0):
-            raise ValueError(f"--query-timeout must be a positive number of seconds, got {query_timeout:g}")
-        if workers < 0:
-            raise ValueError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
-        if retry_failed and no_retry:
-            raise ValueError("--retry-failed and --no-retry contradict each other; give one")
-        if out.exists() and not out.is_dir():
-            raise ValueError(f"--out {out}: is a file, not a RUN_DIR")
-        locs = tuple(_split(locations, "--locations"))
-        bad = [loc for loc in locs if loc not in APPLE_LOCATIONS]
-        if bad:
-            raise ValueError(f"--locations: unknown apple location(s) {', '.join(bad)} (use {', '.join(APPLE_LOCATIONS)})")
-        masks = tuple(_split(mask, "--mask"))
-        bad = [m for m in masks if m != NO_CONDITION and m not in WRIST_MASKS]
-        if bad:
-            raise ValueError(f"--mask: unknown condition(s) {', '.join(bad)} (use none, {', '.join(WRIST_MASKS)})")
-        cams = tuple(_split(cameras, "--cameras"))
-        bad = [c for c in cams if c not in CAMERAS]
-        if bad:
-            raise ValueError(f"--cameras: unknown camera(s) {', '.join(bad)} (use {', '.join(CAMERAS)})")
-        if backend not in BACKENDS:
-            raise ValueError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
+        check_run_options(out, backend, workers, retry_failed, no_retry)
         settings = RolloutSettings(
             steps_per_query=steps_per_query,
             max_steps=max_steps,
-            cameras=cams,
+            cameras=tuple(_split(cameras, "--cameras")),
             image_size=(image_size, image_size),
             query_timeout_s=query_timeout,
             representations=representations,
         )
+        conditions = (tuple(_split(locations, "--locations")), tuple(_split(mask, "--mask")))
     n_workers = workers or default_workers()
-    # The workers start (imports, scene) while this process reads the pose file, which can be large.
-    from handprior.rollout_video import RolloutVideo
-
     recording = RolloutVideo(record_video) if record_video else None
+    # The workers start (imports, scene) while this process reads the pose file, which can be large.
     pool = WorkerPool(worker_context(settings, specs, recording), n_workers) if backend == "local" else None
     try:
         with input_errors():
-            embodiment = load_embodiment()
-            pose_set = load_pose_set(poses, embodiment)
-            names = _split(select, "--select") if select is not None else list(pose_set)
-            counterfactuals = ()
-            if interventions is not None:
-                file_poses = load_pose_set(interventions, embodiment)
-                counterfactuals = tuple(_interventions(file_poses, pose_set, interventions))
-            plan = EvaluationPlan(
-                policies=tuple(specs), poses=poses_from_names(names, pose_set), locations=locs, episodes=episodes,
-                episode_start=episode_start, masks=masks, interventions=counterfactuals, seed=seed,
-                settings=settings, pose_set_hash=pose_set.content_hash(),
-            )
+            plan = _plan(specs, poses, select, interventions, conditions, episodes, episode_start, seed, settings)
         _run(plan, out, backend, n_workers, ray_address, retry_failed, no_retry, pool, recording)
     except BaseException:
         if pool is not None:
@@ -143,6 +122,29 @@ def eval_command(
         raise
     if pool is not None:
         pool.close()
+
+
+def _plan(specs, poses: Path, select: str | None, interventions: Path | None, conditions: tuple, episodes: int,
+          episode_start: int, seed: int, settings):
+    """The evaluation plan of the parsed flags: the pose files read, the plan checking the rest."""
+    from handprior.embodiment import load_embodiment
+    from handprior.evaluation.engine import EvaluationPlan
+    from handprior.evaluation.grid import pose_interventions
+    from handprior.poses.posefile import load_pose_set, poses_from_names
+
+    embodiment = load_embodiment()
+    pose_set = load_pose_set(poses, embodiment)
+    names = _split(select, "--select") if select is not None else list(pose_set)
+    counterfactuals = ()
+    if interventions is not None:
+        file_poses = load_pose_set(interventions, embodiment)
+        counterfactuals = tuple(pose_interventions(file_poses.values(), pose_set, interventions))
+    locations, masks = conditions
+    return EvaluationPlan(
+        policies=tuple(specs), poses=poses_from_names(names, pose_set), locations=locations, episodes=episodes,
+        episode_start=episode_start, masks=masks, interventions=counterfactuals, seed=seed, settings=settings,
+        pose_set_hash=pose_set.content_hash(),
+    )
 
 
 def _run(plan, out: Path, backend: str, n_workers: int, ray_address, retry_failed: bool, no_retry: bool,
@@ -204,25 +206,3 @@ def _report_repairs(summary, out: Path) -> None:
         err.print(f"[yellow]repaired:[/] {summary.orphaned} step/reps file(s) without an episode row", highlight=False, soft_wrap=True)
     if summary.moved_to is not None:
         err.print(f"  moved aside to {summary.moved_to}", highlight=False, soft_wrap=True)
-
-
-def _interventions(file_poses, base_poses, path: Path):
-    """Pose interventions from a pose file (e.g. ``handprior poses swap``'s): every pose whose provenance names
-    a base pose. Other poses in the file (the swap's base and source) must equal the evaluated poses of the
-    same name."""
-    import numpy as np
-
-    from handprior.evaluation.grid import PoseIntervention
-
-    for pose in file_poses.values():
-        base = pose.provenance.get("base")
-        if not base:
-            same = pose.name in base_poses and np.array_equal(base_poses[pose.name].values, pose.values)
-            if not same:
-                raise ValueError(
-                    f"{path}: pose {pose.name!r} has no 'base' in its provenance and is not an evaluated pose"
-                )
-            continue
-        if base not in base_poses:
-            raise ValueError(f"{path}: pose {pose.name!r}: base pose {base!r} is not in the evaluated pose set")
-        yield PoseIntervention(name=pose.name, base=base, values=tuple(float(v) for v in pose.values))

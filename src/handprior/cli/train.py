@@ -57,16 +57,8 @@ def train(
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
 ) -> None:
     """Train the built-in vision policy (docs/builtin_policy.md) on expert demonstrations."""
-    from handprior.data.lerobot import open_dataset
-    from handprior.data.mixture import format_effective_weights
     from handprior.training.step import default_precision
-    from handprior.training.trainer import (
-        TrainConfig,
-        check_resumable,
-        load_mixture,
-        read_training_state,
-    )
-    from handprior.training.trainer import train as run
+    from handprior.training.trainer import TrainConfig, check_resumable, read_training_state
 
     with input_errors():
         entries, sim_ratio = _mixture(dataset, config_name, groups, sim_ratio)
@@ -85,28 +77,39 @@ def train(
                 print(f"checkpoint: {out}")
                 return
             err.print(f"resuming {out} at step {state['step']}")
-        with progress(transient=True) as bar:
-            episodes = sum(len(open_dataset(e.path).episodes) for e in entries)
-            task = bar.add_task("loading", total=episodes, status="decoding video")
-            datasets, mixture = load_mixture(config, on_episode=lambda: bar.advance(task))
-        err.print(format_effective_weights(mixture), highlight=False)
-        with progress() as bar:
-            start = 0 if state is None else int(state["step"])
-            task = bar.add_task("training", total=steps, completed=start, status="")
-            smoothed = [float("nan")]
-
-            def on_step(step: int, loss: float) -> None:
-                smoothed[0] = loss if step == start + 1 else 0.98 * smoothed[0] + 0.02 * loss
-                bar.update(task, completed=step, status=f"loss {smoothed[0]:.4f}")
-                if step % checkpoint_every == 0 and not err.is_terminal:  # a log file gets a line per checkpoint
-                    err.print(f"step {step}/{steps}  loss {smoothed[0]:.4f}  checkpoint saved", highlight=False)
-
-            result = run(config, datasets, mixture, on_step=on_step)
+        result = _train_with_progress(config, state)
     err.print(
         f"trained steps {result.start_step}→{result.steps} in {result.seconds:.0f} s "
         f"({result.samples_per_second:.0f} samples/s), final loss {result.final_loss:.4f}"
     )
     print(f"checkpoint: {out}")
+
+
+def _train_with_progress(config, state: dict | None):
+    """Load the mixture (a transient bar) and train (a bar with the smoothed loss); the training result."""
+    from handprior.data.lerobot import open_dataset
+    from handprior.data.mixture import format_effective_weights
+    from handprior.training.trainer import load_mixture
+    from handprior.training.trainer import train as run
+
+    with progress(transient=True) as bar:
+        episodes = sum(len(open_dataset(e.path).episodes) for e in config.datasets)
+        task = bar.add_task("loading", total=episodes, status="decoding video")
+        datasets, mixture = load_mixture(config, on_episode=lambda: bar.advance(task))
+    err.print(format_effective_weights(mixture), highlight=False)
+    steps, checkpoint_every = config.steps, config.checkpoint_every
+    with progress() as bar:
+        start = 0 if state is None else int(state["step"])
+        task = bar.add_task("training", total=steps, completed=start, status="")
+        smoothed = [float("nan")]
+
+        def on_step(step: int, loss: float) -> None:
+            smoothed[0] = loss if step == start + 1 else 0.98 * smoothed[0] + 0.02 * loss
+            bar.update(task, completed=step, status=f"loss {smoothed[0]:.4f}")
+            if step % checkpoint_every == 0 and not err.is_terminal:  # a log file gets a line per checkpoint
+                err.print(f"step {step}/{steps}  loss {smoothed[0]:.4f}  checkpoint saved", highlight=False)
+
+        return run(config, datasets, mixture, on_step=on_step)
 
 
 def _mixture(dataset, config_name, groups, sim_ratio):

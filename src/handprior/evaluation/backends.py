@@ -11,6 +11,8 @@ What a worker runs is a :class:`WorkerProgram`: :data:`EPISODES` (closed-loop po
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import multiprocessing
 import os
 import signal
@@ -28,6 +30,7 @@ from handprior.evaluation.rollout import (
 )
 
 BACKENDS = ("local", "ray")
+log = logging.getLogger(__name__)
 RAY_NODE_LOST = 3
 """Times an episode whose Ray node died (or whose result was lost with it) is submitted again elsewhere."""
 
@@ -40,19 +43,19 @@ class WorkerProgram:
         serve: a pool process's main loop, ``serve(connection, deadline, context, single_threaded)``: receive a
             task, send back its result, stop at ``None``; before each policy query store its
             ``time.monotonic()`` deadline in ``deadline`` (0 between queries).
-        execute: one task in the calling process, ``execute(task, context) -> result`` (Ray tasks, in-process
-            runs).
+        execute: one task as a Ray task, ``execute(task, context) -> result`` (in a long-lived Ray worker process).
         failed: the result of a task whose worker died or whose query was killed, ``failed(task, status, reason)``.
         query_timeout_s: the context's query timeout, seconds (the reason recorded for a killed query).
-        in_process: whether one worker runs in the calling process instead of a spawned one (a program without
-            policy queries that might hang needs no process to kill).
+        run_here: one task in the calling process, ``run_here(task, context) -> result``: how a lone worker runs
+            (no spawn cost), for a program without policy queries that might hang (no process to kill); ``None``:
+            a lone worker is a spawned process too.
     """
 
     serve: Callable[..., None]
     execute: Callable[[Any, Any], Any]
     failed: Callable[[Any, str, str], Any]
     query_timeout_s: Callable[[Any], float]
-    in_process: bool = False
+    run_here: Callable[[Any, Any], Any] | None = None
 
 
 def default_workers() -> int:
@@ -181,9 +184,9 @@ def run_process_pool(
 
 
 def run_in_process(tasks: list, context, program: WorkerProgram) -> Iterator[tuple[Any, Any]]:
-    """Run tasks one after the other in the calling process (no spawn cost; see :attr:`WorkerProgram.in_process`)."""
+    """Run tasks one after the other in the calling process (no spawn cost; see :attr:`WorkerProgram.run_here`)."""
     for task in tasks:
-        yield task, program.execute(task, context)
+        yield task, program.run_here(task, context)
 
 
 TIMEOUT_GRACE_S = 2.0
@@ -244,7 +247,8 @@ def run_ray(
         if env:
             kwargs["runtime_env"] = {"env_vars": env}
         ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False, **kwargs)
-    remote_execute = ray.remote(num_cpus=1, max_retries=0)(program.execute)  # we decide what is repeated
+    # SPREAD: a cluster's nodes share the tasks from the start. max_retries=0: what is repeated is decided here.
+    remote_execute = ray.remote(num_cpus=1, max_retries=0, scheduling_strategy="SPREAD")(program.execute)
     context_ref = ray.put(context)
     try:
         pending = {remote_execute.remote(task, context_ref): (task, 0) for task in tasks}
@@ -256,6 +260,8 @@ def run_ray(
                     result = ray.get(ref)
                 except (ray.exceptions.NodeDiedError, ray.exceptions.ObjectLostError) as exc:
                     if lost < RAY_NODE_LOST:
+                        log.warning("the Ray node running %s was lost (%s); running it again elsewhere",
+                                    _describe(task), type(exc).__name__)
                         pending[remote_execute.remote(task, context_ref)] = (task, lost + 1)
                         continue
                     result = program.failed(task, "worker_crashed", _ray_failure(exc))
@@ -265,6 +271,12 @@ def run_ray(
     finally:
         if started_here:
             ray.shutdown()
+
+
+def _describe(task) -> str:
+    """A task's fields without its joint values, for a log line."""
+    shown = ", ".join(f"{f.name}={getattr(task, f.name)!r}" for f in dataclasses.fields(task) if f.name != "pose_values")
+    return f"{type(task).__name__}({shown})"
 
 
 def _ray_failure(exc: Exception) -> str:
@@ -298,6 +310,6 @@ def run_tasks(
         raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
     if pool is not None:
         return pool.run(tasks)
-    if program.in_process and workers <= 1:
+    if program.run_here is not None and workers <= 1:
         return run_in_process(tasks, context, program)
     return run_process_pool(tasks, context, max(1, workers), program)

@@ -220,13 +220,18 @@ def execute(task: DemonstrationTask, context: DemonstrationContext) -> Demonstra
     )
 
 
+def _ray_execute(task: DemonstrationTask, context: DemonstrationContext) -> DemonstrationResult:
+    make_single_threaded(torch_too=False)  # no effect once this Ray worker has loaded mujoco for an earlier task
+    return execute(task, context)
+
+
 def failed(task: DemonstrationTask, status: str, reason: str) -> DemonstrationResult:
     """The result of a task whose worker died (or raised): the collection stops and can be resumed."""
     return DemonstrationResult(error=f"{status}: {reason}; run the same command again to resume")
 
 
 DEMONSTRATIONS = WorkerProgram(
-    serve=serve, execute=execute, failed=failed, query_timeout_s=lambda context: 0.0, in_process=True
+    serve=serve, execute=_ray_execute, failed=failed, query_timeout_s=lambda context: 0.0, run_here=execute
 )
 """Scripted-expert demonstrations staged into a LeRobot dataset (``collect``)."""
 

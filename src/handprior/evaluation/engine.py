@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from handprior import __version__
-from handprior.evaluation.backends import EPISODES, WorkerPool
+from handprior.evaluation.backends import BACKENDS, EPISODES, WorkerPool
 from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
 from handprior.evaluation.integrity import check_store
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
@@ -35,7 +35,7 @@ from handprior.evaluation import videos
 from handprior.evaluation.store import RolloutStore, episode_id, read_episodes
 from handprior.evaluation.worker import WorkerContext
 from handprior.policies.registry import PolicySpec
-from handprior.vocabulary import RETRIED_BY_DEFAULT
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, NO_CONDITION, RETRIED_BY_DEFAULT, WRIST_MASKS
 
 MANIFEST_SCHEMA = "handprior.run/1"
 RETRY_MODES = ("transient", "failed", "none")
@@ -74,6 +74,17 @@ class EvaluationPlan:
     settings: RolloutSettings = field(default_factory=RolloutSettings)
     pose_set_hash: str = ""
 
+    def __post_init__(self) -> None:
+        for flag, values, known, extra in (
+            ("--locations", self.locations, APPLE_LOCATIONS, ()),
+            ("--mask", self.masks, WRIST_MASKS, (NO_CONDITION,)),
+            ("--cameras", self.settings.cameras, CAMERAS, ()),
+        ):
+            bad = [v for v in values if v not in known and v not in extra]
+            if bad:
+                what = {"--locations": "apple location(s)", "--mask": "condition(s)", "--cameras": "camera(s)"}[flag]
+                raise ValueError(f"{flag}: unknown {what} {', '.join(bad)} (use {', '.join((*extra, *known))})")
+
     def tasks(self) -> list[EpisodeTask]:
         return build_grid(
             [p.name for p in self.policies],
@@ -102,6 +113,18 @@ class EvaluationSummary:
     moved_to: Path | None = None
     status: Counter = field(default_factory=Counter)
     success: dict[str, list[int]] = field(default_factory=lambda: defaultdict(lambda: [0, 0]))
+
+
+def check_run_options(out: Path, backend: str, workers: int, retry_failed: bool, no_retry: bool) -> None:
+    """Refuse run options that cannot work, naming the flag: before any worker starts or the store is opened."""
+    if workers < 0:
+        raise ValueError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
+    if retry_failed and no_retry:
+        raise ValueError("--retry-failed and --no-retry contradict each other; give one")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a RUN_DIR")
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
 
 
 def task_id(task: EpisodeTask) -> str:

@@ -24,7 +24,10 @@ from __future__ import annotations
 import hashlib
 import random
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from pathlib import Path
+from typing import Any, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
 
 from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITION_PREFIX, WRIST_MASKS
 
@@ -71,6 +74,25 @@ class PoseIntervention:
 def derived_seed(key: str) -> int:
     """The seed named by ``key``: a 32-bit integer, the first four bytes of its SHA-256 (little-endian)."""
     return int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "little")
+
+
+def pose_interventions(file_poses: Iterable[Any], base_poses: Mapping[str, Any], path: str | Path
+                       ) -> Iterator[PoseIntervention]:
+    """Pose interventions from the poses of a pose file (e.g. ``handprior poses swap``'s, each with ``name``,
+    ``values`` and ``provenance``): every pose whose provenance names a base pose. Other poses in the file (the
+    swap's base and source) must equal the evaluated poses (``base_poses``, by name) of the same name."""
+    for pose in file_poses:
+        base = pose.provenance.get("base")
+        if not base:
+            same = pose.name in base_poses and np.array_equal(base_poses[pose.name].values, pose.values)
+            if not same:
+                raise ValueError(
+                    f"{path}: pose {pose.name!r} has no 'base' in its provenance and is not an evaluated pose"
+                )
+            continue
+        if base not in base_poses:
+            raise ValueError(f"{path}: pose {pose.name!r}: base pose {base!r} is not in the evaluated pose set")
+        yield PoseIntervention(name=pose.name, base=base, values=tuple(float(v) for v in pose.values))
 
 
 def episode_seed(base_seed: int, apple_location: str, episode_index: int) -> int:

@@ -1,0 +1,107 @@
+"""The runner on Ray: ``collect --backend ray`` writes the process pool's dataset, and an eval spread over a
+local multi-node Ray cluster survives losing a node (issue 17, point 4).
+
+The multi-node test starts a ``ray.cluster_utils.Cluster`` on this machine (a head without CPUs and two
+one-CPU nodes), so every episode runs on a worker node, and removes one node while both run an episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import filecmp
+import logging
+import time
+from pathlib import Path
+
+import pytest
+
+from handprior.embodiment import DEFAULT_POSE
+from handprior.evaluation import store
+from handprior.evaluation.collect import CollectConfig, collect_dataset
+from handprior.evaluation.engine import EvaluationPlan, run_evaluation
+from handprior.evaluation.rollout import RolloutSettings
+from handprior.policies.registry import parse_policy_specs
+from handprior.poses.diversified import diversified_poses
+
+ray = pytest.importorskip("ray")
+
+SETTINGS = RolloutSettings(max_steps=80, cameras=("cam_high",), image_size=(32, 32), representations=False)
+"""The scripted expert needs no images: one tiny camera, so the episodes spend their time on physics."""
+
+
+def dataset_files(root: Path) -> list[str]:
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
+
+
+def assert_same_dataset(a: Path, b: Path) -> None:
+    """Every file of the two datasets — parquet, meta, videos — byte for byte."""
+    files = dataset_files(a)
+    assert files == dataset_files(b)
+    assert any(f.endswith(".mp4") for f in files) and any(f.endswith(".parquet") for f in files)
+    differ = [f for f in files if not filecmp.cmp(a / f, b / f, shallow=False)]
+    assert not differ, f"files that differ: {differ}"
+
+
+def test_collect_on_ray_writes_the_process_pools_dataset(tmp_path):
+    poses = {name: diversified_poses()[name] for name in ("pose01", "pose02")}
+    config = CollectConfig(poses=poses, locations=("left", "right"), episodes=1, out=tmp_path / "pool",
+                           cameras="high", image_size=(32, 32), workers=2, seed=5, pose_jitter=0.03)
+    pool = collect_dataset(config)
+    on_ray = collect_dataset(dataclasses.replace(config, out=tmp_path / "ray", backend="ray"))
+    assert (pool.added, on_ray.added) == (4, 4)
+    assert_same_dataset(tmp_path / "pool", tmp_path / "ray")
+
+
+def comparable(run: Path) -> dict[str, tuple]:
+    """Each committed episode's row (without wall-clock times) and its joint logs, by episode id."""
+    out = {}
+    for row in store.read_episodes(run).to_pylist():
+        q, a, _ = store.read_steps(run, [row["episode_id"]])
+        fields = tuple(sorted((k, repr(v)) for k, v in row.items() if k not in ("wall_time_s", "policy_time_s")))
+        out[row["episode_id"]] = (fields, q.tobytes(), a.tobytes())
+    return out
+
+
+@pytest.mark.slow
+def test_eval_over_a_multi_node_cluster_survives_a_lost_node(tmp_path, caplog):
+    """~2–3 min on 2 loaded cores: the cluster's start, and every episode of the plan twice (pool and Ray)."""
+    plan = EvaluationPlan(
+        policies=tuple(parse_policy_specs(["scripted"])),
+        poses={"default": tuple(DEFAULT_POSE), "pose02": diversified_poses()["pose02"]},
+        locations=("left", "right"), episodes=2, seed=3, settings=SETTINGS,
+    )
+    reference = tmp_path / "pool"
+    run_evaluation(plan, reference, backend="local", workers=2)
+
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
+    nodes = [cluster.add_node(num_cpus=1) for _ in range(2)]
+    committed_before_loss: dict[str, tuple] = {}
+
+    def lose_a_node(task, result, summary) -> None:
+        if summary.ran == 2:
+            time.sleep(1.0)  # both nodes have picked up their next episode
+            committed_before_loss.update(comparable(run))
+            cluster.remove_node(nodes[0])
+
+    run = tmp_path / "ray"
+    try:
+        ray.init(address=cluster.address, log_to_driver=False)
+        cluster.wait_for_nodes()
+        with caplog.at_level(logging.WARNING, logger="handprior.evaluation.backends"):
+            summary = run_evaluation(plan, run, backend="ray", on_result=lose_a_node)
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+
+    rerun = [r for r in caplog.records if "was lost" in r.getMessage()]
+    assert rerun, "the removed node was running an episode, which ran again on the other node"
+    assert len(committed_before_loss) == 2
+    rows = store.read_episodes(run).to_pylist()
+    ids = [row["episode_id"] for row in rows]
+    assert len(ids) == len(set(ids)) == len(plan.tasks()) == summary.ran, "every episode committed exactly once"
+    assert all(row["attempt"] == 1 and row["status"] == "ok" for row in rows)
+    episodes = comparable(run)
+    assert all(episodes[eid] == value for eid, value in committed_before_loss.items()), "no committed episode lost"
+    assert episodes == comparable(reference), "the same episodes as the process pool"
