@@ -75,15 +75,15 @@ class EvaluationPlan:
     pose_set_hash: str = ""
 
     def __post_init__(self) -> None:
-        for flag, values, known, extra in (
-            ("--locations", self.locations, APPLE_LOCATIONS, ()),
-            ("--mask", self.masks, WRIST_MASKS, (NO_CONDITION,)),
-            ("--cameras", self.settings.cameras, CAMERAS, ()),
+        """Refuse unknown apple locations, conditions and cameras, naming the flag that gave them."""
+        for flag, what, values, known in (
+            ("--locations", "apple location(s)", self.locations, APPLE_LOCATIONS),
+            ("--mask", "condition(s)", self.masks, (NO_CONDITION, *WRIST_MASKS)),
+            ("--cameras", "camera(s)", self.settings.cameras, CAMERAS),
         ):
-            bad = [v for v in values if v not in known and v not in extra]
+            bad = [v for v in values if v not in known]
             if bad:
-                what = {"--locations": "apple location(s)", "--mask": "condition(s)", "--cameras": "camera(s)"}[flag]
-                raise ValueError(f"{flag}: unknown {what} {', '.join(bad)} (use {', '.join((*extra, *known))})")
+                raise ValueError(f"{flag}: unknown {what} {', '.join(bad)} (use {', '.join(known)})")
 
     def tasks(self) -> list[EpisodeTask]:
         return build_grid(
