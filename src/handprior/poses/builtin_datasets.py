@@ -178,7 +178,7 @@ class DemonstrationDesign:
         ``cameras`` defaults to the design's own camera set; ``"none"`` collects state and action only (enough for
         first frames, and fast).
         """
-        from handprior.evaluation.collect import CollectConfig  # the data layer is downstream of poses
+        from handprior.evaluation.collect import CollectConfig  # the runner is downstream of poses
 
         dirs = self.part_dirs(root)
         return [

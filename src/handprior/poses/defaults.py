@@ -126,7 +126,7 @@ def collect_builtin_inputs(
     """Collect the built-in designs at their derivation sizes (no cameras) and read their first frames.
 
     Args:
-        collect: ``handprior.evaluation.collect.collect_dataset`` (an argument: the data layer is downstream of poses).
+        collect: ``handprior.evaluation.collect.collect_dataset`` (an argument: the runner is downstream of poses).
         root: where the datasets go (default: a temporary directory, removed afterwards).
         workers: collect's worker processes.
         on_part: called with each part's directory before it is collected (progress messages).
