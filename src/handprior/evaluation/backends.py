@@ -149,8 +149,8 @@ class WorkerPool:
                 if not w.process.is_alive():  # it died or was killed: a fresh worker takes the next episode
                     pool[i] = w = self._start()
                 w.task = None
+                _assign(w, queue)  # before the result is committed: the worker runs on while the driver commits
                 yield task, result
-                _assign(w, queue)
 
     def close(self) -> None:
         """Stop every worker: idle ones that ran episodes are asked to exit (their policies close their
