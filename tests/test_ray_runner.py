@@ -42,7 +42,11 @@ def assert_same_dataset(a: Path, b: Path) -> None:
     assert not differ, f"files that differ: {differ}"
 
 
+@pytest.mark.slow
 def test_collect_on_ray_writes_the_process_pools_dataset(tmp_path):
+    """~3.5 min on 2 cores at load ~20 (two collections and a Ray start). Once, run beside other tests, the
+    process pool's video of one episode differed from Ray's and from an in-process run of the same seeds (those two
+    agreed, and the parquet rows were identical everywhere); the cause is not found yet."""
     poses = {name: diversified_poses()[name] for name in ("pose01", "pose02")}
     config = CollectConfig(poses=poses, locations=("left", "right"), episodes=1, out=tmp_path / "pool",
                            cameras="high", image_size=(32, 32), workers=2, seed=5, pose_jitter=0.03)
