@@ -23,7 +23,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from handprior.embodiment import DEFAULT_POSE
@@ -52,7 +51,7 @@ def measure(spec: str, k: int, workers: int, episodes: int, max_steps: int, addr
     settings = RolloutSettings(max_steps=max_steps)
     grid = {"policies": (policy,), "poses": {"default": tuple(DEFAULT_POSE)}, "locations": ("left", "right"),
             "settings": settings}
-    context = replace(worker_context(settings, (policy,)), envs_per_worker=k)
+    context = worker_context(settings, (policy,), envs_per_worker=k)
     with tempfile.TemporaryDirectory() as out, WorkerPool(context, workers) as pool:
         run_evaluation(EvaluationPlan(**grid, episodes=k * workers // 2, seed=1), Path(out) / "warm-up", pool=pool)
         requests_before = get_action_count(address) if address else 0

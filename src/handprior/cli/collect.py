@@ -1,28 +1,22 @@
 """``handprior collect``: scripted-expert demonstrations from a pose set into a LeRobot v2.1 dataset.
 
-The work is :func:`handprior.data.collect.collect_dataset`; this module parses the flags, shows progress on
-stderr and prints where it wrote and what.
+The work is :func:`handprior.evaluation.collect.collect_dataset`; this module parses the flags, shows progress
+on stderr and prints where it wrote and what.
 """
 
 from __future__ import annotations
 
 import os
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
 
 from handprior.cli import app
-from handprior.cli._common import InputError, err, fail, input_errors, progress
-from handprior.data.collect import (
-    HAND_JITTER_SCALE,
-    CollectConfig,
-    CollectedEpisode,
-    CollectSummary,
-    collect_dataset,
-)
+from handprior.cli._common import InputError, err, input_errors, progress
+from handprior.evaluation.collect import CollectConfig, CollectedEpisode, CollectSummary, collect_dataset
+from handprior.evaluation.demonstration import HAND_JITTER_SCALE
 from handprior.poses.posefile import load_pose_set
 from handprior.sim.tasks import TARGET_TASK
 
@@ -31,6 +25,45 @@ out_console = Console()
 
 def _names(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()]
+
+
+_Cameras = Annotated[
+    str, typer.Option("--cameras",
+        help="high (head camera: the paper's H), high,wrist (head + both wrists: W) or none (state/action only)."),
+]
+
+_Workers = Annotated[
+    int, typer.Option("--workers", min=1,
+        help="Parallel worker processes, or CPUs of a local Ray instance (default: the CPU count); 1 runs in this "
+        "process."),
+]
+
+_Backend = Annotated[
+    str, typer.Option("--backend", help="local (process pool) or ray (the same dataset for the same seeds)."),
+]
+
+_RayAddress = Annotated[
+    Optional[str], typer.Option("--ray-address", "--address",
+        help="Ray cluster address (default: start Ray locally); the dataset directory must be on storage every "
+        "node sees."),
+]
+
+_Hand = Annotated[
+    str, typer.Option("--hand",
+        help="auto: the expert's hand rule (the apple's side; at the centre the nearer hand); "
+        "left / right: that hand for every location (the coupled two-pose set)."),
+]
+
+_PoseJitter = Annotated[
+    float, typer.Option("--pose-jitter", min=0.0,
+        help=f"Teleop-like start-pose jitter: standard deviation in radians for the arm joints ({HAND_JITTER_SCALE:g}× "
+        "for the hand joints), clipped to the limits; infeasible draws are redrawn. 0: start exactly at the pose."),
+]
+
+_Variation = Annotated[
+    float, typer.Option("--variation", min=0.0, max=1.0,
+        help="The expert's teleop-like variation, 0 (clean) to 1: uneven speed, detours, hesitation, joint noise."),
+]
 
 
 @app.command()
@@ -46,28 +79,13 @@ def collect(
     out: Path = typer.Option(
         ..., "--out", help="Dataset directory: created, or resumed if it holds a dataset (re-run to resume)."
     ),
-    cameras: str = typer.Option(
-        "high,wrist", "--cameras",
-        help="high (head camera: the paper's H), high,wrist (head + both wrists: W) or none (state/action only).",
-    ),
-    workers: int = typer.Option(
-        os.cpu_count() or 1, "--workers", min=1,
-        help="Parallel worker processes (default: the CPU count); 1 runs in this process.",
-    ),
-    hand: str = typer.Option(
-        "auto", "--hand",
-        help="auto: the expert's hand rule (the apple's side; at the centre the nearer hand); "
-        "left / right: that hand for every location (the coupled two-pose set).",
-    ),
-    pose_jitter: float = typer.Option(
-        0.0, "--pose-jitter", min=0.0,
-        help=f"Teleop-like start-pose jitter: standard deviation in radians for the arm joints ({HAND_JITTER_SCALE:g}× "
-        "for the hand joints), clipped to the limits; infeasible draws are redrawn. 0: start exactly at the pose.",
-    ),
-    variation: float = typer.Option(
-        0.0, "--variation", min=0.0, max=1.0,
-        help="The expert's teleop-like variation, 0 (clean) to 1: uneven speed, detours, hesitation, joint noise.",
-    ),
+    cameras: _Cameras = "high,wrist",
+    workers: _Workers = os.cpu_count() or 1,
+    backend: _Backend = "local",
+    ray_address: _RayAddress = None,
+    hand: _Hand = "auto",
+    pose_jitter: _PoseJitter = 0.0,
+    variation: _Variation = 0.0,
     seed: int = typer.Option(0, "--seed", help="Collection seed; each demonstration's seed derives from it."),
     apple_jitter: float = typer.Option(
         0.015, "--apple-jitter", min=0.0, help="Standard deviation of the apple's placement around its location, metres."
@@ -107,6 +125,8 @@ def collect(
             apple_jitter=apple_jitter,
             max_retries=max_retries,
             task=task,
+            backend=backend,
+            ray_address=ray_address,
         )
         summary = _collect_with_progress(config)
     _print_summary(summary, config)
@@ -129,8 +149,6 @@ def _collect_with_progress(config: CollectConfig) -> CollectSummary:
 
         try:
             return collect_dataset(config, on_episode=committed, on_start=started)
-        except BrokenProcessPool:
-            fail("a worker process died (out of memory or killed?); run the same command again to resume")
         except KeyboardInterrupt:
             err.print("interrupted; run the same command again to resume", highlight=False)
             raise typer.Exit(130) from None

@@ -26,15 +26,16 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from handprior import __version__
-from handprior.evaluation.backends import WorkerPool, run_tasks
+from handprior.evaluation.backends import BACKENDS, EPISODES, WorkerPool
 from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
 from handprior.evaluation.integrity import check_store
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
+from handprior.evaluation.runner import run_plan
 from handprior.evaluation import videos
 from handprior.evaluation.store import RolloutStore, episode_id, read_episodes
 from handprior.evaluation.worker import WorkerContext
 from handprior.policies.registry import PolicySpec
-from handprior.vocabulary import RETRIED_BY_DEFAULT
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, NO_CONDITION, RETRIED_BY_DEFAULT, WRIST_MASKS
 
 MANIFEST_SCHEMA = "handprior.run/1"
 RETRY_MODES = ("transient", "failed", "none")
@@ -73,6 +74,17 @@ class EvaluationPlan:
     settings: RolloutSettings = field(default_factory=RolloutSettings)
     pose_set_hash: str = ""
 
+    def __post_init__(self) -> None:
+        """Refuse unknown apple locations, conditions and cameras, naming the flag that gave them."""
+        for flag, what, values, known in (
+            ("--locations", "apple location(s)", self.locations, APPLE_LOCATIONS),
+            ("--mask", "condition(s)", self.masks, (NO_CONDITION, *WRIST_MASKS)),
+            ("--cameras", "camera(s)", self.settings.cameras, CAMERAS),
+        ):
+            bad = [v for v in values if v not in known]
+            if bad:
+                raise ValueError(f"{flag}: unknown {what} {', '.join(bad)} (use {', '.join(known)})")
+
     def tasks(self) -> list[EpisodeTask]:
         return build_grid(
             [p.name for p in self.policies],
@@ -101,6 +113,22 @@ class EvaluationSummary:
     moved_to: Path | None = None
     status: Counter = field(default_factory=Counter)
     success: dict[str, list[int]] = field(default_factory=lambda: defaultdict(lambda: [0, 0]))
+
+
+def check_run_options(out: Path, backend: str, workers: int, retry_failed: bool, no_retry: bool,
+                      envs_per_worker: int = 1) -> None:
+    """Refuse run options that cannot work, naming the flag: before any worker starts or the store is opened."""
+    if workers < 0:
+        raise ValueError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
+    if envs_per_worker < 1 or (envs_per_worker > 1 and backend != "local"):
+        raise ValueError(f"--envs-per-worker must be 1 or more (more than 1 on the local backend only), "
+                         f"got {envs_per_worker}")
+    if retry_failed and no_retry:
+        raise ValueError("--retry-failed and --no-retry contradict each other; give one")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a RUN_DIR")
+    if backend not in BACKENDS:
+        raise ValueError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
 
 
 def task_id(task: EpisodeTask) -> str:
@@ -133,42 +161,66 @@ def run_evaluation(
     with RolloutStore(out) as store:
         manifest = _merged_manifest(store.read_manifest(), plan)
         store.write_manifest(manifest)
-        check = check_store(store.root, repair=True)
-        summary.damaged, summary.orphaned, summary.moved_to = check.damaged, len(check.orphaned), check.moved_to
-        pending = []
-        for task in tasks:
-            status = check.valid.get(task_id(task))
-            if status is None or _retried(status, retry):
-                pending.append(task)
-                if status is not None:
-                    summary.retried[status] += 1
-        summary.skipped = len(tasks) - len(pending)
-        if on_start:
-            on_start(summary, len(pending))
+        sink = _StoreSink(store, manifest, summary, retry, on_start, on_result)
         context = worker_context(plan.settings, plan.policies, recording)
-        for task, result in run_tasks(pending, context, backend, workers, ray_address, pool):
-            if _record_provenance(manifest, task.policy, result.extra.get("provenance")):
-                store.write_manifest(manifest)
-            videos.commit_video(out, task_id(task), result.extra)
-            result.row["attempt"] = check.attempts.get(task_id(task), 0) + 1
-            store.commit_episode(result.row, result.steps, result.reps)
-            summary.ran += 1
-            summary.status[result.row["status"]] += 1
-            if result.row["status"] == "ok":
-                tally = summary.success[task.policy]
-                tally[0] += bool(result.row.get("success"))
-                tally[1] += 1
-            if on_result:
-                on_result(task, result, summary)
+        run_plan(sink, tasks, context, EPISODES, backend, workers, ray_address, pool)
         if recording is not None:
             videos.prune_videos(out, read_episodes(out).to_pylist(), recording.per_cell)
     return summary
 
 
+class _StoreSink:
+    """The rollout store as the runner's sink: it runs what is not committed (or is to be retried) and commits
+    each episode with its attempt number, its video and the policy's reported provenance."""
+
+    def __init__(self, store: RolloutStore, manifest: dict, summary: EvaluationSummary, retry: str,
+                 on_start: Callable | None, on_result: Callable | None) -> None:
+        self.store, self.manifest, self.summary, self.retry = store, manifest, summary, retry
+        self.on_start, self.on_result = on_start, on_result
+        self.attempts: dict[str, int] = {}
+
+    def pending(self, tasks: Sequence[EpisodeTask]) -> list[EpisodeTask]:
+        """Checks the store (moving damaged files aside); the tasks not committed, or committed with a status
+        that ``retry`` runs again."""
+        summary = self.summary
+        check = check_store(self.store.root, repair=True)
+        summary.damaged, summary.orphaned, summary.moved_to = check.damaged, len(check.orphaned), check.moved_to
+        self.attempts = check.attempts
+        pending = []
+        for task in tasks:
+            status = check.valid.get(task_id(task))
+            if status is None or _retried(status, self.retry):
+                pending.append(task)
+                if status is not None:
+                    summary.retried[status] += 1
+        summary.skipped = len(tasks) - len(pending)
+        if self.on_start:
+            self.on_start(summary, len(pending))
+        return pending
+
+    def commit(self, task: EpisodeTask, result: EpisodeResult) -> None:
+        if _record_provenance(self.manifest, task.policy, result.extra.get("provenance")):
+            self.store.write_manifest(self.manifest)
+        videos.commit_video(self.store.root, task_id(task), result.extra)
+        result.row["attempt"] = self.attempts.get(task_id(task), 0) + 1
+        self.store.commit_episode(result.row, result.steps, result.reps)
+        summary = self.summary
+        summary.ran += 1
+        summary.status[result.row["status"]] += 1
+        if result.row["status"] == "ok":
+            tally = summary.success[task.policy]
+            tally[0] += bool(result.row.get("success"))
+            tally[1] += 1
+        if self.on_result:
+            self.on_result(task, result, summary)
+
+
 def worker_context(settings: RolloutSettings, policies: Sequence[PolicySpec],
-                   recording: videos.Recording | None = None) -> WorkerContext:
-    """What every worker of a run gets: the settings, the policies by name and the video recording, if any."""
-    return WorkerContext(settings=settings, policies={p.name: p for p in policies}, recording=recording)
+                   recording: videos.Recording | None = None, envs_per_worker: int = 1) -> WorkerContext:
+    """What every worker of a run gets: the settings, the policies by name, the video recording, if any, and
+    how many episodes a pool worker steps side by side."""
+    return WorkerContext(settings=settings, policies={p.name: p for p in policies}, recording=recording,
+                         envs_per_worker=envs_per_worker)
 
 
 def _retried(status: str, retry: str) -> bool:
