@@ -71,3 +71,8 @@ def test_pca_fits_on_the_datasets_first_frames_and_adds_their_means(tmp_path, mo
     assert set(means) == {"P_sim", "P_real"}
     fit = fit_pca(np.concatenate([inputs.training.states, inputs.real.states]), arms_only=True)
     np.testing.assert_allclose(means["P_real"], fit.project(inputs.real.states.mean(axis=0))[:2], atol=1e-6)
+    # Every dataset's first frames are projected too (the training starts of the report's Fig. 5a).
+    starts = {s["dataset"]: np.column_stack([s["pc1"], s["pc2"]]) for s in doc["starts"]}
+    assert set(starts) == {"P_sim", "P_real"} and len(starts["P_sim"]) == len(inputs.training)
+    np.testing.assert_allclose(starts["P_sim"], fit.project(inputs.training.states)[:, :2], atol=1e-6)
+    np.testing.assert_allclose(starts["P_real"].mean(axis=0), means["P_real"], atol=1e-6)

@@ -274,7 +274,7 @@ def pca(
     The PCA is fitted on the first frames of the --dataset datasets, or without them on the poses of the first
     pose file; poses of further files (e.g. from `poses augment`) are projected, not fitted.
     """
-    from handprior.poses.initial_states import dataset_means
+    from handprior.poses.initial_states import dataset_first_frames
     from handprior.poses.pca_map import pose_map, save_pose_map
 
     with input_errors():
@@ -292,13 +292,14 @@ def pca(
         names = None if training_poses is None else [n.strip() for n in training_poses.split(",") if n.strip()]
         for name in names or []:
             _pose(poses, name, poses_files[0])
-        means = dataset_means(datasets)
+        starts = dataset_first_frames(datasets)
+        means = {label: states.mean(axis=0) for label, states in starts.items()}
         space = "14 arm joints" if arms_only else "28 joints"
         if datasets:
             title = f"PCA ({space}) of training initial states: {fit.n_samples} first frames of {', '.join(means)}"
         else:
             title = f"PCA ({space}) fitted on the pose set itself ({fit.n_samples} poses; no --dataset given)"
-        png, json_path = save_pose_map(pose_map(poses, fit, fit_on, means, names), out_path, title)
+        png, json_path = save_pose_map(pose_map(poses, fit, fit_on, means, names, starts), out_path, title)
     _say(f"wrote {png} and {json_path}")
 
 

@@ -144,8 +144,8 @@ def read_initial_states(
     return InitialStates.concatenate(name or "+".join(labels), parts)
 
 
-def dataset_means(dataset_dirs: Sequence[str | Path]) -> dict[str, np.ndarray]:
-    """Dataset label → mean initial state (28-D), for PCA maps.
+def dataset_first_frames(dataset_dirs: Sequence[str | Path]) -> dict[str, np.ndarray]:
+    """Dataset label → its episodes' first frames (N, 28), for PCA maps.
 
     The label is the directory's name, or its last two path parts when two datasets share a name.
     """
@@ -156,8 +156,7 @@ def dataset_means(dataset_dirs: Sequence[str | Path]) -> dict[str, np.ndarray]:
         states = read_initial_states([directory]).states
         if not len(states):
             raise ValueError(f"{directory}: the dataset has no episodes")
-        label = f"{path.parent.name}/{name}" if names.count(name) > 1 else name
-        out[label] = states.mean(axis=0)
+        out[f"{path.parent.name}/{name}" if names.count(name) > 1 else name] = states
     return out
 
 

@@ -3,7 +3,9 @@
 Points are classified for drawing: ``training`` (collection poses: diamonds, blue), ``augmentation`` (targeted
 augmentation poses: diamonds, red), ``evaluation`` (the other poses: circles, light blue) and ``dataset_mean`` (the
 mean first frame of a dataset: a circle in its own colour). Coordinates are radians along the components, from the
-mean of the fitted states; the JSON written beside the PNG (schema ``handprior.pca/1``) holds them.
+mean of the fitted states; the JSON written beside the PNG (schema ``handprior.pca/1``) holds them, and, when
+the map was fitted on datasets, every dataset's projected first frames (``starts``: the training starts that the
+report's local view around an augmented pose, Fig. 5a, draws).
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ class PoseMap:
     fit: PCAFit
     fit_on: str
     points: tuple[MapPoint, ...]
+    starts: tuple[tuple[str, np.ndarray], ...] = ()
+    """(dataset label, (N, 2) PC1/PC2 coordinates of its episodes' first frames), radians."""
 
     def as_json(self) -> dict:
         return {
@@ -67,6 +71,8 @@ class PoseMap:
             "points": [
                 {"name": p.name, "kind": p.kind, "pc1": p.coordinates[0], "pc2": p.coordinates[1]} for p in self.points
             ],
+            "starts": [{"dataset": label, "pc1": xy[:, 0].tolist(), "pc2": xy[:, 1].tolist()}
+                       for label, xy in self.starts],
         }
 
 
@@ -87,12 +93,14 @@ def pose_map(
     fit_on: str,
     dataset_means: Mapping[str, np.ndarray] | None = None,
     training_names: Iterable[str] | None = None,
+    starts: Mapping[str, np.ndarray] | None = None,
 ) -> PoseMap:
     """Project every pose and dataset mean onto the first two components of ``fit``.
 
     Args:
         training_names: poses to draw as training poses (default: those whose provenance method is ``diversified``;
             ``augment`` poses are augmentation poses).
+        starts: dataset label → (N, 28) first frames, projected into :attr:`PoseMap.starts`.
     """
     if len(fit.components) < 2:
         raise ValueError(f"the fit on {fit_on} has only {len(fit.components)} principal component(s); a map needs 2")
@@ -104,7 +112,8 @@ def pose_map(
     for name, mean in (dataset_means or {}).items():
         xy = fit.project(mean)[:2]
         points.append(MapPoint(name, "dataset_mean", (float(xy[0]), float(xy[1]))))
-    return PoseMap(fit, fit_on, tuple(points))
+    projected = tuple((label, fit.project(np.asarray(states))[:, :2]) for label, states in (starts or {}).items())
+    return PoseMap(fit, fit_on, tuple(points), projected)
 
 
 def save_pose_map(pose_map: PoseMap, png: str | Path, title: str) -> tuple[Path, Path]:
