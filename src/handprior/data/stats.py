@@ -39,13 +39,15 @@ def vector_stats(values: np.ndarray) -> dict:
 
 
 class ImageStats:
-    """Per-channel stats of uint8 RGB frames (pixel values scaled to [0, 1]), accumulated frame by frame."""
+    """Per-channel stats of uint8 RGB frames (pixel values scaled to [0, 1]), accumulated frame by frame.
+
+    Only the per-channel 256-bin histogram is accumulated (one ``bincount`` per frame): min, max, quantiles, mean
+    and std all follow from it exactly, since a pixel can take only the 256 values v / 255.
+    """
 
     def __init__(self) -> None:
         self.count = 0
         self.pixels = 0
-        self.sum = np.zeros(3)
-        self.sum_sq = np.zeros(3)
         self.histogram = np.zeros((3, 256), dtype=np.int64)
 
     def add(self, frame: np.ndarray) -> None:
@@ -53,16 +55,13 @@ class ImageStats:
         channels = frame.reshape(-1, 3)
         self.count += 1
         self.pixels += len(channels)
-        scaled = channels.astype(np.float64) / 255.0
-        self.sum += scaled.sum(axis=0)
-        self.sum_sq += (scaled**2).sum(axis=0)
-        for c in range(3):
-            self.histogram[c] += np.bincount(channels[:, c], minlength=256)
+        bins = (channels + _CHANNEL_BINS).ravel()  # channel c's value v counts in bin 256 c + v
+        self.histogram += np.bincount(bins, minlength=3 * 256).reshape(3, 256)
 
     def result(self) -> dict:
         """The stats of the frames added so far (at least one)."""
-        mean = self.sum / self.pixels
-        std = np.sqrt(np.maximum(self.sum_sq / self.pixels - mean**2, 0.0))
+        mean = self.histogram @ _PIXEL_VALUES / self.pixels
+        std = np.sqrt(np.maximum(self.histogram @ _PIXEL_VALUES**2 / self.pixels - mean**2, 0.0))
         present = self.histogram > 0
         low = np.argmax(present, axis=1) / 255.0
         high = (255 - np.argmax(present[:, ::-1], axis=1)) / 255.0
@@ -76,6 +75,11 @@ class ImageStats:
         for key, q in zip(QUANTILE_KEYS, QUANTILES):
             stats[key] = shaped(np.argmax(cumulative >= q - 1e-12, axis=1) / 255.0)
         return stats
+
+
+_CHANNEL_BINS = np.array([0, 256, 512], dtype=np.intp)
+_PIXEL_VALUES = np.arange(256) / 255.0
+"""The value in [0, 1] of each 8-bit level."""
 
 
 def image_stats(frames) -> dict:

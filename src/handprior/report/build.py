@@ -31,6 +31,8 @@ from handprior.report.runs import read_representations
 from handprior.report.sensitivity import build_section as pose_sensitivity
 from handprior.report.study import Study, StudyError, read_pca_map
 from handprior.report.paper_figures import fig1_section
+from handprior.report.augmentation_view import fig5a_section, fig5b_section
+from handprior.report.paper_interventions import fig7_section, table3_section
 from handprior.report.paper_tables import table1_section, table2_section
 from handprior.report.verdict_sections import findings_section, reading_section
 from handprior.report.window_curve import window_curve_section
@@ -209,7 +211,8 @@ def _success(c: Context) -> html.Section:
         return _unavailable("success", "Success per pose and policy (Fig. 2a)", "No full-observation episode.")
     body = html.figure(figures.success_heatmap(m), "success heatmap",
                        "Rows: initial poses; columns: policies; the last row and column are averages pooled over "
-                       "their episodes (the policy average is the metrics' 'all' pose group).")
+                       "their episodes (the policy average is the metrics' 'all' pose group). The paper's Fig. 2a: "
+                       "PickApple success for each initial pose–policy pair, the last row and column the averages.")
     body += tables.success_table(m)
     data = {
         "poses": m.poses, "policies": m.policies,
@@ -231,7 +234,9 @@ def _hand_prior(c: Context) -> html.Section:
                           "bias after averaging the left- and right-target conditions; H_target > 0: the early hand "
                           "preference moves toward the apple's side. Colour scales are centred at 0.")
     body += html.figure(figures.score_heatmaps(poses, policies, h_prior, h_target, f"T = {c.result.params.window}"),
-                        "H_prior and H_target heatmaps")
+                        "H_prior and H_target heatmaps",
+                        "The paper's Fig. 2b and 2c: the residual directional bias H_prior and the target-location "
+                        "responsiveness H_target per initial pose and policy, over a window of T = 120.")
     body += html.details("H_prior per cell with intervals", tables.score_table(c.cells, "h_prior", "H_prior"))
     body += html.details("H_target per cell with intervals", tables.score_table(c.cells, "h_target", "H_target"))
     data = {"window_steps": c.result.params.window, "t0": c.result.params.t0,
@@ -303,7 +308,7 @@ def _h_prior(c: Context, policy: str, pose: str) -> tuple[float, tuple[float, fl
 
 
 def _transfer(c: Context) -> html.Section:
-    title = "Cross-policy transfer of interventions"
+    title = "Cross-policy transfer of interventions (Table IV)"
     rows = analyses.transfer_rows(c.interventions)
     if not rows:
         return _unavailable("transfer", title, "No pose intervention in the runs.")
@@ -335,7 +340,10 @@ def _wrist_masks(c: Context) -> html.Section:
                   for condition in analyses.MASK_CONDITIONS]
         body += html.figure(figures.interval_bars([f"{p} @ {s}" for p, s in units], series,
                                                   "Closed-loop success per wrist-mask condition"),
-                            "success per mask", "Error bars: Wilson 95 % intervals; bar labels k/n.")
+                            "success per mask", "Error bars: Wilson 95 % intervals; bar labels k/n. The paper's Fig. 6 "
+                            "shows, for A2 at teleop_default, the cosine distance of the visual, token and action "
+                            "representations from the full-observation baseline under both-, left- and right-wrist "
+                            "masks, per apple side, over 0–20 s (the curves below).")
         body += tables.mask_table(rows)
     else:
         body += html.missing("No closed-loop wrist-mask condition in the runs.")
@@ -366,12 +374,15 @@ def _wrist_masks(c: Context) -> html.Section:
 
 
 def _pca(c: Context) -> html.Section:
-    title = "PCA pose map"
+    title = "PCA pose map (Fig. 3)"
     png, doc = read_pca_map(c.study)
     if png is None and doc is None:
         return _unavailable("pca", title, "The study names no PCA map (study.json: pca_png, pca_json; "
                             "`handprior poses pca` writes both).")
-    body = html.figure(png, "PCA pose map", str(c.study.pca_png), max_width=PCA_WIDTH) if png else html.missing(
+    caption = (f"{c.study.pca_png}. The paper's Fig. 3 projects the evaluation poses (blue diamonds: the 8 diversified "
+               "training poses; circles: the others) and the task-level initial-state means of the pick-type and "
+               "non-pick real datasets (yellow, grey) on the first two PCs.")
+    body = html.figure(png, "PCA pose map", caption, max_width=PCA_WIDTH) if png else html.missing(
         "No pca_png given.")
     if doc:
         body += tables.points_table(doc["points"], c.matrix.pose_average)
@@ -379,7 +390,7 @@ def _pca(c: Context) -> html.Section:
 
 
 def _diversification(c: Context) -> html.Section:
-    title = "Pose diversification: success before and after"
+    title = "Pose diversification: success before and after (Fig. 4)"
     comparisons = c.diversification
     if not comparisons:
         return _unavailable("diversification", title, "The study names no diversification (study.json: "
@@ -388,13 +399,15 @@ def _diversification(c: Context) -> html.Section:
     series = [(f"{label}: {policy}", [getattr(pc, label) for pc in k.per_pose] + [getattr(k, f"{label}_mean")])
               for k in comparisons for label, policy in (("before", k.before), ("after", k.after))]
     body = html.figure(figures.interval_bars(groups, series, "Success before vs after pose diversification"),
-                       "diversification bars", "Error bars: Wilson 95 % intervals; 'mean' pools the poses' episodes.")
+                       "diversification bars", "Error bars: Wilson 95 % intervals; 'mean' pools the poses' episodes. "
+                       "The paper's Fig. 4 shows A1 and A2 trained on the two-pose pre-diversification data and on the "
+                       "eight-pose diversified data, per evaluation pose.")
     body += tables.comparison_table(comparisons)
     return html.Section("diversification", title, body, {"comparisons": [comparison_json(k) for k in comparisons]})
 
 
 def _augmentation(c: Context) -> html.Section:
-    title = "Targeted pose augmentation: success before and after"
+    title = "Targeted pose augmentation: success before and after (Fig. 5c)"
     if c.augmentation is None:
         return _unavailable("augmentation", title, "The study names no augmentation (study.json: augmentation.pose "
                             "/ before / after).")
@@ -403,7 +416,8 @@ def _augmentation(c: Context) -> html.Section:
     series = [(f"before: {at_pose.before}", [at_pose.before_mean, everywhere.before_mean]),
               (f"after: {at_pose.after}", [at_pose.after_mean, everywhere.after_mean])]
     body = html.figure(figures.interval_bars(groups, series, "Success before vs after targeted augmentation"),
-                       "augmentation bars", "Error bars: Wilson 95 % intervals.")
+                       "augmentation bars", "Error bars: Wilson 95 % intervals. The paper's Fig. 5c shows the "
+                       "success at right_real of A1 trained on the eight-pose dataset and on the augmented ten-pose one.")
     body += tables.comparison_table([at_pose, everywhere])
     return html.Section("augmentation", title, body,
                         {"at_pose": comparison_json(at_pose), "all_poses": comparison_json(everywhere)})
@@ -480,8 +494,9 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
 
 
 SECTIONS = (_overview, findings_section, reading_section, table1_section, table2_section, fig1_section, _success,
-            _hand_prior, window_curve_section, _pose_groups, _behaviour, _interventions, _transfer, _wrist_masks, _pca,
-            _diversification, _augmentation, _stages, drilldown.section, _manifests, pose_sensitivity)
+            _hand_prior, window_curve_section, _pose_groups, _behaviour, _interventions, table3_section, fig7_section,
+            _transfer, _wrist_masks, _pca, _diversification, fig5a_section, fig5b_section, _augmentation, _stages,
+            drilldown.section, _manifests, pose_sensitivity)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------

@@ -2,7 +2,8 @@
 
 ::
 
-    {"title": str, "quick": bool, "pca_png": path, "pca_json": path, "poses_png": path,
+    {"title": str, "quick": bool, "pca_png": path, "pca_json": path, "poses_png": path, "augment_png": path,
+     "swap_files": [path, ...],
      "main_episodes": [lo, hi],
      "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
      "wrist": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
@@ -14,6 +15,10 @@
      "wrist_masks": {"selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "sensitivity": {"open_loop": path, "risk": path, "sweep": path},
      "notes": [str, ...]}
+
+``augment_png``: the augmentation poses rendered by ``handprior poses render`` (Fig. 5b); ``swap_files``: the
+pose files ``handprior poses swap`` wrote for the paper's interventions, whose provenance says which joints were
+requested and whether they had to be extended (Table III shows a requested swap that was not run, with why).
 
 Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
 ``before[i]`` is compared with ``after[i]`` (``wrist``: ``before`` without, ``after`` with wrist cameras).
@@ -117,6 +122,8 @@ class Study:
     pca_json: Path | None = None
     main_episodes: EpisodeRange | None = None
     poses_png: Path | None = None
+    augment_png: Path | None = None
+    swap_files: tuple[Path, ...] = ()
     diversification: Diversification | None = None
     wrist: Diversification | None = None
     augmentation: Augmentation | None = None
@@ -136,7 +143,8 @@ class SensitivityFiles:
     sweep: Path | None = None
 
 
-_KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "main_episodes", "diversification", "wrist", "augmentation",
+_KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "augment_png", "swap_files", "main_episodes",
+         "diversification", "wrist", "augmentation",
          "swap", "wrist_masks", "sensitivity", "notes")
 
 
@@ -158,6 +166,8 @@ def load_study(path: str | Path) -> Study:
         pca_json=fields.path("pca_json", path.parent),
         main_episodes=fields.episodes("main_episodes"),
         poses_png=fields.path("poses_png", path.parent),
+        augment_png=fields.path("augment_png", path.parent),
+        swap_files=tuple(path.parent / Path(p).expanduser() for p in fields.texts("swap_files") or ()),
         diversification=fields.nested("diversification", _diversification),
         wrist=fields.nested("wrist", _diversification),
         augmentation=fields.nested("augmentation", _augmentation),
