@@ -366,3 +366,24 @@ def test_episode_truncates_with_a_label():
         assert ("episode_label" in info) == (t == 5)
     assert info["episode_label"].apple_location == "right"
     env.close()
+
+
+def test_camera_images_equal_mujoco_renderers():
+    """The env's renderer (:mod:`handprior.sim.camera_render`) makes mujoco.Renderer's calls with less Python work;
+    its images must be the same, pixel for pixel, for every camera along a moving episode."""
+    env = PickAppleEnv(image_size=(64, 64), render_every=1, apple_jitter=0.015)
+    reference = mujoco.Renderer(env.model, 64, 64)
+    for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX):
+        reference.scene.flags[flag] = 0
+    try:
+        obs, _ = env.reset(seed=3, options={"apple_location": "right"})
+        rng = np.random.default_rng(0)
+        for step in range(12):
+            for camera in CAMERAS:
+                reference.update_scene(env.data, camera=camera)
+                np.testing.assert_array_equal(obs["pixels"][camera], reference.render(), err_msg=f"{camera} @ {step}")
+            target = DEFAULT_POSE + rng.normal(0.0, 0.05, DOF)
+            obs, *_ = env.step(np.clip(target, env.embodiment.lower, env.embodiment.upper))
+    finally:
+        reference.close()
+        env.close()

@@ -35,6 +35,7 @@ import numpy as np
 
 from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
 from handprior.embodiment import DEFAULT_POSE, DOF, embodiment_from_model
+from handprior.sim.camera_render import CameraRenderer
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
 from handprior.sim.labels import DECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
 from handprior.sim.scene import (
@@ -95,7 +96,7 @@ class PickAppleEnv(gym.Env):
         self.index = scene_index(self.model)
         self.embodiment = embodiment_from_model(self.model)
         self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer: CameraRenderer | None = None
 
         h, w = self.image_size
         self.action_space = gym.spaces.Box(self.embodiment.lower, self.embodiment.upper, dtype=np.float64)
@@ -214,15 +215,12 @@ class PickAppleEnv(gym.Env):
 
     def render_camera(self, camera: str) -> np.ndarray:
         """Render one camera at the current state, uint8 (H, W, 3)."""
+        return self._render((camera,))[camera]
+
+    def _render(self, cameras: Sequence[str]) -> dict[str, np.ndarray]:
         if self._renderer is None:
-            h, w = self.image_size
-            self._renderer = mujoco.Renderer(self.model, h, w)
-            flags = self._renderer.scene.flags
-            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-        self._renderer.update_scene(self.data, camera=camera)
-        return self._renderer.render().copy()
+            self._renderer = CameraRenderer(self.model, *self.image_size)
+        return self._renderer.render(self.data, cameras)
 
     def move_apple(self, position: Sequence[float]) -> None:
         """Teleport the apple (world frame, metres) at rest; used by tests and checks."""
@@ -238,7 +236,7 @@ class PickAppleEnv(gym.Env):
         self.move_apple(apple)
 
     def _observation(self, render: bool) -> dict:
-        pixels = {c: self.render_camera(c) for c in self.cameras} if render else {}
+        pixels = self._render(self.cameras) if render and self.cameras else {}
         return {
             "agent_pos": self.data.qpos[self.index.qpos].astype(np.float32),
             "pixels": pixels,
