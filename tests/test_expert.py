@@ -79,6 +79,38 @@ def test_expert_frees_a_hand_that_starts_on_the_apple_without_knocking_it_off(en
     assert label.success, f"stage {label.stage} after {env.elapsed_steps} steps"
 
 
+def test_expert_answers_the_510_checks_timed_out_query_in_milliseconds(env):
+    """pose01, apple right, episode 5 of seed family 1 ended as a ``timeout`` fault (a query past 60 s, stage
+    reach) in the 510-episode check while the machine's load average was above 20; rerun, the expert succeeds
+    with every query well under a second of CPU, so the fault was the machine's, not the planner's."""
+    import time
+
+    pose01 = shipped_default_set()["pose01"].values
+    obs, _ = env.reset(seed=episode_seed(1, "right", 5), options={"pose": pose01, "apple_location": "right"})
+    expert = ScriptedExpert()
+    expert.reset()
+    slowest, done = 0.0, False
+    while not done:
+        started = time.process_time()
+        chunk = expert.act(obs)
+        slowest = max(slowest, time.process_time() - started)
+        for action in chunk:
+            obs, _, terminated, truncated, info = env.step(action)
+            if terminated or truncated:
+                done = True
+                break
+    assert info["episode_label"].success
+    assert slowest < 1.0, f"slowest query {slowest:.2f} s of CPU"
+
+
+@pytest.mark.xfail(strict=True, reason="known: an off-centre grasp squeezes the apple out as the fingers open over the "
+                   "plate (zero, right, episode 4 of seed family 0: 509/510 in the 510-episode check)")
+def test_expert_releases_an_off_centre_grasp_on_the_plate(env):
+    zero = shipped_default_set()["zero"].values
+    label = run_episode(env, ScriptedExpert(), zero, "right", episode_seed(0, "right", 4))
+    assert label.success, f"stage {label.stage}"
+
+
 def test_hand_rule():
     left_site, right_site = np.array([0.3, 0.13, 0.9]), np.array([0.3, -0.13, 0.9])
     assert choose_hand(np.array([0.24, 0.10, 0.8]), left_site, right_site) == "left"
