@@ -92,6 +92,8 @@ def test_fig7_reads_the_swapped_joints_from_the_runs(runs, paper_report):  # noq
     for swap in runs.swaps:
         assert drawn[swap.name]["joints"] == swap.provenance["joints"]
         assert drawn[swap.name]["base"] == "default" and drawn[swap.name]["source"] == "pose02"
+    intervention, control = runs.swaps  # the study names the second as the swap's control
+    assert drawn[control.name]["control"] and not drawn[intervention.name]["control"]
 
 
 @pytest.mark.skipif(not CHROMIUM.exists(), reason="/usr/bin/chromium is missing (apt-get install -y chromium)")

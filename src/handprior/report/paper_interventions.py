@@ -155,16 +155,18 @@ def fig7_section(c) -> html.Section:
                "arm); a filled cell is a swapped joint, labelled with the change it makes to the base pose (rad). "
                "The paper's Fig. 7 draws, for A2, the teleop_default ↔ right_sim swap of R3,R5 and its control R0,R6, "
                "and the four-joint pose08 ↔ teleop_default swap, as arrows labelled with arm and joint index.")
-    body = html.figure(_diagram_png(records), "intervention diagram", caption)
+    swap = c.study.swap
+    controls = {swap.control, swap.reverse_control} - {None} if swap else set()
+    body = html.figure(_diagram_png(records, controls), "intervention diagram", caption)
     other = sorted({j for r in records for j in r.joints if j not in {short_name(i) for i in ARM_DIMS}})
     if other:
         body += html.paragraph("Also changed (hand joints, not drawn): " + ", ".join(other) + ".", "note")
     data = {"interventions": [{"condition": r.condition, "base": r.base, "source": r.source, "joints": list(r.joints),
-                               "deltas": r.deltas} for r in records]}
+                               "deltas": r.deltas, "control": r.condition in controls} for r in records]}
     return html.Section("intervention_diagram", FIG7_TITLE, body, data)
 
 
-def _diagram_png(records: list[SwapRecord]) -> bytes:
+def _diagram_png(records: list[SwapRecord], controls: set[str]) -> bytes:
     names = [short_name(i) for i in ARM_DIMS]
     fig = Figure(figsize=(9.5, 0.9 + 0.42 * len(records)))
     ax = fig.add_subplot(1, 1, 1)
@@ -178,7 +180,8 @@ def _diagram_png(records: list[SwapRecord]) -> bytes:
     ax.set_xlim(0, len(names))
     ax.set_ylim(len(records), 0)
     ax.set_xticks(np.arange(len(names)) + 0.5, names, fontsize=8)
-    ax.set_yticks(np.arange(len(records)) + 0.5, [f"{r.base} ← {r.source or '?'}" for r in records], fontsize=7.5)
+    ax.set_yticks(np.arange(len(records)) + 0.5, [f"{r.base} ← {r.source or '?'}" + (" (control)" if r.condition in controls else "")
+                                                for r in records], fontsize=7.5)
     ax.axvline(7, color="black", linewidth=1.2)
     ax.tick_params(length=0)
     ax.set_title("Swapped arm joints per intervention (left arm | right arm)", fontsize=9)
