@@ -168,7 +168,7 @@ def fig7_section(c) -> html.Section:
 
 def _diagram_png(records: list[SwapRecord], controls: set[str]) -> bytes:
     names = [short_name(i) for i in ARM_DIMS]
-    fig = Figure(figsize=(9.5, 0.9 + 0.42 * len(records)))
+    fig = Figure(figsize=(9.5, max(2.2, 0.9 + 0.42 * len(records))))
     ax = fig.add_subplot(1, 1, 1)
     for row, record in enumerate(records):
         for col, name in enumerate(names):
