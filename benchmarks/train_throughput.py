@@ -1,23 +1,29 @@
-"""Training throughput of the W recipe, old path vs new path, side by side in one run (docs/builtin_policy.md).
+"""Training throughput of the W recipe, before vs after, side by side in one run (docs/builtin_policy.md).
 
 Every path runs the real training loop (:func:`handprior.training.trainer.train`: sampler, batch assembly with
 random shifts, forward, L1 loss, backward, AdamW) on the same in-memory dataset, with the same model (the
-recipe's W architecture at 64 px), batch size and seed, for ``--steps`` steps into a throw-away directory:
+recipe's W architecture at 64 px), batch size and seed, for ``--steps`` steps into a throw-away directory. Each
+path runs in its own child process with ``PYTHONPATH`` set to a source tree, so one invocation times two trees
+(``--before /work/main/src``: the code before a change; the tree of this script is "after"):
 
-* ``old_1_thread``: the recipe before this benchmark — the whole batch on one torch thread, float32;
-* ``old_2_threads``: the same with two intra-op torch threads (what ``--threads 2`` used to mean);
-* ``new``: two single-threaded workers on half a batch each, bfloat16 autocast (today's default on a CPU with
-  native bfloat16; ``--threads 2 --precision bf16``);
-* with ``--components``, also ``new_fp32`` (two workers, float32) and ``bf16_1_thread`` (one worker, bf16), to
-  attribute the gain.
+* ``before_1_thread``: the recipe as it was measured at 341 samples/s — the whole batch on one torch thread,
+  float32;
+* ``before_2_threads``: the same with two intra-op torch threads (what ``--threads 2`` used to mean);
+* ``before_default``: the before tree's ``handprior train`` defaults (its precision, one worker per core);
+* ``after_default``: this tree's defaults — what ``handprior train --dataset D:W`` runs now;
+* with ``--components``, also ``after_fp32`` (this tree, two workers, float32) and ``after_bf16_1_worker`` (this
+  tree, one worker, bf16), to attribute the gain.
 
-Paths are interleaved in ``--rounds`` rounds so that load from other processes hits them alike; the JSON gives
-per path the median samples/s over rounds (wall clock of the optimization, and per CPU-second of this process),
-each round's mean loss over its steps (same batches, so the paths' losses should agree), and the ratios to
-``old_1_thread`` computed within each round, with the load average before and after.
+The dataset is decoded once by this process and handed to the children as arrays (so decoding is not timed).
+Each child first trains ``--warmup`` steps (oneDNN builds its kernels on first use), then the timed run. Paths
+are interleaved in ``--rounds`` rounds so that load from other processes hits them alike; the JSON gives per path
+the median samples/s over rounds (wall clock of the optimization, and per CPU-second of the child), each round's
+mean loss over the last steps (same batches, so the paths' losses should agree up to bf16 rounding), the ratios
+to ``before_1_thread`` computed within each round, and the load average before and after.
 
-Usage: ``python benchmarks/train_throughput.py [--dataset DIR] [--steps 20] [--rounds 3] [--components]``
-(without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras).
+Usage: ``python benchmarks/train_throughput.py [--dataset DIR] [--before SRC] [--steps 20] [--rounds 3]
+[--components]`` (without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras;
+without ``--before``: this tree plays both parts).
 """
 
 from __future__ import annotations
@@ -26,84 +32,96 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import torch
-
-from handprior.data.mixture import DatasetEntry, effective_weights
-from handprior.embodiment import DOF
-from handprior.training.data import LoadedDataset, frame_counts, load_dataset
-from handprior.training.step import bf16_is_fast
-from handprior.training.trainer import TrainConfig, train
 
 CAMERAS = ("cam_high", "cam_left_wrist", "cam_right_wrist")
-PATHS = {  # name: (torch intra-op threads, workers, precision)
-    "old_1_thread": (1, 1, "fp32"),
-    "old_2_threads": (2, 1, "fp32"),
-    "new": (1, 2, "bf16"),
+THIS_TREE = Path(__file__).resolve().parents[1] / "src"
+DEFAULT = None
+"""A path setting left to the tree's own default (``TrainConfig``'s ``threads`` / ``precision``)."""
+PATHS = {  # name: (tree, torch intra-op threads, workers, precision)
+    "before_1_thread": ("before", 1, 1, "fp32"),
+    "before_2_threads": ("before", 2, 1, "fp32"),
+    "before_default": ("before", 1, DEFAULT, DEFAULT),
+    "after_default": ("after", 1, DEFAULT, DEFAULT),
 }
-COMPONENTS = {"new_fp32": (1, 2, "fp32"), "bf16_1_thread": (1, 1, "bf16")}
+COMPONENTS = {"after_fp32": ("after", 1, 2, "fp32"), "after_bf16_1_worker": ("after", 1, 1, "bf16")}
 
 
-def random_dataset(episodes: int = 60, length: int = 120, size: int = 64) -> LoadedDataset:
+def random_arrays(episodes: int = 60, length: int = 120, size: int = 64) -> dict[str, np.ndarray]:
     rng = np.random.default_rng(0)
     n = episodes * length
-    return LoadedDataset(
-        entry=DatasetEntry(Path("random"), "W", True),
-        states=rng.normal(size=(n, DOF)).astype(np.float32),
-        actions=rng.normal(size=(n, DOF)).astype(np.float32),
-        episode_starts=np.arange(0, n + 1, length),
-        images={c: rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8) for c in CAMERAS},
-    )
+    arrays = {
+        "states": rng.normal(size=(n, 28)).astype(np.float32),
+        "actions": rng.normal(size=(n, 28)).astype(np.float32),
+        "episode_starts": np.arange(0, n + 1, length),
+    }
+    return arrays | {f"image_{c}": rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8) for c in CAMERAS}
 
 
-def run_path(base: TrainConfig, data: list[LoadedDataset], mixture: dict, path: tuple[int, int, str]) -> dict:
-    intra_op, workers, precision = path
-    torch.set_num_threads(intra_op)
-    with tempfile.TemporaryDirectory() as out:
-        config = replace(base, out=Path(out), threads=workers, precision=precision)
-        cpu = time.process_time()
-        result = train(config, data, mixture)
-        cpu = time.process_time() - cpu
-    samples = result.steps * base.batch_size
-    return {"samples_per_s": samples / result.seconds, "samples_per_cpu_s": samples / cpu, "loss": result.final_loss}
+def decoded_arrays(dataset: Path) -> dict[str, np.ndarray]:
+    from handprior.data.mixture import DatasetEntry
+    from handprior.training.data import load_dataset
+
+    data = load_dataset(DatasetEntry(dataset, "W", True), 64)
+    arrays = {"states": data.states, "actions": data.actions, "episode_starts": data.episode_starts}
+    return arrays | {f"image_{c}": v for c, v in data.images.items()}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--dataset", type=Path, help="a W dataset (64 px) to train on; default: random frames")
-    parser.add_argument("--steps", type=int, default=20, help="optimizer steps per path and round")
-    parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--components", action="store_true", help="also time new_fp32 and bf16_1_thread")
-    args = parser.parse_args()
-    entry = DatasetEntry(args.dataset or Path("random"), "W", True)
-    data = [load_dataset(entry, 64)] if args.dataset else [random_dataset()]
+def child(spec: dict) -> dict:
+    """Run one path in this process (its PYTHONPATH decides the tree) and return its figures."""
+    import torch
+
+    from handprior.data.mixture import DatasetEntry, effective_weights
+    from handprior.training.data import LoadedDataset, frame_counts
+    from handprior.training.trainer import TrainConfig, train
+
+    arrays = np.load(spec["arrays"])
+    entry = DatasetEntry(Path("benchmark"), "W", True)
+    data = [LoadedDataset(
+        entry=entry, states=arrays["states"], actions=arrays["actions"], episode_starts=arrays["episode_starts"],
+        images={c: arrays[f"image_{c}"] for c in CAMERAS},
+    )]
     mixture = effective_weights([entry], frame_counts(data))
-    base = TrainConfig(datasets=(entry,), out=Path("unused"), steps=args.steps, batch_size=args.batch_size,
-                       checkpoint_every=10**9)
-    paths = {**PATHS, **(COMPONENTS if args.components else {})}
-    load_before = os.getloadavg()
-    rounds = []
-    for _ in range(args.rounds):
-        rounds.append({name: run_path(base, data, mixture, path) for name, path in paths.items()})
-    result = {
-        "dataset": str(args.dataset) if args.dataset else "random frames",
-        "frames": frame_counts(data)[0],
-        "batch_size": args.batch_size,
-        "steps_per_round": args.steps,
-        "rounds": args.rounds,
-        "bf16_native": bf16_is_fast(),
-        "cpu_count": os.cpu_count(),
-        "load_average_before": load_before,
-        "load_average_after": os.getloadavg(),
+    torch.set_num_threads(spec["intra_op"])
+    config = TrainConfig(datasets=(entry,), out=Path("unused"), steps=spec["steps"], batch_size=spec["batch_size"],
+                         checkpoint_every=10**9)
+    settings = {k: spec[k] for k in ("threads", "precision") if spec[k] is not DEFAULT}
+    config = replace(config, **settings)
+    with tempfile.TemporaryDirectory() as out:
+        train(replace(config, out=Path(out) / "warmup", steps=spec["warmup"]), data, mixture)
+        cpu = time.process_time()
+        result = train(replace(config, out=Path(out) / "timed"), data, mixture)
+        cpu = time.process_time() - cpu
+    samples = result.steps * spec["batch_size"]
+    return {
+        "workers": config.workers, "precision": config.precision,
+        "samples_per_s": samples / result.seconds, "samples_per_cpu_s": samples / cpu, "loss": result.final_loss,
+    }
+
+
+def run_child(tree: Path, spec: dict) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], env=env, check=True,
+                          capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def summary(paths: dict, rounds: list[dict], trees: dict[str, Path]) -> dict:
+    def ratio(r: dict, name: str) -> float:
+        return r[name]["samples_per_s"] / r["before_1_thread"]["samples_per_s"]
+
+    return {
         "paths": {
             name: {
-                "torch_threads": p[0], "workers": p[1], "precision": p[2],
+                "tree": str(trees[p[0]]), "torch_threads": p[1],
+                "workers": rounds[0][name]["workers"], "precision": rounds[0][name]["precision"],
                 "samples_per_s": statistics.median(r[name]["samples_per_s"] for r in rounds),
                 "samples_per_cpu_s": statistics.median(r[name]["samples_per_cpu_s"] for r in rounds),
                 "per_round_samples_per_s": [round(r[name]["samples_per_s"], 1) for r in rounds],
@@ -111,16 +129,58 @@ def main() -> None:
             }
             for name, p in paths.items()
         },
-        "speedup_vs_old_1_thread": {
+        "speedup_vs_before_1_thread": {
             name: {
-                "wall_median": statistics.median(
-                    r[name]["samples_per_s"] / r["old_1_thread"]["samples_per_s"] for r in rounds
-                ),
-                "wall_per_round": [round(r[name]["samples_per_s"] / r["old_1_thread"]["samples_per_s"], 2)
-                                   for r in rounds],
+                "wall_median": statistics.median(ratio(r, name) for r in rounds),
+                "wall_per_round": [round(ratio(r, name), 2) for r in rounds],
             }
-            for name in paths if name != "old_1_thread"
+            for name in paths if name != "before_1_thread"
         },
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", type=Path, help="a W dataset (64 px) to train on; default: random frames")
+    parser.add_argument("--before", type=Path, default=THIS_TREE,
+                        help="source tree of the code before the change (default: this tree)")
+    parser.add_argument("--steps", type=int, default=20, help="timed optimizer steps per path and round")
+    parser.add_argument("--warmup", type=int, default=3, help="untimed steps each child runs first")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--components", action="store_true", help="also time after_fp32 and after_bf16_1_worker")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(child(json.loads(args.child))))
+        return
+    trees = {"before": args.before.resolve(), "after": THIS_TREE}
+    paths = {**PATHS, **(COMPONENTS if args.components else {})}
+    load_before, began = os.getloadavg(), time.time()
+    rounds = []
+    with tempfile.TemporaryDirectory() as scratch:
+        arrays_file = Path(scratch) / "arrays.npz"
+        arrays = decoded_arrays(args.dataset) if args.dataset else random_arrays()
+        np.savez(arrays_file, **arrays)
+        for _ in range(args.rounds):
+            rounds.append({
+                name: run_child(trees[tree], {
+                    "arrays": str(arrays_file), "intra_op": intra_op, "threads": workers, "precision": precision,
+                    "steps": args.steps, "warmup": args.warmup, "batch_size": args.batch_size,
+                })
+                for name, (tree, intra_op, workers, precision) in paths.items()
+            })
+    result = {
+        "dataset": str(args.dataset) if args.dataset else "random frames",
+        "frames": int(len(arrays["states"])),
+        "batch_size": args.batch_size,
+        "steps_per_round": args.steps,
+        "rounds": args.rounds,
+        "cpu_count": os.cpu_count(),
+        "load_average_before": load_before,
+        "load_average_after": os.getloadavg(),
+        "wall_seconds": round(time.time() - began),
+        **summary(paths, rounds, trees),
     }
     print(json.dumps(result, indent=2))
 
