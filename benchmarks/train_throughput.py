@@ -11,6 +11,7 @@ path runs in its own child process with ``PYTHONPATH`` set to a source tree, so 
 * ``before_2_threads``: the same with two intra-op torch threads (what ``--threads 2`` used to mean);
 * ``before_default``: the before tree's ``handprior train`` defaults (its precision, one worker per core);
 * ``after_default``: this tree's defaults — what ``handprior train --dataset D:W`` runs now;
+* ``after_bf16``: this tree, two single-threaded workers, bfloat16 autocast (``--threads 2 --precision bf16``);
 * with ``--components``, also ``after_fp32`` (this tree, two workers, float32) and ``after_bf16_1_worker`` (this
   tree, one worker, bf16), to attribute the gain.
 
@@ -50,6 +51,7 @@ PATHS = {  # name: (tree, torch intra-op threads, workers, precision)
     "before_2_threads": ("before", 2, 1, "fp32"),
     "before_default": ("before", 1, DEFAULT, DEFAULT),
     "after_default": ("after", 1, DEFAULT, DEFAULT),
+    "after_bf16": ("after", 1, 2, "bf16"),
 }
 COMPONENTS = {"after_fp32": ("after", 1, 2, "fp32"), "after_bf16_1_worker": ("after", 1, 1, "bf16")}
 
