@@ -112,7 +112,9 @@ def run_child(tree: Path, spec: dict) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree)}
     done = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], env=env, check=True,
                           capture_output=True, text=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    print(f"{spec['name']}: {figures['samples_per_s']:.1f} samples/s, load {os.getloadavg()[0]:.1f}", file=sys.stderr)
+    return figures
 
 
 def summary(paths: dict, rounds: list[dict], trees: dict[str, Path]) -> dict:
@@ -167,7 +169,7 @@ def main() -> None:
         for _ in range(args.rounds):
             rounds.append({
                 name: run_child(trees[tree], {
-                    "arrays": str(arrays_file), "intra_op": intra_op, "threads": workers, "precision": precision,
+                    "name": name, "arrays": str(arrays_file), "intra_op": intra_op, "threads": workers, "precision": precision,
                     "steps": args.steps, "warmup": args.warmup, "batch_size": args.batch_size,
                 })
                 for name, (tree, intra_op, workers, precision) in paths.items()
