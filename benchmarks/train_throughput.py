@@ -153,13 +153,17 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--components", action="store_true", help="also time after_fp32 and after_bf16_1_worker")
+    parser.add_argument("--skip", default="", help="comma-separated paths not to time (before_1_thread is the reference)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(child(json.loads(args.child))))
         return
     trees = {"before": args.before.resolve(), "after": THIS_TREE}
-    paths = {**PATHS, **(COMPONENTS if args.components else {})}
+    skipped = set(filter(None, args.skip.split(",")))
+    if skipped - set(PATHS) - set(COMPONENTS) or "before_1_thread" in skipped:
+        parser.error(f"--skip {args.skip}: name paths of {', '.join(PATHS)}, {', '.join(COMPONENTS)} but the reference")
+    paths = {k: v for k, v in {**PATHS, **(COMPONENTS if args.components else {})}.items() if k not in skipped}
     load_before, began = os.getloadavg(), time.time()
     rounds = []
     with tempfile.TemporaryDirectory() as scratch:
