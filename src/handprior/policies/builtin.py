@@ -213,9 +213,7 @@ class CameraEncoder(nn.Module):
         self.project = nn.Sequential(nn.Flatten(), nn.Linear(width * side * side, visual_dim), nn.LayerNorm(visual_dim))
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        # contiguous NCHW: the permuted uint8 image would be channels_last, and on a CPU GroupNorm's
-        # channels_last kernels are slower (bf16 forward + backward ~2.5x) than the NCHW ones the convolutions' reorders cost
-        x = (images.permute(0, 3, 1, 2).float() / 255.0 - 0.5).contiguous()
+        x = images.permute(0, 3, 1, 2).float() / 255.0 - 0.5
         return self.project(self.conv(x))
 
 
