@@ -22,6 +22,12 @@ augment) are read from the measurements, never fixed in advance:
 6. targeted augmentation: two poses at ±δ along PC1 around the H policy's weakest pose, collected, the H policy
    retrained with them, and both evaluated again at that pose;
 7. the PCA pose map and the HTML report.
+
+With ``configs`` (``demo --configs a,b,c,d,e`` or ``all``), the training-composition study runs right after the
+17 poses exist (it needs nothing else of the main study): the stand-in dataset groups (``collect-groups``), the
+chosen Table II configurations trained by name (``train --config``) and evaluated on the 17 poses ×
+left/center/right into their own store ``runs/composition`` (same seed, so episode k pairs with episode k of
+the main run); the report reads both stores and its composition section compares them.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from handprior import fileio
+from handprior.vocabulary import TABLE2_CONFIGURATIONS
 
 POLICY_COUPLED_H = "coupled_H"
 POLICY_COUPLED_W = "coupled_W"
@@ -75,6 +82,9 @@ class DemoSizes:
     probe_episodes: int
     augment_eval_episodes: int
     image_size: int = 64
+    quick_groups: bool = True
+    """The composition study's groups at ``collect-groups --quick`` sizes (95 episodes) instead of the full ones
+    (1,144 episodes: P_sim 304, P_real 216, 13 auxiliary tasks × 48)."""
 
 
 QUICK = DemoSizes(
@@ -84,7 +94,7 @@ QUICK = DemoSizes(
 """``demo --quick``: the same pipeline at sizes that finish in about 20 minutes on 2 cores (policies are weak)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
-    train_steps=4000, eval_episodes=14, probe_episodes=20, augment_eval_episodes=20,
+    train_steps=4000, eval_episodes=14, probe_episodes=20, augment_eval_episodes=20, quick_groups=False,
 )
 """The paper's dataset sizes (306 coupled, 304 diversified episodes). Evaluation sizes from ``handprior plan``
 (docs/report.md, "Sizes of the full demo"): 14 per pose × location detect teleop_default's H_prior +0.25 (A2)
@@ -103,6 +113,8 @@ class Demo:
     quick: bool
     workers: int
     log: Callable[[str], None] = print
+    configs: tuple[str, ...] = ()
+    """Table II configurations of the composition study (:func:`parse_configs`); empty: no composition study."""
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
@@ -113,6 +125,8 @@ class Demo:
         # One rollout store for every evaluation: the probes resume it with more poses, conditions and
         # episodes, so each probe pairs with the baseline episodes by seed and no cell is measured twice.
         self.study_run = self.out / "runs" / "study"
+        self.composition_run = self.out / "runs" / "composition"
+        self.groups = self.out / "groups"
 
     # -- plumbing -----------------------------------------------------------------------------------------
 
@@ -148,6 +162,8 @@ class Demo:
         self._collection_poses()
         self._collect_builtin_datasets()
         self._evaluation_poses()
+        if self.configs:
+            self._composition()
         self._train(POLICY_COUPLED_H, [f"{self.data / 'coupled'}:H"])
         self._train(POLICY_COUPLED_W, [f"{self.data / 'coupled'}:W"])
         self._train(POLICY_DIVERSIFIED_H, [f"{self.data / 'diversified'}:H"])
@@ -220,6 +236,24 @@ class Demo:
         for dataset in datasets:
             args += ["--dataset", dataset]
         self._step(f"train_{name}", args)
+
+    def _composition(self) -> None:
+        """The training-composition study: the groups, each chosen configuration trained by name, and all of them
+        evaluated on the 17 poses × left/center/right (one step per set of configurations: the store resumes and
+        adds only the policies it lacks)."""
+        self._step("collect_groups", ["collect-groups", "--out", self.groups, *(["--quick"] if self.sizes.quick_groups
+                                                                               else []),
+                                      "--workers", self.workers, "--image-size", self.sizes.image_size])
+        groups = self._save_json("groups/table2_groups.json", table2_groups(self.groups))
+        for name in self.configs:
+            self._step(f"train_config_{name}", [
+                "train", "--config", name, "--groups", groups, "--out", self.policies / name,
+                "--steps", self.sizes.train_steps, "--image-size", self.sizes.image_size,
+            ])
+        self._step(f"eval_composition_{'-'.join(self.configs)}", [
+            *self._eval_args(self.composition_run, self.sizes.eval_episodes, "left,center,right"),
+            "--no-representations", *self._policy_args(*self.configs),
+        ])
 
     def _policy_args(self, *names: str) -> list[str]:
         args: list[str] = []
@@ -368,6 +402,7 @@ class Demo:
                      **ranges["probes"]},
             "wrist_masks": ranges["probes"],
             "sensitivity": {name: str(self.out / "sensitivity" / file) for name, file in SENSITIVITY_FILES.items()},
+            **({"composition": {"configurations": {name: name for name in self.configs}}} if self.configs else {}),
             "notes": [
                 f"sizes: {json.dumps(asdict(self.sizes))}",
                 "picks (read from the measurements): " + json.dumps(picks),
@@ -376,7 +411,10 @@ class Demo:
         }
         study_path = self._save_json("study.json", study)
         report = self.out / "report.html"
-        self._step("report", ["report", self.study_run, "--study", study_path, "--out", report])
+        runs = [self.study_run, *([self.composition_run] if self.configs else [])]
+        # A report per set of configurations: adding configurations to a finished demo writes the report again.
+        name = "report" + "".join(f"_{c}" for c in self.configs)
+        self._step(name, ["report", *runs, "--study", study_path, "--out", report])
         return report
 
     # -- helpers ------------------------------------------------------------------------------------------
@@ -430,6 +468,33 @@ PAPER_SWAPS = (
     ("pose08", "pose08", "teleop_default", None, A_GROUP),
 )
 """The paper's interventions: (step name, base pose, source pose, ``poses swap`` joint options, policies)."""
+
+
+CONFIGURATION_LETTERS = {letter: tuple(c for c in TABLE2_CONFIGURATIONS if c[0].lower() == letter)
+                         for letter in dict.fromkeys(c[0].lower() for c in TABLE2_CONFIGURATIONS)}
+"""``demo --configs`` letters → the Table II configurations of that group (a: A1, A2; b: B1–B3; c: C1, C2; d; e)."""
+
+
+def parse_configs(text: str) -> tuple[str, ...]:
+    """``a,b,c,d,e`` (any subset, any order) or ``all`` → the configurations in Table II order (``ValueError``
+    names a letter that is not a group)."""
+    letters = [part.strip().lower() for part in text.split(",") if part.strip()]
+    if letters == ["all"]:
+        letters = list(CONFIGURATION_LETTERS)
+    unknown = [letter for letter in letters if letter not in CONFIGURATION_LETTERS]
+    if unknown or not letters:
+        raise ValueError(f"--configs {text!r}: {', '.join(map(repr, unknown)) or 'nothing'} is not a configuration "
+                         f"group; give letters among {','.join(CONFIGURATION_LETTERS)} (comma-separated) or all")
+    return tuple(name for letter, names in CONFIGURATION_LETTERS.items() if letter in letters for name in names)
+
+
+def table2_groups(root: Path) -> dict[str, list[str]]:
+    """The ``train --groups`` file of the groups ``collect-groups`` wrote under ``root``: each group's dataset
+    paths (``groups.json`` lists them as ``--dataset PATH:FORMAT``; a configuration decides the formats)."""
+    from handprior.poses.builtin_groups import load_manifest
+
+    manifest = load_manifest(root)
+    return {group: [arg.rpartition(":")[0] for arg in row["dataset_args"]] for group, row in manifest["groups"].items()}
 
 
 class DemoStepFailed(RuntimeError):

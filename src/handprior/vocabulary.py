@@ -91,3 +91,9 @@ plate and the arm is lifted)."""
 
 MIXTURE_FILE = "mixture.json"
 """A built-in checkpoint's training mixture (written by training, read by the report's Table II)."""
+
+# --- training composition (the paper's Table II) ------------------------------------------------------------
+
+TABLE2_CONFIGURATIONS = ("A1", "A2", "B1", "B2", "B3", "C1", "C2", "D", "E")
+"""The IDs of the paper's nine training configurations, in Table II order (their mixtures:
+``handprior.training.configs``; the report's composition section and findings compare them by these IDs)."""

@@ -21,14 +21,22 @@ def demo(
         None, "--sizes", help="JSON object overriding fields of the demo's sizes (handprior.demo.DemoSizes), "
         "e.g. {\"train_steps\": 200}; for experiments and tests.",
     ),
+    configs: str = typer.Option(
+        None, "--configs", help="Also the training-composition study: collect the stand-in groups, train the paper's "
+        "Table II configurations of these groups and evaluate them on the 17 poses: letters a (A1, A2), b (B1–B3), "
+        "c (C1, C2), d (D), e (E), comma-separated, or all.",
+    ),
 ) -> None:
     """Build the pose sets, collect the coupled, diversified and stand-in real demonstrations, train the built-in
     policy (coupled-H, diversified-H, diversified-W), evaluate on the 17 poses, probe the most biased pose with
     joint swaps and wrist masks, augment the weakest pose, retrain, re-evaluate, and write DIR/report.html.
 
+    With --configs, also collect the dataset groups, train the chosen Table II configurations (A1 … E) and evaluate
+    them on the 17 poses; the report's composition section compares them.
+
     Every step is a handprior command (listed in DIR/commands.sh); an interrupted demo resumes where it stopped.
     """
-    from handprior.demo import FULL, QUICK, Demo, DemoStepFailed
+    from handprior.demo import FULL, QUICK, Demo, DemoStepFailed, parse_configs
     from handprior.evaluation.backends import default_workers
 
     chosen = QUICK if quick else FULL
@@ -37,8 +45,12 @@ def demo(
             chosen = dataclasses.replace(chosen, **json.loads(sizes.read_text()))
         except (OSError, ValueError, TypeError) as exc:
             fail(f"--sizes {sizes}: {exc}")
+    try:
+        chosen_configs = parse_configs(configs) if configs is not None else ()
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--configs") from None
     runner = Demo(out=out, sizes=chosen, quick=quick or sizes is not None, workers=workers or default_workers(),
-                  log=lambda line: err.print(line, markup=False, highlight=False))
+                  log=lambda line: err.print(line, markup=False, highlight=False), configs=chosen_configs)
     try:
         report = runner.run()
     except DemoStepFailed as exc:

@@ -172,6 +172,8 @@ def check_study(study: Study, cells: Cells) -> None:
         need(study.swap.policy, policies, "swap.policy", "policy")
         recorded = {s for _, s, c in cells.stats if c == study.swap.intervention}
         need(study.swap.base, recorded, "swap.base", "the base pose of the intervention")
+    for configuration, policy in (study.composition.configurations.items() if study.composition else ()):
+        need(policy, policies, f"composition.configurations.{configuration}", "policy")
 
 
 # --- sections --------------------------------------------------------------------------------------------------

@@ -13,6 +13,7 @@
               "selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "wrist_masks": {"selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "sensitivity": {"open_loop": path, "risk": path, "sweep": path},
+     "composition": {"configurations": {"A1": policy, "B2": policy, ...}},
      "notes": [str, ...]}
 
 Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
@@ -37,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from handprior.vocabulary import TABLE2_CONFIGURATIONS
 
 DEFAULT_TITLE = "handprior report"
 
@@ -123,6 +126,7 @@ class Study:
     swap: Swap | None = None
     wrist_masks: WristMasks | None = None
     sensitivity: SensitivityFiles | None = None
+    composition: Composition | None = None
     notes: tuple[str, ...] = ()
 
 
@@ -136,8 +140,19 @@ class SensitivityFiles:
     sweep: Path | None = None
 
 
+@dataclass(frozen=True)
+class Composition:
+    """Which policy of the runs was trained as which Table II configuration (``vocabulary.TABLE2_CONFIGURATIONS``):
+    the composition section and its findings (:mod:`handprior.report.composition_findings`)."""
+
+    configurations: dict[str, str]
+
+    def policy(self, configuration: str) -> str | None:
+        return self.configurations.get(configuration)
+
+
 _KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "main_episodes", "diversification", "wrist", "augmentation",
-         "swap", "wrist_masks", "sensitivity", "notes")
+         "swap", "wrist_masks", "sensitivity", "composition", "notes")
 
 
 def load_study(path: str | Path) -> Study:
@@ -165,6 +180,7 @@ def load_study(path: str | Path) -> Study:
         sensitivity=fields.nested("sensitivity", lambda f: SensitivityFiles(
             *(f.path(key, path.parent) for key in _NESTED_KEYS["sensitivity"]))),
         wrist_masks=fields.nested("wrist_masks", _wrist_masks),
+        composition=fields.nested("composition", _composition),
         notes=fields.texts("notes") or (),
     )
 
@@ -191,6 +207,17 @@ def _swap(fields: _Fields) -> Swap:
 
 def _wrist_masks(fields: _Fields) -> WristMasks:
     return WristMasks(**_ranges(fields))
+
+
+def _composition(fields: _Fields) -> Composition:
+    mapping = fields._get("configurations", dict, "an object mapping configuration IDs to policy names", True)
+    unknown = sorted(set(mapping) - set(TABLE2_CONFIGURATIONS))
+    if unknown:
+        raise StudyError(f"{fields.where}: configurations: unknown ID(s) {', '.join(unknown)}; the IDs are "
+                         f"{', '.join(TABLE2_CONFIGURATIONS)}")
+    if not all(isinstance(v, str) and v.strip() for v in mapping.values()):
+        raise StudyError(f"{fields.where}: configurations: every value must be a non-empty policy name")
+    return Composition({c: mapping[c] for c in TABLE2_CONFIGURATIONS if c in mapping})
 
 
 RANGE_KEYS = ("selection_episodes", "confirmation_episodes")
@@ -270,6 +297,7 @@ _NESTED_KEYS = {
     "swap": ("intervention", "control", "policy", "base", "source", "reverse", "reverse_control", *RANGE_KEYS),
     "wrist_masks": RANGE_KEYS,
     "sensitivity": ("open_loop", "risk", "sweep"),
+    "composition": ("configurations",),
 }
 
 
