@@ -82,6 +82,8 @@ class DemoSizes:
     probe_episodes: int
     augment_eval_episodes: int
     image_size: int = 64
+    config_train_steps: int | None = None
+    """Optimiser steps of each Table II configuration (``None``: ``train_steps``): nine policies to train."""
     quick_groups: bool = True
     """The composition study's groups at ``collect-groups --quick`` sizes (95 episodes) instead of the full ones
     (1,144 episodes: P_sim 304, P_real 216, 13 auxiliary tasks × 48)."""
@@ -248,7 +250,8 @@ class Demo:
         for name in self.configs:
             self._step(f"train_config_{name}", [
                 "train", "--config", name, "--groups", groups, "--out", self.policies / name,
-                "--steps", self.sizes.train_steps, "--image-size", self.sizes.image_size,
+                "--steps", self.sizes.config_train_steps or self.sizes.train_steps,
+                "--image-size", self.sizes.image_size,
             ])
         self._step(f"eval_composition_{'-'.join(self.configs)}", [
             *self._eval_args(self.composition_run, self.sizes.eval_episodes, "left,center,right"),

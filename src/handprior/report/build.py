@@ -27,6 +27,7 @@ from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.report import analyses, drilldown, figures, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
+from handprior.report.composition import composition_section
 from handprior.report.runs import read_representations
 from handprior.report.sensitivity import build_section as pose_sensitivity
 from handprior.report.study import Study, StudyError, read_pca_map
@@ -483,7 +484,8 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
 
 SECTIONS = (_overview, findings_section, reading_section, table1_section, table2_section, fig1_section, _success,
             _hand_prior, window_curve_section, _pose_groups, _behaviour, _interventions, _transfer, _wrist_masks, _pca,
-            _diversification, _augmentation, _stages, drilldown.section, _manifests, pose_sensitivity)
+            _diversification, _augmentation, composition_section, _stages, drilldown.section, _manifests,
+            pose_sensitivity)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------

@@ -204,14 +204,17 @@ PLANTED_SUBJECTS = {
 +0.25, the paper's A2; the H policies' +0.12 is listed apart in ``by_subject``)."""
 
 
-def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, seed: int = 0) -> dict:
-    """Per finding id: the share of null studies in which some instance is supported / contradicted / either, and
-    the share of planted instances supported; ``by_subject`` breaks the planted rates down by policy."""
+def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, seed: int = 0,
+              simulate=simulate_study, findings=study_findings, ids: tuple[str, ...] = TESTED) -> dict:
+    """Per finding id of ``ids``: the share of null studies in which some instance is supported / contradicted /
+    either, and the share of planted instances supported; ``by_subject`` breaks the planted rates down by policy.
+    ``simulate(sizes, planted, rng)`` draws a study's (labels, H, study) and ``findings(labels, H, study,
+    with_mde=False)`` judges it (the demo's design and the report's findings unless given)."""
     rng = np.random.default_rng(seed)
     null = defaultdict(lambda: {SUPPORTED: 0, CONTRADICTED: 0, "claim": 0})
     for _ in range(null_studies):
         verdicts = defaultdict(set)
-        for f in study_findings(*simulate_study(sizes, False, rng), with_mde=False):
+        for f in findings(*simulate(sizes, False, rng), with_mde=False):
             verdicts[f.id].add(f.verdict)
         for finding_id, seen in verdicts.items():
             null[finding_id][SUPPORTED] += SUPPORTED in seen
@@ -220,8 +223,8 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
     planted = defaultdict(lambda: [0, 0])
     by_subject = defaultdict(lambda: [0, 0])
     for _ in range(planted_studies):
-        for f in study_findings(*simulate_study(sizes, True, rng), with_mde=False):
-            if f.id not in TESTED:
+        for f in findings(*simulate(sizes, True, rng), with_mde=False):
+            if f.id not in ids:
                 continue
             policy = f.subject.split(" ")[0]
             by_subject[f"{f.id}: {policy}"][0] += f.verdict == SUPPORTED
@@ -230,7 +233,7 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
                 planted[f.id][0] += f.verdict == SUPPORTED
                 planted[f.id][1] += 1
     rates = {}
-    for finding_id in TESTED:
+    for finding_id in ids:
         n = null.get(finding_id)
         p = planted.get(finding_id)
         rates[finding_id] = {

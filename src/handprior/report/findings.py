@@ -19,6 +19,7 @@ import numpy as np
 from handprior.metrics.cells import EpisodeLabels
 from handprior.metrics.significance import holm
 from handprior.report.analyses import DistanceCurve, mean_distance
+from handprior.report.composition_findings import composition_evidence
 from handprior.report.evidence import Episodes, Evidence, collect
 from handprior.report.study import Study
 from handprior.report.verdicts import (
@@ -68,7 +69,8 @@ def study_findings(labels: EpisodeLabels, h: np.ndarray, study: Study, curves: l
     power computations (they do not change a verdict; the calibration leaves them out for speed).
     """
     episodes = Episodes(labels, np.where(labels.ok, h, np.nan), study)
-    return [sample_finding(labels, study.quick), *judge(collect(episodes), with_mde), *distance_findings(curves)]
+    evidence = [*collect(episodes), *composition_evidence(episodes)]
+    return [sample_finding(labels, study.quick), *judge(evidence, with_mde), *distance_findings(curves)]
 
 
 def judge(evidence: list[Evidence], with_mde: bool = True) -> list[Finding]:

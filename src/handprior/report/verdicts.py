@@ -128,6 +128,26 @@ _SPECS = (
                 "masking the wrist on the bias side lowers that hand's rate (97.1 % → 40.5 %)",
                 "paired difference of the bias-hand rate, that wrist masked − none, exact McNemar",
                 "every masked policy × pose (Holm)", -1, HAND_RATE_MARGIN, "rate", 0.566),
+    FindingSpec("auxiliary_natural_ratio", "auxiliary data under natural sampling",
+                "adding auxiliary data under natural sampling lowers success as the sim ratio falls (A1 61.5 % → B1 "
+                "62.9 % → B2 40.3 % → B3 32.6 %)",
+                "linear trend of success over A1 → B1 → B2 → B3 (slope per step, each configuration weighing the "
+                f"same), p from {DEFAULT_PERMUTATIONS} permutations within pose × apple location × episode index; "
+                "absent: the slope's 90 % interval inside ±5 points per step", "one test", -1,
+                SUCCESS_MARGIN / 3, "rate", 0.109),
+    FindingSpec("sim_ratio_reweighting", "sim-ratio reweighting",
+                "reweighting the sim ratio to 45.5 % raises success (B2 40.3 % → D 61.5 %)",
+                "paired success difference D − B2 over the shared poses, exact McNemar", "one test", 1,
+                SUCCESS_MARGIN, "rate", 0.212),
+    FindingSpec("wrist_zero_fill", "wrist streams with zero-fill",
+                "wrist streams, zero-filled where missing, raise success (B1 62.9 % → C1 80.9 %, D 61.5 % → E 72.4 %)",
+                "paired success difference C1 − B1 and E − D over the shared poses, exact McNemar",
+                "both pairs (Holm)", 1, SUCCESS_MARGIN, "rate", 0.109),
+    FindingSpec("diagnostic_robustness", "diversified means hiding diagnostic robustness",
+                "similar diversified-pose means can hide different diagnostic-pose robustness (D and E: 74.4 % on "
+                "the diversified poses; overall 61.5 % vs 72.4 %)",
+                "E − D paired success difference at the diagnostic poses minus that at the diversified poses, each "
+                "pose's mean difference one value (Welch t)", "one test", 1, SUCCESS_MARGIN, "rate", 0.206),
     FindingSpec("mask_ordering", "mask ordering of action-delta distances", "",
                 "mean cosine distances (descriptive, no interval)", "—", None, None, "distance"),
     FindingSpec("action_vs_action_delta", "action vs action-delta distances", "",

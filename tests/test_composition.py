@@ -1,0 +1,149 @@
+"""The training-composition study: ``demo --configs`` (letters, steps, study.json), the trend test, the report's
+composition section and findings on a rollout store written by hand, and a small calibration of those findings."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from handprior.cli import _register, app
+from handprior.demo import QUICK, Demo, parse_configs
+from handprior.metrics.trend import ordered_trend_test
+from handprior.report.calibration import SimulationSizes
+from handprior.report.composition_calibration import COMPOSITION_IDS, calibrate_composition
+from handprior.report.study import StudyError, load_study
+from handprior.report.verdicts import CLAIMS, FINDINGS, SUPPORTED
+from handprior.vocabulary import TABLE2_CONFIGURATIONS
+from test_verdicts import HandWrittenStore
+
+_register()
+
+
+def test_configs_letters_name_table2_groups():
+    assert parse_configs("all") == TABLE2_CONFIGURATIONS
+    assert parse_configs("e, A") == ("A1", "A2", "E"), "Table II order, whatever the order given"
+    assert parse_configs("b") == ("B1", "B2", "B3")
+    with pytest.raises(ValueError, match="'f'.*a,b,c,d,e"):
+        parse_configs("a,f")
+    result = CliRunner().invoke(app, ["demo", "--configs", "x", "--out", "unused"])
+    assert result.exit_code == 2 and "--configs" in result.output
+
+
+def test_the_composition_steps_are_handprior_commands(tmp_path, monkeypatch):
+    steps = {}
+    monkeypatch.setattr(Demo, "_step", lambda self, name, args: steps.setdefault(name, [str(a) for a in args]))
+    demo = Demo(tmp_path, QUICK, quick=True, workers=1, log=lambda _: None, configs=parse_configs("b,d"))
+    groups = tmp_path / "groups"
+    groups.mkdir()
+    (groups / "groups.json").write_text(json.dumps({"schema": "handprior.groups/1", "groups": {
+        "P_sim": {"dataset_args": [f"{groups}/P_sim:W"]}, "7-task": {"dataset_args": [f"{groups}/tasks/T:H"]}}}))
+    demo._composition()
+    assert steps["collect_groups"][:3] == ["collect-groups", "--out", str(groups)] and "--quick" in steps["collect_groups"]
+    assert json.loads((groups / "table2_groups.json").read_text()) == {
+        "P_sim": [f"{groups}/P_sim"], "7-task": [f"{groups}/tasks/T"]}, "paths without the formats"
+    for name in ("B1", "B2", "B3", "D"):
+        train = steps[f"train_config_{name}"]
+        assert train[:3] == ["train", "--config", name] and train[train.index("--out") + 1].endswith(f"policies/{name}")
+    evaluation = steps["eval_composition_B1-B2-B3-D"]
+    assert evaluation[evaluation.index("--out") + 1] == str(tmp_path / "runs" / "composition")
+    assert evaluation[evaluation.index("--locations") + 1] == "left,center,right"
+    assert [evaluation[i + 1] for i, a in enumerate(evaluation) if a == "--policy"] == [
+        f"{n}=builtin:{tmp_path / 'policies' / n}" for n in ("B1", "B2", "B3", "D")]
+
+
+def test_the_trend_test_is_exact_under_no_effect_and_finds_a_fall():
+    rng = np.random.default_rng(0)
+    blocks = np.repeat(np.arange(60), 4)
+    rank = np.tile(np.arange(4), 60)
+    p_null = [ordered_trend_test(rng.random(240) < 0.5, rank, blocks, n_permutations=200, seed=s).p_value
+              for s in range(200)]
+    assert 0.02 <= np.mean(np.array(p_null) < 0.05) <= 0.09, "two-sided level 5 %"
+    falling = rng.random(240) < np.array([0.8, 0.6, 0.4, 0.2])[rank]
+    result = ordered_trend_test(falling, rank, blocks)
+    assert result.p_value < 0.01 and -0.25 < result.estimate < -0.15, "−20 points per step"
+    assert result.ci95[0] < result.estimate < result.ci95[1]
+
+
+RATES = {"A1": 0.9, "A2": 0.5, "B1": 0.7, "B2": 0.1, "B3": 0.05, "C1": None, "C2": 0.5, "D": 0.9, "E": None}
+"""Planted: a fall A1 → B3 and B2 → D; C1 and E repeat B1 and D episode by episode (no zero-fill effect, and no
+diagnostic difference D → E)."""
+POSES = ("pose01", "pose02", "teleop_default", "right_sim")
+
+
+@pytest.fixture(scope="module")
+def composition_report(tmp_path_factory):
+    root = tmp_path_factory.mktemp("composition")
+    rng = np.random.default_rng(11)
+    store = HandWrittenStore(root / "run", rng)
+    copies = {"C1": "B1", "E": "D"}
+    outcomes = {}
+    for name in TABLE2_CONFIGURATIONS:
+        for pose in POSES:
+            for location in ("left", "center", "right"):
+                for k in range(6):
+                    key = (pose, location, k)
+                    success = outcomes[(copies[name], *key)] if name in copies else bool(rng.random() < RATES[name])
+                    outcomes[(name, *key)] = success
+                    store.episode(name, pose, "none", location, k, success, "right" if k % 2 else "left")
+    study = {"title": "composition", "main_episodes": [0, 6],
+             "composition": {"configurations": {name: name for name in TABLE2_CONFIGURATIONS}}}
+    (root / "study.json").write_text(json.dumps(study))
+    out = root / "report.html"
+    result = CliRunner().invoke(app, ["report", str(root / "run"), "--study", str(root / "study.json"),
+                                      "--out", str(out), "--window", "20"])
+    assert result.exit_code == 0, result.output
+    return json.loads(out.with_suffix(".json").read_text()), out.read_text()
+
+
+def test_the_composition_section_compares_the_nine_configurations(composition_report):
+    report, page = composition_report
+    section = report["sections"]["composition"]
+    assert section["available"]
+    assert [c["configuration"] for c in section["configurations"]] == list(TABLE2_CONFIGURATIONS)
+    b2 = next(c for c in section["configurations"] if c["configuration"] == "B2")
+    assert b2["paper_success"] == 0.403 and b2["groups"]["all"]["success"]["n"] == 4 * 3 * 6
+    assert set(b2["groups"]) == {"all", "diversified", "diagnostic"}
+    assert b2["groups"]["diversified"]["success"]["n"] == 2 * 3 * 6, "pose01, pose02"
+    assert "wrong_hand" in b2["groups"]["diagnostic"] and "bimanual_indecision" in b2["groups"]["diagnostic"]
+    assert "A1 61.5 %" in page and "C1 80.9 %" in page and "E 72.4 %" in page, "captions give the paper's figures"
+
+
+def test_the_composition_findings_follow_their_tests(composition_report):
+    report, _ = composition_report
+    findings = {f["id"]: f for f in report["sections"]["composition"]["findings"]}
+    everywhere = [f for f in report["sections"]["findings"]["findings"] if f["id"] in COMPOSITION_IDS]
+    assert [f["verdict"] for f in everywhere] == [f["verdict"] for f in report["sections"]["composition"]["findings"]]
+    assert findings["auxiliary_natural_ratio"]["verdict"] == SUPPORTED and findings["auxiliary_natural_ratio"]["effect"] < 0
+    assert findings["sim_ratio_reweighting"]["verdict"] == SUPPORTED and findings["sim_ratio_reweighting"]["n"] == 72
+    zero_fill = [f for f in everywhere if f["id"] == "wrist_zero_fill"]
+    assert len(zero_fill) == 2 and all(f["effect"] == 0 and f["verdict"] not in CLAIMS for f in zero_fill)
+    assert findings["diagnostic_robustness"]["effect"] == 0 and findings["diagnostic_robustness"]["verdict"] not in CLAIMS
+    for finding_id in COMPOSITION_IDS:
+        assert FINDINGS[finding_id].family and report["sections"]["verdicts"]["findings"][finding_id]["claim"]
+
+
+def test_a_study_naming_unknown_configurations_or_policies_is_refused(tmp_path, composition_report):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"composition": {"configurations": {"F1": "x"}}}))
+    with pytest.raises(StudyError, match="F1.*A1, A2"):
+        load_study(bad)
+    bad.write_text(json.dumps({"composition": {"configurations": {"A1": 3}}}))
+    with pytest.raises(StudyError, match="non-empty policy name"):
+        load_study(bad)
+    report, _ = composition_report
+    run = report["sources"][0]
+    bad.write_text(json.dumps({"composition": {"configurations": {"A1": "nobody"}}}))
+    result = CliRunner().invoke(app, ["report", run, "--study", str(bad), "--out", str(tmp_path / "r.html")])
+    assert result.exit_code == 1 and "composition.configurations.A1" in result.output
+
+
+def test_a_small_calibration_of_the_composition_findings():
+    result = calibrate_composition(SimulationSizes(main=5, probe=0, augment=0), null_studies=20, planted_studies=6,
+                                   seed=5)
+    for finding_id in COMPOSITION_IDS:
+        assert result["rates"][finding_id]["null_claim"] <= 0.2, finding_id
+    assert result["rates"]["sim_ratio_reweighting"]["planted_supported"] >= 0.8, "40 → 62 % over 255 pairs"
+    assert result["rates"]["auxiliary_natural_ratio"]["planted_supported"] >= 0.8
