@@ -10,6 +10,11 @@ the report's own paired test.
     python benchmarks/verdict_calibration.py                       # the full demo's sizes, 400 + 400 studies
     python benchmarks/verdict_calibration.py --write               # also update the report's calibration table
     python benchmarks/verdict_calibration.py --null 40 --planted 40 --main 4 --probe 6 --augment 6
+    python benchmarks/verdict_calibration.py --designs composition --write   # only the composition findings
+
+Two designs: ``demo`` (the demo's main study and probes: every finding but the composition ones) and
+``composition`` (the nine Table II configurations on the 17 poses, ``handprior.report.composition_calibration``:
+the composition findings). ``--write`` with one design keeps the other's rates from the existing file.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from handprior.demo import FULL
 from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER, paired_sample_size
 from handprior.metrics.significance import paired_proportions
 from handprior.report.calibration import SimulationSizes, calibrate
+from handprior.report.composition_calibration import calibrate_composition
 from handprior.report.verdict_sections import CALIBRATION_FILE
 
 
@@ -51,11 +57,25 @@ def main() -> None:
                         help="augmentation confirmation episodes per location")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plan-runs", type=int, default=2000, help="simulated runs of the plan check")
+    parser.add_argument("--designs", default="demo,composition", help="demo, composition or both (comma-separated)")
     parser.add_argument("--write", action="store_true", help=f"write the result to {CALIBRATION_FILE}")
     args = parser.parse_args()
+    designs = {d.strip() for d in args.designs.split(",")}
+    if not designs or designs - {"demo", "composition"}:
+        parser.error(f"--designs {args.designs!r}: choose demo, composition or both")
     started = time.perf_counter()
-    result = calibrate(SimulationSizes(args.main, args.probe, args.augment), args.null, args.planted, args.seed)
-    result["plan_check"] = plan_check(0.30, 0.35, args.plan_runs, args.seed)
+    sizes = SimulationSizes(args.main, args.probe, args.augment)
+    if "demo" in designs:
+        result = calibrate(sizes, args.null, args.planted, args.seed)
+        result["plan_check"] = plan_check(0.30, 0.35, args.plan_runs, args.seed)
+    else:
+        result = json.loads(CALIBRATION_FILE.read_text())  # the demo design's measured rates, kept
+    if "composition" in designs:
+        composition = calibrate_composition(sizes, args.null, args.planted, args.seed)
+        result["rates"].update(composition.pop("rates"))
+        result.setdefault("by_subject", {}).update(composition.pop("by_subject"))
+        result["composition"] = {**composition, "design": "the nine Table II configurations on 17 poses × 3 "
+                                 "locations × main episodes (handprior.report.composition_calibration)"}
     result["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     result["seconds"] = round(time.perf_counter() - started, 1)
     text = json.dumps(result, indent=1)

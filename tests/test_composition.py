@@ -26,6 +26,7 @@ def test_configs_letters_name_table2_groups():
     assert parse_configs("all") == TABLE2_CONFIGURATIONS
     assert parse_configs("e, A") == ("A1", "A2", "E"), "Table II order, whatever the order given"
     assert parse_configs("b") == ("B1", "B2", "B3")
+    assert parse_configs("A1,b,c1,d,e") == ("A1", "B1", "B2", "B3", "C1", "D", "E"), "single IDs too"
     with pytest.raises(ValueError, match="'f'.*a,b,c,d,e"):
         parse_configs("a,f")
     result = CliRunner().invoke(app, ["demo", "--configs", "x", "--out", "unused"])

@@ -479,16 +479,19 @@ CONFIGURATION_LETTERS = {letter: tuple(c for c in TABLE2_CONFIGURATIONS if c[0].
 
 
 def parse_configs(text: str) -> tuple[str, ...]:
-    """``a,b,c,d,e`` (any subset, any order) or ``all`` → the configurations in Table II order (``ValueError``
-    names a letter that is not a group)."""
-    letters = [part.strip().lower() for part in text.split(",") if part.strip()]
-    if letters == ["all"]:
-        letters = list(CONFIGURATION_LETTERS)
-    unknown = [letter for letter in letters if letter not in CONFIGURATION_LETTERS]
-    if unknown or not letters:
+    """``a,b,c,d,e`` (group letters, any subset and order), single IDs (``A1``, ``c1``) or ``all`` → the
+    configurations in Table II order (``ValueError`` names what is neither a group nor an ID)."""
+    tokens = [part.strip() for part in text.split(",") if part.strip()]
+    if [t.lower() for t in tokens] == ["all"]:
+        return TABLE2_CONFIGURATIONS
+    ids = {c.lower(): c for c in TABLE2_CONFIGURATIONS}
+    unknown = [t for t in tokens if t.lower() not in CONFIGURATION_LETTERS and t.lower() not in ids]
+    if unknown or not tokens:
         raise ValueError(f"--configs {text!r}: {', '.join(map(repr, unknown)) or 'nothing'} is not a configuration "
-                         f"group; give letters among {','.join(CONFIGURATION_LETTERS)} (comma-separated) or all")
-    return tuple(name for letter, names in CONFIGURATION_LETTERS.items() if letter in letters for name in names)
+                         f"group or ID; give letters among {','.join(CONFIGURATION_LETTERS)}, IDs among "
+                         f"{','.join(TABLE2_CONFIGURATIONS)} (comma-separated) or all")
+    chosen = {c for t in tokens for c in CONFIGURATION_LETTERS.get(t.lower(), (ids.get(t.lower()),)) if c}
+    return tuple(c for c in TABLE2_CONFIGURATIONS if c in chosen)
 
 
 def table2_groups(root: Path) -> dict[str, list[str]]:

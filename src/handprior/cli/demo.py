@@ -24,7 +24,7 @@ def demo(
     configs: str = typer.Option(
         None, "--configs", help="Also the training-composition study: collect the stand-in groups, train the paper's "
         "Table II configurations of these groups and evaluate them on the 17 poses: letters a (A1, A2), b (B1–B3), "
-        "c (C1, C2), d (D), e (E), comma-separated, or all.",
+        "c (C1, C2), d (D), e (E) and single IDs (A1, C1, …), comma-separated, or all.",
     ),
 ) -> None:
     """Build the pose sets, collect the coupled, diversified and stand-in real demonstrations, train the built-in

@@ -118,7 +118,8 @@ def _group_means(c, chosen) -> str:
     series = [(label, [_group(c, policy, group).success for _, policy in chosen]) for group, label in GROUPS]
     body = html.figure(figures.interval_bars(names, series, "Success by pose group and configuration"),
                        "composition pose-group means",
-                       "Pooled episodes of each pose group, Wilson 95 % intervals. " + PAPER_CAPTION)
+                       "Pooled episodes of each pose group (all; diversified pose01–pose08; diagnostic: the rest), "
+                       "Wilson 95 % intervals; the paper's means are in the table below.")
     rows = []
     for cfg, policy in chosen:
         row = [cfg]
@@ -147,23 +148,28 @@ class _Empty:
 _EMPTY = _Empty()
 
 
+BEHAVIOUR_GROUPS = GROUPS[1:]
+"""The paper reads behaviour on the diversified poses and at the diagnostic ones (teleop_default apart)."""
+
+
 def _behaviour(c, chosen) -> str:
     rows = []
     for cfg, policy in chosen:
         at_pose = c.cells.get(policy, PAPER_BIAS_POSE)
         row = [cfg]
-        for group, _ in GROUPS:
+        for group, _ in BEHAVIOUR_GROUPS:
             s = _group(c, policy, group)
             row += [tables.rate_cell(s.wrong_hand), tables.rate_cell(s.bimanual_indecision)]
         row += [tables.rate_cell(at_pose.wrong_hand) if at_pose else "—",
                 tables.rate_cell(at_pose.bimanual_indecision) if at_pose else "—"]
         rows.append(row)
-    header = ["configuration", *(f"{label}: {rate}" for _, label in GROUPS for rate in ("crossing", "indecision")),
+    header = ["configuration", *(f"{label}: {rate}" for _, label in BEHAVIOUR_GROUPS
+                                 for rate in ("crossing", "indecision")),
               f"{PAPER_BIAS_POSE}: crossing", f"{PAPER_BIAS_POSE}: indecision"]
     return html.table(header, rows, "Wrong-hand crossing and bimanual indecision per configuration (k/n, hover: "
-                      "Wilson 95 %), the metrics' rates pooled over each pose group. The paper: B2 showed more "
-                      "bimanual indecision; reweighting (D) removed it on the diversified poses; at teleop_default "
-                      "D's crossing rose from 0 % (B2) to 58 %, and A2's was 33 % against A1's 6 %.", keys=1)
+                      "Wilson 95 %), pooled over the pose group's episodes. The paper: B2 showed more bimanual "
+                      "indecision; reweighting (D) removed it on the diversified poses; at teleop_default D's "
+                      "crossing rose from 0 % (B2) to 58 %, and A2's was 33 % against A1's 6 %.", keys=1)
 
 
 def _data(c, chosen, poses: list[str], findings) -> dict:
