@@ -55,12 +55,11 @@ def test_the_composition_steps_are_handprior_commands(tmp_path, monkeypatch):
         f"{n}=builtin:{tmp_path / 'policies' / n}" for n in ("B1", "B2", "B3", "D")]
 
 
-def test_the_trend_test_is_exact_under_no_effect_and_finds_a_fall():
+def test_the_trend_test_keeps_its_level_under_no_effect_and_finds_a_fall():
     rng = np.random.default_rng(0)
     blocks = np.repeat(np.arange(60), 4)
     rank = np.tile(np.arange(4), 60)
-    p_null = [ordered_trend_test(rng.random(240) < 0.5, rank, blocks, n_permutations=200, seed=s).p_value
-              for s in range(200)]
+    p_null = [ordered_trend_test(rng.random(240) < 0.5, rank, blocks).p_value for _ in range(400)]
     assert 0.02 <= np.mean(np.array(p_null) < 0.05) <= 0.09, "two-sided level 5 %"
     falling = rng.random(240) < np.array([0.8, 0.6, 0.4, 0.2])[rank]
     result = ordered_trend_test(falling, rank, blocks)
@@ -148,3 +147,32 @@ def test_a_small_calibration_of_the_composition_findings():
         assert result["rates"][finding_id]["null_claim"] <= 0.2, finding_id
     assert result["rates"]["sim_ratio_reweighting"]["planted_supported"] >= 0.8, "40 → 62 % over 255 pairs"
     assert result["rates"]["auxiliary_natural_ratio"]["planted_supported"] >= 0.8
+
+
+@pytest.mark.slow  # the tiny demo (~5 min on a quiet machine) plus the groups, nine trainings and 459 episodes
+def test_tiny_demo_with_every_configuration_reports_the_composition(tmp_path):
+    import subprocess
+    import sys
+
+    from test_demo import TINY
+
+    sizes = tmp_path / "sizes.json"
+    sizes.write_text(json.dumps(TINY))
+    out = tmp_path / "demo"
+    command = [sys.executable, "-m", "handprior", "demo", "--sizes", str(sizes), "--workers", "2", "--out", str(out),
+               "--configs", "all"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=3600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    commands = (out / "commands.sh").read_text().splitlines()
+    assert sum(line.startswith("handprior train --config") for line in commands) == 9
+    assert sum(line.startswith("handprior collect-groups") for line in commands) == 1
+    report = json.loads((out / "report.json").read_text())
+    section = report["sections"]["composition"]
+    assert section["available"] and [c["configuration"] for c in section["configurations"]] == list(
+        TABLE2_CONFIGURATIONS)
+    assert all(c["groups"]["all"]["success"]["n"] == 17 * 3 for c in section["configurations"])
+    assert {f["id"] for f in section["findings"]} == set(COMPOSITION_IDS)
+    training = {row["policy"]: row["mixture"] for row in report["sections"]["training"]["policies"]}
+    assert training["D"]["mode"] == "reweighted" and training["B2"]["mode"] == "natural"
+    again = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "[run]" not in again.stderr, "a finished demo resumes to nothing"

@@ -1,7 +1,7 @@
-"""A linear trend of a binary outcome's rate over ordered groups, tested by permutation within blocks.
+"""A linear trend of a binary outcome's rate over ordered groups, tested within blocks (Mantel's trend test).
 
 The paper's training-composition claim "success falls as the natural sim ratio falls" orders its configurations
-(A1 → B1 → B2 → B3: less and less target-task data); this is the test of such an ordering. Pure numpy.
+(A1 → B1 → B2 → B3: less and less target-task data); this is the test of such an ordering. Pure numpy / scipy.
 """
 
 from __future__ import annotations
@@ -10,13 +10,9 @@ import math
 
 import numpy as np
 
-from handprior.metrics.significance import (
-    DEFAULT_PERMUTATION_SEED,
-    DEFAULT_PERMUTATIONS,
-    Z_90,
-    Z_95,
-    TestResult,
-)
+from scipy import stats
+
+from handprior.metrics.significance import Z_90, Z_95, TestResult
 
 
 def trend_coefficients(ranks: np.ndarray) -> np.ndarray:
@@ -27,16 +23,16 @@ def trend_coefficients(ranks: np.ndarray) -> np.ndarray:
     return centred / float(centred @ centred)
 
 
-def ordered_trend_test(outcome, rank, block, n_permutations: int = DEFAULT_PERMUTATIONS,
-                       seed: int = DEFAULT_PERMUTATION_SEED) -> TestResult:
+def ordered_trend_test(outcome, rank, block) -> TestResult:
     """Does the rate of a binary ``outcome`` change linearly with the groups' ``rank`` (0, 1, …, K−1)?
 
     ``estimate``: the least-squares slope of the K group rates on their ranks (rate units per step; the groups
-    weigh the same). p (two-sided) = (1 + #{|permuted slope| ≥ |observed|}) / (1 + B): the outcomes permuted within
-    each ``block`` (episodes that share a seed and placement: pose × apple location × episode index), so the test
-    is exact under "the group does not matter" whatever the block sizes. ``ci95`` / ``ci90``: Wald intervals from
-    the groups' binomial variances (groups taken as independent; pairing by seed usually makes them wider than
-    needed). ``n``: episodes; ``se`` the Wald standard error (``df`` infinite) for the MDE.
+    weigh the same), a linear statistic Σ a_i y_i of the outcomes. The test is Mantel's stratified trend test:
+    under "the group does not matter" the outcomes are exchangeable within each ``block`` (episodes that share a
+    seed and placement: pose × apple location × episode index), which gives the statistic's exact permutation
+    mean Σ_b m_b ā_b ȳ_b and variance Σ_b S_aa,b S_yy,b / (m_b − 1); p (two-sided) is the normal tail of
+    (estimate − mean) / sd. ``ci95`` / ``ci90``: Wald intervals from the groups' binomial variances (groups taken
+    as independent). ``n``: episodes; ``se``: the Wald standard error (``df`` infinite), for the MDE.
     """
     outcome = np.asarray(outcome, dtype=np.float64)
     levels, group = np.unique(np.asarray(rank, dtype=np.float64), return_inverse=True)
@@ -51,13 +47,14 @@ def ordered_trend_test(outcome, rank, block, n_permutations: int = DEFAULT_PERMU
     slope = float(c @ rates)
     se = math.sqrt(float(np.sum(c**2 * rates * (1 - rates) / sizes)))
     ci95, ci90 = (slope - Z_95 * se, slope + Z_95 * se), (slope - Z_90 * se, slope + Z_90 * se)
-    if outcome.min() == outcome.max():  # every outcome equal: no permutation can differ
-        return TestResult(slope, ci95, ci90, 1.0, len(outcome), se, math.inf)
-    order = np.argsort(block, kind="stable")
-    outcome, group, block = outcome[order], group[order], block[order]
-    rng = np.random.default_rng(seed)
-    permuted = outcome[np.argsort(block + rng.random((n_permutations, len(block))), axis=1)]
     weights = (c / sizes)[group]  # slope = Σ_i weights_i · outcome_i
-    replicates = permuted @ weights
-    p = (1 + int(np.sum(np.abs(replicates) >= abs(slope) - 1e-12))) / (1 + n_permutations)
+    m = np.bincount(block).astype(np.float64)
+    mean_w, mean_y = np.bincount(block, weights) / m, np.bincount(block, outcome) / m
+    s_ww = np.bincount(block, (weights - mean_w[block]) ** 2)
+    s_yy = np.bincount(block, (outcome - mean_y[block]) ** 2)
+    expected = float(np.sum(m * mean_w * mean_y))
+    variance = float(np.sum(np.where(m > 1, s_ww * s_yy / np.maximum(m - 1, 1), 0.0)))
+    if variance <= 1e-15:  # no block can change the statistic
+        return TestResult(slope, ci95, ci90, 1.0, len(outcome), se, math.inf)
+    p = float(2 * stats.norm.sf(abs(slope - expected) / math.sqrt(variance)))
     return TestResult(slope, ci95, ci90, p, len(outcome), se, math.inf)

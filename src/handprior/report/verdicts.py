@@ -132,8 +132,9 @@ _SPECS = (
                 "adding auxiliary data under natural sampling lowers success as the sim ratio falls (A1 61.5 % → B1 "
                 "62.9 % → B2 40.3 % → B3 32.6 %)",
                 "linear trend of success over A1 → B1 → B2 → B3 (slope per step, each configuration weighing the "
-                f"same), p from {DEFAULT_PERMUTATIONS} permutations within pose × apple location × episode index; "
-                "absent: the slope's 90 % interval inside ±5 points per step", "one test", -1,
+                "same), Mantel's stratified trend test (outcomes exchangeable within pose × apple location × episode "
+                "index: the exact permutation mean and variance, normal p); absent: the slope's 90 % interval inside "
+                "±5 points per step", "one test", -1,
                 SUCCESS_MARGIN / 3, "rate", 0.109),
     FindingSpec("sim_ratio_reweighting", "sim-ratio reweighting",
                 "reweighting the sim ratio to 45.5 % raises success (B2 40.3 % → D 61.5 %)",
