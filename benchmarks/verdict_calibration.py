@@ -76,8 +76,12 @@ def main() -> None:
         result.setdefault("by_subject", {}).update(composition.pop("by_subject"))
         result["composition"] = {**composition, "design": "the nine Table II configurations on 17 poses × 3 "
                                  "locations × main episodes (handprior.report.composition_calibration)"}
-    result["created"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-    result["seconds"] = round(time.perf_counter() - started, 1)
+    measured = {"created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                "seconds": round(time.perf_counter() - started, 1)}
+    # When and how long: for the demo design at the top level, for the composition design in its own entry.
+    result.update(measured if "demo" in designs else {})
+    if "composition" in designs:
+        result["composition"].update(measured if designs == {"composition"} else {})
     text = json.dumps(result, indent=1)
     print(text)
     if args.write:

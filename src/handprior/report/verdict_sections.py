@@ -97,6 +97,10 @@ def calibration_table(calibration: dict) -> str:
                f"planted simulated studies at sizes {json.dumps(calibration['sizes'])} "
                f"({calibration.get('created', '')}). Null: any instance of the id claims; planted: share of planted "
                "instances supported.")
+    if calibration.get("composition"):
+        design = calibration["composition"]
+        caption += (f" Composition findings: {design['null_studies']} + {design['planted_studies']} studies of their "
+                    f"own design, {design.get('design', '')} ({design.get('created', '')}).")
     return html.table(["id", "null: supported", "null: contradicted", "null: any claim", "planted: supported"], rows,
                       caption, keys=1)
 
