@@ -19,6 +19,7 @@ from handprior.report.analyses import SuccessMatrix, pooled
 from handprior.report.composition_findings import judged_composition
 from handprior.report.evidence import PAPER_BIAS_POSE
 from handprior.report.paper_tables import policy_mixtures
+from handprior.report.verdict_sections import finding_list
 from handprior.vocabulary import NO_CONDITION
 
 TITLE = "Training composition: the Table II configurations (Fig. 2, nine columns)"
@@ -59,12 +60,10 @@ def composition_section(c) -> html.Section:
     body += _behaviour(c, chosen)
     findings = judged_composition(c.labels, c.result.scores.h, c.study)
     body += html.heading("Findings")
-    body += html.bullet_list([f'<span class="verdict {f.verdict}">{html.escape(f.verdict)}</span>'
-                              f"<b>{html.escape(f.topic)}</b> <code>{f.id}</code>. {html.escape(f.text)}"
-                              for f in findings], "findings")
+    body += finding_list(findings)
     if not findings:
         body += html.missing("No composition finding could be tested: each needs its configurations in the runs "
-                             "(A1, B1, B2, B3 for the trend; B2, D; B1, C1 or D, E; D, E).")
+                             "(three of A1, B1, B2, B3 for the trend; B2 and D; B1 and C1 or D and E; D and E).")
     return html.Section("composition", TITLE, body, _data(c, chosen, poses, findings))
 
 

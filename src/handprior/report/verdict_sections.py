@@ -44,10 +44,15 @@ def findings_section(c) -> html.Section:
                           "the verdicts”): " + "; ".join(f"{v}: {RULES[v]}" for v in (SUPPORTED, CONTRADICTED,
                                                                                         ABSENT, INCONCLUSIVE,
                                                                                         MEASURED)) + ".", "note")
-    body += html.bullet_list([f'<span class="verdict {f.verdict}">{html.escape(f.verdict)}</span>'
-                              f"<b>{html.escape(f.topic)}</b> <code>{f.id}</code>. {html.escape(f.text)}"
-                              for f in items], "findings")
+    body += finding_list(items)
     return html.Section("findings", "Findings", body, {"findings": [f.json() for f in items]})
+
+
+def finding_list(items) -> str:
+    """Findings as a list: verdict badge, topic, id, text."""
+    return html.bullet_list([f'<span class="verdict {f.verdict}">{html.escape(f.verdict)}</span>'
+                             f"<b>{html.escape(f.topic)}</b> <code>{f.id}</code>. {html.escape(f.text)}"
+                             for f in items], "findings")
 
 
 def reading_section(c) -> html.Section:
