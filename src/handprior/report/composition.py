@@ -28,6 +28,8 @@ PAPER_OVERALL = {"A1": 0.615, "A2": 0.768, "B1": 0.629, "B2": 0.403, "B3": 0.326
 """The paper's mean success over its 17 poses (340 rollouts per policy); C2 is not given in its text."""
 PAPER_DIVERSIFIED = {"A1": 0.569, "A2": 0.812, "B1": 0.656, "B2": 0.456, "B3": 0.400, "C1": 0.788, "D": 0.744}
 """The paper's mean success over the eight diversified poses (E: "similar" to D's)."""
+FLOOR = 0.10
+"""Below this success for every configuration, the findings' "absent" is a floor effect, and the section says so."""
 GROUPS = (("all", "all poses"), ("diversified", "diversified"), ("diagnostic", "diagnostic"))
 PAPER_CAPTION = ("The paper (GR00T N1.5 fine-tuned on the real Unitree data, 20 rollouts per pose): overall "
                  "success A1 61.5 %, A2 76.8 %, B1 62.9 %, B2 40.3 %, B3 32.6 %, C1 80.9 %, D 61.5 %, E 72.4 %; "
@@ -60,6 +62,13 @@ def composition_section(c) -> html.Section:
     body += _behaviour(c, chosen)
     findings = judged_composition(c.labels, c.result.scores.h, c.study)
     body += html.heading("Findings")
+    rates = [_group(c, policy, "all").success for policy in policies]
+    best = max((float(r.value) for r in rates if int(r.n)), default=0.0)
+    if best < FLOOR:
+        body += html.paragraph(
+            f"Every configuration succeeds in under {FLOOR:.0%} of its episodes here (best {best:.0%}): an "
+            "'absent' below means these policies fail alike (a floor effect), not that the data mix would not "
+            "matter for policies that succeed.", "note")
     body += finding_list(findings)
     if not findings:
         body += html.missing("No composition finding could be tested: each needs its configurations in the runs "
