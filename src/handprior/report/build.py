@@ -27,6 +27,7 @@ from handprior.metrics.paired import McNemarResult
 from handprior.metrics.rates import Rate
 from handprior.report import analyses, drilldown, figures, html, tables
 from handprior.report.analyses import Cells, Comparison, InterventionRow
+from handprior.report.composition import composition_section
 from handprior.report.runs import read_representations
 from handprior.report.sensitivity import build_section as pose_sensitivity
 from handprior.report.study import Study, StudyError, read_pca_map
@@ -174,6 +175,8 @@ def check_study(study: Study, cells: Cells) -> None:
         need(study.swap.policy, policies, "swap.policy", "policy")
         recorded = {s for _, s, c in cells.stats if c == study.swap.intervention}
         need(study.swap.base, recorded, "swap.base", "the base pose of the intervention")
+    for configuration, policy in (study.composition.configurations.items() if study.composition else ()):
+        need(policy, policies, f"composition.configurations.{configuration}", "policy")
 
 
 # --- sections --------------------------------------------------------------------------------------------------
@@ -495,8 +498,8 @@ def _unavailable(section_id: str, title: str, reason: str) -> html.Section:
 
 SECTIONS = (_overview, findings_section, reading_section, table1_section, table2_section, fig1_section, _success,
             _hand_prior, window_curve_section, _pose_groups, _behaviour, _interventions, table3_section, fig7_section,
-            _transfer, _wrist_masks, _pca, _diversification, fig5a_section, fig5b_section, _augmentation, _stages,
-            drilldown.section, _manifests, pose_sensitivity)
+            _transfer, _wrist_masks, _pca, _diversification, fig5a_section, fig5b_section, _augmentation, composition_section,
+            _stages, drilldown.section, _manifests, pose_sensitivity)
 """In page order (the findings use the analyses the later sections show; :class:`Context` computes each once)."""
 
 # --- JSON ------------------------------------------------------------------------------------------------------
