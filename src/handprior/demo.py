@@ -282,7 +282,7 @@ class Demo:
     def _paper_interventions(self) -> None:
         """The paper's joint-level interventions, run for the W policies whatever the main run shows (Table III),
         and the four-joint pose08 ↔ teleop_default swap for every A-group policy (its transfer, Table IV)."""
-        for name, base, source, joints, policies in PAPER_SWAPS:
+        for name, base, source, joints, policies, exact in PAPER_SWAPS:
             swaps = self.out / "poses" / f"paper_{name}.json"
             if joints is None:  # the paper's "four arm joints with the largest absolute position differences"
                 joints = ["--joints", ",".join(self._most_divergent_arm_joints(base, source, 4))]
@@ -297,6 +297,9 @@ class Demo:
                 # Poses derived from small datasets can admit no feasible swap; the shipped ones do.
                 fileio.write_text(skipped, f"{exc}\n")
                 self.log(f"[skip] paper intervention {name}: {exc}")
+                continue
+            if exact and _extended(swaps):  # it became another row's swap; the report shows why this row is empty
+                self.log(f"[skip] paper intervention {name}: infeasible alone, `poses swap` extended its joints")
                 continue
             self._step(f"eval_paper_{name}", [
                 *self._eval_args(self.study_run, self.sizes.probe_episodes, "left,right", [base, source]),
@@ -385,14 +388,17 @@ class Demo:
     def _report(self, picks: dict) -> Path:
         ranges = probe_episode_ranges(self.sizes)
         reverse = self._swap_conditions(picks["source_pose"])
-        poses_png = self.out / "poses.png"
+        poses_png, augment_png = self.out / "poses.png", self.out / "augment_poses.png"
         self._step("render_poses", ["poses", "render", self.poses, "--out", poses_png])
+        self._step("render_augment", ["poses", "render", self.out / "poses" / "augment.json", "--out", augment_png])
         study = {
             "title": "handprior demo" + (" (quick)" if self.quick else ""),
             "quick": self.quick,
             "pca_png": str(self.out / "pca.png"),
             "pca_json": str(self.out / "pca.json"),
             "poses_png": str(poses_png),
+            "augment_png": str(augment_png),
+            "swap_files": [str(p) for p in sorted((self.out / "poses").glob("paper_*.json"))],
             "main_episodes": ranges["main"],
             "diversification": {"before": [POLICY_COUPLED_H, POLICY_COUPLED_W],
                                 "after": [POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W]},
@@ -462,15 +468,24 @@ A_GROUP = (POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVE
 W_POLICIES = (POLICY_COUPLED_W, POLICY_DIVERSIFIED_W)
 PAPER_SWAPS = (
     # teleop_default ↔ right_sim: R3,R5 (intervention) with the control (the two least divergent right-arm
-    # joints: R0,R6 for the shipped poses), both directions. The paper's third row, R3 alone, has no feasible
-    # counterpart here: either direction puts the right hand into the table, so `poses swap --joints R3` extends
-    # it to R3,R5 (the intervention itself).
-    ("r3_r5", "teleop_default", "right_sim", ["--joints", "R3,R5", "--control"], W_POLICIES),
+    # joints: R0,R6 for the shipped poses), both directions.
+    ("r3_r5", "teleop_default", "right_sim", ["--joints", "R3,R5", "--control"], W_POLICIES, False),
+    # The paper's third row, R3 alone: evaluated only if feasible as such; for the shipped poses either direction
+    # puts the right hand into the table, `poses swap` extends it to R3,R5 (the row above), and Table III shows
+    # the row with that reason (from the swap file).
+    ("r3", "teleop_default", "right_sim", ["--joints", "R3"], W_POLICIES, True),
     # pose08 ↔ teleop_default: the four most divergent arm joints of both arms (None: computed from the poses),
     # extended if a direction is infeasible (the paper's were R3,R5,L0,L6), for every A-group policy.
-    ("pose08", "pose08", "teleop_default", None, A_GROUP),
+    ("pose08", "pose08", "teleop_default", None, A_GROUP, False),
 )
-"""The paper's interventions: (step name, base pose, source pose, ``poses swap`` joint options, policies)."""
+"""The paper's interventions: (step name, base pose, source pose, ``poses swap`` joint options, policies, exact:
+evaluated only when ``poses swap`` did not have to extend the joints)."""
+
+
+def _extended(swap_file: Path) -> bool:
+    """Did ``poses swap`` add joints to make the swaps of ``swap_file`` feasible (its provenance says)?"""
+    poses = json.loads(swap_file.read_text())["poses"]
+    return any(pose.get("provenance", {}).get("extended") for pose in poses)
 
 
 CONFIGURATION_LETTERS = {letter: tuple(c for c in TABLE2_CONFIGURATIONS if c[0].lower() == letter)
