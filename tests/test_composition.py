@@ -67,6 +67,16 @@ def test_the_trend_test_keeps_its_level_under_no_effect_and_finds_a_fall():
     assert result.ci95[0] < result.estimate < result.ci95[1]
 
 
+def test_with_few_successes_the_trend_test_is_a_permutation_test_that_keeps_its_level():
+    # 4 configurations × 51 episodes at a 2 % success rate: ~4 successes, where the normal tail rejects too often.
+    rng = np.random.default_rng(1)
+    blocks, rank = np.repeat(np.arange(51), 4), np.tile(np.arange(4), 51)
+    p_null = np.array([ordered_trend_test(rng.random(204) < 0.02, rank, blocks).p_value for _ in range(200)])
+    assert np.mean(p_null < 0.05) <= 0.06
+    again = rng.random(204) < 0.02
+    assert ordered_trend_test(again, rank, blocks).p_value == ordered_trend_test(again, rank, blocks).p_value
+
+
 RATES = {"A1": 0.9, "A2": 0.5, "B1": 0.7, "B2": 0.1, "B3": 0.05, "C1": None, "C2": 0.5, "D": 0.9, "E": None}
 """Planted: a fall A1 → B3 and B2 → D; C1 and E repeat B1 and D episode by episode (no zero-fill effect, and no
 diagnostic difference D → E)."""

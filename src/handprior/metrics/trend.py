@@ -31,7 +31,10 @@ def ordered_trend_test(outcome, rank, block) -> TestResult:
     under "the group does not matter" the outcomes are exchangeable within each ``block`` (episodes that share a
     seed and placement: pose × apple location × episode index), which gives the statistic's exact permutation
     mean Σ_b m_b ā_b ȳ_b and variance Σ_b S_aa,b S_yy,b / (m_b − 1); p (two-sided) is the normal tail of
-    (estimate − mean) / sd. ``ci95`` / ``ci90``: Wald intervals from the groups' binomial variances (groups taken
+    (estimate − mean) / sd. With fewer than :data:`FEW_EVENTS` successes (or failures) that normal tail is
+    anti-conservative, so p is then the within-block permutation p of the same statistic
+    (:func:`_permutation_p`, :data:`PERMUTATIONS` draws from a fixed seed: the same data give the same p).
+    ``ci95`` / ``ci90``: Wald intervals from the groups' binomial variances (groups taken
     as independent). ``n``: episodes; ``se``: the Wald standard error (``df`` infinite), for the MDE.
     """
     outcome = np.asarray(outcome, dtype=np.float64)
@@ -56,5 +59,34 @@ def ordered_trend_test(outcome, rank, block) -> TestResult:
     variance = float(np.sum(np.where(m > 1, s_ww * s_yy / np.maximum(m - 1, 1), 0.0)))
     if variance <= 1e-15:  # no block can change the statistic
         return TestResult(slope, ci95, ci90, 1.0, len(outcome), se, math.inf)
-    p = float(2 * stats.norm.sf(abs(slope - expected) / math.sqrt(variance)))
+    events = min(outcome.sum(), len(outcome) - outcome.sum())
+    if events < FEW_EVENTS:
+        p = _permutation_p(outcome, weights, block, abs(float(weights @ outcome) - expected), expected)
+    else:
+        p = float(2 * stats.norm.sf(abs(slope - expected) / math.sqrt(variance)))
     return TestResult(slope, ci95, ci90, p, len(outcome), se, math.inf)
+
+
+FEW_EVENTS = 20
+"""Below this many successes (or failures) the trend test's p comes from permutations, not the normal tail."""
+PERMUTATIONS = 9999
+"""Draws of the within-block permutation p (its resolution is 1 / (PERMUTATIONS + 1))."""
+
+
+def _permutation_p(outcome: np.ndarray, weights: np.ndarray, block: np.ndarray, observed: float, expected: float,
+                   seed: int = 0, chunk: int = 500) -> float:
+    """(1 + #{|T* − E| ≥ |T − E|}) / (1 + draws) for T* = Σ_i weights_i · outcome_π(i), π shuffling the outcomes
+    within each block; ``observed`` is |T − E|."""
+    rng = np.random.default_rng(seed)
+    grouped = np.argsort(block, kind="stable")  # positions, block by block
+    sorted_blocks, sorted_weights = block[grouped], weights[grouped]
+    exceed, drawn = 0, 0
+    while drawn < PERMUTATIONS:
+        draws = min(chunk, PERMUTATIONS - drawn)
+        # Row r orders the positions by block (the integer part), then by a random key (the fraction in [0, 1)):
+        # a uniform shuffle within every block.
+        shuffled = np.argsort(sorted_blocks + rng.random((draws, len(outcome))), axis=-1)
+        statistics = outcome[grouped][shuffled] @ sorted_weights
+        exceed += int(np.sum(np.abs(statistics - expected) >= observed - 1e-12))
+        drawn += draws
+    return (1 + exceed) / (1 + PERMUTATIONS)
