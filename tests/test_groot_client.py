@@ -20,7 +20,8 @@ import pytest
 from handprior.embodiment import group_slice
 from handprior.policies.base import Policy
 from handprior.policies.errors import PolicyError, PolicyProtocolError, PolicyTimeout
-from handprior.policies.groot import GrootConfig, GrootPolicy
+from handprior.policies.groot import GrootPolicy
+from handprior.policies.groot_config import GrootConfig
 from handprior.policies.registry import make_policy, parse_policy_spec
 
 SERVER_SCRIPT = Path(__file__).with_name("groot_server.py")

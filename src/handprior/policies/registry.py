@@ -160,7 +160,7 @@ POLICY_KINDS: dict[str, PolicyKind] = {
         target=_groot_address,
         default_name=lambda target: "groot@" + target.removeprefix("tcp://"),
         options=("layout", "cameras", "timeout", "token", "token_env", "jpeg", "arrays"),
-        check="handprior.policies.groot:GrootConfig.from_spec",
+        check="handprior.policies.groot_config:GrootConfig.from_spec",
     ),
 }
 """The registry: kind → how to parse and build it."""
