@@ -4,6 +4,7 @@ opens in a browser; and the probe choices on constructed metrics."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 
@@ -62,3 +63,36 @@ def test_tiny_demo_runs_every_step_and_writes_a_report_that_opens(tmp_path):
         assert dom.stdout.count('data-decoded="yes"') == (out / "report.html").read_text().count("<img")
     else:
         pytest.skip("/usr/bin/chromium is missing: the browser check did not run")
+
+
+def test_augmentation_shrinks_delta_once_when_the_expert_cannot_demonstrate(tmp_path):
+    from handprior.demo import QUICK, Demo, DemoStepFailed
+
+    ran = []
+
+    class Scripted(Demo):  # steps recorded, not run: what is tested is the decision between them
+        def _step(self, name, args):
+            marker = self.out / ".steps" / f"{name}.done"
+            if marker.exists():
+                return
+            ran.append((name, [str(a) for a in args]))
+            if name.startswith("augment_poses"):
+                out = Path(args[args.index("--out") + 1])
+                delta = float(args[args.index("--delta") + 1]) if "--delta" in args else 0.26
+                out.parent.mkdir(parents=True, exist_ok=True)
+                out.write_text(json.dumps({"poses": [{"provenance": {"delta": delta}}]}))
+            if name == "collect_augment":
+                raise DemoStepFailed("pose 'w_pc1_plus', apple right: all 6 attempts failed at stage reach")
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            marker.touch()
+
+    demo = Scripted(tmp_path, QUICK, quick=True, workers=1, log=lambda line: None)
+    data = demo._collect_augmentation("w")
+    assert data == tmp_path / "data" / "augment_0.5delta"
+    assert demo.augment_poses == tmp_path / "poses" / "augment_0.5delta.json"
+    second = dict(ran)["augment_poses_0.5delta"]
+    assert float(second[second.index("--delta") + 1]) == pytest.approx(0.13)
+    assert (tmp_path / ".steps" / "collect_augment.failed").exists()
+    ran.clear()  # a resume decides nothing again
+    assert Scripted(tmp_path, QUICK, quick=True, workers=1, log=lambda line: None)._collect_augmentation("w") == data
+    assert ran == []

@@ -128,6 +128,7 @@ class Demo:
         # episodes, so each probe pairs with the baseline episodes by seed and no cell is measured twice.
         self.study_run = self.out / "runs" / "study"
         self.composition_run = self.out / "runs" / "composition"
+        self.augment_poses = self.out / "poses" / "augment.json"  # the augmentation poses collected (δ may shrink)
         self.groups = self.out / "groups"
 
     # -- plumbing -----------------------------------------------------------------------------------------
@@ -333,22 +334,46 @@ class Demo:
 
     def _augment(self, picks: dict) -> None:
         weak = picks["weakest_pose"]
-        augment_poses = self.out / "poses" / "augment.json"
-        # PCA of the 14 arm joints: the augmentation moves the arm configuration, and the hands keep their
-        # values (a start pose's open hand sits on its joint limits, so any step of the hand joints leaves them).
-        self._step("augment_poses", ["poses", "augment", "--around", weak, "--pc", 1, "--arms-only", "--poses",
-                                     self.poses, "--dataset", self.data / "diversified", "--out", augment_poses])
-        self._step("collect_augment", [
-            "collect", "--poses", augment_poses, "--locations", "left,right",
-            "--episodes", self.sizes.augment_episodes, "--cameras", "high,wrist", "--seed", 6500,
-            "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", self.data / "augment",
-        ])
-        self._train(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{self.data / 'augment'}:H"])
+        augment_data = self._collect_augmentation(weak)
+        self._train(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{augment_data}:H"])
         self._step("eval_augment", [
             *self._eval_args(self.study_run, self._probe_end(self.sizes.augment_eval_episodes), "left,center,right",
                              [weak]),
             "--no-representations", *self._policy_args(POLICY_DIVERSIFIED_H, POLICY_AUGMENTED_H),
         ])
+
+    def _collect_augmentation(self, weak: str) -> Path:
+        """Demonstrations at ±δ along PC1 around ``weak`` (PCA of the 14 arm joints: the augmentation moves the
+        arm configuration, and the hands keep their values, since a start pose's open hand sits on its joint
+        limits). When the expert cannot demonstrate from one of the poses, δ shrinks by
+        :data:`AUGMENT_STEP_SCALES`; each failure is recorded once, so a resume does not retry it. Sets
+        :attr:`augment_poses` to the pose file collected and returns the dataset."""
+        delta = None
+        for scale in AUGMENT_STEP_SCALES:
+            tag = "" if scale == 1 else f"_{scale:g}delta"
+            poses, data = self.out / "poses" / f"augment{tag}.json", self.data / f"augment{tag}"
+            self._step(f"augment_poses{tag}", [
+                "poses", "augment", "--around", weak, "--pc", 1, "--arms-only", "--poses", self.poses,
+                "--dataset", self.data / "diversified", *([] if delta is None else ["--delta", delta * scale]),
+                "--out", poses,
+            ])
+            delta = delta or json.loads(poses.read_text())["poses"][0]["provenance"]["delta"]
+            failed = self.out / ".steps" / f"collect_augment{tag}.failed"
+            if not failed.exists():
+                try:
+                    self._step(f"collect_augment{tag}", [
+                        "collect", "--poses", poses, "--locations", "left,right",
+                        "--episodes", self.sizes.augment_episodes, "--cameras", "high,wrist", "--seed", 6500,
+                        "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", data,
+                    ])
+                    self.augment_poses = poses
+                    return data
+                except DemoStepFailed as exc:
+                    fileio.write_text(failed, f"{exc}\n")
+            self.log(f"[skip] augmentation at {scale:g} δ around {weak}: the expert cannot demonstrate from "
+                     f"every pose of {poses.name} ({failed.read_text().strip()})")
+        raise DemoStepFailed(f"the expert cannot demonstrate from the augmentation poses around {weak} at any of "
+                             f"{', '.join(f'{scale:g} δ' for scale in AUGMENT_STEP_SCALES)} (δ = {delta:.3f} rad)")
 
     def _pose_sensitivity(self, picks: dict) -> None:
         """Open-loop joint sensitivity of the W policy at the biased pose, validated by single-joint swaps (top-3
@@ -380,7 +405,7 @@ class Demo:
 
     def _pca(self) -> None:
         self._step("pca", [
-            "poses", "pca", self.poses, self.out / "poses" / "augment.json", "--arms-only",
+            "poses", "pca", self.poses, self.augment_poses, "--arms-only",
             "--dataset", self.data / "coupled", "--dataset", self.data / "diversified", "--dataset", self.data / "real",
             "--out", self.out / "pca.png",
         ])
@@ -390,7 +415,7 @@ class Demo:
         reverse = self._swap_conditions(picks["source_pose"])
         poses_png, augment_png = self.out / "poses.png", self.out / "augment_poses.png"
         self._step("render_poses", ["poses", "render", self.poses, "--out", poses_png])
-        self._step("render_augment", ["poses", "render", self.out / "poses" / "augment.json", "--out", augment_png])
+        self._step("render_augment", ["poses", "render", self.augment_poses, "--out", augment_png])
         study = {
             "title": "handprior demo" + (" (quick)" if self.quick else ""),
             "quick": self.quick,
@@ -466,6 +491,10 @@ EXPERT = "expert"
 A_GROUP = (POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W)
 """The paper's A group: A1 (high camera) and A2 (high + wrist cameras), before and after pose diversification."""
 W_POLICIES = (POLICY_COUPLED_W, POLICY_DIVERSIFIED_W)
+AUGMENT_STEP_SCALES = (1.0, 0.5, 0.25)
+"""Multiples of ``poses augment``'s default δ tried in turn when the expert cannot demonstrate from an augmentation
+pose (e.g. PC1 + δ from teleop_default leaves the expert's reach): the poses stay on the component, nearer the
+weak pose."""
 PAPER_SWAPS = (
     # teleop_default ↔ right_sim: R3,R5 (intervention) with the control (the two least divergent right-arm
     # joints: R0,R6 for the shipped poses), both directions.
