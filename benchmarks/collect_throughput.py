@@ -36,7 +36,10 @@ MENAGERIE = Path(__file__).resolve().parents[2] / "shared" / "assets" / "menager
 
 def measure(workers: int, poses: int, episodes: int, image_size: int, out: Path) -> dict:
     """One collection into ``out``; runs in the child interpreter."""
-    from handprior.evaluation.collect import CollectConfig, collect_dataset
+    try:
+        from handprior.evaluation.collect import CollectConfig, collect_dataset
+    except ImportError:  # a --baseline from before collection moved onto the evaluation runner
+        from handprior.data.collect import CollectConfig, collect_dataset
     from handprior.poses.diversified import diversified_poses
 
     chosen = dict(list(diversified_poses().items())[:poses])
