@@ -357,7 +357,6 @@ class Demo:
                 "--dataset", self.data / "diversified", *([] if delta is None else ["--delta", delta * scale]),
                 "--out", poses,
             ])
-            delta = delta or json.loads(poses.read_text())["poses"][0]["provenance"]["delta"]
             failed = self.out / ".steps" / f"collect_augment{tag}.failed"
             if not failed.exists():
                 try:
@@ -372,6 +371,7 @@ class Demo:
                     fileio.write_text(failed, f"{exc}\n")
             self.log(f"[skip] augmentation at {scale:g} δ around {weak}: the expert cannot demonstrate from "
                      f"every pose of {poses.name} ({failed.read_text().strip()})")
+            delta = delta or json.loads(poses.read_text())["poses"][0]["provenance"]["delta"]
         raise DemoStepFailed(f"the expert cannot demonstrate from the augmentation poses around {weak} at any of "
                              f"{', '.join(f'{scale:g} δ' for scale in AUGMENT_STEP_SCALES)} (δ = {delta:.3f} rad)")
 

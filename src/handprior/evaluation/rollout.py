@@ -39,7 +39,6 @@ from handprior.embodiment import DOF
 from handprior.evaluation.grid import EpisodeTask
 from handprior.interventions.wrist_mask import WristMask, mask_observation
 from handprior.policies.errors import PolicyTimeout
-from handprior.sim.feasibility import InfeasiblePoseError
 from handprior.vocabulary import CAMERAS, NO_CONDITION, NO_MASK, WRIST_CAMERAS, WRIST_MASKS
 
 
@@ -251,6 +250,10 @@ class Episode:
         self.status, self.error = "ok", ""
         self.apple_start: list[float] | None = None
         self.done = False
+        # Imported here: the env has loaded mujoco already, and importing the runner (e.g. a collect
+        # configuration for `poses build`) must not.
+        from handprior.sim.feasibility import InfeasiblePoseError
+
         try:
             try:
                 self._obs, reset_info = self.env.reset(
