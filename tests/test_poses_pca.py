@@ -8,7 +8,8 @@ from PIL import Image
 
 from handprior.embodiment import DOF
 from handprior.poses.defaults import shipped_default_set, shipped_inputs
-from handprior.poses.pca import ARM_DIMS, fit_pca
+from handprior.embodiment import ARM_INDICES
+from handprior.poses.pca import fit_pca
 from handprior.poses.posefile import save_pose_set
 from test_poses_build import write_first_frames
 
@@ -30,7 +31,7 @@ def test_fit_is_orthonormal_sign_fixed_and_explains_the_variance():
 
     arms = fit_pca(states, arms_only=True)
     assert arms.arms_only and arms.components.shape[1] == 14
-    assert np.all(arms.direction(1)[14:] == 0) and np.linalg.norm(arms.direction(1)[ARM_DIMS]) == pytest.approx(1.0)
+    assert np.all(arms.direction(1)[14:] == 0) and np.linalg.norm(arms.direction(1)[ARM_INDICES]) == pytest.approx(1.0)
     with pytest.raises(ValueError, match="at least 2"):
         fit_pca(states[:1])
 

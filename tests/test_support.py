@@ -10,7 +10,7 @@ from cli_helpers import run_poses
 
 from handprior.embodiment import DOF, joint_index
 from handprior.evaluation.store import RolloutStore
-from handprior.poses.pca import ARM_DIMS
+from handprior.embodiment import ARM_INDICES
 from handprior.poses.support import (
     TrainingSupport,
     fit_risk,
@@ -23,7 +23,7 @@ def _training_states(n: int = 40, seed: int = 0) -> np.ndarray:
     """First frames jittered around one pose: R3 spreads ten times more than every other arm joint."""
     rng = np.random.default_rng(seed)
     states = np.zeros((n, DOF))
-    states[:, ARM_DIMS] = rng.normal(0.0, 0.01, size=(n, len(ARM_DIMS)))
+    states[:, ARM_INDICES] = rng.normal(0.0, 0.01, size=(n, len(ARM_INDICES)))
     states[:, joint_index("R3")] = rng.normal(0.0, 0.1, size=n)
     return states
 
@@ -41,7 +41,7 @@ def test_mahalanobis_measures_in_the_training_spread_and_knn_in_radians():
     along_spread[joint_index("R3")] = 0.2
     across_spread[joint_index("R5")] = 0.2
     assert support.mahalanobis(along_spread) < support.mahalanobis(across_spread) / 3
-    nearest = np.sort(np.linalg.norm(_training_states()[:, ARM_DIMS] - across_spread[ARM_DIMS], axis=1))[0]
+    nearest = np.sort(np.linalg.norm(_training_states()[:, ARM_INDICES] - across_spread[ARM_INDICES], axis=1))[0]
     assert support.knn(across_spread) == pytest.approx(nearest)
     training = _training_states()[3]
     assert support.knn(training) == pytest.approx(0.0, abs=1e-12)

@@ -309,10 +309,11 @@ class Demo:
 
     def _most_divergent_arm_joints(self, a: str, b: str, k: int) -> list[str]:
         from handprior.embodiment import short_name
-        from handprior.poses.swap import ARM_JOINTS, ranked
+        from handprior.embodiment import ARM_INDICES
+        from handprior.poses.swap import ranked
 
         values = self._pose_values()
-        return [short_name(j) for j in ranked(values[a], values[b], ARM_JOINTS)[:k]]
+        return [short_name(j) for j in ranked(values[a], values[b], ARM_INDICES)[:k]]
 
     def _probe_swap(self, picks: dict) -> None:
         swaps = self.out / "poses" / "swaps.json"

@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from handprior.vocabulary import Side
+from handprior.vocabulary import SIDES, Side
 
 Group = Literal["arm", "hand"]
 
@@ -86,6 +86,11 @@ def group_indices(side: Side, group: Group) -> np.ndarray:
     """Indices of ``side``'s ``group`` in the 28-D vector."""
     s = group_slice(side, group)
     return np.arange(s.start, s.stop)
+
+
+ARM_INDICES = np.concatenate([group_indices(side, "arm") for side in SIDES])
+"""The 14 arm joints' indices in the 28-D vector, left arm then right (the PCA's, the swaps' and the
+sensitivity's joint set)."""
 
 
 def short_name(index: int) -> str:

@@ -11,9 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handprior.embodiment import DOF, group_indices
+from handprior.embodiment import ARM_INDICES, DOF
 
-ARM_DIMS = np.concatenate([group_indices("left", "arm"), group_indices("right", "arm")])
 ALL_DIMS = np.arange(DOF)
 
 
@@ -66,7 +65,7 @@ def fit_pca(states: np.ndarray, arms_only: bool = False) -> PCAFit:
         raise ValueError(f"states must have shape (N, {DOF}), got {states.shape}")
     if len(states) < 2:
         raise ValueError(f"a PCA needs at least 2 initial states, got {len(states)}")
-    dims = ARM_DIMS if arms_only else ALL_DIMS
+    dims = ARM_INDICES if arms_only else ALL_DIMS
     x = states[:, dims]
     mean = x.mean(axis=0)
     _, singular, vt = np.linalg.svd(x - mean, full_matrices=False)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handprior.poses.pca import ARM_DIMS
+from handprior.embodiment import ARM_INDICES
 
 RISK_SCHEMA = "handprior.risk/1"
 DISTANCES = ("mahalanobis", "knn")
@@ -55,19 +55,19 @@ class TrainingSupport:
         states = np.asarray(initial_states, dtype=float)
         if states.ndim != 2 or states.shape[1] != 28 or len(states) < 2:
             raise ValueError(f"the training support needs at least 2 initial states of 28 joints, got {states.shape}")
-        x = states[:, ARM_DIMS]
+        x = states[:, ARM_INDICES]
         covariance, shrinkage = ledoit_wolf(x)
         return cls(states=x, mean=x.mean(axis=0), covariance=covariance, shrinkage=shrinkage, k=min(k, len(x)))
 
     def mahalanobis(self, q: np.ndarray) -> np.ndarray:
         """d_M of (..., 28) poses."""
-        diff = np.asarray(q, dtype=float)[..., ARM_DIMS] - self.mean
+        diff = np.asarray(q, dtype=float)[..., ARM_INDICES] - self.mean
         solved = np.linalg.solve(self.covariance, diff.reshape(-1, len(self.mean)).T).T.reshape(diff.shape)
         return np.sqrt(np.einsum("...i,...i->...", diff, solved))
 
     def knn(self, q: np.ndarray) -> np.ndarray:
         """d_k of (..., 28) poses, radians."""
-        x = np.asarray(q, dtype=float)[..., ARM_DIMS]
+        x = np.asarray(q, dtype=float)[..., ARM_INDICES]
         distances = np.linalg.norm(x[..., None, :] - self.states, axis=-1)
         return np.sort(distances, axis=-1)[..., : self.k].mean(axis=-1)
 

@@ -21,13 +21,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from handprior.embodiment import group_indices, short_name
+from handprior.embodiment import ARM_INDICES, group_indices, short_name
 from handprior.vocabulary import SIDES, Side
 from handprior.poses.posefile import Pose
 
 Feasibility = Callable[[np.ndarray], list[str]]
 
-ARM_JOINTS = np.concatenate([group_indices("left", "arm"), group_indices("right", "arm")])
 SAME = 1e-9
 """Joints whose values differ by at most this (radians) count as equal: swapping them changes nothing."""
 
@@ -115,7 +114,7 @@ def plan_swap(
 
     chosen = list(requested)
     # Extension order: the remaining arm joints of both arms, most divergent first (least divergent for a control).
-    candidates = [j for j in ranked(a, b, ARM_JOINTS, descending=not control) if j not in chosen]
+    candidates = [j for j in ranked(a, b, ARM_INDICES, descending=not control) if j not in chosen]
     while feasible is not None and _problems(a, b, chosen, feasible, both_directions):
         if not candidates:
             raise ValueError(

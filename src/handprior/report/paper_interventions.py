@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from matplotlib.figure import Figure
 
-from handprior.embodiment import group_indices, short_name
+from handprior.embodiment import ARM_INDICES, short_name
 from handprior.report import html, tables
 from handprior.report.analyses import InterventionRow
 from handprior.report.figures import png_bytes
@@ -25,7 +25,6 @@ TABLE3_TITLE = "The paper's joint-level interventions (Table III)"
 FIG7_TITLE = "Which joints each intervention swaps (Fig. 7)"
 SWAP_TOLERANCE = 1e-6
 """Radians: an intervention's joint counts as swapped when it differs from its base pose by more than this."""
-ARM_DIMS = [int(i) for side in ("left", "right") for i in group_indices(side, "arm")]
 
 
 @dataclass(frozen=True)
@@ -158,7 +157,7 @@ def fig7_section(c) -> html.Section:
     swap = c.study.swap
     controls = {swap.control, swap.reverse_control} - {None} if swap else set()
     body = html.figure(_diagram_png(records, controls), "intervention diagram", caption)
-    other = sorted({j for r in records for j in r.joints if j not in {short_name(i) for i in ARM_DIMS}})
+    other = sorted({j for r in records for j in r.joints if j not in {short_name(i) for i in ARM_INDICES}})
     if other:
         body += html.paragraph("Also changed (hand joints, not drawn): " + ", ".join(other) + ".", "note")
     data = {"interventions": [{"condition": r.condition, "base": r.base, "source": r.source, "joints": list(r.joints),
@@ -167,7 +166,7 @@ def fig7_section(c) -> html.Section:
 
 
 def _diagram_png(records: list[SwapRecord], controls: set[str]) -> bytes:
-    names = [short_name(i) for i in ARM_DIMS]
+    names = [short_name(i) for i in ARM_INDICES]
     fig = Figure(figsize=(9.5, max(2.2, 0.9 + 0.42 * len(records))))
     ax = fig.add_subplot(1, 1, 1)
     for row, record in enumerate(records):

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handprior.embodiment import DOF, JOINT_NAMES, short_name
+from handprior.embodiment import ARM_INDICES, DOF, JOINT_NAMES, short_name
 from handprior.metrics.bootstrap import percentile_interval
 from handprior.metrics.handprior_score import (
     APPLE_LOCATIONS,
@@ -43,15 +43,14 @@ from handprior.metrics.handprior_score import (
 )
 from handprior.policies.base import Policy, reset_policy
 from handprior.poses.check import APPLE_JITTER
-from handprior.poses.pca import ARM_DIMS
 
 SCHEMA = "handprior.sensitivity/1"
 DEFAULT_DELTA_DEG = 3.0
 """Default perturbation δ, degrees: large enough to move a rendered arm by a few pixels, small enough to stay local."""
 DEFAULT_SEEDS = 4
 QUANTITIES = ("h", "h_prior", "h_target")
-ARM_JOINTS = tuple(ARM_DIMS.tolist())
-"""``--joints arms``: the 14 arm joints (:data:`handprior.poses.pca.ARM_DIMS`), as a tuple."""
+ARM_JOINTS = tuple(ARM_INDICES.tolist())
+"""``--joints arms``: the 14 arm joints (:data:`handprior.embodiment.ARM_INDICES`), as a tuple."""
 
 Feasibility = Callable[[np.ndarray], list[str]]
 
