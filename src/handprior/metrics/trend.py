@@ -61,7 +61,7 @@ def ordered_trend_test(outcome, rank, block) -> TestResult:
         return TestResult(slope, ci95, ci90, 1.0, len(outcome), se, math.inf)
     events = min(outcome.sum(), len(outcome) - outcome.sum())
     if events < FEW_EVENTS:
-        p = _permutation_p(outcome, weights, block, abs(float(weights @ outcome) - expected), expected)
+        p = _permutation_p(outcome, weights, block, abs(slope - expected), expected)
     else:
         p = float(2 * stats.norm.sf(abs(slope - expected) / math.sqrt(variance)))
     return TestResult(slope, ci95, ci90, p, len(outcome), se, math.inf)
