@@ -32,7 +32,6 @@ import numpy as np
 from handprior.embodiment import ARM_INDICES, DOF, JOINT_NAMES, short_name
 from handprior.metrics.bootstrap import percentile_interval
 from handprior.metrics.handprior_score import (
-    APPLE_LOCATIONS,
     DecisionWindow,
     RaggedSteps,
     h_prior,
@@ -43,6 +42,7 @@ from handprior.metrics.handprior_score import (
 )
 from handprior.policies.base import Policy, reset_policy
 from handprior.poses.check import APPLE_JITTER
+from handprior.vocabulary import APPLE_LOCATIONS
 
 SCHEMA = "handprior.sensitivity/1"
 DEFAULT_DELTA_DEG = 3.0
