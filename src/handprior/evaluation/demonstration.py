@@ -40,6 +40,7 @@ from handprior.evaluation.backends import WorkerProgram
 from handprior.evaluation.grid import DemonstrationTask, demonstration_seed
 from handprior.sim.tasks import TARGET_TASK
 from handprior.threads import make_single_threaded
+from handprior.vocabulary import SIDES
 
 if TYPE_CHECKING:
     from handprior.sim.env import PickAppleEnv
@@ -290,7 +291,7 @@ def _start_pose(env: PickAppleEnv, nominal: np.ndarray, apple_location: str, see
     from handprior.sim.feasibility import pose_problems
 
     sigma = np.zeros(DOF)
-    for side in ("left", "right"):
+    for side in SIDES:
         sigma[group_slice(side, "arm")] = jitter
         sigma[group_slice(side, "hand")] = HAND_JITTER_SCALE * jitter
     rng = np.random.default_rng([seed, JITTER_STREAM])
