@@ -94,6 +94,28 @@ def test_zeroing_wrists_changes_w_features_but_not_h(trained) -> None:
     assert all(np.array_equal(full[k], masked[k]) for k in full)
 
 
+def test_representations_many_is_one_pass_equal_to_one_call_each(trained, tmp_path: Path) -> None:
+    w = BuiltinPolicy.load(trained["W"])
+    obs = observation(5)
+    batch = [obs, zero_wrists(obs), observation(6)]
+    many = w.representations_many(batch)
+    for one, reps in zip(batch, many, strict=True):
+        single = w.representations(one)
+        assert reps.keys() == single.keys()
+        for name in reps:  # a batched pass differs from a single one only in the last float bits
+            np.testing.assert_allclose(reps[name], single[name], rtol=0, atol=1e-5)
+    again = w.representations_many([obs, zero_wrists(obs), observation(6)])
+    assert all(np.array_equal(a[k], b[k]) for a, b in zip(many, again) for k in a)  # deterministic
+    instructions = ("pick up the apple and place it on the plate", "push the red block")
+    conditioned = random_policy(
+        tmp_path, vocabulary=tuple(sorted({w for t in instructions for w in t.split()})), instructions=instructions
+    )
+    torch.nn.init.normal_(conditioned.model.task_embedding.weight)
+    mixed = [{**obs, "task": instructions[0]}, {**obs, "task": instructions[1]}]  # ids of different lengths
+    for one, reps in zip(mixed, conditioned.representations_many(mixed), strict=True):
+        np.testing.assert_allclose(reps["token"], conditioned.representations(one)["token"], rtol=0, atol=1e-5)
+
+
 def test_camera_requirements_per_format(trained) -> None:
     head_only = observation(4, cameras=("cam_high",))
     h = BuiltinPolicy.load(trained["H"])

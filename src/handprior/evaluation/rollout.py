@@ -214,8 +214,14 @@ def query_batch(policies: Sequence, observations: Sequence, settings: RolloutSet
 
 
 def _representation_rows(policy, observation, t: int, rows: dict[str, list]) -> None:
-    for mask, obs in [(NO_MASK, observation)] + [(m, mask_observation(observation, m)) for m in WRIST_MASKS]:
-        for name, value in policy.representations(obs).items():
+    """The representations of ``observation`` and of its wrist-masked copies, in one call to a policy's
+    ``representations_many`` (always the same number of observations) or one ``representations`` call each."""
+    masks = (NO_MASK, *WRIST_MASKS)
+    observations = [observation] + [mask_observation(observation, m) for m in WRIST_MASKS]
+    many = getattr(policy, "representations_many", None)
+    values = many(observations) if callable(many) else [policy.representations(obs) for obs in observations]
+    for mask, named in zip(masks, values, strict=True):
+        for name, value in named.items():
             rows["t"].append(t)
             rows["mask"].append(mask)
             rows["name"].append(name)

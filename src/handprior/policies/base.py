@@ -36,7 +36,12 @@ class Policy(Protocol):
 
 @runtime_checkable
 class RepresentationPolicy(Policy, Protocol):
-    """A policy that also exposes its internal representations for the wrist-mask analysis."""
+    """A policy that also exposes its internal representations for the wrist-mask analysis.
+
+    It may also define ``representations_many(observations) -> list[dict]``, the same for several observations
+    at once; the runner then passes each query's observation with its wrist-masked copies in one call (always
+    the same number, so a batched computation stays deterministic).
+    """
 
     def representations(self, observation: Observation) -> dict[str, np.ndarray]:
         """Named arrays for this observation, e.g. ``visual``, ``token``, ``action``.

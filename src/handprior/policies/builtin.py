@@ -356,8 +356,9 @@ class BuiltinPolicy:
         loaded model: inference never changes it, and each instance keeps its own episode state.
 
         No batch method (``act_batch``): batched forward passes differ from single ones in the last float bits
-        (convolution and matmul kernels are chosen by batch size; measured up to 6e-7 rad in the chunk), and
-        an episode must not depend on its companions in the worker."""
+        (oneDNN picks one convolution kernel for a batch of 1 and another for more; MKL's matmul kernels change
+        at 2 and 8 rows; measured up to 1.7e-6 rad in the chunk), and an episode must not depend on its
+        companions in the worker. :meth:`representations_many` batches within an episode instead."""
         torch.set_num_threads(1)
         return cls(*_loaded(spec.target, context.get("chunk")))
 
@@ -383,7 +384,7 @@ class BuiltinPolicy:
         self._previous = None
 
     def act(self, observation: Mapping[str, Any]) -> np.ndarray:
-        chunk = self._infer(observation)[2]
+        chunk = self._infer([observation])[2][0]
         k = self.config.steps_per_query
         executed = chunk[:k]
         if self.config.temporal_ensemble and self._previous is not None:
@@ -392,56 +393,77 @@ class BuiltinPolicy:
         return executed.astype(np.float64)
 
     def representations(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        visual, token, chunk = self._infer(observation)
-        state = np.asarray(observation["agent_pos"], dtype=np.float32)
-        return {
-            "visual": visual,
-            "token": token,
-            "action": chunk.reshape(-1),
-            "action_delta": (chunk - state).reshape(-1),
-        }
+        return self.representations_many([observation])[0]
 
-    def _infer(self, observation: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(visual, token, absolute chunk (chunk, 28)) as float32 numpy arrays for one observation."""
-        state = torch.as_tensor(np.asarray(observation["agent_pos"], dtype=np.float32)).reshape(1, DOF)
-        images = self._images(observation.get("pixels") or {})
-        task = self._task(observation)
+    def representations_many(self, observations: Sequence[Mapping[str, Any]]) -> list[dict[str, np.ndarray]]:
+        """:meth:`representations` of several observations in one forward pass (the runner passes an observation
+        and its wrist-masked copies: 3–4× cheaper than one pass each). A row of a batched pass may differ from a
+        single pass in the last float bits; the runner always passes the same number of observations, so the
+        values do not depend on anything but the observations."""
+        visual, token, chunk = self._infer(observations)
+        return [
+            {
+                "visual": visual[i],
+                "token": token[i],
+                "action": chunk[i].reshape(-1),
+                "action_delta": (chunk[i] - np.asarray(obs["agent_pos"], dtype=np.float32)).reshape(-1),
+            }
+            for i, obs in enumerate(observations)
+        ]
+
+    def _infer(self, observations: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(visual (B, ·), token (B, d), absolute chunks (B, chunk, 28)) as float32 numpy arrays, one forward pass
+        over the B observations."""
+        state = torch.as_tensor(np.stack([np.asarray(o["agent_pos"], dtype=np.float32).reshape(DOF)
+                                          for o in observations]))
+        images = self._images([o.get("pixels") or {} for o in observations])
+        task = self._task(observations)
         with torch.inference_mode():
             out = self.model(images, (state - self._stats["state_mean"]) / self._stats["state_std"], task)
-            chunk = out.chunk[0] * self._stats["action_std"] + self._stats["action_mean"]
-        return out.visual[0].numpy(), out.token[0].numpy(), chunk.numpy()
+            chunk = out.chunk * self._stats["action_std"] + self._stats["action_mean"]
+        return out.visual.numpy(), out.token.numpy(), chunk.numpy()
 
-    def _task(self, observation: Mapping[str, Any]) -> torch.Tensor | None:
-        """Word ids (1, L) of the observation's instruction for a task-conditioned checkpoint, else ``None``."""
+    def _task(self, observations: Sequence[Mapping[str, Any]]) -> torch.Tensor | None:
+        """Word ids (B, L) of the observations' instructions for a task-conditioned checkpoint, else ``None``."""
         if not self.config.task_conditioned:
             return None
-        instruction = observation.get(OBSERVATION_TASK)
-        if not isinstance(instruction, str):
-            raise ValueError(
-                f"this checkpoint is task-conditioned: the observation needs {OBSERVATION_TASK!r} (the instruction "
-                f"text; known: {'; '.join(self.config.instructions)}), got {instruction!r}"
-            )
-        if instruction not in self._encoded:
-            self._encoded[instruction] = self.config.encode([instruction])
-        return self._encoded[instruction]
+        rows = []
+        for observation in observations:
+            instruction = observation.get(OBSERVATION_TASK)
+            if not isinstance(instruction, str):
+                raise ValueError(
+                    f"this checkpoint is task-conditioned: the observation needs {OBSERVATION_TASK!r} (the "
+                    f"instruction text; known: {'; '.join(self.config.instructions)}), got {instruction!r}"
+                )
+            if instruction not in self._encoded:
+                self._encoded[instruction] = self.config.encode([instruction])
+            rows.append(self._encoded[instruction])
+        if len(rows) == 1:
+            return rows[0]
+        width = max(r.shape[1] for r in rows)
+        return torch.cat([F.pad(r, (0, width - r.shape[1])) for r in rows])
 
-    def _images(self, pixels: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    def _images(self, pixels: Sequence[Mapping[str, np.ndarray]]) -> dict[str, torch.Tensor]:
+        """camera → uint8 (B, S, S, 3) of the B observations' ``pixels``, resized to the checkpoint's size."""
         size = self.config.image_size
         images = {}
         for camera in self.config.cameras:
-            image = pixels.get(camera)
-            if image is None:
-                if camera == HIGH_CAMERA or not self.config.zero_wrist_ok:
-                    raise ValueError(
-                        f"the observation lacks camera {camera!r}, which this checkpoint uses "
-                        f"(cameras {', '.join(self.config.cameras)}); got {', '.join(pixels) or 'none'}"
-                    )
-                images[camera] = torch.zeros(1, size, size, 3, dtype=torch.uint8)
-                continue
-            image = np.asarray(image)
-            if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-                raise ValueError(f"camera {camera!r}: expected uint8 (H, W, 3), got {image.dtype} {image.shape}")
-            images[camera] = resize_images(torch.from_numpy(np.ascontiguousarray(image))[None], size)
+            stack = []
+            for frames in pixels:
+                image = frames.get(camera)
+                if image is None:
+                    if camera == HIGH_CAMERA or not self.config.zero_wrist_ok:
+                        raise ValueError(
+                            f"the observation lacks camera {camera!r}, which this checkpoint uses "
+                            f"(cameras {', '.join(self.config.cameras)}); got {', '.join(frames) or 'none'}"
+                        )
+                    stack.append(torch.zeros(1, size, size, 3, dtype=torch.uint8))
+                    continue
+                image = np.asarray(image)
+                if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+                    raise ValueError(f"camera {camera!r}: expected uint8 (H, W, 3), got {image.dtype} {image.shape}")
+                stack.append(resize_images(torch.from_numpy(np.ascontiguousarray(image))[None], size))
+            images[camera] = torch.cat(stack)
         return images
 
 
