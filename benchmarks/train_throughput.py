@@ -95,6 +95,9 @@ def child(spec: dict) -> dict:
     config = TrainConfig(datasets=(entry,), out=Path("unused"), steps=spec["steps"], batch_size=spec["batch_size"],
                          checkpoint_every=10**9)
     settings = {k: spec[k] for k in ("threads", "precision") if spec[k] is not DEFAULT}
+    if "precision" not in TrainConfig.__dataclass_fields__:  # a tree from before bf16: it trains in float32
+        if settings.pop("precision", "fp32") != "fp32":
+            raise SystemExit(f"{spec['name']}: this tree has no --precision")
     config = replace(config, **settings)
     with tempfile.TemporaryDirectory() as out:
         train(replace(config, out=Path(out) / "warmup", steps=spec["warmup"]), data, mixture)
@@ -103,7 +106,7 @@ def child(spec: dict) -> dict:
         cpu = time.process_time() - cpu
     samples = result.steps * spec["batch_size"]
     return {
-        "workers": config.workers, "precision": config.precision,
+        "workers": getattr(config, "workers", 1), "precision": getattr(config, "precision", "fp32"),
         "samples_per_s": samples / result.seconds, "samples_per_cpu_s": samples / cpu, "loss": result.final_loss,
     }
 
