@@ -28,8 +28,9 @@ def demo(
     ),
 ) -> None:
     """Build the pose sets, collect the coupled, diversified and stand-in real demonstrations, train the built-in
-    policy (coupled-H, diversified-H, diversified-W), evaluate on the 17 poses, probe the most biased pose with
-    joint swaps and wrist masks, augment the weakest pose, retrain, re-evaluate, and write DIR/report.html.
+    policy (coupled-H, coupled-W, diversified-H, diversified-W), evaluate them and the scripted expert on the 17
+    poses, run the paper's joint swaps, probe the most biased pose with joint swaps and wrist masks, augment the
+    weakest pose, retrain, re-evaluate, and write DIR/report.html (times: README).
 
     With --configs, also collect the dataset groups, train the chosen Table II configurations (A1 … E) and evaluate
     them on the 17 poses; the report's composition section compares them.
