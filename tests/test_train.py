@@ -21,6 +21,7 @@ from handprior.embodiment import DOF
 from handprior.policies.builtin import (
     MIXTURE_FILE,
     WEIGHTS_FILE,
+    BuiltinConfig,
     BuiltinModel,
     load_checkpoint,
 )
@@ -322,3 +323,24 @@ def test_configuration_table() -> None:
     assert configuration("c2").camera == "P_sim: W, 13-all: W / Z" and configuration("B3").camera == "H"
     assert [c.sim_ratio for c in CONFIGURATIONS.values()].count(0.455) == 2
     assert configuration("D").training_data == "P_sim + 7-task"
+
+
+def test_activation_is_a_setting_old_runs_and_checkpoints_are_gelu(wrist_dataset: Path, tmp_path: Path) -> None:
+    cfg = config(tmp_path / "ck", str(wrist_dataset), steps=2, activation="gelu")
+    train(cfg, *load_mixture(cfg))
+    state = torch.load(tmp_path / "ck" / TRAINING_STATE_FILE, weights_only=True)
+    del state["settings"]["activation"]  # a run saved before the setting existed
+    torch.save(state, tmp_path / "ck" / TRAINING_STATE_FILE)
+    with pytest.raises(SettingsMismatch, match="activation = 'gelu', not 'relu'"):
+        relu = config(tmp_path / "ck", str(wrist_dataset), steps=3)
+        train(relu, *load_mixture(relu))
+    resumed = config(tmp_path / "ck", str(wrist_dataset), steps=3, activation="gelu")
+    assert train(resumed, *load_mixture(resumed)).start_step == 2
+    saved = json.loads((tmp_path / "ck" / "config.json").read_text())
+    assert saved["activation"] == "gelu"
+    del saved["activation"]  # a checkpoint written before the field existed
+    assert BuiltinConfig.from_json(saved).activation == "gelu"
+    assert isinstance(BuiltinModel(BuiltinConfig.from_json(saved)).encoders["cam_high"].conv[2], torch.nn.GELU)
+    assert isinstance(BuiltinModel(BuiltinConfig()).encoders["cam_high"].conv[2], torch.nn.ReLU)
+    with pytest.raises(ValueError, match="activation"):
+        config(tmp_path / "x", str(wrist_dataset), activation="tanh")

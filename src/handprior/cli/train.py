@@ -53,6 +53,10 @@ def train(
         None, "--precision", help="fp32 (default) or bf16 (autocast forward pass: ~23 % less CPU per "
         "sample on CPUs with native bfloat16; closed-loop quality against the fp32 recipe not yet measured)."
     ),
+    activation: str = typer.Option(
+        "relu", "--activation", help="The CNNs' nonlinearity: relu (the recipe) or gelu (runs begun before "
+        "--activation existed resume only with gelu).",
+    ),
     checkpoint_every: int = typer.Option(500, "--checkpoint-every", min=1, help="Steps between checkpoints."),
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
 ) -> None:
@@ -67,7 +71,7 @@ def train(
             steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
             steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble, image_size=image_size, shift=shift,
             seed=seed, checkpoint_every=checkpoint_every, threads=threads, device=device,
-            precision=precision or default_precision(),
+            precision=precision or default_precision(), activation=activation,
         )
         state = read_training_state(out)
         if state is not None:

@@ -4,7 +4,8 @@ chunk of absolute 28-D joint targets. Trainable on a CPU (``handprior train``, s
 Architecture (shapes for a batch of B; ``C`` cameras, image size S×S, ``d`` = :attr:`BuiltinConfig.token_dim`)::
 
     camera c: uint8 (B, S, S, 3) → resize to S if needed → /255 − 0.5 → CNN_c (4 strided 3×3 convs, GroupNorm,
-              GELU) → flatten → Linear → visual feature (B, visual_dim) → Linear → visual token (B, d)
+              ReLU or GELU: ``activation``) → flatten → Linear → visual feature (B, visual_dim) → Linear → visual
+              token (B, d)
     state:    float (B, 28) radians → (q − mean) / std → MLP → state token (B, d)
     task:     (task-conditioned checkpoints only) instruction → lower-case words → ids in the checkpoint's
               vocabulary → mean of learned word embeddings → task token (B, d)
@@ -43,6 +44,8 @@ CONFIG_SCHEMA = "handprior.builtin_policy/1"
 NORMALIZATION_SCHEMA = "handprior.normalization/1"
 OBSERVATION_TASK = "task"
 """Observation key of the language instruction (a str), read by task-conditioned checkpoints."""
+CNN_ACTIVATIONS = {"relu": nn.ReLU, "gelu": nn.GELU}
+"""The CNNs' nonlinearity by :attr:`BuiltinConfig.activation`."""
 STD_FLOOR = 0.02
 """Smallest per-joint std (radians) used for normalization, so that a joint that hardly moves in the data (an
 idle hand's finger) is not blown up by a tiny deviation at inference."""
@@ -63,6 +66,9 @@ class BuiltinConfig:
         temporal_ensemble: average the executed rows with the overlapping rows of the previous query's chunk
             (needs ``chunk ≥ 2 × steps_per_query``).
         channels: output channels of the four stride-2 convolutions of each camera's CNN.
+        activation: the CNNs' nonlinearity, ``relu`` (the recipe) or ``gelu`` (checkpoints written before
+            ``activation`` existed). GELU's erf and its backward pass were 18 % of a training step on a CPU;
+            ReLU costs a fraction of that.
         visual_dim: size of each camera's visual feature.
         token_dim: size d of every token and of the fused token.
         layers, heads: of the fusion transformer.
@@ -79,6 +85,7 @@ class BuiltinConfig:
     steps_per_query: int = 8
     temporal_ensemble: bool = False
     channels: tuple[int, ...] = (32, 64, 128, 128)
+    activation: str = "relu"
     visual_dim: int = 128
     token_dim: int = 128
     layers: int = 2
@@ -102,6 +109,8 @@ class BuiltinConfig:
             raise ValueError(
                 f"temporal_ensemble needs chunk ≥ 2 × steps_per_query, got {self.chunk}, {self.steps_per_query}"
             )
+        if self.activation not in CNN_ACTIVATIONS:
+            raise ValueError(f"activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
         if list(self.vocabulary) != sorted(set(self.vocabulary)):
             raise ValueError("vocabulary must be sorted words without repeats")
         for instruction in self.instructions:
@@ -140,6 +149,7 @@ class BuiltinConfig:
         for name in ("cameras", "channels", "vocabulary", "instructions"):
             if name in data:
                 data[name] = tuple(data[name])
+        data.setdefault("activation", "gelu")  # the CNNs' nonlinearity before the field existed
         return cls(**data)
 
 
@@ -201,12 +211,13 @@ def resize_images(images: torch.Tensor, size: int) -> torch.Tensor:
 class CameraEncoder(nn.Module):
     """uint8 (B, S, S, 3) image → float (B, visual_dim) visual feature."""
 
-    def __init__(self, image_size: int, channels: Sequence[int], visual_dim: int) -> None:
+    def __init__(self, image_size: int, channels: Sequence[int], visual_dim: int, activation: str) -> None:
         super().__init__()
         layers: list[nn.Module] = []
         width = 3
         for out in channels:
-            layers += [nn.Conv2d(width, out, 3, stride=2, padding=1), nn.GroupNorm(8, out), nn.GELU()]
+            conv = nn.Conv2d(width, out, 3, stride=2, padding=1)
+            layers += [conv, nn.GroupNorm(8, out), CNN_ACTIVATIONS[activation]()]
             width = out
         self.conv = nn.Sequential(*layers)
         side = image_size // 2 ** len(channels)
@@ -235,7 +246,8 @@ class BuiltinModel(nn.Module):
         self.config = config
         d = config.token_dim
         self.encoders = nn.ModuleDict(
-            {c: CameraEncoder(config.image_size, config.channels, config.visual_dim) for c in config.cameras}
+            {c: CameraEncoder(config.image_size, config.channels, config.visual_dim, config.activation)
+             for c in config.cameras}
         )
         self.visual_tokens = nn.ModuleDict({c: nn.Linear(config.visual_dim, d) for c in config.cameras})
         self.state_token = nn.Sequential(nn.Linear(DOF, d), nn.GELU(), nn.Linear(d, d))

@@ -26,6 +26,7 @@ import torch
 from handprior import fileio
 from handprior.data.mixture import DatasetEntry, MixtureSampler, effective_weights
 from handprior.policies.builtin import (
+    CNN_ACTIVATIONS,
     BuiltinConfig,
     BuiltinModel,
     save_checkpoint,
@@ -54,7 +55,7 @@ WEIGHT_DECAY = 1e-4
 RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device")
 """Settings that may differ between an interrupted run and its resumption (all others must match). A larger
 ``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on."""
-SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32"}
+SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32", "activation": "gelu"}
 """What a training state saved before a setting existed ran with (such runs resume only with that value)."""
 
 
@@ -81,6 +82,7 @@ class TrainConfig:
         device: ``cpu`` or ``cuda``.
         precision: ``fp32`` (default) or ``bf16`` (autocast forward pass; opt-in, see
             :func:`~handprior.training.step.default_precision`).
+        activation: the CNNs' nonlinearity (:attr:`~handprior.policies.builtin.BuiltinConfig.activation`).
         configuration: the Table II configuration the datasets come from (:mod:`handprior.training.configs`),
             recorded in ``mixture.json``; ``None`` for a mixture given dataset by dataset.
     """
@@ -101,6 +103,7 @@ class TrainConfig:
     threads: int | None = None
     device: str = "cpu"
     precision: Precision = field(default_factory=default_precision)
+    activation: str = "relu"
     configuration: str | None = None
 
     def __post_init__(self) -> None:
@@ -108,6 +111,8 @@ class TrainConfig:
             raise ValueError(f"--device {self.device!r}: use cpu or cuda")
         if self.precision not in PRECISIONS:
             raise ValueError(f"--precision {self.precision!r}: use one of {', '.join(PRECISIONS)}")
+        if self.activation not in CNN_ACTIVATIONS:
+            raise ValueError(f"--activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"--threads {self.threads}: must be ≥ 1")
         self.model_config()  # validates image size, chunk and steps per query before any data is loaded
@@ -124,6 +129,7 @@ class TrainConfig:
             chunk=self.chunk,
             steps_per_query=self.steps_per_query,
             temporal_ensemble=self.temporal_ensemble,
+            activation=self.activation,
             vocabulary=vocabulary_of(conditioned),
             instructions=conditioned,
         )
