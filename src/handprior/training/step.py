@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -32,14 +33,22 @@ PRECISIONS: tuple[Precision, ...] = ("fp32", "bf16")
 
 
 def bf16_is_fast() -> bool:
-    """Whether this CPU has native bfloat16 matrix instructions (AMX or AVX-512-BF16), where ``bf16`` pays off."""
-    return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    """Whether this CPU has native bfloat16 instructions (AMX or AVX-512-BF16, read from ``/proc/cpuinfo``), where
+    ``bf16`` pays off; elsewhere oneDNN emulates bfloat16 and it may be slower than fp32."""
+    if not torch.backends.mkldnn.is_available():
+        return False
+    try:
+        flags = set(Path("/proc/cpuinfo").read_text().split())
+    except OSError:  # not Linux: no cheap way to tell, so the safe precision
+        return False
+    return bool(flags & {"amx_bf16", "avx512_bf16"})
 
 
 def default_precision() -> Precision:
-    """fp32: bf16 costs about 23 % less CPU per sample where the CPU has native bfloat16, but its closed-loop
-    quality against the fp32 recipe (94 % on pose01–08) has not been measured, so it is opt-in."""
-    return "fp32"
+    """``bf16`` on a CPU with native bfloat16 (:func:`bf16_is_fast`), else ``fp32``. The recipe trained with bf16
+    (and ReLU CNNs) reached 154/160 closed-loop successes on pose01–08 × L/R (96.2 %, Wilson [92.1, 98.3]) against
+    the fp32 recipe's 151/160 (94.4 % [89.7, 97.0]), at about 1.24× the samples per CPU-second."""
+    return "bf16" if bf16_is_fast() else "fp32"
 
 
 def shard_bounds(batch_size: int, workers: int) -> list[tuple[int, int]]:

@@ -80,8 +80,8 @@ class TrainConfig:
         threads: workers, each computing the gradient of 1/threads of the batch with one torch thread
             (:class:`~handprior.training.step.ShardedStep`); ``None``: one per CPU core.
         device: ``cpu`` or ``cuda``.
-        precision: ``fp32`` (default) or ``bf16`` (autocast forward pass; opt-in, see
-            :func:`~handprior.training.step.default_precision`).
+        precision: ``fp32`` or ``bf16`` (autocast forward pass); default
+            :func:`~handprior.training.step.default_precision`.
         activation: the CNNs' nonlinearity (:attr:`~handprior.policies.builtin.BuiltinConfig.activation`).
         configuration: the Table II configuration the datasets come from (:mod:`handprior.training.configs`),
             recorded in ``mixture.json``; ``None`` for a mixture given dataset by dataset.
