@@ -36,7 +36,8 @@ SERVER = Path(__file__).resolve().parents[1] / "tests" / "groot_server.py"
 sys.path.insert(0, str(SERVER.parent))
 from groot_server import get_action_count  # noqa: E402  (the test server's own client of its stats endpoint)
 
-DEMO_W = Path("/work/artifacts/s3/demo-quick/policies/diversified_W")
+DEMO_W = Path("handprior-demo/policies/diversified_W")
+"""The W policy ``handprior demo`` trains (run from the directory holding the demo)."""
 
 
 def uptime() -> str:
@@ -80,6 +81,8 @@ def main() -> None:
     parser.add_argument("--ks", default="1,4,8")
     parser.add_argument("--repeats", type=int, default=1)
     args = parser.parse_args()
+    if not (args.checkpoint / "config.json").is_file():
+        parser.error(f"--checkpoint {args.checkpoint}: no built-in checkpoint there (run `handprior demo` or pass one)")
     ks = [int(k) for k in args.ks.split(",")]
     server = subprocess.Popen([sys.executable, str(SERVER), "--port", "0", "--mode", "ok", "--lifetime", "7200"],
                               stdout=subprocess.PIPE, text=True)
