@@ -20,6 +20,7 @@ from handprior.metrics.significance import (
     holm,
     homogeneity_permutation_test,
     interaction_test,
+    mirror_rank_test,
     paired_proportions,
 )
 from handprior.report.calibration import SimulationSizes, calibrate
@@ -66,6 +67,16 @@ def test_contrast_test_with_two_groups_is_welchs_t():
     assert result.p_value == pytest.approx(reference.pvalue)
     assert result.estimate == pytest.approx(x.mean() - y.mean())
     assert math.isnan(contrast_test([x, y[:1]], [1, -1]).p_value), "one value gives no variance"
+
+
+def test_mirror_test_sees_no_bias_in_float_rounding_but_sees_a_real_one():
+    # The scripted expert: left-target H = -1 + 1e-9 wobble, right-target +1 - 1e-8: mirrors up to rounding.
+    rng = np.random.default_rng(2)
+    left, right = -1 + rng.uniform(0, 1e-9, 14), 1 - 1e-8 - rng.uniform(0, 1e-9, 14)
+    rounding = mirror_rank_test(left, right)
+    assert rounding.p_value == 1.0 and abs(rounding.estimate) < 1e-7
+    biased = mirror_rank_test(left + 0.05, right + 0.05)  # every episode shifted right by 0.05
+    assert biased.p_value < 1e-4 and biased.estimate == pytest.approx(0.05, abs=1e-6)
 
 
 def test_omnibus_tests_see_a_spread_and_not_its_absence():

@@ -135,6 +135,9 @@ def contrast_test(groups: list[np.ndarray], coefficients) -> TestResult:
     )
 
 
+H_DECIMALS = 6
+"""Decimals at which :func:`mirror_rank_test` ranks per-episode H (H lies in [−1, 1]; differences below 1e-6 are
+float rounding)."""
 EXACT_RANK_LIMIT = 50
 """Groups up to this size without ties get the exact Mann–Whitney distribution; larger or tied, the normal one."""
 
@@ -153,9 +156,14 @@ def mirror_rank_test(left, right) -> TestResult:
     welch = contrast_test([left, right], [0.5, 0.5])
     if not math.isfinite(welch.p_value):
         return welch
-    pooled = np.concatenate([left, -right])
-    exact = len(np.unique(pooled)) == len(pooled) and max(len(left), len(right)) <= EXACT_RANK_LIMIT
-    p = stats.mannwhitneyu(left, -right, method="exact" if exact else "asymptotic").pvalue
+    # Ranks see any difference, however small: H values equal up to float rounding (the scripted expert's ±1 − ε
+    # on both sides) would be "significantly" different, so they are ranked rounded to H_DECIMALS decimals.
+    left, mirrored = np.round(left, H_DECIMALS), np.round(-right, H_DECIMALS)
+    pooled = np.concatenate([left, mirrored])
+    if np.all(pooled == pooled[0]):
+        return TestResult(welch.estimate, welch.ci95, welch.ci90, 1.0, welch.n, welch.se, welch.df)
+    exact = len(np.unique(pooled)) == len(pooled) and max(len(left), len(mirrored)) <= EXACT_RANK_LIMIT
+    p = stats.mannwhitneyu(left, mirrored, method="exact" if exact else "asymptotic").pvalue
     return TestResult(welch.estimate, welch.ci95, welch.ci90, float(p), welch.n, welch.se, welch.df)
 
 
