@@ -450,8 +450,6 @@ class BuiltinPolicy:
             if instruction not in self._encoded:
                 self._encoded[instruction] = self.config.encode([instruction])
             rows.append(self._encoded[instruction])
-        if len(rows) == 1:
-            return rows[0]
         width = max(r.shape[1] for r in rows)
         return torch.cat([F.pad(r, (0, width - r.shape[1])) for r in rows])
 
