@@ -246,12 +246,16 @@ def test_two_workers_give_the_one_worker_gradient(wrist_dataset: Path, high_data
     assert shard_bounds(10, 2) == [(0, 5), (5, 10)] and shard_bounds(3, 4) == [(0, 1), (1, 2), (2, 3)]
 
 
-def test_precision_is_a_setting_old_runs_resume_as_fp32(wrist_dataset: Path, tmp_path: Path) -> None:
-    cfg = config(tmp_path / "ck", str(wrist_dataset), steps=2, precision="fp32")
+def run_saved_before(setting: str, cfg: TrainConfig) -> None:
+    """Train ``cfg`` and remove ``setting`` from its saved state, as a run saved before the setting existed."""
     train(cfg, *load_mixture(cfg))
-    state = torch.load(tmp_path / "ck" / TRAINING_STATE_FILE, weights_only=True)
-    del state["settings"]["precision"]  # a run saved before the setting existed
-    torch.save(state, tmp_path / "ck" / TRAINING_STATE_FILE)
+    state = torch.load(cfg.out / TRAINING_STATE_FILE, weights_only=True)
+    del state["settings"][setting]
+    torch.save(state, cfg.out / TRAINING_STATE_FILE)
+
+
+def test_precision_is_a_setting_old_runs_resume_as_fp32(wrist_dataset: Path, tmp_path: Path) -> None:
+    run_saved_before("precision", config(tmp_path / "ck", str(wrist_dataset), steps=2, precision="fp32"))
     resumed = config(tmp_path / "ck", str(wrist_dataset), steps=3, precision="fp32")
     assert train(resumed, *load_mixture(resumed)).start_step == 2
     with pytest.raises(SettingsMismatch, match="precision"):
@@ -326,11 +330,7 @@ def test_configuration_table() -> None:
 
 
 def test_activation_is_a_setting_old_runs_and_checkpoints_are_gelu(wrist_dataset: Path, tmp_path: Path) -> None:
-    cfg = config(tmp_path / "ck", str(wrist_dataset), steps=2, activation="gelu")
-    train(cfg, *load_mixture(cfg))
-    state = torch.load(tmp_path / "ck" / TRAINING_STATE_FILE, weights_only=True)
-    del state["settings"]["activation"]  # a run saved before the setting existed
-    torch.save(state, tmp_path / "ck" / TRAINING_STATE_FILE)
+    run_saved_before("activation", config(tmp_path / "ck", str(wrist_dataset), steps=2, activation="gelu"))
     with pytest.raises(SettingsMismatch, match="activation = 'gelu', not 'relu'"):
         relu = config(tmp_path / "ck", str(wrist_dataset), steps=3)
         train(relu, *load_mixture(relu))
