@@ -12,18 +12,22 @@ path runs in its own child process with ``PYTHONPATH`` set to a source tree, so 
 * ``before_default``: the before tree's ``handprior train`` defaults (its precision, one worker per core);
 * ``after_default``: this tree's defaults — what ``handprior train --dataset D:W`` runs now;
 * ``after_bf16``: this tree, two single-threaded workers, bfloat16 autocast (``--threads 2 --precision bf16``);
-* with ``--components``, also ``after_fp32`` (this tree, two workers, float32) and ``after_bf16_1_worker`` (this
-  tree, one worker, bf16), to attribute the gain.
+* with ``--compare NAME=SRC`` (repeatable), also ``NAME_default``: another tree's defaults (e.g. an
+  intermediate version, to show which change gained what);
+* with ``--components``, also ``after_fp32`` (this tree, two workers, float32), ``after_bf16_1_worker`` (this
+  tree, one worker, bf16) and ``after_1_worker_2_threads`` (this tree, one worker, two intra-op torch threads), to
+  attribute the gain.
 
 The dataset is decoded once by this process and handed to the children as arrays (so decoding is not timed).
 Each child first trains ``--warmup`` steps (oneDNN builds its kernels on first use), then the timed run. Paths
 are interleaved in ``--rounds`` rounds so that load from other processes hits them alike; the JSON gives per path
-the median samples/s over rounds (wall clock of the optimization, and per CPU-second of the child), each round's
+the median samples/s over rounds (wall clock of the steady state — from the end of the first timed step to the
+end of the last —, of the whole timed call including worker start-up, and per CPU-second of the child), each round's
 mean loss over the last steps (same batches, so the paths' losses should agree up to bf16 rounding), the ratios
 to ``before_1_thread`` computed within each round, and the load average before and after.
 
-Usage: ``python benchmarks/train_throughput.py [--dataset DIR] [--before SRC] [--steps 20] [--rounds 3]
-[--components]`` (without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras;
+Usage: ``python benchmarks/train_throughput.py [--dataset DIR] [--before SRC] [--compare NAME=SRC] [--steps 20]
+[--rounds 3] [--components]`` (without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras;
 without ``--before``: this tree plays both parts).
 """
 
@@ -32,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -53,7 +58,11 @@ PATHS = {  # name: (tree, torch intra-op threads, workers, precision)
     "after_default": ("after", 1, DEFAULT, DEFAULT),
     "after_bf16": ("after", 1, 2, "bf16"),
 }
-COMPONENTS = {"after_fp32": ("after", 1, 2, "fp32"), "after_bf16_1_worker": ("after", 1, 1, "bf16")}
+COMPONENTS = {
+    "after_fp32": ("after", 1, 2, "fp32"),
+    "after_bf16_1_worker": ("after", 1, 1, "bf16"),
+    "after_1_worker_2_threads": ("after", 2, 1, DEFAULT),
+}
 
 
 def random_arrays(episodes: int = 60, length: int = 120, size: int = 64) -> dict[str, np.ndarray]:
@@ -74,6 +83,11 @@ def decoded_arrays(dataset: Path) -> dict[str, np.ndarray]:
     data = load_dataset(DatasetEntry(dataset, "W", True), 64)
     arrays = {"states": data.states, "actions": data.actions, "episode_starts": data.episode_starts}
     return arrays | {f"image_{c}": v for c, v in data.images.items()}
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the training worker processes)."""
+    return sum(u.ru_utime + u.ru_stime for u in map(resource.getrusage, (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)))
 
 
 def child(spec: dict) -> dict:
@@ -101,13 +115,18 @@ def child(spec: dict) -> dict:
     config = replace(config, **settings)
     with tempfile.TemporaryDirectory() as out:
         train(replace(config, out=Path(out) / "warmup", steps=spec["warmup"]), data, mixture)
-        cpu = time.process_time()
-        result = train(replace(config, out=Path(out) / "timed"), data, mixture)
-        cpu = time.process_time() - cpu
+        finished: list[float] = []
+        cpu = cpu_seconds()
+        result = train(replace(config, out=Path(out) / "timed"), data, mixture,
+                       on_step=lambda step, loss: finished.append(time.perf_counter()))
+        cpu = cpu_seconds() - cpu
     samples = result.steps * spec["batch_size"]
     return {
         "workers": getattr(config, "workers", 1), "precision": getattr(config, "precision", "fp32"),
-        "samples_per_s": samples / result.seconds, "samples_per_cpu_s": samples / cpu, "loss": result.final_loss,
+        # steady state: from the end of the first timed step to the end of the last (a worker process's start-up
+        # and its first step's kernel builds are a fixed cost of a few seconds per run, not a rate)
+        "samples_per_s": (len(finished) - 1) * spec["batch_size"] / (finished[-1] - finished[0]),
+        "run_samples_per_s": samples / result.seconds, "samples_per_cpu_s": samples / cpu, "loss": result.final_loss,
     }
 
 
@@ -130,6 +149,7 @@ def summary(paths: dict, rounds: list[dict], trees: dict[str, Path]) -> dict:
                 "tree": str(trees[p[0]]), "torch_threads": p[1],
                 "workers": rounds[0][name]["workers"], "precision": rounds[0][name]["precision"],
                 "samples_per_s": statistics.median(r[name]["samples_per_s"] for r in rounds),
+                "run_samples_per_s": statistics.median(r[name].get("run_samples_per_s", 0.0) for r in rounds),
                 "samples_per_cpu_s": statistics.median(r[name]["samples_per_cpu_s"] for r in rounds),
                 "per_round_samples_per_s": [round(r[name]["samples_per_s"], 1) for r in rounds],
                 "per_round_final_loss": [round(r[name]["loss"], 4) for r in rounds],
@@ -155,6 +175,8 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=3, help="untimed steps each child runs first")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--compare", action="append", default=[], metavar="NAME=SRC",
+                        help="also time another source tree's defaults as path NAME_default (repeatable)")
     parser.add_argument("--components", action="store_true", help="also time after_fp32 and after_bf16_1_worker")
     parser.add_argument("--skip", default="", help="comma-separated paths not to time (before_1_thread is the reference)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
@@ -163,10 +185,18 @@ def main() -> None:
         print(json.dumps(child(json.loads(args.child))))
         return
     trees = {"before": args.before.resolve(), "after": THIS_TREE}
+    compared = {}
+    for item in args.compare:
+        name, _, tree = item.partition("=")
+        if not name or not tree or name in trees:
+            parser.error(f"--compare {item!r}: use NAME=SRC with a new NAME")
+        trees[name] = Path(tree).resolve()
+        compared[f"{name}_default"] = (name, 1, DEFAULT, DEFAULT)
     skipped = set(filter(None, args.skip.split(",")))
     if skipped - set(PATHS) - set(COMPONENTS) or "before_1_thread" in skipped:
         parser.error(f"--skip {args.skip}: name paths of {', '.join(PATHS)}, {', '.join(COMPONENTS)} but the reference")
-    paths = {k: v for k, v in {**PATHS, **(COMPONENTS if args.components else {})}.items() if k not in skipped}
+    every = {**PATHS, **compared, **(COMPONENTS if args.components else {})}
+    paths = {k: v for k, v in every.items() if k not in skipped}
     load_before, began = os.getloadavg(), time.time()
     rounds = []
     with tempfile.TemporaryDirectory() as scratch:

@@ -1,13 +1,19 @@
-"""One optimizer step's gradient, computed by single-threaded workers on shards of the batch.
+"""One optimizer step's gradient, computed by single-threaded worker processes on shards of the batch.
 
 Why not torch's intra-op threads: the model's ops are small (a 64 px CNN per camera; the largest activation of a
 batch of 64 is 8 MB), so with two intra-op threads every one of the ~1,000 kernels of a step is split in two and
 joined again, and each join waits for the slower thread — on a machine whose two cores are shared with other
-processes that thread is often descheduled, and two threads ran at a fraction of one thread's speed. Here each
-worker runs whole forward/backward passes on its own shard with one torch thread, on its own replica of the
-model; the workers meet once per step, when the main thread adds their gradients (in a fixed order, so a run is
-deterministic) into the model the optimizer updates. Every op of the model is per sample except the weight
-gradients' sums, so sharding changes the result only by float rounding.
+processes that thread is often descheduled, and two threads ran at a fraction of one thread's speed.
+
+Why processes, not threads: worker threads, each running whole forward/backward passes on its own shard, reached
+1.6× one worker on two cores, while two independent training processes reached 1.9–2.0× — the threads contend
+for the interpreter lock that autograd's Python side takes ~1,000 times a step. So worker 0 is the calling process
+(it computes on ``model`` itself) and every other worker is a spawned process with one torch thread and its own
+replica of the model. The replicas' weights and each worker's gradient live in shared memory: before a step the
+main process copies the weights into the shared buffer and sends each worker its shard (≈ 1 MB of uint8 images)
+through a pipe; after it, it adds the workers' gradients to the model's in worker order, so a run is
+deterministic. Every op of the model is per sample except the weight gradients' sums, so sharding changes the
+result only by float rounding.
 
 Precision: ``bf16`` runs the forward pass under CPU autocast (bfloat16 matmuls and convolutions, on oneDNN's
 AMX / AVX-512-BF16 kernels where the CPU has them; weights, optimizer state and the loss stay float32);
@@ -16,20 +22,24 @@ AMX / AVX-512-BF16 kernels where the CPU has them; weights, optimizer state and 
 
 from __future__ import annotations
 
-import copy
-from concurrent.futures import ThreadPoolExecutor
+import ctypes
+import ctypes.util
+import traceback
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 import torch
+import torch.multiprocessing as mp
 import torch.nn.functional as F
 
-from handprior.policies.builtin import BuiltinModel
+from handprior.policies.builtin import BuiltinConfig, BuiltinModel
 from handprior.training.data import Batch
 
 Precision = Literal["fp32", "bf16"]
 PRECISIONS: tuple[Precision, ...] = ("fp32", "bf16")
+WORKER_POLL_S = 1.0
+"""How often the main process checks that a worker it waits for is still alive, seconds."""
 
 
 def bf16_is_fast() -> bool:
@@ -51,19 +61,138 @@ def default_precision() -> Precision:
     return "bf16" if bf16_is_fast() else "fp32"
 
 
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3  # glibc's mallopt parameters (malloc.h)
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc keep freed memory in this process instead of returning it to the OS.
+
+    A training step allocates and frees ~20 MB of activations and gradients in blocks of 0.1–8 MB. By default glibc
+    serves such blocks with ``mmap`` and unmaps them when freed (or trims the heap top), so every step faults the
+    same memory in again — ~4,000 page faults a step, measured at 456 against 545 samples/s for the two-worker W
+    step. Returns whether the settings were applied (``False`` off glibc).
+    """
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    return all(mallopt(option, value) == 1 for option, value in (
+        (_M_MMAP_THRESHOLD, 32 << 20), (_M_TRIM_THRESHOLD, 1 << 30), (_M_TOP_PAD, 64 << 20)))
+
+
 def shard_bounds(batch_size: int, workers: int) -> list[tuple[int, int]]:
     """Contiguous [start, end) rows per worker, sizes differing by at most one; empty shards are dropped."""
     edges = np.linspace(0, batch_size, min(workers, batch_size) + 1).round().astype(int)
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
+def shard_loss(model: BuiltinModel, batch: Batch, elements: int, precision: Precision) -> float:
+    """Back-propagate the shard's share of the batch loss (its L1 sum / the batch's ``elements``) into
+    ``model``'s gradients (replacing them); returns that share."""
+    model.zero_grad(set_to_none=True)
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+        prediction = model(batch.images, batch.state, batch.task).chunk
+    loss = F.l1_loss(prediction.float(), batch.target, reduction="sum") / elements
+    loss.backward()
+    return loss.item()
+
+
+def _flat_views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tensor]:
+    views, offset = [], 0
+    for tensor in like:
+        views.append(flat[offset:offset + tensor.numel()].view_as(tensor))
+        offset += tensor.numel()
+    return views
+
+
+def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.Tensor, precision: Precision) -> None:
+    """A worker process: build the replica on the shared ``weights``, then answer shards until ``None`` comes."""
+    torch.set_num_threads(1)
+    keep_freed_memory()
+    replica = BuiltinModel(config).train()
+    params = list(replica.parameters())
+    for param, view in zip(params, _flat_views(weights, params)):
+        param.data = view
+    gradients = _flat_views(gradient, params)
+    while (message := conn.recv()) is not None:
+        images, state, target, task, elements = message
+        try:
+            batch = Batch({c: torch.from_numpy(x) for c, x in images.items()}, torch.from_numpy(state),
+                          torch.from_numpy(target), None if task is None else torch.from_numpy(task))
+            loss = shard_loss(replica, batch, elements, precision)
+            has_grad = []
+            for param, view in zip(params, gradients):
+                has_grad.append(param.grad is not None)
+                view.copy_(param.grad) if param.grad is not None else view.zero_()
+            conn.send(("ok", loss, has_grad))
+        except Exception:
+            conn.send(("error", traceback.format_exc(), None))
+
+
+class _WorkerProcess:
+    """One spawned gradient worker and its shared weight and gradient buffers."""
+
+    def __init__(self, model: BuiltinModel, precision: Precision, index: int) -> None:
+        self.index = index
+        numel = sum(p.numel() for p in model.parameters())
+        self.weights = torch.zeros(numel).share_memory_()
+        self.gradient = torch.zeros(numel).share_memory_()
+        self._gradients = _flat_views(self.gradient, list(model.parameters()))
+        context = mp.get_context("spawn")
+        self._conn, child = context.Pipe()
+        self.process = context.Process(target=_serve, args=(child, model.config, self.weights, self.gradient,
+                                                            precision), name=f"handprior-train-worker-{index}",
+                                       daemon=True)
+        self.process.start()
+        child.close()
+
+    def submit(self, params: list[torch.Tensor], shard: Batch, elements: int) -> None:
+        torch.cat([p.detach().reshape(-1) for p in params], out=self.weights)
+        task = None if shard.task is None else shard.task.numpy()
+        self._conn.send(({c: x.numpy() for c, x in shard.images.items()}, shard.state.numpy(),
+                         shard.target.numpy(), task, elements))
+
+    def add_gradient_to(self, params: list[torch.Tensor]) -> float:
+        """Wait for the worker's shard; add its gradient to ``params``' and return its loss share."""
+        while not self._conn.poll(WORKER_POLL_S):
+            if not self.process.is_alive():
+                raise RuntimeError(f"training worker {self.index} died (exit code {self.process.exitcode}); "
+                                   "run the same command again to resume from the last checkpoint")
+        status, value, has_grad = self._conn.recv()
+        if status != "ok":
+            raise RuntimeError(f"training worker {self.index} failed:\n{value}")
+        with torch.no_grad():
+            for param, mine, used in zip(params, self._gradients, has_grad):
+                if not used:
+                    continue
+                if param.grad is None:
+                    param.grad = mine.clone()
+                else:
+                    param.grad.add_(mine)
+        return value
+
+    def close(self) -> None:
+        if self.process.is_alive():
+            try:
+                self._conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            self.process.join(timeout=10)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self._conn.close()
+
+
 class ShardedStep:
     """Computes the L1 loss of a batch and leaves its gradient in ``model``'s ``.grad`` (ready for the optimizer).
 
     Args:
-        model: the trained model (worker 0 computes on it directly; the others on replicas synchronized with it
-            before every step).
-        workers: number of shards / threads (1: the whole batch on the calling thread).
+        model: the trained model (worker 0, the calling process, computes on it directly; the others on replicas
+            that get its weights before every step).
+        workers: number of shards (1: the whole batch in the calling process; more: ``workers − 1`` processes
+            are started here and stopped by :meth:`close`).
         precision: ``fp32`` or ``bf16`` (see the module docstring).
     """
 
@@ -75,14 +204,21 @@ class ShardedStep:
         self.model = model
         self.workers = int(workers)
         self.precision = precision
-        self._replicas = [model] + [copy.deepcopy(model) for _ in range(self.workers - 1)]
-        self._pool = ThreadPoolExecutor(self.workers - 1) if self.workers > 1 else None
+        self._params = list(model.parameters())
+        keep_freed_memory()
+        self._processes: list[_WorkerProcess] = []
+        try:
+            self._processes = [_WorkerProcess(model, precision, i) for i in range(1, self.workers)]
+        except BaseException:
+            self.close()
+            raise
         if self.workers > 1:
             torch.set_num_threads(1)
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
+        for worker in self._processes:
+            worker.close()
+        self._processes = []
 
     def __enter__(self) -> ShardedStep:
         return self
@@ -92,47 +228,12 @@ class ShardedStep:
 
     def __call__(self, batch: Batch) -> float:
         """Loss of ``batch`` (the mean over every sample, joint and chunk row); gradients in ``model``."""
-        bounds = shard_bounds(len(batch.state), self.workers)
+        own, *others = shard_bounds(len(batch.state), self.workers)
         elements = batch.target.numel()
-        self._synchronize()
-        jobs = [
-            (replica, batch.rows(slice(a, b)), elements) for replica, (a, b) in zip(self._replicas, bounds)
-        ]
-        if self._pool is None or len(jobs) == 1:
-            losses = [self._backward(*job) for job in jobs]
-        else:
-            futures = [self._pool.submit(self._backward, *job) for job in jobs[1:]]
-            losses = [self._backward(*jobs[0])] + [f.result() for f in futures]
-        self._gather(len(jobs))
-        return float(sum(losses))
-
-    def _backward(self, replica: BuiltinModel, batch: Batch, elements: int) -> float:
-        """The shard's share of the batch loss (its L1 sum / the batch's element count), back-propagated."""
-        if self.workers > 1 and torch.get_num_threads() != 1:  # a new thread may start with torch's default
-            torch.set_num_threads(1)
-        replica.zero_grad(set_to_none=True)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.precision == "bf16"):
-            prediction = replica(batch.images, batch.state, batch.task).chunk
-        loss = F.l1_loss(prediction.float(), batch.target, reduction="sum") / elements
-        loss.backward()
-        return loss.item()
-
-    @torch.no_grad()
-    def _synchronize(self) -> None:
-        params = list(self.model.parameters())
-        for replica in self._replicas[1:]:
-            for mine, main in zip(replica.parameters(), params):
-                mine.copy_(main)
-
-    @torch.no_grad()
-    def _gather(self, used: int) -> None:
-        """Add the other workers' gradients to the model's, in worker order."""
-        params = list(self.model.parameters())
-        for replica in self._replicas[1:used]:
-            for main, mine in zip(params, replica.parameters()):
-                if mine.grad is None:
-                    continue
-                if main.grad is None:
-                    main.grad = mine.grad.clone()
-                else:
-                    main.grad.add_(mine.grad)
+        used = self._processes[:len(others)]
+        for worker, (a, b) in zip(used, others):
+            worker.submit(self._params, batch.rows(slice(a, b)), elements)
+        loss = shard_loss(self.model, batch.rows(slice(*own)), elements, self.precision)
+        for worker in used:
+            loss += worker.add_gradient_to(self._params)
+        return float(loss)
