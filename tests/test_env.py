@@ -387,3 +387,32 @@ def test_camera_images_equal_mujoco_renderers():
     finally:
         reference.close()
         env.close()
+
+
+def test_an_episode_renders_only_the_cameras_its_policy_reads() -> None:
+    """The scripted expert declares no cameras, so nothing renders; a copy that declares none of its own gets every
+    camera of the run; both episodes are the same step for step, because rendering does not touch the physics."""
+    from handprior.evaluation.grid import EpisodeTask
+    from handprior.evaluation.rollout import RolloutSettings, rendered_cameras, run_episode
+    from handprior.sim.expert import ScriptedExpert
+
+    class Undeclared(ScriptedExpert):
+        cameras = None  # as a policy without the attribute
+
+    settings = RolloutSettings(image_size=(32, 32), max_steps=40)
+    env = PickAppleEnv(cameras=settings.cameras, image_size=(32, 32), render_every=settings.steps_per_query)
+    drawn: list[tuple[str, ...]] = []
+    render = env._render
+    env._render = lambda cameras: drawn.append(tuple(cameras)) or render(cameras)
+    task = EpisodeTask("scripted", "default", tuple(DEFAULT_POSE), "left", "none", 0, 5)
+    results = {}
+    for policy in (ScriptedExpert(), Undeclared()):
+        drawn.clear()
+        results[type(policy).__name__] = (run_episode(task, policy, env, settings), list(drawn))
+    (quiet, quiet_renders), (full, full_renders) = results["ScriptedExpert"], results["Undeclared"]
+    assert quiet_renders == [] and full_renders and set(full_renders) == {CAMERAS}
+    np.testing.assert_array_equal(quiet.steps["q"], full.steps["q"])
+    assert rendered_cameras(ScriptedExpert(), CAMERAS, recording=True) == CAMERAS
+    assert rendered_cameras(type("H", (), {"cameras": ("cam_high",)})(), CAMERAS, recording=False) == ("cam_high",)
+    with pytest.raises(ValueError, match="renders only"):
+        PickAppleEnv(cameras=("cam_high",), image_size=(32, 32)).reset(options={"cameras": ["cam_left_wrist"]})

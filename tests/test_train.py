@@ -246,6 +246,20 @@ def test_two_workers_give_the_one_worker_gradient(wrist_dataset: Path, high_data
     assert shard_bounds(10, 2) == [(0, 5), (5, 10)] and shard_bounds(3, 4) == [(0, 1), (1, 2), (2, 3)]
 
 
+def test_a_dead_gradient_worker_stops_the_step_naming_it(wrist_dataset: Path) -> None:
+    cfg = config(Path("unused"), str(wrist_dataset))
+    datasets, _ = load_mixture(cfg)
+    maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.chunk, fit_normalization(datasets), IMAGE, 2)
+    batch = maker.make(np.array([[0, 0, t] for t in range(6)]), np.random.default_rng(0))
+    with ShardedStep(BuiltinModel(cfg.model_config()), 2, "fp32") as step:
+        step(batch)
+        worker = step._processes[0].process
+        worker.kill()
+        worker.join()
+        with pytest.raises(RuntimeError, match=r"training worker 1 died \(exit code -9\).*resume"):
+            step(batch)
+
+
 def run_saved_before(setting: str, cfg: TrainConfig) -> None:
     """Train ``cfg`` and remove ``setting`` from its saved state, as a run saved before the setting existed."""
     train(cfg, *load_mixture(cfg))

@@ -27,7 +27,7 @@ from pathlib import Path
 
 PACKAGE = "handprior"
 
-FOUNDATION = ("vocabulary", "fileio", "threads", "menagerie", "embodiment")
+FOUNDATION = ("vocabulary", "fileio", "threads", "memory", "menagerie", "embodiment")
 """Bottom-of-the-graph modules; every part may import them (they import only each other, see below)."""
 
 MAY_IMPORT: dict[str, tuple[str, ...]] = {
@@ -35,6 +35,7 @@ MAY_IMPORT: dict[str, tuple[str, ...]] = {
     "vocabulary": (),
     "fileio": (),
     "threads": (),
+    "memory": (),
     "menagerie": (),
     "embodiment": ("vocabulary", "menagerie"),
     "metrics": FOUNDATION,

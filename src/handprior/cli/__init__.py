@@ -27,5 +27,8 @@ def _register() -> None:
 
 
 def main() -> None:
+    from handprior.memory import configure_process_memory
+
+    configure_process_memory()
     _register()
     app()

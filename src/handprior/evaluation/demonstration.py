@@ -39,6 +39,7 @@ from handprior.embodiment import DOF, group_slice
 from handprior.evaluation.backends import WorkerProgram
 from handprior.evaluation.grid import DemonstrationTask, demonstration_seed
 from handprior.sim.tasks import TARGET_TASK
+from handprior.memory import configure_process_memory
 from handprior.threads import make_single_threaded
 from handprior.vocabulary import SIDES
 
@@ -172,6 +173,7 @@ def close() -> None:
 def serve(connection, deadline, context: DemonstrationContext, single_threaded: bool = True) -> None:
     """A pool worker's main loop (the pool's protocol: a task in, ``(task, result)`` out, ``None`` ends; one task
     at a time). The expert answers at once, so no query deadline is ever announced in ``deadline``."""
+    configure_process_memory()
     if single_threaded:
         make_single_threaded(torch_too=False)  # before the recorder imports mujoco
     _recorder_for(context)  # built before the first task arrives

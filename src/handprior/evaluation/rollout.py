@@ -262,9 +262,10 @@ class Episode:
 
         try:
             try:
-                self._obs, reset_info = self.env.reset(
-                    seed=task.seed, options={"pose": list(task.pose_values), "apple_location": task.apple_location}
-                )
+                self._obs, reset_info = self.env.reset(seed=task.seed, options={
+                    "pose": list(task.pose_values), "apple_location": task.apple_location,
+                    "cameras": rendered_cameras(policy, settings.cameras, recorder is not None),
+                })
                 self.apple_start = [float(x) for x in reset_info["apple_position"]]
             except InfeasiblePoseError as exc:
                 raise _EpisodeFault("infeasible_pose", str(exc)) from None
@@ -348,6 +349,15 @@ def step_episodes(episodes: Sequence[Episode], settings: RolloutSettings, announ
         share = (time.perf_counter() - tick) / len(group)
         for episode, observation, outcome in zip(group, observations, outcomes):
             episode.advance(observation, outcome, share)
+
+
+def rendered_cameras(policy, cameras: tuple[str, ...], recording: bool) -> tuple[str, ...]:
+    """The run's ``cameras`` the episode renders: those the policy declares it reads (its ``cameras``), all of them
+    for a policy that declares none or when the episode may be recorded (its video shows every camera)."""
+    wanted = getattr(policy, "cameras", None)
+    if recording or wanted is None:
+        return cameras
+    return tuple(c for c in cameras if c in wanted)
 
 
 def run_episode(

@@ -26,6 +26,7 @@ from handprior.evaluation.rollout import (
 )
 from handprior.evaluation.videos import EpisodeObserver, Recording
 from handprior.policies.registry import PolicySpec
+from handprior.memory import configure_process_memory
 from handprior.threads import make_single_threaded
 
 
@@ -65,6 +66,7 @@ class _Running:
 def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
     """Process-pool initializer: remember the context; the envs and policies are built on first use."""
     global _context
+    configure_process_memory()
     if single_threaded:
         make_single_threaded()
     if _context != context:

@@ -8,6 +8,9 @@ A policy sees an observation in LeRobot's gym convention::
 
 and returns an action chunk: a float array of shape ``(k, 28)`` of *absolute* joint position targets
 (radians). The runner executes the first ``steps_per_query`` rows, then queries again.
+
+A policy may declare ``cameras``, a tuple of the camera names it reads (``()`` for one that reads none, like the
+scripted expert); the runner then renders only those of the run's cameras. Without it, every camera is rendered.
 """
 
 from __future__ import annotations

@@ -15,7 +15,9 @@ k-th step after it (a runner that queries its policy every k steps renders only 
 
 ``reset(seed=..., options={"pose": 28 floats or a pose name, "apple_location": "left"|"center"|"right"})``
 puts the robot exactly at the pose (qpos and position targets; a short settle) and reports
-``info["pose_error"]`` (max |q − pose|, radians). An infeasible pose raises
+``info["pose_error"]`` (max |q − pose|, radians). ``options["cameras"]`` (a subset of ``cameras``) renders only
+those cameras until the next reset — a policy that reads one camera need not pay for three (a 64 px camera is
+≈ 3.5 ms of llvmpipe rendering, more than a control step's physics); every camera renders the same image either way. An infeasible pose raises
 :class:`~handprior.sim.feasibility.InfeasiblePoseError` naming the joint or the bodies.
 
 ``info`` after each step: ``is_success``, ``stage``, ``apple_contact`` per hand; when the episode ends
@@ -97,6 +99,7 @@ class PickAppleEnv(gym.Env):
         self.embodiment = embodiment_from_model(self.model)
         self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
         self._renderer: CameraRenderer | None = None
+        self._rendered = self.cameras
 
         h, w = self.image_size
         self.action_space = gym.spaces.Box(self.embodiment.lower, self.embodiment.upper, dtype=np.float64)
@@ -128,6 +131,9 @@ class PickAppleEnv(gym.Env):
                 f"task {self.task_definition.name} starts only at {', '.join(self.task_definition.locations)}, "
                 f"not at apple_location {location!r}"
             )
+        rendered = tuple(options.get("cameras", self.cameras))
+        if any(c not in self.cameras for c in rendered):
+            raise ValueError(f"cameras {list(rendered)}: this env renders only {list(self.cameras)}")
         pose = self.resolve_pose(options.get("pose", "default"))
         problems = pose_problems(self.model, self.index, pose, location, self.embodiment, self.task_definition)
         if problems:
@@ -135,6 +141,7 @@ class PickAppleEnv(gym.Env):
 
         self.apple_location = location
         self.pose = pose
+        self._rendered = rendered
         apple = self.task_definition.object_position(location, self.np_random, self.apple_jitter)
         mujoco.mj_resetData(self.model, self.data)
         self._place(pose, apple)
@@ -236,7 +243,7 @@ class PickAppleEnv(gym.Env):
         self.move_apple(apple)
 
     def _observation(self, render: bool) -> dict:
-        pixels = self._render(self.cameras) if render and self.cameras else {}
+        pixels = self._render(self._rendered) if render and self._rendered else {}
         return {
             "agent_pos": self.data.qpos[self.index.qpos].astype(np.float32),
             "pixels": pixels,

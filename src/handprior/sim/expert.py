@@ -157,6 +157,8 @@ class ScriptedExpert:
     """
 
     name = "scripted"
+    cameras: tuple[str, ...] = ()
+    """It plans from the privileged apple position and the joint state: nothing needs rendering for it."""
 
     # What an auxiliary task (handprior.sim.tasks) changes; these defaults are PickApple's.
     phases: tuple[str, ...] = PHASES

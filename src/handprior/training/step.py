@@ -22,8 +22,6 @@ AMX / AVX-512-BF16 kernels where the CPU has them; weights, optimizer state and 
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import traceback
 from pathlib import Path
 from typing import Literal
@@ -33,6 +31,7 @@ import torch
 import torch.multiprocessing as mp
 import torch.nn.functional as F
 
+from handprior.memory import configure_process_memory
 from handprior.policies.builtin import BuiltinConfig, BuiltinModel
 from handprior.training.data import Batch
 
@@ -59,26 +58,6 @@ def default_precision() -> Precision:
     (and ReLU CNNs) reached 154/160 closed-loop successes on pose01–08 × L/R (96.2 %, Wilson [92.1, 98.3]) against
     the fp32 recipe's 151/160 (94.4 % [89.7, 97.0]), at about 1.24× the samples per CPU-second."""
     return "bf16" if bf16_is_fast() else "fp32"
-
-
-_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3  # glibc's mallopt parameters (malloc.h)
-
-
-def keep_freed_memory() -> bool:
-    """Make glibc's malloc keep freed memory in this process instead of returning it to the OS.
-
-    A training step allocates and frees ~20 MB of activations and gradients in blocks of 0.1–8 MB. By default glibc
-    serves such blocks with ``mmap`` and unmaps them when freed (or trims the heap top), so every step faults the
-    same memory in again — ~4,000 page faults a step, measured at 456 against 545 samples/s for the two-worker W
-    step. Returns whether the settings were applied (``False`` off glibc).
-    """
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
-        return False
-    return all(mallopt(option, value) == 1 for option, value in (
-        (_M_MMAP_THRESHOLD, 32 << 20), (_M_TRIM_THRESHOLD, 1 << 30), (_M_TOP_PAD, 64 << 20)))
 
 
 def shard_bounds(batch_size: int, workers: int) -> list[tuple[int, int]]:
@@ -109,7 +88,7 @@ def _flat_views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tens
 def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.Tensor, precision: Precision) -> None:
     """A worker process: build the replica on the shared ``weights``, then answer shards until ``None`` comes."""
     torch.set_num_threads(1)
-    keep_freed_memory()
+    configure_process_memory()
     replica = BuiltinModel(config).train()
     params = list(replica.parameters())
     for param, view in zip(params, _flat_views(weights, params)):
@@ -150,15 +129,17 @@ class _WorkerProcess:
     def submit(self, params: list[torch.Tensor], shard: Batch, elements: int) -> None:
         torch.cat([p.detach().reshape(-1) for p in params], out=self.weights)
         task = None if shard.task is None else shard.task.numpy()
-        self._conn.send(({c: x.numpy() for c, x in shard.images.items()}, shard.state.numpy(),
-                         shard.target.numpy(), task, elements))
+        try:
+            self._conn.send(({c: x.numpy() for c, x in shard.images.items()}, shard.state.numpy(),
+                             shard.target.numpy(), task, elements))
+        except (BrokenPipeError, ConnectionResetError):
+            self._died()
 
     def add_gradient_to(self, params: list[torch.Tensor]) -> float:
         """Wait for the worker's shard; add its gradient to ``params``' and return its loss share."""
         while not self._conn.poll(WORKER_POLL_S):
             if not self.process.is_alive():
-                raise RuntimeError(f"training worker {self.index} died (exit code {self.process.exitcode}); "
-                                   "run the same command again to resume from the last checkpoint")
+                self._died()
         status, value, has_grad = self._conn.recv()
         if status != "ok":
             raise RuntimeError(f"training worker {self.index} failed:\n{value}")
@@ -171,6 +152,11 @@ class _WorkerProcess:
                 else:
                     param.grad.add_(mine)
         return value
+
+    def _died(self) -> None:
+        self.process.join(timeout=WORKER_POLL_S)
+        raise RuntimeError(f"training worker {self.index} died (exit code {self.process.exitcode}); run the same "
+                           "command again to resume from the last checkpoint")
 
     def close(self) -> None:
         if self.process.is_alive():
@@ -205,7 +191,7 @@ class ShardedStep:
         self.workers = int(workers)
         self.precision = precision
         self._params = list(model.parameters())
-        keep_freed_memory()
+        configure_process_memory()  # the worker processes inherit it
         self._processes: list[_WorkerProcess] = []
         try:
             self._processes = [_WorkerProcess(model, precision, i) for i in range(1, self.workers)]
