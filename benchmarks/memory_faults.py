@@ -6,12 +6,13 @@ Two measurements, each in a fresh interpreter per setting (the settings are proc
 * ``first_touch``: allocate one ``--megabytes`` uint8 NumPy array and fill it (what decoding a training dataset's
   camera does) — with NumPy's default (transparent huge pages requested for arrays of 4 MB or more) and with
   :func:`handprior.memory.configure_process_memory`;
-* ``step_churn``: allocate, fill and free the blocks of one training step (``--blocks`` of 0.1–8 MB, ≈ 20 MB)
-  ``--steps`` times — glibc's default (large blocks mapped and unmapped each time) against the configured one.
+* ``training_steps``: ``--steps`` bf16 forward/backward/AdamW steps of the recipe's W model on a batch of 32, one
+  thread (each step allocates and frees ≈ 20 MB in blocks of 0.1–8 MB) — glibc's default (blocks mapped and
+  unmapped again, the heap top trimmed) against the configured one.
 
 Prints JSON: seconds per round and median per setting, and the ratio default / configured.
 
-Usage: ``python benchmarks/memory_faults.py [--megabytes 512] [--steps 200] [--rounds 3]``
+Usage: ``python benchmarks/memory_faults.py [--megabytes 512] [--steps 40] [--rounds 3]``
 """
 
 from __future__ import annotations
@@ -34,16 +35,32 @@ def first_touch(megabytes: int) -> float:
     return time.perf_counter() - began
 
 
-def step_churn(steps: int) -> float:
-    import numpy as np
+def training_steps(steps: int) -> float:
+    """``steps`` forward/backward/AdamW steps of the recipe's W model on a random batch of 32 (one thread)."""
+    import torch
+    import torch.nn.functional as F
 
-    sizes = [int(s * (1 << 20)) for s in (8, 4, 4, 2, 1, 0.5, 0.25, 0.1)]  # ≈ 20 MB, like a W training step
+    from handprior.policies.builtin import BuiltinConfig, BuiltinModel
+    from handprior.vocabulary import CAMERAS
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    model = BuiltinModel(BuiltinConfig(cameras=CAMERAS, image_size=64))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4, fused=True)
+    images = {c: torch.randint(0, 256, (32, 64, 64, 3), dtype=torch.uint8) for c in CAMERAS}
+    state, target = torch.randn(32, 28), torch.randn(32, 16, 28)
+
+    def step() -> None:
+        model.zero_grad(set_to_none=True)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            loss = F.l1_loss(model(images, state).chunk.float(), target)
+        loss.backward()
+        optimizer.step()
+
+    step()  # oneDNN builds its kernels on first use
     began = time.perf_counter()
     for _ in range(steps):
-        blocks = [np.empty(size, dtype=np.uint8) for size in sizes]
-        for block in blocks:
-            block[::4096] = 1  # touch every page
-        del blocks
+        step()
     return time.perf_counter() - began
 
 
@@ -52,7 +69,7 @@ def child(kind: str, configured: bool, amount: int) -> float:
         from handprior.memory import configure_process_memory
 
         configure_process_memory()
-    return first_touch(amount) if kind == "first_touch" else step_churn(amount)
+    return first_touch(amount) if kind == "first_touch" else training_steps(amount)
 
 
 def run(kind: str, configured: bool, amount: int) -> float:
@@ -66,7 +83,7 @@ def run(kind: str, configured: bool, amount: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--megabytes", type=int, default=512)
-    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--steps", type=int, default=40)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -77,7 +94,7 @@ def main() -> None:
     load_before = os.getloadavg()
     result: dict = {"megabytes": args.megabytes, "steps": args.steps, "rounds": args.rounds,
                     "load_average_before": load_before}
-    for kind, amount in (("first_touch", args.megabytes), ("step_churn", args.steps)):
+    for kind, amount in (("first_touch", args.megabytes), ("training_steps", args.steps)):
         seconds: dict[str, list[float]] = {"default": [], "configured": []}
         for _ in range(args.rounds):
             for setting in seconds:

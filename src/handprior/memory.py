@@ -2,13 +2,15 @@
 
 Two measured costs on the reference machine (a 2-core VM; ``benchmarks/memory_faults.py``):
 
-* **First touch of a transparent huge page is slow.** NumPy asks the kernel for huge pages (``madvise``) for every
-  array of 4 MB or more. Faulting in 512 MB that way took 6.2 s here, against 0.3 s with ordinary 4 KB pages, so
-  decoding a training dataset (one 0.5 GB array per camera) spent more time faulting memory than decoding video.
+* **First touch of a transparent huge page can be very slow.** NumPy asks the kernel for huge pages (``madvise``)
+  for every array of 4 MB or more. Filling a fresh 512 MB array that way took 7.3–7.4 s whenever the kernel had
+  to find new huge pages (0.08 s when another process had just freed some), against 0.23 s every time with
+  ordinary 4 KB pages; decoding a training dataset (one 0.5 GB array per camera) took 15 s (H) and 41 s (W)
+  with huge pages, 8 s and 23 s without.
 * **Freed memory goes back to the OS and is faulted in again.** A training step allocates and frees ~20 MB in
   blocks of 0.1–8 MB; by default glibc serves such blocks with ``mmap`` and unmaps them when freed (or trims the
-  heap top), so each step faults the same memory in again (~4,000 faults a step: 456 against 545 samples/s for
-  the two-worker W step).
+  heap top), so each step faults the same memory in again: 1.09× slower steps on one thread, and 456 against 545
+  samples/s for the two-worker W step (~4,600 page faults a step in the worker process, against ~500).
 
 :func:`configure_process_memory` turns both off for this process and, through the environment, for every process
 it starts (worker processes read ``NUMPY_MADVISE_HUGEPAGE`` when they import NumPy and glibc reads the
