@@ -20,7 +20,7 @@ it starts (worker processes read ``NUMPY_MADVISE_HUGEPAGE`` when they import Num
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
+import functools
 import os
 
 MMAP_THRESHOLD = 32 << 20
@@ -39,6 +39,7 @@ MEMORY_ENV = {
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3  # glibc's mallopt parameters (malloc.h)
 
 
+@functools.cache  # once per process: the CLI, the trainer and every episode of an in-process worker call it
 def configure_process_memory() -> None:
     """Apply :data:`MEMORY_ENV`'s settings to this process now and export them to its future children."""
     os.environ.update(MEMORY_ENV)
@@ -49,7 +50,7 @@ def configure_process_memory() -> None:
     if set_hugepage is not None:
         set_hugepage(False)
     try:
-        mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
+        mallopt = ctypes.CDLL(None).mallopt  # the C library already loaded into this process
     except (OSError, AttributeError):  # not glibc
         return
     for option, value in ((_M_MMAP_THRESHOLD, MMAP_THRESHOLD), (_M_TRIM_THRESHOLD, TRIM_THRESHOLD),

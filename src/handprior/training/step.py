@@ -33,6 +33,7 @@ import torch.nn.functional as F
 
 from handprior.memory import configure_process_memory
 from handprior.policies.builtin import BuiltinConfig, BuiltinModel
+from handprior.threads import make_single_threaded
 from handprior.training.data import Batch
 
 Precision = Literal["fp32", "bf16"]
@@ -87,7 +88,7 @@ def _flat_views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tens
 
 def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.Tensor, precision: Precision) -> None:
     """A worker process: build the replica on the shared ``weights``, then answer shards until ``None`` comes."""
-    torch.set_num_threads(1)
+    make_single_threaded()
     configure_process_memory()
     replica = BuiltinModel(config).train()
     params = list(replica.parameters())
@@ -110,24 +111,21 @@ def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.T
 
 
 class _WorkerProcess:
-    """One spawned gradient worker and its shared weight and gradient buffers."""
+    """One spawned gradient worker and its shared gradient buffer; it reads the weights from ``weights``, a
+    shared buffer of every parameter of ``model`` back to back (filled by :class:`ShardedStep` before each step)."""
 
-    def __init__(self, model: BuiltinModel, precision: Precision, index: int) -> None:
+    def __init__(self, model: BuiltinModel, weights: torch.Tensor, precision: Precision, index: int) -> None:
         self.index = index
-        numel = sum(p.numel() for p in model.parameters())
-        self.weights = torch.zeros(numel).share_memory_()
-        self.gradient = torch.zeros(numel).share_memory_()
+        self.gradient = torch.zeros_like(weights).share_memory_()
         self._gradients = _flat_views(self.gradient, list(model.parameters()))
         context = mp.get_context("spawn")
         self._conn, child = context.Pipe()
-        self.process = context.Process(target=_serve, args=(child, model.config, self.weights, self.gradient,
-                                                            precision), name=f"handprior-train-worker-{index}",
-                                       daemon=True)
+        self.process = context.Process(target=_serve, args=(child, model.config, weights, self.gradient, precision),
+                                       name=f"handprior-train-worker-{index}", daemon=True)
         self.process.start()
         child.close()
 
-    def submit(self, params: list[torch.Tensor], shard: Batch, elements: int) -> None:
-        torch.cat([p.detach().reshape(-1) for p in params], out=self.weights)
+    def submit(self, shard: Batch, elements: int) -> None:
         task = None if shard.task is None else shard.task.numpy()
         try:
             self._conn.send(({c: x.numpy() for c, x in shard.images.items()}, shard.state.numpy(),
@@ -192,9 +190,10 @@ class ShardedStep:
         self.precision = precision
         self._params = list(model.parameters())
         configure_process_memory()  # the worker processes inherit it
+        self._weights = torch.zeros(sum(p.numel() for p in self._params)).share_memory_() if workers > 1 else None
         self._processes: list[_WorkerProcess] = []
         try:
-            self._processes = [_WorkerProcess(model, precision, i) for i in range(1, self.workers)]
+            self._processes = [_WorkerProcess(model, self._weights, precision, i) for i in range(1, self.workers)]
         except BaseException:
             self.close()
             raise
@@ -217,8 +216,10 @@ class ShardedStep:
         own, *others = shard_bounds(len(batch.state), self.workers)
         elements = batch.target.numel()
         used = self._processes[:len(others)]
+        if used:
+            torch.cat([p.detach().reshape(-1) for p in self._params], out=self._weights)
         for worker, (a, b) in zip(used, others):
-            worker.submit(self._params, batch.rows(slice(a, b)), elements)
+            worker.submit(batch.rows(slice(a, b)), elements)
         loss = shard_loss(self.model, batch.rows(slice(*own)), elements, self.precision)
         for worker in used:
             loss += worker.add_gradient_to(self._params)
