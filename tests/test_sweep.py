@@ -68,3 +68,34 @@ def test_sweep_refuses_infeasible_points_and_draws_both_heat_maps(monkeypatch, t
     assert "refused sweep_r0_c2: right_elbow_joint (R3)" in result.stderr
     for name in ("success.png", "h_prior.png"):
         assert (out / name).read_bytes().startswith(b"\x89PNG")
+
+
+def test_pose_names_on_a_crowded_map_cover_neither_each_other_nor_the_cell_values():
+    """The sweep's pose names (like sweep's left_sim and pose07, 0.05 rad apart) are placed, not offset by a fixed
+    amount: no two label boxes overlap, nor a label and a value text the caller asks to keep free."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from handprior.poses.label_layout import overlap, place_labels, text_boxes
+
+    fig = Figure(figsize=(6, 5), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.set_xlim(-1, 1)
+    ax.set_ylim(-1, 1)
+    xy = np.array([[0.0, -0.2], [0.05, -0.22], [0.02, -0.18], [0.1, -0.25], [-0.05, -0.2], [0.5, 0.5]])
+    names = ["left_sim", "pose07", "dataset_mean", "right_real", "pose06", "alone"]
+    ax.scatter(xy[:, 0], xy[:, 1])
+    values = [ax.text(0.02, -0.3, "+0.03", fontsize=6.5, ha="center", va="top")]
+    fig.tight_layout()
+    avoid = text_boxes(fig, values)
+    boxes = place_labels(fig, ax, xy, names, np.full(len(names), 5.0), 6.5, avoid=avoid)
+    assert len(boxes) == len(names)
+    assert all(overlap(a, b) == 0 for i, a in enumerate(boxes) for b in boxes[i + 1:])
+    assert all(overlap(a, b) == 0 for a in boxes for b in avoid)
+    # what the fixed offset (4, 3) points drew: the first two names overlapped
+    fixed = []
+    for (x, y), name in zip(xy[:2], names[:2]):
+        t = ax.annotate(name, (x, y), xytext=(4, 3), textcoords="offset points", fontsize=6.5)
+        fixed += text_boxes(fig, [t])
+    assert overlap(*fixed) > 0

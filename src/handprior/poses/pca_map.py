@@ -17,6 +17,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from handprior import fileio
+from handprior.poses.label_layout import place_labels
 from handprior.poses.pca import PCAFit
 from handprior.poses.posefile import PoseSet
 
@@ -154,67 +155,10 @@ def save_pose_map(pose_map: PoseMap, png: str | Path, title: str) -> tuple[Path,
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False, borderaxespad=0)
     fig.tight_layout()
     names = [f"mean({p.name})" if p.kind == "dataset_mean" else p.name for p in pose_map.points]
-    _label_points(fig, ax, xy, names, np.sqrt(sizes) / 2 * fig.dpi / 72.0 + 2.0)
+    place_labels(fig, ax, xy, names, np.sqrt(sizes) / 2 * fig.dpi / 72.0 + 2.0, _LABEL_SIZE)
     with fileio.atomic_path(png) as tmp:
         fig.savefig(tmp, format=png.suffix.lstrip(".") or "png")
     plt.close(fig)
     json_path = png.with_suffix(".json")
     fileio.write_json(json_path, pose_map.as_json(), indent=1)
     return png, json_path
-
-
-def _label_points(fig, ax, xy: np.ndarray, names: list[str], radii: np.ndarray) -> None:
-    """Name every point, each label at the first spot around it that covers no other label or marker.
-
-    ``radii``: each marker's radius in display pixels (the area kept free of labels).
-
-    Greedy placement in display pixels: crowded points are labelled first; candidate spots ring the point at growing
-    distances; a label placed away from its point gets a thin leader line.
-    """
-    renderer = fig.canvas.get_renderer()
-    points = ax.transData.transform(xy)
-    frame = ax.get_window_extent(renderer)
-    crowding = [int(np.sum(np.linalg.norm(points - p, axis=1) < 50)) for p in points]
-    placed: list[tuple[float, float, float, float]] = []
-    for i in sorted(range(len(names)), key=lambda i: -crowding[i]):
-        probe = ax.text(0, 0, names[i], fontsize=_LABEL_SIZE)
-        extent = probe.get_window_extent(renderer)
-        probe.remove()
-        box = min(_candidate_boxes(points[i], extent.width, extent.height, radii[i]),
-                  key=lambda b: _cost(b, placed, points, radii, frame))
-        placed.append(box)
-        centre = np.array([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2])
-        far = np.max(np.abs(centre - points[i]) - np.array([extent.width, extent.height]) / 2) > 2.5 * radii[i]
-        ax.annotate(
-            names[i], xy[i], xytext=(np.array(box[:2]) - points[i]) * 72.0 / fig.dpi, textcoords="offset points",
-            fontsize=_LABEL_SIZE, ha="left", va="bottom", zorder=6,
-            arrowprops=dict(arrowstyle="-", color="gray", linewidth=0.5, shrinkA=0, shrinkB=5) if far else None,
-        )
-
-
-def _candidate_boxes(point: np.ndarray, w: float, h: float, marker: float) -> list[tuple[float, float, float, float]]:
-    """Label boxes (x0, y0, x1, y1) around ``point`` — right, left, above, below, diagonals — nearest first."""
-    px, py = point
-    boxes = []
-    for ring in (1.0, 2.0, 3.5, 5.5, 8.0):
-        d = marker * ring
-        e = 0.7 * d
-        for x0, y0 in (
-            (px + d, py - h / 2), (px - d - w, py - h / 2), (px - w / 2, py + d), (px - w / 2, py - d - h),
-            (px + e, py + e), (px + e, py - e - h), (px - e - w, py + e), (px - e - w, py - e - h),
-        ):
-            boxes.append((x0, y0, x0 + w, y0 + h))
-    return boxes
-
-
-def _cost(box, placed, points, radii, frame) -> float:
-    """How much ``box`` covers placed labels and markers; leaving the axes costs most. Ties keep the nearest box."""
-    cost = sum(_overlap(box, other) for other in placed)
-    cost += sum(_overlap(box, (x - r, y - r, x + r, y + r)) for (x, y), r in zip(points, radii))
-    inside = frame.x0 <= box[0] and box[2] <= frame.x1 and frame.y0 <= box[1] and box[3] <= frame.y1
-    return cost + (0.0 if inside else 1e9)
-
-
-def _overlap(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> float:
-    """Overlap area of two (x0, y0, x1, y1) boxes, square pixels."""
-    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))

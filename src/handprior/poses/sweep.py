@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from handprior.embodiment import JOINT_NAMES, short_name
+from handprior.poses.label_layout import place_labels, text_boxes
 from handprior.poses.pca import PCAFit
 from handprior.poses.posefile import Pose, PoseSet
 
@@ -165,6 +166,7 @@ def save_heatmaps(doc: dict, out_dir: str | Path, overlay: Mapping[str, list[tup
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.patheffects import withStroke
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -179,8 +181,8 @@ def save_heatmaps(doc: dict, out_dir: str | Path, overlay: Mapping[str, list[tup
         image = ax.imshow(np.ma.masked_invalid(result_grid(doc, key)), origin="lower", cmap=cmap, vmin=limits[0],
                           vmax=limits[1], extent=(*extent[0], *extent[1]), aspect="auto", interpolation="nearest")
         fig.colorbar(image, ax=ax, label=title)
-        _annotate(ax, doc, key)
-        _overlay(ax, doc, overlay)
+        values = _annotate(ax, doc, key)
+        named = _overlay(ax, doc, overlay)
         ax.set_xlim(*extent[0])
         ax.set_ylim(*extent[1])
         ax.set_xlabel(doc["axes"][0] + (" (rad along the component)" if doc["kind"] == "plane" else " (rad)"))
@@ -189,25 +191,31 @@ def save_heatmaps(doc: dict, out_dir: str | Path, overlay: Mapping[str, list[tup
                      f"point; grey: no result", fontsize=9)
         ax.set_facecolor("#d9d9d9")
         fig.tight_layout()
+        if named:
+            place_labels(fig, ax, np.array([p[1:3] for p in named]), [p[0] for p in named],
+                         np.array([p[3] for p in named]), _LABEL_SIZE, avoid=text_boxes(fig, values),
+                         path_effects=[withStroke(linewidth=2, foreground="white")])
         path = out_dir / f"{key.removesuffix('_rate')}.png"
         fig.savefig(path)
         written.append(path)
     return written
 
 
-def _annotate(ax, doc: dict, key: str) -> None:
+def _annotate(ax, doc: dict, key: str) -> list:
     """Each evaluated point's value (and k/n for success) in its cell, small and grey, so a pale colour still reads;
-    low in the cell, where it collides less with the pose names drawn over the plane."""
+    low in the cell, where it collides less with the pose names drawn over the plane. Returns the texts."""
     y = np.asarray(doc["y"])
     below = 0.3 * (y[-1] - y[0]) / (len(y) - 1)
+    texts = []
     for p in doc["points"]:
         value = p.get(key)
         if value is None:
             continue
         text = f"{p['k']}/{p['n']}" if key == "success_rate" else f"{value:+.2f}"
         dark = key == "success_rate" and value < 0.5  # viridis is dark at the low end
-        ax.text(p["x"], p["y"] - below, text, fontsize=6.5, color="#dddddd" if dark else "#444444", ha="center", va="top",
-                zorder=3)
+        texts.append(ax.text(p["x"], p["y"] - below, text, fontsize=6.5, color="#dddddd" if dark else "#444444",
+                             ha="center", va="top", zorder=3))
+    return texts
 
 
 def _extent(axis: np.ndarray) -> tuple[float, float]:
@@ -215,6 +223,7 @@ def _extent(axis: np.ndarray) -> tuple[float, float]:
     return float(axis[0] - step / 2), float(axis[-1] + step / 2)
 
 
+_LABEL_SIZE = 6.5
 _OVERLAY_STYLE = {
     # on top of the pose markers: a dataset collected without start jitter puts its first frames on its poses
     "training_states": {"marker": "o", "s": 9, "color": "white", "edgecolor": "black", "linewidth": 0.5,
@@ -226,19 +235,21 @@ _OVERLAY_STYLE = {
 }
 
 
-def _overlay(ax, doc: dict, overlay: Mapping[str, list[tuple[str, float, float]]]) -> None:
-    from matplotlib.patheffects import withStroke
-
+def _overlay(ax, doc: dict, overlay: Mapping[str, list[tuple[str, float, float]]]) -> list[tuple[str, float, float,
+                                                                                                  float]]:
+    """Draw the overlay's markers and the refused points; returns the (name, x, y, marker radius in display pixels)
+    of the poses to label (the training first frames stay unnamed)."""
+    named = []
     for kind, points in overlay.items():
         if points:
             style = {**_OVERLAY_STYLE[kind], "label": f"{_OVERLAY_STYLE[kind]['label']} ({len(points)})"}
             ax.scatter([p[1] for p in points], [p[2] for p in points], **{"zorder": 4, **style})
             if kind != "training_states":
-                for name, px, py in points:
-                    ax.annotate(name, (px, py), xytext=(4, 3), textcoords="offset points", fontsize=6.5, zorder=5,
-                                path_effects=[withStroke(linewidth=2, foreground="white")])
+                radius = np.sqrt(style["s"]) / 2 * ax.figure.dpi / 72.0 + 2.0
+                named += [(name, px, py, radius) for name, px, py in points]
     refused = [p for p in doc["points"] if "refused" in p]
     if refused:
         ax.scatter([p["x"] for p in refused], [p["y"] for p in refused], marker="x", s=60, color="black", zorder=4,
                    label=f"infeasible ({len(refused)})")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.1), ncol=4, frameon=False)
+    return named
