@@ -173,8 +173,7 @@ class PickAppleEnv(gym.Env):
         if not np.all(np.isfinite(action)):
             raise ValueError("action holds a non-finite value")
         self.data.ctrl[:] = self.embodiment.clip(action)
-        for _ in range(self.substeps):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)  # the same C loop, without 25 Python calls
         self._t += 1
         facts = self._facts()
         label = self._labeller.update(facts)
