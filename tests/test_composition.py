@@ -43,6 +43,9 @@ def test_the_composition_steps_are_handprior_commands(tmp_path, monkeypatch):
         "P_sim": {"dataset_args": [f"{groups}/P_sim:W"]}, "7-task": {"dataset_args": [f"{groups}/tasks/T:H"]}}}))
     demo._composition()
     assert steps["collect_groups"][:3] == ["collect-groups", "--out", str(groups)] and "--quick" in steps["collect_groups"]
+    reuse = [steps["collect_groups"][i + 1] for i, a in enumerate(steps["collect_groups"]) if a == "--reuse"]
+    assert reuse == [f"P_sim={tmp_path / 'data' / 'diversified'}", f"P_real={tmp_path / 'data' / 'real'}"], (
+        "the demo's own diversified and real datasets are the groups' P_sim and P_real")
     assert json.loads((groups / "table2_groups.json").read_text()) == {
         "P_sim": [f"{groups}/P_sim"], "7-task": [f"{groups}/tasks/T"]}, "paths without the formats"
     for name in ("B1", "B2", "B3", "D"):
@@ -182,6 +185,9 @@ def test_tiny_demo_with_every_configuration_reports_the_composition(tmp_path):
         TABLE2_CONFIGURATIONS)
     assert all(c["groups"]["all"]["success"]["n"] == 17 * 3 for c in section["configurations"])
     assert {f["id"] for f in section["findings"]} == set(COMPOSITION_IDS)
+    groups = json.loads((out / "groups" / "groups.json").read_text())
+    assert groups["datasets"]["P_sim"]["path"] == str(out / "data" / "diversified")
+    assert groups["datasets"]["P_sim"]["reused"] and not groups["datasets"]["PickOrangeBowl"]["reused"]
     training = {row["policy"]: row["mixture"] for row in report["sections"]["training"]["policies"]}
     assert training["D"]["mode"] == "reweighted" and training["B2"]["mode"] == "natural"
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)

@@ -6,6 +6,7 @@ Sizes are small (one episode per task in the default suite); the ≥ 40-episode 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -257,3 +258,34 @@ def test_sim_check_task_renders_every_camera_and_runs_the_expert(tmp_path: Path)
     assert result.stderr.count("True") == len(locations), result.stderr
     unknown = RUNNER.invoke(app, ["sim", "check", "--task", "Nope", "--out", str(tmp_path)])
     assert unknown.exit_code == 1 and "unknown task 'Nope'" in unknown.stderr
+
+
+def test_a_reused_dataset_must_hold_the_groups_task_and_cameras(tmp_path: Path) -> None:
+    """``collect-groups --reuse P_sim=DIR`` reads DIR as it is; one of another task or without the cameras the
+    groups read it with is refused, naming it, before anything is collected."""
+    from handprior.poses.builtin_groups import check_reused
+
+    def collect(name: str, cameras: str, task: str = TARGET_TASK) -> Path:
+        config = CollectConfig(poses={"pose01": POSES["pose01"]}, locations=("left",), episodes=1,
+                               out=tmp_path / name, cameras=cameras, image_size=(32, 32), workers=1, task=task)
+        collect_dataset(config)
+        return config.out
+
+    wrist, high, orange = collect("wrist", "high,wrist"), collect("high", "high"), collect("orange", "high",
+                                                                                             "PickOrangeBowl")
+    configs = {name: d.config for name, d in group_datasets(tmp_path / "groups").items()}
+    length = open_dataset(wrist).episodes[0]["length"]
+    assert check_reused("P_sim", replace(configs["P_sim"], out=wrist)) == (1, length)
+    assert check_reused("P_real", replace(configs["P_real"], out=wrist))[0] == 1, "extra cameras are fine"
+    with pytest.raises(ValueError, match=r"--reuse P_sim=.*high: no cam_left_wrist, cam_right_wrist video"):
+        check_reused("P_sim", replace(configs["P_sim"], out=high))
+    with pytest.raises(ValueError, match=r"its tasks are .*orange.*P_real holds PickApple"):
+        check_reused("P_real", replace(configs["P_real"], out=orange))
+    base = ["collect-groups", "--out", str(tmp_path / "groups"), "--quick", "--workers", "1"]
+    for reuse, message in ((f"P_sim={high}", "no cam_left_wrist"), ("P_sim", "expected NAME=DIR"),
+                           (f"Nope={wrist}", "Nope: not a dataset of the groups"),
+                           (f"P_sim={tmp_path / 'missing'}", str(tmp_path / "missing"))):
+        result = RUNNER.invoke(app, [*base, "--reuse", reuse])
+        assert result.exit_code == 1 and message in result.stderr, (reuse, result.output)
+    assert not (tmp_path / "groups").exists() or not any((tmp_path / "groups").iterdir()), "nothing collected"
+

@@ -24,7 +24,8 @@ augment) are read from the measurements, never fixed in advance:
 7. the PCA pose map and the HTML report.
 
 With ``configs`` (``demo --configs a,b,c,d,e`` or ``all``), the training-composition study runs right after the
-17 poses exist (it needs nothing else of the main study): the stand-in dataset groups (``collect-groups``), the
+17 poses exist (it needs nothing else of the main study): the stand-in dataset groups (``collect-groups``, with
+this demo's diversified and real datasets as P_sim and P_real, which it would otherwise collect again), the
 chosen Table II configurations trained by name (``train --config``) and evaluated on the 17 poses ×
 left/center/right into their own store ``runs/composition`` (same seed, so episode k pairs with episode k of
 the main run); the report reads both stores and its composition section compares them.
@@ -85,8 +86,8 @@ class DemoSizes:
     config_train_steps: int | None = None
     """Optimiser steps of each Table II configuration (``None``: ``train_steps``): nine policies to train."""
     quick_groups: bool = True
-    """The composition study's groups at ``collect-groups --quick`` sizes (95 episodes) instead of the full ones
-    (1,144 episodes: P_sim 304, P_real 216, 13 auxiliary tasks × 48)."""
+    """The composition study's auxiliary tasks at ``collect-groups --quick`` sizes instead of the full ones (13
+    tasks × 48 episodes); P_sim and P_real are the demo's diversified and real datasets either way."""
 
 
 QUICK = DemoSizes(
@@ -244,8 +245,11 @@ class Demo:
         """The training-composition study: the groups, each chosen configuration trained by name, and all of them
         evaluated on the 17 poses × left/center/right (one step per set of configurations: the store resumes and
         adds only the policies it lacks)."""
+        # P_sim and P_real are the diversified and real designs this demo has collected already: reuse them.
         self._step("collect_groups", ["collect-groups", "--out", self.groups, *(["--quick"] if self.sizes.quick_groups
                                                                                else []),
+                                      "--reuse", f"P_sim={self.data / 'diversified'}",
+                                      "--reuse", f"P_real={self.data / 'real'}",
                                       "--workers", self.workers, "--image-size", self.sizes.image_size])
         groups = self._save_json("groups/table2_groups.json", table2_groups(self.groups))
         for name in self.configs:

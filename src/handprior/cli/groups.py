@@ -30,6 +30,12 @@ def collect_groups(
     ),
     image_size: int = typer.Option(128, "--image-size", min=2, help="Camera image height and width, pixels (even)."),
     as_json: bool = typer.Option(False, "--json", help="Print the manifest (groups.json) on stdout."),
+    reuse: list[str] = typer.Option(
+        [], "--reuse", metavar="NAME=DIR",
+        help="Use the existing dataset DIR as the groups' dataset NAME (P_sim, P_real or a task) instead of "
+             "collecting it; it must hold NAME's task and cameras and is read as it is. Repeatable. `handprior "
+             "demo --configs` passes its own diversified and real datasets as P_sim and P_real.",
+    ),
 ) -> None:
     """Collect the datasets of the five stand-in groups with the scripted experts and write OUT/groups.json.
 
@@ -41,7 +47,8 @@ def collect_groups(
     from handprior.poses.builtin_groups import build_groups, planned_episodes
 
     with input_errors():
-        planned = planned_episodes(quick)
+        reused = _reuse_pairs(reuse)
+        planned = planned_episodes(quick, tuple(reused))
         with progress() as bar:
             total = bar.add_task("collecting", total=sum(planned.values()), status="")
             names = list(planned)
@@ -58,7 +65,7 @@ def collect_groups(
 
             manifest = build_groups(
                 out, quick=quick, workers=workers, image_size=(image_size, image_size),
-                on_dataset=started, on_episode=committed,
+                on_dataset=started, on_episode=committed, reuse=reused,
             )
     if as_json:
         typer.echo(json.dumps(manifest))
@@ -70,3 +77,16 @@ def collect_groups(
             + " ".join(f"--dataset {arg}" for arg in row["dataset_args"]),
             highlight=False,
         )
+
+
+def _reuse_pairs(values: list[str]) -> dict[str, Path]:
+    """``--reuse NAME=DIR`` values → {NAME: DIR}; a malformed or repeated NAME is an error naming it."""
+    pairs: dict[str, Path] = {}
+    for value in values:
+        name, sep, path = value.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise ValueError(f"--reuse {value!r}: expected NAME=DIR, e.g. P_sim=data/diversified")
+        if name.strip() in pairs:
+            raise ValueError(f"--reuse {name.strip()}: given twice")
+        pairs[name.strip()] = Path(path.strip())
+    return pairs

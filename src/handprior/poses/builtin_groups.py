@@ -20,17 +20,21 @@ PickApple collection defaults (apple jitter 1.5 cm). ``ROOT/groups.json`` lists 
 instruction, cameras, episodes, frames) and, per group, the ``handprior train --dataset`` arguments.
 
 Collecting again resumes: every dataset is resumable (:mod:`handprior.evaluation.collect`), and datasets already complete
-add nothing.
+add nothing. A dataset the caller already has can stand in for one of them (``reuse``): ``handprior demo --configs``
+passes its own diversified and real datasets as P_sim and P_real, which the groups would otherwise collect again with
+the same designs and seeds (byte-identical, 6 min at full size). Such a dataset is read as it is, never added to.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from handprior import fileio
+from handprior.data.lerobot import open_dataset
+from handprior.data.v21 import parse_cameras, video_key
 from handprior.evaluation.collect import CollectConfig, CollectSummary, collect_dataset
 from handprior.poses.builtin_datasets import DIVERSIFIED, REAL
 from handprior.poses.diversified import diversified_poses
@@ -113,6 +117,7 @@ def build_groups(
     image_size: tuple[int, int] = (128, 128),
     on_dataset: Callable[[str, CollectConfig], None] | None = None,
     on_episode: Callable[[str, CollectSummary], None] | None = None,
+    reuse: Mapping[str, str | Path] | None = None,
 ) -> dict:
     """Collect every dataset of the groups under ``root`` (resuming what is there) and write ``groups.json``.
 
@@ -123,24 +128,36 @@ def build_groups(
         image_size: camera image size, pixels.
         on_dataset: called with (name, config) before each dataset is collected.
         on_episode: called with (name, running summary) after each committed episode.
+        reuse: dataset name (``P_sim``, ``P_real`` or a task) → an existing dataset used instead of collecting it;
+            it must hold that dataset's task and cameras (:func:`check_reused`).
 
     Returns:
         The manifest written to ``root/groups.json``.
     """
     root = Path(root)
     datasets = group_datasets(root, quick, workers, image_size)
+    reuse = {name: Path(path) for name, path in (reuse or {}).items()}
+    unknown = sorted(set(reuse) - set(datasets))
+    if unknown:
+        raise ValueError(f"--reuse {', '.join(unknown)}: not a dataset of the groups; choose from {', '.join(datasets)}")
+    datasets = {name: replace(d, config=replace(d.config, out=reuse[name])) if name in reuse else d
+                for name, d in datasets.items()}
     rows = {}
     for name, dataset in datasets.items():
-        if on_dataset:
-            on_dataset(name, dataset.config)
-        summary = collect_dataset(
-            dataset.config, on_episode=(lambda _e, s, n=name: on_episode(n, s)) if on_episode else None
-        )
         task = TASKS[dataset.config.task]
+        if name in reuse:
+            episodes, frames = check_reused(name, dataset.config)
+        else:
+            if on_dataset:
+                on_dataset(name, dataset.config)
+            summary = collect_dataset(
+                dataset.config, on_episode=(lambda _e, s, n=name: on_episode(n, s)) if on_episode else None
+            )
+            episodes, frames = summary.total_episodes, summary.total_frames
         rows[name] = {
             "path": str(dataset.config.out), "task": task.name, "kind": task.kind, "instruction": task.instruction,
             "target_task": task.name == TARGET_TASK, "cameras": dataset.config.cameras,
-            "episodes": summary.total_episodes, "frames": summary.total_frames,
+            "episodes": episodes, "frames": frames, "reused": name in reuse,
         }
     members = group_members(datasets)
     manifest = {
@@ -160,16 +177,40 @@ def build_groups(
     return manifest
 
 
+def check_reused(name: str, config: CollectConfig) -> tuple[int, int]:
+    """(episodes, frames) of the existing dataset at ``config.out`` standing in for dataset ``name``.
+
+    Raises ``ValueError`` naming the dataset when it is not a LeRobot dataset, is empty, holds another task's
+    demonstrations or lacks a camera the groups read it with."""
+    where = f"--reuse {name}={config.out}"
+    try:
+        dataset = open_dataset(config.out)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    instruction = TASKS[config.task].instruction
+    if not dataset.episodes:
+        raise ValueError(f"{where}: the dataset has no episodes")
+    if set(dataset.tasks.values()) != {instruction}:
+        raise ValueError(f"{where}: its tasks are {sorted(dataset.tasks.values())}; {name} holds {config.task} "
+                         f"({instruction!r})")
+    missing = [c for c in parse_cameras(config.cameras) if video_key(c) not in dataset.video_keys]
+    if missing:
+        raise ValueError(f"{where}: no {', '.join(missing)} video; the groups read {name} with --cameras "
+                         f"{config.cameras}")
+    return len(dataset.episodes), sum(int(e["length"]) for e in dataset.episodes)
+
+
 def _name(dataset_arg: str, datasets: dict[str, GroupDataset]) -> str:
     path = dataset_arg.rpartition(":")[0]
     return next(name for name, d in datasets.items() if str(d.config.out) == path)
 
 
-def planned_episodes(quick: bool = False) -> dict[str, int]:
-    """Episodes each dataset of the groups holds once collected (no collection)."""
+def planned_episodes(quick: bool = False, reused: tuple[str, ...] = ()) -> dict[str, int]:
+    """Episodes each dataset of the groups holds once collected (no collection), but for the ``reused`` ones."""
     datasets = group_datasets(Path("."), quick)
     return {
-        name: len(d.config.poses) * len(d.config.locations) * d.config.episodes for name, d in datasets.items()
+        name: len(d.config.poses) * len(d.config.locations) * d.config.episodes
+        for name, d in datasets.items() if name not in reused
     }
 
 
