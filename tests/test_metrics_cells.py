@@ -169,3 +169,41 @@ def test_short_episodes_are_scored_and_listed():
     assert doc["params"]["control_hz"] is None
     assert sum(item["n"] for item in doc["summary"]["short_episodes"]) == len(labels)
     assert all(c["h_prior"] is not None for c in doc["cells"])
+
+
+def test_a_pose_group_pools_the_episodes_every_pose_has_and_a_cell_keeps_its_extra_episodes():
+    """A probe adds confirmation episodes to one pose (here teleop_default: episodes 6–17, all failures): its cell
+    counts them, but the groups pool episodes 0–5 of every pose, so that pose does not weigh three times."""
+    rng = np.random.default_rng(1)
+    rows = grid(poses=("pose01", "pose02", "teleop_default", "right_sim"), n=6)
+    rows += [dict(policy="A", pose="teleop_default", apple_location=x, episode_index=k, hand="none", success=0.0)
+             for x in ("left", "center", "right") for k in range(6, 18)]
+    labels, steps = make_batch(rng, rows)
+    result = compute_metrics(labels, steps, PARAMS)
+    cells = {c.pose: c.stats for c in result.cells}
+    groups = {g.group: g.stats for g in result.groups}
+    assert cells["teleop_default"].n_episodes == 54 and int(cells["teleop_default"].success.n) == 54
+    assert int(cells["teleop_default"].success.k) == 9, "its first 18 episodes succeed half the time"
+    everything = groups["all"]
+    assert everything.n_episodes == 4 * 18 and int(everything.success.n) == 4 * 18
+    assert float(everything.success.value) == pytest.approx(0.5), "each pose at its episodes 0-5: half succeed"
+    assert int(groups["diagnostic"].success.n) == 2 * 18 and int(groups["diversified"].success.n) == 2 * 18
+
+
+def test_a_before_after_comparison_pools_the_indices_every_pose_has():
+    """Fig. 4's pooled row: 'after' was probed further at teleop_default (episodes 6–17, all failures); pooled over
+    the poses, both policies count episodes 0–5 of every pose, and the paired test pairs those."""
+    from handprior.report.analyses import Cells, compare_policies
+
+    rng = np.random.default_rng(2)
+    rows = grid(policies=("before", "after"), poses=("pose01", "teleop_default"), n=6)
+    rows += [dict(policy="after", pose="teleop_default", apple_location=x, episode_index=k, hand="none", success=0.0)
+             for x in ("left", "center", "right") for k in range(6, 18)]
+    labels, steps = make_batch(rng, rows)
+    result = compute_metrics(labels, steps, PARAMS)
+    comparison = compare_policies(Cells(result, []), result.labels, "before", "after")
+    at_pose = {c.pose: c for c in comparison.per_pose}
+    assert int(at_pose["teleop_default"].after.n) == 54, "the pose's row keeps its cell"
+    assert (int(comparison.before_mean.n), int(comparison.after_mean.n)) == (36, 36)
+    assert float(comparison.after_mean.value) == pytest.approx(0.5)
+    assert comparison.test.n_pairs == 36

@@ -111,7 +111,9 @@ class CellStats:
     """The statistics of a cell or a pose group.
 
     μ, H_prior and H_target of a pose group are means over its cells (each pose weighs the same), with the
-    interval of that mean over the same bootstrap replicates; rates of a group pool its episodes.
+    interval of that mean over the same bootstrap replicates; rates and counts of a group pool the episode indices
+    that all of its cells have (below the smallest cell's episode count), so that a cell with more episodes —
+    a probe's confirmation episodes added to a pose — does not weigh more than the other poses.
     """
 
     n_episodes: int
@@ -203,16 +205,7 @@ def compute_metrics(
     unit_target = _mean_over_members(lr_membership, h_target(mu))
     unit_target_ci = percentile_interval(_mean_over_members(lr_membership, h_target(mu_replicates), axis=1))
 
-    unit_rates = {
-        name: Rate(k=_count_over_members(membership, r.k), n=_count_over_members(membership, r.n))
-        for name, r in _cell_rates(labels, cell, n_cells).items()
-    }
-    counts = {
-        "n_episodes": np.bincount(cell[labels.ok], minlength=n_cells),
-        "n_excluded": np.bincount(cell[~labels.ok], minlength=n_cells),
-        "n_short": np.bincount(cell[labels.ok & scores.short], minlength=n_cells),
-    }
-    unit_counts = {name: _count_over_members(membership, c) for name, c in counts.items()}
+    unit_rates, unit_counts = _unit_rates_and_counts(labels, scores.short, cell, n_cells, membership)
 
     def unit_stats(u: int) -> CellStats:
         return CellStats(
@@ -270,9 +263,46 @@ def _units(keys: list[tuple]) -> tuple[list[tuple[str, str, str]], np.ndarray]:
     return group_keys, np.vstack([np.eye(len(keys)), np.array(groups).reshape(len(groups), len(keys))])
 
 
-def _cell_rates(labels: EpisodeLabels, cell: np.ndarray, n_cells: int) -> dict[str, Rate]:
-    """Every behaviour rate per cell, over the ok episodes."""
-    scored = np.where(labels.ok, cell, n_cells)  # excluded episodes go to an extra group, dropped at the end
+def _unit_rates_and_counts(labels: EpisodeLabels, short: np.ndarray, cell: np.ndarray, n_cells: int,
+                           membership: np.ndarray) -> tuple[dict[str, Rate], dict[str, np.ndarray]]:
+    """Every unit's behaviour rates and episode counts, over the episode indices it pools (:func:`_episode_limits`)."""
+    limits = _episode_limits(membership, cell, labels.episode_index, n_cells)
+    units = len(limits)
+    rates: dict[str, Rate] = {}
+    counts = {name: np.zeros(units, np.int64) for name in ("n_episodes", "n_excluded", "n_short")}
+    for limit in np.unique(limits):
+        these, kept = limits == limit, labels.episode_index < limit
+        members = membership[these]
+        per_cell = {
+            "n_episodes": np.bincount(cell[labels.ok & kept], minlength=n_cells),
+            "n_excluded": np.bincount(cell[~labels.ok & kept], minlength=n_cells),
+            "n_short": np.bincount(cell[labels.ok & short & kept], minlength=n_cells),
+        }
+        for name, c in per_cell.items():
+            counts[name][these] = _count_over_members(members, c)
+        for name, r in _cell_rates(labels, cell, n_cells, kept).items():
+            pooled = rates.setdefault(name, Rate(k=np.zeros(units, np.int64), n=np.zeros(units, np.int64)))
+            pooled.k[these] = _count_over_members(members, r.k)
+            pooled.n[these] = _count_over_members(members, r.n)
+    return rates, counts
+
+
+def _episode_limits(membership: np.ndarray, cell: np.ndarray, episode_index: np.ndarray, n_cells: int) -> np.ndarray:
+    """Per unit, the episode indices its rates pool (``index < limit``): a cell pools all of its episodes, a
+    group the indices below its smallest member cell's end (largest index + 1)."""
+    ends = np.zeros(n_cells, np.int64)
+    np.maximum.at(ends, cell, np.asarray(episode_index, np.int64) + 1)
+    everything = np.iinfo(np.int64).max
+    member = membership > 0
+    shortest = np.where(member, ends, everything).min(axis=1)
+    longest = np.where(member, ends, 0).max(axis=1)
+    # Units whose cells all end alike (every cell, most groups) keep everything: one pass of the rates for them.
+    return np.where(shortest < longest, shortest, everything)
+
+
+def _cell_rates(labels: EpisodeLabels, cell: np.ndarray, n_cells: int, kept: np.ndarray) -> dict[str, Rate]:
+    """Every behaviour rate per cell, over the ok episodes that are ``kept``."""
+    scored = np.where(labels.ok & kept, cell, n_cells)  # the others go to an extra group, dropped at the end
     n_groups = n_cells + 1
     location = labels.apple_location
     rates = {
@@ -328,7 +358,7 @@ def metrics_document(result: MetricsResult, control_hz: float | None) -> dict:
                 "diversified": list(DIVERSIFIED_POSES),
                 "diagnostic": "every pose not in diversified",
                 "aggregation": "mu, h_prior, h_target: mean over the group's poses (bootstrap over the same "
-                "replicates); rates: pooled over the group's episodes",
+                "replicates); rates: pooled over the episode indices every pose of the group has",
             },
             "groups": [
                 {"policy": g.policy, "condition": g.condition, "group": g.group, "poses": list(g.poses),

@@ -135,8 +135,9 @@ def hand_outcome(labels: EpisodeLabels, measure: str) -> tuple[np.ndarray, np.nd
 
 @dataclass(frozen=True)
 class SuccessMatrix:
-    """Fig. 2a: success per (pose, policy), the average row (per policy: the metrics' "all" group) and the
-    average column (per pose: pooled over the policies' episodes)."""
+    """Fig. 2a: success per (pose, policy), the average row (per policy: the metrics' "all" group, which weighs
+    every pose the same), the average column (per pose: pooled over the policies' episodes) and the overall rate
+    (the policies' "all" groups pooled)."""
 
     poses: list[str]
     policies: list[str]
@@ -146,16 +147,19 @@ class SuccessMatrix:
     overall: Rate
 
 
-def success_matrix(cells: Cells) -> SuccessMatrix:
-    poses, policies = cells.poses(), cells.policies()
+def success_matrix(cells: Cells, poses: list[str] | None = None, policies: list[str] | None = None) -> SuccessMatrix:
+    """The matrix of ``poses`` × ``policies`` (default: every full-observation pose and policy)."""
+    poses = cells.poses() if poses is None else poses
+    policies = cells.policies() if policies is None else policies
     rates = {(s, p): cells.get(p, s).success for s in poses for p in policies if cells.get(p, s) is not None}
+    policy_average = {p: cells.groups[(p, NO_CONDITION, "all")].stats.success for p in policies}
     return SuccessMatrix(
         poses=poses,
         policies=policies,
         cells=rates,
         pose_average={s: pooled([r for (pose, _), r in rates.items() if pose == s]) for s in poses},
-        policy_average={p: cells.groups[(p, NO_CONDITION, "all")].stats.success for p in policies},
-        overall=pooled(list(rates.values())),
+        policy_average=policy_average,
+        overall=pooled(list(policy_average.values())),
     )
 
 
@@ -340,7 +344,8 @@ class PoseComparison:
 
 @dataclass(frozen=True)
 class Comparison:
-    """Success of policy ``before`` against ``after`` at each pose and pooled over them, with paired tests."""
+    """Success of policy ``before`` against ``after`` at each pose (every episode of its cells, and a paired test)
+    and pooled over the poses (the episode indices every pose has, :func:`common_indices`), with a paired test."""
 
     before: str
     after: str
@@ -368,15 +373,25 @@ def compare_policies(cells: Cells, labels: EpisodeLabels, before: str, after: st
                        paired_test(labels, episodes(before, pose), episodes(after, pose), won))
         for pose in poses
     ]
+    common = common_indices(labels, episodes(before) | episodes(after))
+    pooled_before, pooled_after = episodes(before) & common, episodes(after) & common
     return Comparison(
         before=before,
         after=after,
         per_pose=per_pose,
-        before_mean=pooled([c.before for c in per_pose]),
-        after_mean=pooled([c.after for c in per_pose]),
-        test=paired_test(labels, episodes(before), episodes(after), won),
-        difference=paired_success_difference(labels, episodes(before), episodes(after)),
+        before_mean=Rate(k=int(won[pooled_before].sum()), n=int(pooled_before.sum())),
+        after_mean=Rate(k=int(won[pooled_after].sum()), n=int(pooled_after.sum())),
+        test=paired_test(labels, pooled_before, pooled_after, won),
+        difference=paired_success_difference(labels, pooled_before, pooled_after),
     )
+
+
+def common_indices(labels: EpisodeLabels, chosen: np.ndarray) -> np.ndarray:
+    """``chosen`` restricted to the episode indices every pose among them has (below the smallest pose's largest
+    index + 1): pooled over poses, a pose that a probe gave more episodes then weighs as much as the others (the
+    rule of the metrics' pose groups)."""
+    ends = [labels.episode_index[chosen & (labels.pose == s)].max() + 1 for s in set(labels.pose[chosen].tolist())]
+    return chosen & (labels.episode_index < min(ends, default=0))
 
 
 def _success(cells: Cells, policy: str, pose: str) -> Rate:

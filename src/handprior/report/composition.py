@@ -15,7 +15,7 @@ import numpy as np
 
 from handprior.metrics.rates import Rate
 from handprior.report import figures, html, tables
-from handprior.report.analyses import SuccessMatrix, pooled
+from handprior.report.analyses import success_matrix
 from handprior.report.composition_findings import judged_composition
 from handprior.report.evidence import PAPER_BIAS_POSE
 from handprior.report.paper_tables import policy_mixtures
@@ -101,12 +101,7 @@ def _mixture_table(c, chosen) -> str:
 
 
 def _heatmaps(c, poses: list[str], policies: list[str]) -> str:
-    rates = {(s, p): c.cells.get(p, s).success for s in poses for p in policies if c.cells.get(p, s)}
-    matrix = SuccessMatrix(
-        poses=poses, policies=policies, cells=rates,
-        pose_average={s: pooled([r for (pose, _), r in rates.items() if pose == s]) for s in poses},
-        policy_average={p: c.cells.groups[(p, NO_CONDITION, "all")].stats.success for p in policies},
-        overall=pooled(list(rates.values())))
+    matrix = success_matrix(c.cells, poses, policies)
     body = html.figure(figures.success_heatmap(matrix), "composition success heatmap",
                        "Success per pose and configuration; the last row and column are pooled averages. "
                        + PAPER_CAPTION)
@@ -175,7 +170,7 @@ def _behaviour(c, chosen) -> str:
                                  for rate in ("crossing", "indecision")),
               f"{PAPER_BIAS_POSE}: crossing", f"{PAPER_BIAS_POSE}: indecision"]
     return html.table(header, rows, "Wrong-hand crossing and bimanual indecision per configuration (k/n, hover: "
-                      "Wilson 95 %), pooled over the pose group's episodes. The paper: B2 showed more bimanual "
+                      "Wilson 95 %), pooled over the episode indices every pose of the group has. The paper: B2 showed more bimanual "
                       "indecision; reweighting (D) removed it on the diversified poses; at teleop_default D's "
                       "crossing rose from 0 % (B2) to 58 %, and A2's was 33 % against A1's 6 %.", keys=1)
 
