@@ -289,3 +289,22 @@ def test_a_reused_dataset_must_hold_the_groups_task_and_cameras(tmp_path: Path) 
         assert result.exit_code == 1 and message in result.stderr, (reuse, result.output)
     assert not (tmp_path / "groups").exists() or not any((tmp_path / "groups").iterdir()), "nothing collected"
 
+
+def test_collect_groups_with_every_dataset_reused_collects_nothing_and_points_the_groups_at_them(tmp_path: Path):
+    from handprior.poses.builtin_groups import build_groups
+
+    datasets = group_datasets(tmp_path / "groups", quick=True)
+    reuse = {}
+    for name, d in datasets.items():
+        first = next(iter(d.config.poses))
+        config = replace(d.config, poses={first: d.config.poses[first]}, locations=d.config.locations[:1], episodes=1,
+                         out=tmp_path / "own" / name, image_size=(32, 32), workers=1)
+        collect_dataset(config)
+        reuse[name] = config.out
+    manifest = build_groups(tmp_path / "groups", quick=True, reuse=reuse)
+    assert all(row["reused"] and row["episodes"] == 1 and row["path"] == str(reuse[name])
+               for name, row in manifest["datasets"].items())
+    assert manifest["groups"]["P_sim"]["dataset_args"] == [f"{reuse['P_sim']}:W"]
+    assert manifest["groups"]["13-all"]["episodes"] == 13
+    assert sorted(p.name for p in (tmp_path / "groups").iterdir()) == ["groups.json"], "nothing collected"
+
