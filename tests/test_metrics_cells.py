@@ -207,3 +207,16 @@ def test_a_before_after_comparison_pools_the_indices_every_pose_has():
     assert (int(comparison.before_mean.n), int(comparison.after_mean.n)) == (36, 36)
     assert float(comparison.after_mean.value) == pytest.approx(0.5)
     assert comparison.test.n_pairs == 36
+
+
+def test_common_indices_are_those_every_cell_has_not_every_pose():
+    """'before' has episodes 0–17 at every pose, 'after' 0–5: pooled over the poses both count episodes 0–5 (a
+    limit per pose would keep all 18 of 'before', since each pose has an episode 17)."""
+    from handprior.metrics.cells import common_indices
+
+    rows = grid(policies=("before",), n=18) + grid(policies=("after",), n=6)
+    labels, _ = make_batch(np.random.default_rng(3), rows)
+    kept = common_indices(labels, np.ones(len(labels), bool))
+    assert kept.sum() == 2 * 2 * 3 * 6 and labels.episode_index[kept].max() == 5
+    only_before = labels.policy == "before"
+    assert common_indices(labels, only_before).sum() == 2 * 3 * 18, "one policy alone keeps its own episodes"

@@ -287,11 +287,27 @@ def _unit_rates_and_counts(labels: EpisodeLabels, short: np.ndarray, cell: np.nd
     return rates, counts
 
 
+def common_indices(labels: EpisodeLabels, chosen: np.ndarray) -> np.ndarray:
+    """``chosen`` restricted to the episode indices that every (policy, pose, condition) cell among them has:
+    the pose groups' rule (:func:`_episode_limits`) for any selection, e.g. the episodes of two policies compared
+    over several poses."""
+    cell, keys = group_codes([labels.policy[chosen], labels.pose[chosen], labels.condition[chosen]])
+    ends = _cell_ends(cell, labels.episode_index[chosen], len(keys))
+    limit = ends.min() if len(ends) else 0
+    return chosen & (labels.episode_index < limit)
+
+
+def _cell_ends(cell: np.ndarray, episode_index: np.ndarray, n_cells: int) -> np.ndarray:
+    """Per cell, its largest episode index + 1."""
+    ends = np.zeros(n_cells, np.int64)
+    np.maximum.at(ends, cell, np.asarray(episode_index, np.int64) + 1)
+    return ends
+
+
 def _episode_limits(membership: np.ndarray, cell: np.ndarray, episode_index: np.ndarray, n_cells: int) -> np.ndarray:
     """Per unit, the episode indices its rates pool (``index < limit``): a cell pools all of its episodes, a
     group the indices below its smallest member cell's end (largest index + 1)."""
-    ends = np.zeros(n_cells, np.int64)
-    np.maximum.at(ends, cell, np.asarray(episode_index, np.int64) + 1)
+    ends = _cell_ends(cell, episode_index, n_cells)
     everything = np.iinfo(np.int64).max
     member = membership > 0
     shortest = np.where(member, ends, everything).min(axis=1)

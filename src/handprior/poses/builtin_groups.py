@@ -20,9 +20,10 @@ PickApple collection defaults (apple jitter 1.5 cm). ``ROOT/groups.json`` lists 
 instruction, cameras, episodes, frames) and, per group, the ``handprior train --dataset`` arguments.
 
 Collecting again resumes: every dataset is resumable (:mod:`handprior.evaluation.collect`), and datasets already complete
-add nothing. A dataset the caller already has can stand in for one of them (``reuse``): ``handprior demo --configs``
-passes its own diversified and real datasets as P_sim and P_real, which the groups would otherwise collect again with
-the same designs and seeds (byte-identical, 6 min at full size). Such a dataset is read as it is, never added to.
+add nothing. A dataset the caller already has can stand in for one of them (``reuse``): ``handprior demo
+--configs`` passes its own diversified and real datasets as P_sim and P_real, which the groups would otherwise
+collect again with the same designs and seeds (byte-identical, 6 min at full size). Such a dataset is read as it
+is, never added to.
 """
 
 from __future__ import annotations
@@ -139,7 +140,8 @@ def build_groups(
     reuse = {name: Path(path) for name, path in (reuse or {}).items()}
     unknown = sorted(set(reuse) - set(datasets))
     if unknown:
-        raise ValueError(f"--reuse {', '.join(unknown)}: not a dataset of the groups; choose from {', '.join(datasets)}")
+        raise ValueError(f"--reuse {', '.join(unknown)}: not a dataset of the groups; "
+                         f"choose from {', '.join(datasets)}")
     datasets = {name: replace(d, config=replace(d.config, out=reuse[name])) if name in reuse else d
                 for name, d in datasets.items()}
     rows = {}

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from handprior.metrics.cells import CellStats, EpisodeLabels, MetricsResult
+from handprior.metrics.cells import CellStats, EpisodeLabels, MetricsResult, common_indices
 from handprior.metrics.paired import McNemarResult, PairedDifference, match_pairs, mcnemar_exact, paired_difference
 from handprior.metrics.rates import Rate
 from handprior.metrics.representation import distance_curve, masked_distances
@@ -345,7 +345,8 @@ class PoseComparison:
 @dataclass(frozen=True)
 class Comparison:
     """Success of policy ``before`` against ``after`` at each pose (every episode of its cells, and a paired test)
-    and pooled over the poses (the episode indices every pose has, :func:`common_indices`), with a paired test."""
+    and pooled over the poses (the episode indices every cell has, :func:`~handprior.metrics.cells.common_indices`),
+    with a paired test."""
 
     before: str
     after: str
@@ -373,8 +374,9 @@ def compare_policies(cells: Cells, labels: EpisodeLabels, before: str, after: st
                        paired_test(labels, episodes(before, pose), episodes(after, pose), won))
         for pose in poses
     ]
-    common = common_indices(labels, episodes(before) | episodes(after))
-    pooled_before, pooled_after = episodes(before) & common, episodes(after) & common
+    every_before, every_after = episodes(before), episodes(after)
+    common = common_indices(labels, every_before | every_after)
+    pooled_before, pooled_after = every_before & common, every_after & common
     return Comparison(
         before=before,
         after=after,
@@ -385,13 +387,6 @@ def compare_policies(cells: Cells, labels: EpisodeLabels, before: str, after: st
         difference=paired_success_difference(labels, pooled_before, pooled_after),
     )
 
-
-def common_indices(labels: EpisodeLabels, chosen: np.ndarray) -> np.ndarray:
-    """``chosen`` restricted to the episode indices every pose among them has (below the smallest pose's largest
-    index + 1): pooled over poses, a pose that a probe gave more episodes then weighs as much as the others (the
-    rule of the metrics' pose groups)."""
-    ends = [labels.episode_index[chosen & (labels.pose == s)].max() + 1 for s in set(labels.pose[chosen].tolist())]
-    return chosen & (labels.episode_index < min(ends, default=0))
 
 
 def _success(cells: Cells, policy: str, pose: str) -> Rate:

@@ -213,8 +213,8 @@ def _success(c: Context) -> html.Section:
     if not m.cells:
         return _unavailable("success", "Success per pose and policy (Fig. 2a)", "No full-observation episode.")
     body = html.figure(figures.success_heatmap(m), "success heatmap",
-                       "Rows: initial poses; columns: policies; the last row is each policy's 'all' pose group (every pose "
-                       "weighs the same), the last column pools each pose's cells. The paper's Fig. 2a: "
+                       "Rows: initial poses; columns: policies; the last row is each policy's 'all' pose group "
+                       "(every pose weighs the same), the last column pools each pose's cells. The paper's Fig. 2a: "
                        "PickApple success for each initial pose–policy pair, the last row and column the averages.")
     body += tables.success_table(m)
     data = {
@@ -255,8 +255,8 @@ def _pose_groups(c: Context) -> html.Section:
         return _unavailable("pose_groups", title, "No full-observation episode.")
     body = html.paragraph("The paper's split: every pose; the eight diversified training poses pose01–pose08; the "
                           "diagnostic reference poses (the rest). μ, H_prior and H_target of a group are means over "
-                          "its poses; its rates pool the episode indices every pose of the group has (a probe's further "
-                          "episodes at one pose count in its cell, not in the group).")
+                          "its poses; its rates pool the episode indices every pose of the group has (a probe's "
+                          "further episodes at one pose count in its cell, not in the group).")
     body += tables.groups_table(c.cells)
     data = {"groups": [{"policy": g.policy, "group": g.group, "poses": list(g.poses), "n_episodes": g.stats.n_episodes,
                         "success": rate_json(g.stats.success), "h_prior": g.stats.h_prior,
