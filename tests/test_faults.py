@@ -263,6 +263,27 @@ def test_damaged_and_missing_files_are_moved_aside_and_exactly_those_episodes_re
     assert cli("metrics", run, "--json").exit_code == 0
 
 
+def test_a_resume_reads_back_only_its_plans_episodes(pose_file, tmp_path):
+    run = tmp_path / "run"
+    args = eval_args(pose_file, run, "scripted", "--workers", "1")
+    assert cli(*args).exit_code == 0
+    right = sorted(r["episode_id"] for r in rows(run) if r["apple_location"] == "right")[0]
+    path = run / "episodes" / f"{right}.parquet"
+    path.write_bytes(path.read_bytes()[:100])
+    (run / "reps" / "orphan.parquet").write_bytes(b"left by a killed run")
+
+    left_only = [*args[:args.index("--locations") + 1], "left", *args[args.index("--locations") + 2:]]
+    resumed = cli(*left_only)
+    assert resumed.exit_code == 0, resumed.output
+    assert "0 to run" in resumed.output
+    assert path.is_file(), "an episode outside the plan is not read, so not moved"
+    assert not (run / "reps" / "orphan.parquet").exists(), "orphans are found in the whole store"
+    assert set(check_store(run).damaged) == {right}
+
+    assert "1 to run" in cli(*args).output, "the whole plan reads it back, moves it aside and runs it again"
+    assert check_store(run).healthy and right in {r["episode_id"] for r in rows(run)}
+
+
 def test_runs_check_repairs_a_store_and_names_what_it_moved(tmp_path):
     run = tmp_path / "run"
     _commit(run, statuses=("ok", "timeout"))

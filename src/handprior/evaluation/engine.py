@@ -180,10 +180,10 @@ class _StoreSink:
         self.attempts: dict[str, int] = {}
 
     def pending(self, tasks: Sequence[EpisodeTask]) -> list[EpisodeTask]:
-        """Checks the store (moving damaged files aside); the tasks not committed, or committed with a status
-        that ``retry`` runs again."""
+        """Checks the tasks' episodes in the store (moving damaged files, and any orphans, aside); the tasks not
+        committed, or committed with a status that ``retry`` runs again."""
         summary = self.summary
-        check = check_store(self.store.root, repair=True)
+        check = check_store(self.store.root, repair=True, episodes={task_id(task) for task in tasks})
         summary.damaged, summary.orphaned, summary.moved_to = check.damaged, len(check.orphaned), check.moved_to
         self.attempts = check.attempts
         pending = []

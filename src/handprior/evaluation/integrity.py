@@ -4,7 +4,8 @@ An episode counts as committed only when its files read back with the schema: ``
 exactly one row whose ``episode_id`` is its file name, ``steps/<id>.parquet`` exists with ``n_steps`` rows of
 the steps schema, and a ``reps/<id>.parquet``, if any, has the reps schema. Step and reps files are checked by
 their parquet footer (schema and row count), which a truncated or overwritten file does not survive; commits are
-atomic renames, so damage in the middle of a well-formed file is not a failure this program can cause.
+atomic renames, so damage in the middle of a well-formed file is not a failure this program can cause. A resume
+reads back only the episodes of its own plan; ``handprior runs check`` reads back all of them.
 
 Repair never deletes: a damaged episode's files, and step or reps files without an episode row (left by a
 killed run), are moved to ``RUN_DIR/damaged/<UTC time>/{episodes,steps,reps}/``; the episodes then count as
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import datetime
 import os
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,13 +58,18 @@ class StoreCheck:
         return not self.damaged and not self.orphaned
 
 
-def check_store(root: str | Path, repair: bool = False) -> StoreCheck:
+def check_store(root: str | Path, repair: bool = False, episodes: Collection[str] | None = None) -> StoreCheck:
     """Check every file of ``root``; with ``repair``, move damaged and orphaned files aside (the caller must
-    hold the store's lock)."""
+    hold the store's lock).
+
+    ``episodes``: read back only these committed episodes (a resume needs only its plan's: reading a file costs
+    about 1.7 ms, and the demo's study store holds 5,400 episodes when its last probes start); orphans are still
+    found in the whole store, by file name."""
     root = Path(root)
     check = StoreCheck()
     names = {table: _parquet_stems(root / table) for table in _TABLES}
-    for eid in sorted(names["episodes"]):
+    checked = names["episodes"] if episodes is None else names["episodes"] & set(episodes)
+    for eid in sorted(checked):
         problem, status, attempt = _check_episode(root, eid, eid in names["reps"])
         if problem:
             check.damaged[eid] = problem
