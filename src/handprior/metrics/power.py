@@ -20,7 +20,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy import optimize, stats
+
+# scipy is imported in the functions that use it: the CLI imports this module for its option defaults at every
+# start-up, and scipy.stats and scipy.optimize take 0.5 s to import.
 
 DEFAULT_ALPHA = 0.05
 DEFAULT_POWER = 0.80
@@ -32,6 +34,7 @@ either hand at random, with H ≈ ±0.35 by hand and 0.15 of noise (the calibrat
 @lru_cache(maxsize=64)
 def _mcnemar_rejections(n: int, alpha: float) -> np.ndarray:
     """(n+1, n+1) boolean: for m discordant pairs (row), does b = column (≤ m) reject at ``alpha``?"""
+    from scipy import stats
     m = np.arange(n + 1)[:, None]
     b = np.arange(n + 1)[None, :]
     tail = stats.binom.cdf(np.minimum(b, m - b), m, 0.5)
@@ -41,6 +44,7 @@ def _mcnemar_rejections(n: int, alpha: float) -> np.ndarray:
 def mcnemar_power(n: int, p10: float, p01: float, alpha: float = DEFAULT_ALPHA) -> float:
     """Exact power of the two-sided exact McNemar test with n pairs; p10 (p01): probability that only the
     baseline (only the treatment) has the outcome."""
+    from scipy import stats
     psi = p10 + p01
     if n < 1 or psi <= 0:
         return 0.0
@@ -71,6 +75,7 @@ def _treatment_rate(baseline: float, difference: float) -> float:
 def paired_sample_size(difference: float, baseline: float, alpha: float = DEFAULT_ALPHA,
                        power: float = DEFAULT_POWER, limit: int = 5000) -> int | None:
     """Smallest number of pairs whose exact power reaches ``power`` (``None``: not within ``limit``)."""
+    from scipy import stats
     treatment = _treatment_rate(baseline, difference)
     p10, p01 = independent_pair_rates(baseline, treatment)
     psi = p10 + p01
@@ -106,6 +111,7 @@ def unpaired_sample_size(difference: float, baseline: float, alpha: float = DEFA
                          power: float = DEFAULT_POWER) -> int:
     """Episodes per group for two independent groups (two-proportion test on Cohen's h: 2 asin √p̂ has variance
     1/n per group, so the difference has 2/n)."""
+    from scipy import stats
     treatment = _treatment_rate(baseline, difference)
     h = abs(cohens_h(baseline, treatment))
     return math.ceil(2 * ((stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) / h) ** 2)
@@ -113,6 +119,7 @@ def unpaired_sample_size(difference: float, baseline: float, alpha: float = DEFA
 
 def contrast_mde(se: float, df: float, alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER) -> float:
     """MDE of a Welch t contrast with standard error ``se``."""
+    from scipy import stats
     if not (math.isfinite(se) and df > 0):
         return math.nan
     return float((stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df)) * se)
@@ -139,6 +146,7 @@ def omnibus_mde(n_total: int, n_groups: int, pooled: float, alpha: float = DEFAU
                 power: float = DEFAULT_POWER) -> float:
     """The standard deviation of group rates that a homogeneity χ² over ``n_groups`` equal groups of
     ``n_total`` episodes in all detects with ``power``."""
+    from scipy import optimize, stats
     df = n_groups - 1
     if df < 1 or n_total < 1:
         return math.nan
@@ -196,6 +204,7 @@ def interaction_mde(total_weight: float, df: int, pooled: float, alpha: float = 
                     power: float = DEFAULT_POWER) -> float:
     """The RMS interaction (rate units, at the pooled rate) that the arcsine interaction χ² with ``df`` degrees of
     freedom detects with ``power``: λ = Σw · δ_y², δ_rate ≈ 2 √(p̄(1−p̄)) · δ_y (Σw: the fit's total weight)."""
+    from scipy import optimize, stats
     if df < 1 or total_weight <= 0:
         return math.nan
     pooled = min(max(pooled, 0.05), 0.95) if math.isfinite(pooled) else 0.5
