@@ -230,19 +230,21 @@ def test_two_workers_give_the_one_worker_gradient(wrist_dataset: Path, high_data
     cfg = config(Path("unused"), f"{wrist_dataset}:W", f"{high_dataset}:Z")
     datasets, _ = load_mixture(cfg)
     maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.chunk, fit_normalization(datasets), IMAGE, 2)
-    batch = maker.make(np.array([[d, 0, t] for d in (0, 1) for t in range(5)]), np.random.default_rng(0))
+    # Two steps: the second reuses the worker's shared input buffers, so it must see the second batch.
+    batches = [maker.make(np.array([[d, 0, t] for d in (0, 1) for t in frames]), np.random.default_rng(0))
+               for frames in (range(5), range(5, 10))]
     torch.manual_seed(0)
     model = BuiltinModel(cfg.model_config())
     twin = copy.deepcopy(model)
-    grads = []
+    runs = []
     for net, workers in ((model, 1), (twin, 2)):
         with ShardedStep(net, workers, "fp32") as step:
-            loss = step(batch)
-        grads.append((loss, {n: p.grad.clone() for n, p in net.named_parameters()}))
-    (loss1, g1), (loss2, g2) = grads
-    assert loss1 == pytest.approx(loss2, rel=1e-5)
-    for name in g1:
-        torch.testing.assert_close(g1[name], g2[name], rtol=1e-4, atol=1e-6, msg=name)
+            runs.append([(step(batch), {n: p.grad.clone() for n, p in net.named_parameters()}) for batch in batches])
+    for (loss1, g1), (loss2, g2) in zip(*runs):
+        assert loss1 == pytest.approx(loss2, rel=1e-5)
+        for name in g1:
+            torch.testing.assert_close(g1[name], g2[name], rtol=1e-4, atol=1e-6, msg=name)
+    assert runs[0][0][0] != pytest.approx(runs[0][1][0], rel=1e-3), "the two batches differ"
     assert shard_bounds(10, 2) == [(0, 5), (5, 10)] and shard_bounds(3, 4) == [(0, 1), (1, 2), (2, 3)]
 
 

@@ -141,6 +141,20 @@ class Batch:
     def to(self, device: str) -> Batch:
         return self.rows(slice(None), device)
 
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """Every tensor by a flat name (``image/<camera>``, ``state``, ``target``, ``task``), the inverse of
+        :meth:`from_tensors`."""
+        named = {f"image/{c}": x for c, x in self.images.items()}
+        named.update(state=self.state, target=self.target)
+        if self.task is not None:
+            named["task"] = self.task
+        return named
+
+    @classmethod
+    def from_tensors(cls, named: dict[str, torch.Tensor]) -> Batch:
+        images = {name.split("/", 1)[1]: x for name, x in named.items() if name.startswith("image/")}
+        return cls(images, named["state"], named["target"], named.get("task"))
+
     def rows(self, index: slice, device: str | None = None) -> Batch:
         """The rows ``index`` (e.g. one worker's shard), optionally moved to ``device``."""
         def take(x: torch.Tensor) -> torch.Tensor:

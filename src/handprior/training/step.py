@@ -10,8 +10,10 @@ Why processes, not threads: worker threads, each running whole forward/backward 
 for the interpreter lock that autograd's Python side takes ~1,000 times a step. So worker 0 is the calling process
 (it computes on ``model`` itself) and every other worker is a spawned process with one torch thread and its own
 replica of the model. The replicas' weights and each worker's gradient live in shared memory: before a step the
-main process copies the weights into the shared buffer and sends each worker its shard (≈ 1 MB of uint8 images)
-through a pipe; after it, it adds the workers' gradients to the model's in worker order, so a run is
+main process copies the weights into the shared buffer and each worker's shard (≈ 1 MB of uint8 images) into that
+worker's shared input buffers, and sends it only the word to start (pickling the shard through a pipe took 24 ms
+of a 230 ms W step, during which the worker waited); after it, it adds the workers' gradients to the model's in
+worker order, so a run is
 deterministic. Every op of the model is per sample except the weight gradients' sums, so sharding changes the
 result only by float rounding.
 
@@ -95,11 +97,13 @@ def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.T
     for param, view in zip(params, _flat_views(weights, params)):
         param.data = view
     gradients = _flat_views(gradient, params)
+    inputs: dict[str, torch.Tensor] = {}
     while (message := conn.recv()) is not None:
-        images, state, target, task, elements = message
+        buffers, elements = message
+        if buffers is not None:  # the first shard, or one of a new shape
+            inputs = buffers
         try:
-            batch = Batch({c: torch.from_numpy(x) for c, x in images.items()}, torch.from_numpy(state),
-                          torch.from_numpy(target), None if task is None else torch.from_numpy(task))
+            batch = Batch.from_tensors(inputs)
             loss = shard_loss(replica, batch, elements, precision)
             has_grad = []
             for param, view in zip(params, gradients):
@@ -117,6 +121,7 @@ class _WorkerProcess:
     def __init__(self, model: BuiltinModel, weights: torch.Tensor, precision: Precision, index: int) -> None:
         self.index = index
         self.gradient = torch.zeros_like(weights).share_memory_()
+        self._inputs: dict[str, torch.Tensor] | None = None
         self._gradients = _flat_views(self.gradient, list(model.parameters()))
         context = mp.get_context("spawn")
         self._conn, child = context.Pipe()
@@ -126,10 +131,17 @@ class _WorkerProcess:
         child.close()
 
     def submit(self, shard: Batch, elements: int) -> None:
-        task = None if shard.task is None else shard.task.numpy()
+        """Copy ``shard`` into the worker's shared input buffers (sent to it once, and again if the shard's shapes
+        change) and start its step."""
+        tensors = shard.tensors()
+        shapes = {name: x.shape for name, x in tensors.items()}
+        changed = self._inputs is None or shapes != {name: x.shape for name, x in self._inputs.items()}
+        if changed:
+            self._inputs = {name: torch.empty_like(x).share_memory_() for name, x in tensors.items()}
+        for name, x in tensors.items():
+            self._inputs[name].copy_(x)
         try:
-            self._conn.send(({c: x.numpy() for c, x in shard.images.items()}, shard.state.numpy(),
-                             shard.target.numpy(), task, elements))
+            self._conn.send((self._inputs if changed else None, elements))
         except (BrokenPipeError, ConnectionResetError):
             self._died()
 
