@@ -224,10 +224,12 @@ class CameraEncoder(nn.Module):
         self.project = nn.Sequential(nn.Flatten(), nn.Linear(width * side * side, visual_dim), nn.LayerNorm(visual_dim))
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
-        # Contiguous NCHW, not the channels-last strides the permute leaves: GroupNorm's CPU backward on
-        # channels-last bf16 activations took 2.4 ms a call, 39 % of a W training step; NCHW trains 1.27× faster
-        # (bf16) and queries 1.1× faster (fp32, batch 1). The same function up to float rounding.
-        x = (images.permute(0, 3, 1, 2).float() / 255.0 - 0.5).contiguous()
+        x = images.permute(0, 3, 1, 2).float() / 255.0 - 0.5  # channels-last strides, from the NHWC image
+        if torch.is_autocast_enabled("cpu"):
+            # bf16 training: GroupNorm's CPU backward on channels-last bf16 activations took 2.4 ms a call, 39 % of
+            # a W step; contiguous NCHW trains 1.27× faster. fp32 (inference, fp32 training) keeps the strides:
+            # there NCHW made oneDNN's convolutions reorder at every call and was no faster.
+            x = x.contiguous()
         return self.project(self.conv(x))
 
 
