@@ -152,6 +152,7 @@ class Batch:
 
     @classmethod
     def from_tensors(cls, named: dict[str, torch.Tensor]) -> Batch:
+        """The batch whose :meth:`tensors` are ``named``."""
         images = {name.split("/", 1)[1]: x for name, x in named.items() if name.startswith("image/")}
         return cls(images, named["state"], named["target"], named.get("task"))
 

@@ -13,9 +13,8 @@ replica of the model. The replicas' weights and each worker's gradient live in s
 main process copies the weights into the shared buffer and each worker's shard (≈ 1 MB of uint8 images) into that
 worker's shared input buffers, and sends it only the word to start (pickling the shard through a pipe took 24 ms
 of a 230 ms W step, during which the worker waited); after it, it adds the workers' gradients to the model's in
-worker order, so a run is
-deterministic. Every op of the model is per sample except the weight gradients' sums, so sharding changes the
-result only by float rounding.
+worker order, so a run is deterministic. Every op of the model is per sample except the weight gradients' sums,
+so sharding changes the result only by float rounding.
 
 Precision: ``bf16`` runs the forward pass under CPU autocast (bfloat16 matmuls and convolutions, on oneDNN's
 AMX / AVX-512-BF16 kernels where the CPU has them; weights, optimizer state and the loss stay float32);
