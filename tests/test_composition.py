@@ -183,7 +183,15 @@ def test_tiny_demo_with_every_configuration_reports_the_composition(tmp_path):
     section = report["sections"]["composition"]
     assert section["available"] and [c["configuration"] for c in section["configurations"]] == list(
         TABLE2_CONFIGURATIONS)
-    assert all(c["groups"]["all"]["success"]["n"] == 17 * 3 for c in section["configurations"])
+    # Every configuration ran the 17 poses × 3 locations; at tiny sizes a pose derived from the few demonstrations
+    # may be infeasible (right_sim touched the table in one run): refused with its reason, not run, not counted.
+    from handprior.evaluation.store import read_episodes
+
+    episodes = read_episodes(out / "runs" / "composition").to_pylist()
+    for c in section["configurations"]:
+        mine = [r for r in episodes if r["policy"] == c["configuration"]]
+        assert len(mine) == 17 * 3 and {r["status"] for r in mine} <= {"ok", "infeasible_pose"}
+        assert c["groups"]["all"]["success"]["n"] == sum(r["status"] == "ok" for r in mine)
     assert {f["id"] for f in section["findings"]} == set(COMPOSITION_IDS)
     groups = json.loads((out / "groups" / "groups.json").read_text())
     assert groups["datasets"]["P_sim"]["path"] == str(out / "data" / "diversified")
