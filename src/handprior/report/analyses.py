@@ -388,7 +388,6 @@ def compare_policies(cells: Cells, labels: EpisodeLabels, before: str, after: st
     )
 
 
-
 def _success(cells: Cells, policy: str, pose: str) -> Rate:
     stats = cells.get(policy, pose)
     return stats.success if stats is not None else Rate(k=0, n=0)

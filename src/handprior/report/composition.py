@@ -171,8 +171,9 @@ def _behaviour(c, chosen) -> str:
               f"{PAPER_BIAS_POSE}: crossing", f"{PAPER_BIAS_POSE}: indecision"]
     return html.table(header, rows, "Wrong-hand crossing and bimanual indecision per configuration (k/n, hover: "
                       "Wilson 95 %), pooled over the episode indices every pose of the group has. The paper: B2 "
-                      "showed more bimanual indecision; reweighting (D) removed it on the diversified poses; at teleop_default D's "
-                      "crossing rose from 0 % (B2) to 58 %, and A2's was 33 % against A1's 6 %.", keys=1)
+                      "showed more bimanual indecision; reweighting (D) removed it on the diversified poses; at "
+                      "teleop_default D's crossing rose from 0 % (B2) to 58 %, and A2's was 33 % against A1's 6 %.",
+                      keys=1)
 
 
 def _data(c, chosen, poses: list[str], findings) -> dict:
