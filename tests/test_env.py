@@ -12,7 +12,7 @@ from handprior.embodiment import DEFAULT_POSE, DOF, JOINT_NAMES, joint_index, lo
 from handprior.sim.env import PickAppleEnv
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
 from handprior.sim.scene import APPLE_RADIUS, apple_position
-from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, WRIST_CAMERAS
 
 ENV_ID = "handprior/G1PickApple-v0"
 EMB = load_embodiment()
@@ -369,12 +369,17 @@ def test_episode_truncates_with_a_label():
 
 
 def test_camera_images_equal_mujoco_renderers():
-    """The env's renderer (:mod:`handprior.sim.camera_render`) makes mujoco.Renderer's calls with less Python work;
-    its images must be the same, pixel for pixel, for every camera along a moving episode."""
+    """The env's renderer (:mod:`handprior.sim.camera_render`) makes mujoco.Renderer's calls with less Python work
+    and leaves out the geoms outside each camera's frustum; its images must be the same, pixel for pixel, for every
+    camera along a moving episode, while the wrist cameras do leave geoms out."""
+    from handprior.sim.camera_render import CameraRenderer
+
     env = PickAppleEnv(image_size=(64, 64), render_every=1, apple_jitter=0.015)
     reference = mujoco.Renderer(env.model, 64, 64)
     for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX):
         reference.scene.flags[flag] = 0
+    culling = CameraRenderer(env.model, 64, 64)
+    culled = {camera: 0 for camera in CAMERAS}
     try:
         obs, _ = env.reset(seed=3, options={"apple_location": "right"})
         rng = np.random.default_rng(0)
@@ -382,11 +387,14 @@ def test_camera_images_equal_mujoco_renderers():
             for camera in CAMERAS:
                 reference.update_scene(env.data, camera=camera)
                 np.testing.assert_array_equal(obs["pixels"][camera], reference.render(), err_msg=f"{camera} @ {step}")
+                culled[camera] = max(culled[camera], len(culling.outside_frustum(env.data, camera)))
             target = DEFAULT_POSE + rng.normal(0.0, 0.05, DOF)
             obs, *_ = env.step(np.clip(target, env.embodiment.lower, env.embodiment.upper))
     finally:
+        culling.close()
         reference.close()
         env.close()
+    assert all(culled[camera] >= 10 for camera in WRIST_CAMERAS), culled
 
 
 def test_an_episode_renders_only_the_cameras_its_policy_reads() -> None:
