@@ -14,9 +14,11 @@ path runs in its own child process with ``PYTHONPATH`` set to a source tree, so 
 * ``after_bf16``: this tree, two single-threaded workers, bfloat16 autocast (``--threads 2 --precision bf16``);
 * with ``--compare NAME=SRC`` (repeatable), also ``NAME_default``: another tree's defaults (e.g. an
   intermediate version, to show which change gained what);
-* with ``--components``, also ``after_fp32`` (this tree, two workers, float32), ``after_bf16_1_worker`` (this
-  tree, one worker, bf16) and ``after_1_worker_2_threads`` (this tree, one worker, two intra-op torch threads), to
-  attribute the gain.
+* with ``--components``, also ``after_fp32`` (this tree, two workers, float32) and ``after_bf16_1_worker`` (this
+  tree, one worker, bf16), to attribute the gain;
+* with ``--side-by-side``, also ``after_side_by_side``: two children of this tree at once, each one worker with its
+  defaults' precision (what ``handprior demo`` does with two trainings, ``train --threads 1`` each); its samples/s
+  is the sum of the two children's, its samples per CPU-second their mean.
 
 The dataset is decoded once by this process and handed to the children as arrays (so decoding is not timed).
 Each child first trains ``--warmup`` steps (oneDNN builds its kernels on first use), then the timed run. Paths
@@ -27,7 +29,7 @@ mean loss over the last steps (same batches, so the paths' losses should agree u
 to ``before_1_thread`` computed within each round, and the load average before and after.
 
 Usage: ``python benchmarks/train_throughput.py [--dataset DIR] [--before SRC] [--compare NAME=SRC] [--steps 20]
-[--rounds 3] [--components]`` (without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras;
+[--rounds 3] [--components] [--side-by-side]`` (without ``--dataset``: 60 episodes × 120 frames of random 64 px frames, three cameras;
 without ``--before``: this tree plays both parts).
 """
 
@@ -61,7 +63,6 @@ PATHS = {  # name: (tree, torch intra-op threads, workers, precision)
 COMPONENTS = {
     "after_fp32": ("after", 1, 2, "fp32"),
     "after_bf16_1_worker": ("after", 1, 1, "bf16"),
-    "after_1_worker_2_threads": ("after", 2, 1, DEFAULT),
 }
 
 
@@ -139,6 +140,25 @@ def run_child(tree: Path, spec: dict) -> dict:
     return figures
 
 
+def run_pair(tree: Path, spec: dict) -> dict:
+    """Two children of ``spec`` at once; the figures of the pair (rates summed, per-CPU-second averaged)."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    children = [subprocess.Popen([sys.executable, __file__, "--child", json.dumps(spec)], env=env,
+                                 stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [child.communicate()[0] for child in children]
+    if any(child.returncode for child in children):
+        raise SystemExit(f"{spec['name']}: a child failed")
+    both = [json.loads(out.strip().splitlines()[-1]) for out in outputs]
+    figures = {
+        "workers": 1, "precision": both[0]["precision"], "loss": both[0]["loss"],
+        "samples_per_s": sum(f["samples_per_s"] for f in both),
+        "run_samples_per_s": sum(f["run_samples_per_s"] for f in both),
+        "samples_per_cpu_s": statistics.mean(f["samples_per_cpu_s"] for f in both),
+    }
+    print(f"{spec['name']}: {figures['samples_per_s']:.1f} samples/s, load {os.getloadavg()[0]:.1f}", file=sys.stderr)
+    return figures
+
+
 def summary(paths: dict, rounds: list[dict], trees: dict[str, Path]) -> dict:
     def ratio(r: dict, name: str) -> float:
         return r[name]["samples_per_s"] / r["before_1_thread"]["samples_per_s"]
@@ -178,6 +198,8 @@ def main() -> None:
     parser.add_argument("--compare", action="append", default=[], metavar="NAME=SRC",
                         help="also time another source tree's defaults as path NAME_default (repeatable)")
     parser.add_argument("--components", action="store_true", help="also time after_fp32 and after_bf16_1_worker")
+    parser.add_argument("--side-by-side", action="store_true",
+                        help="also time after_side_by_side: two one-worker trainings at once")
     parser.add_argument("--skip", default="", help="comma-separated paths not to time (before_1_thread is the reference)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -197,6 +219,8 @@ def main() -> None:
         parser.error(f"--skip {args.skip}: name paths of {', '.join(PATHS)}, {', '.join(COMPONENTS)} but the reference")
     every = {**PATHS, **compared, **(COMPONENTS if args.components else {})}
     paths = {k: v for k, v in every.items() if k not in skipped}
+    if args.side_by_side:
+        paths["after_side_by_side"] = ("after", 1, 1, DEFAULT)
     load_before, began = os.getloadavg(), time.time()
     rounds = []
     with tempfile.TemporaryDirectory() as scratch:
@@ -205,7 +229,7 @@ def main() -> None:
         np.savez(arrays_file, **arrays)
         for _ in range(args.rounds):
             rounds.append({
-                name: run_child(trees[tree], {
+                name: (run_pair if name == "after_side_by_side" else run_child)(trees[tree], {
                     "name": name, "arrays": str(arrays_file), "intra_op": intra_op, "threads": workers, "precision": precision,
                     "steps": args.steps, "warmup": args.warmup, "batch_size": args.batch_size,
                 })

@@ -208,8 +208,9 @@ class ShardedStep:
         except BaseException:
             self.close()
             raise
-        if self.workers > 1:
-            torch.set_num_threads(1)
+        # One torch thread in the calling process too, also with one worker: two trainings side by side on two
+        # cores (the demo's) would otherwise run four threads, and each ran at a fifth of its speed alone.
+        torch.set_num_threads(1)
 
     def close(self) -> None:
         for worker in self._processes:
