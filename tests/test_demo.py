@@ -96,3 +96,46 @@ def test_augmentation_shrinks_delta_once_when_the_expert_cannot_demonstrate(tmp_
     ran.clear()  # a resume decides nothing again
     assert Scripted(tmp_path, QUICK, quick=True, workers=1, log=lambda line: None)._collect_augmentation("w") == data
     assert ran == []
+
+
+def test_steps_side_by_side_run_together_record_their_output_and_resume(tmp_path):
+    from handprior.demo import QUICK, Demo
+
+    lines = []
+    demo = Demo(tmp_path, QUICK, quick=True, workers=2, log=lines.append)
+    demo._steps_side_by_side([("a", ["runs", "--help"]), ("b", ["eval", "--help"])], lanes=2)
+    assert (tmp_path / ".steps" / "a.done").exists() and (tmp_path / ".steps" / "b.done").exists()
+    assert "Usage" in (tmp_path / "logs" / "a.log").read_text() and "--policy" in (tmp_path / "logs" / "b.log").read_text()
+    assert (tmp_path / "commands.sh").read_text().splitlines() == ["handprior runs --help", "handprior eval --help"]
+    assert sum(line.startswith("[run]  ") for line in lines) == 2 and sum("[done] a in" in line for line in lines) == 1
+    lines.clear()
+    demo._steps_side_by_side([("a", ["runs", "--help"]), ("b", ["eval", "--help"])], lanes=2)
+    assert lines == ["[done] a", "[done] b"], "a finished step is not run again"
+
+
+def test_a_failed_step_side_by_side_lets_the_running_one_finish_and_starts_no_other(tmp_path):
+    from handprior.demo import QUICK, Demo, DemoStepFailed
+
+    demo = Demo(tmp_path, QUICK, quick=True, workers=2, log=lambda line: None)
+    steps = [("bad", ["runs", "check", tmp_path / "no-such-run"]), ("slow", ["eval", "--help"]),
+             ("later", ["runs", "--help"])]
+    with pytest.raises(DemoStepFailed, match=r"step 'bad' failed \(exit [1-9]\).*no-such-run") as failure:
+        demo._steps_side_by_side(steps, lanes=2)
+    assert str(tmp_path / "logs" / "bad.log") in str(failure.value)
+    assert (tmp_path / ".steps" / "slow.done").exists(), "the step running beside it finished"
+    assert not (tmp_path / ".steps" / "bad.done").exists() and not (tmp_path / "logs" / "later.log").exists()
+
+
+@pytest.mark.parametrize("workers, threads", [(2, ["1", "1", "1"]), (1, [None, None, None])])
+def test_trainings_side_by_side_split_the_workers_and_keep_the_split_on_resume(tmp_path, monkeypatch, workers, threads):
+    from handprior.demo import QUICK, Demo
+
+    seen = {}
+    monkeypatch.setattr(Demo, "_steps_side_by_side", lambda self, steps, lanes: seen.update(steps=steps, lanes=lanes))
+    demo = Demo(tmp_path, QUICK, quick=True, workers=workers, log=lambda line: None)
+    (tmp_path / ".steps").mkdir()
+    (tmp_path / ".steps" / "train_x.done").touch()  # finished: the others keep the lanes of the whole list
+    demo._train_side_by_side([demo._train_step(n, [f"d:{n}"]) for n in ("x", "y", "z")])
+    assert seen["lanes"] == workers
+    given = [[str(a) for a in args] for _, args in seen["steps"]]
+    assert [a[a.index("--threads") + 1] if "--threads" in a else None for a in given] == threads

@@ -52,6 +52,10 @@ POLICY_COUPLED_W = "coupled_W"
 POLICY_DIVERSIFIED_H = "diversified_H"
 POLICY_DIVERSIFIED_W = "diversified_W"
 POLICY_AUGMENTED_H = "augmented_H"
+SIDE_BY_SIDE_POLL_S = 1.0
+"""How often the demo looks whether a step running side by side has ended, seconds."""
+SIDE_BY_SIDE_STATUS_S = 60.0
+"""How often it prints the last progress line of each step running side by side, seconds."""
 SENSITIVITY_FILES = {"open_loop": "open_loop.json", "risk": "risk.json", "sweep": "sweep/sweep.json"}
 """The pose-sensitivity results under ``DEMO_DIR/sensitivity`` that the report reads (study.json: sensitivity)."""
 
@@ -136,19 +140,81 @@ class Demo:
 
     def _step(self, name: str, args: Sequence[str]) -> None:
         """Run ``handprior ARGS`` unless step ``name`` already finished; record the command."""
-        marker = self.out / ".steps" / f"{name}.done"
-        command = [sys.executable, "-m", "handprior", *map(str, args)]
-        shown = "handprior " + " ".join(shlex.quote(str(a)) for a in args)
-        if marker.exists():
-            self.log(f"[done] {name}")
+        begun = self._begin(name, args)
+        if begun is None:
             return
+        command, shown = begun
         self.log(f"[run]  {name}: {shown}")
-        fileio.append_line(self.out / "commands.sh", shown)
         started = time.perf_counter()
         result = subprocess.run(command)
         if result.returncode != 0:
             raise DemoStepFailed(f"step {name!r} failed (exit {result.returncode}): {shown}")
-        fileio.write_json(marker, {"seconds": time.perf_counter() - started, "command": shown}, indent=None)
+        self._finish(name, shown, started)
+
+    def _steps_side_by_side(self, steps: Sequence[tuple[str, Sequence[str]]], lanes: int) -> None:
+        """Run independent steps ``(name, args)`` in order, ``lanes`` at a time (one: :meth:`_step` each).
+
+        Side by side, each step's output goes to ``DEMO_DIR/logs/NAME.log`` (two progress displays would garble
+        the terminal); the demo prints when each starts and ends, and every minute the last progress line of
+        each. A failed step starts no further one; the running ones finish, then the demo stops with the failed
+        step's command and the end of its log."""
+        if lanes <= 1:
+            for name, args in steps:
+                self._step(name, args)
+            return
+        waiting = list(steps)
+        running: dict[str, tuple[subprocess.Popen, str, float, Path]] = {}
+        failed: list[str] = []
+        last_status = time.perf_counter()
+        while waiting or running:
+            while waiting and len(running) < lanes and not failed:
+                name, args = waiting.pop(0)
+                begun = self._begin(name, args)
+                if begun is None:
+                    continue
+                command, shown = begun
+                log = self.out / "logs" / f"{name}.log"
+                log.parent.mkdir(parents=True, exist_ok=True)
+                self.log(f"[run]  {name} (side by side; output in {log}): {shown}")
+                with open(log, "wb") as sink:
+                    process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT)
+                running[name] = (process, shown, time.perf_counter(), log)
+            if not running:
+                break
+            time.sleep(SIDE_BY_SIDE_POLL_S)
+            for name, (process, shown, started, log) in list(running.items()):
+                code = process.poll()
+                if code is None:
+                    continue
+                del running[name]
+                if code == 0:
+                    self._finish(name, shown, started)
+                    self.log(f"[done] {name} in {time.perf_counter() - started:.0f} s; it ended with:\n"
+                             f"{_last_lines(log, 2)}")
+                else:
+                    failed.append(f"step {name!r} failed (exit {code}): {shown}\nend of {log}:\n{_last_lines(log, 15)}")
+            if running and time.perf_counter() - last_status >= SIDE_BY_SIDE_STATUS_S:
+                last_status = time.perf_counter()
+                self.log("       " + "; ".join(f"{name}: {_last_lines(log, 1, 'step ') or 'starting'}"
+                                               for name, (_, _, _, log) in running.items()))
+        if failed:
+            raise DemoStepFailed("\n".join(failed))
+
+    def _begin(self, name: str, args: Sequence[str]) -> tuple[list[str], str] | None:
+        """Step ``name``'s command and how it is shown, appended to ``commands.sh``; ``None`` (and a ``[done]``
+        line) when its marker says it finished."""
+        if self._marker(name).exists():
+            self.log(f"[done] {name}")
+            return None
+        shown = "handprior " + " ".join(shlex.quote(str(a)) for a in args)
+        fileio.append_line(self.out / "commands.sh", shown)
+        return [sys.executable, "-m", "handprior", *map(str, args)], shown
+
+    def _finish(self, name: str, shown: str, started: float) -> None:
+        fileio.write_json(self._marker(name), {"seconds": time.perf_counter() - started, "command": shown}, indent=None)
+
+    def _marker(self, name: str) -> Path:
+        return self.out / ".steps" / f"{name}.done"
 
     def _metrics(self, run: Path) -> dict:
         result = subprocess.run(
@@ -168,10 +234,13 @@ class Demo:
         self._evaluation_poses()
         if self.configs:
             self._composition()
-        self._train(POLICY_COUPLED_H, [f"{self.data / 'coupled'}:H"])
-        self._train(POLICY_COUPLED_W, [f"{self.data / 'coupled'}:W"])
-        self._train(POLICY_DIVERSIFIED_H, [f"{self.data / 'diversified'}:H"])
-        self._train(POLICY_DIVERSIFIED_W, [f"{self.data / 'diversified'}:W"])
+        # The W trainings first: they take 2.5 times as long, so the H pair follows them side by side.
+        self._train_side_by_side([
+            self._train_step(POLICY_COUPLED_W, [f"{self.data / 'coupled'}:W"]),
+            self._train_step(POLICY_DIVERSIFIED_W, [f"{self.data / 'diversified'}:W"]),
+            self._train_step(POLICY_COUPLED_H, [f"{self.data / 'coupled'}:H"]),
+            self._train_step(POLICY_DIVERSIFIED_H, [f"{self.data / 'diversified'}:H"]),
+        ])
         picks = self._picks(self._evaluate_main())
         self._paper_interventions()
         self._probe_swap(picks)
@@ -234,12 +303,24 @@ class Demo:
                     "--workers", self.workers, "--out", self.data / design.name,
                 ])
 
-    def _train(self, name: str, datasets: list[str]) -> None:
+    def _train_step(self, name: str, datasets: list[str]) -> tuple[str, list]:
         args = ["train", "--out", self.policies / name, "--steps", self.sizes.train_steps,
                 "--image-size", self.sizes.image_size]
         for dataset in datasets:
             args += ["--dataset", dataset]
-        self._step(f"train_{name}", args)
+        return f"train_{name}", args
+
+    def _train_side_by_side(self, trainings: Sequence[tuple[str, list]]) -> None:
+        """Independent trainings, ``workers`` at a time, each with ``workers // lanes`` gradient workers
+        (``train --threads``). A training's workers synchronise at every step: on two cores two of them trained the W
+        recipe 1.65× as fast as one, two one-worker trainings side by side 2.0× (1.20–1.26× the two-worker rate in
+        each round; ``benchmarks/train_throughput.py --side-by-side``, docs/running.md).
+        The lanes follow from the whole list, not from what is left of it, so a resumed training keeps the
+        ``--threads`` it was started with (``train`` refuses to resume with another)."""
+        lanes = min(self.workers, len(trainings))
+        if lanes > 1:
+            trainings = [(name, [*args, "--threads", max(1, self.workers // lanes)]) for name, args in trainings]
+        self._steps_side_by_side(trainings, lanes)
 
     def _composition(self) -> None:
         """The training-composition study: the groups, each chosen configuration trained by name, and all of them
@@ -252,12 +333,11 @@ class Demo:
                                       "--reuse", f"P_real={self.data / 'real'}",
                                       "--workers", self.workers, "--image-size", self.sizes.image_size])
         groups = self._save_json("groups/table2_groups.json", table2_groups(self.groups))
-        for name in self.configs:
-            self._step(f"train_config_{name}", [
-                "train", "--config", name, "--groups", groups, "--out", self.policies / name,
-                "--steps", self.sizes.config_train_steps or self.sizes.train_steps,
-                "--image-size", self.sizes.image_size,
-            ])
+        self._train_side_by_side([(f"train_config_{name}", [
+            "train", "--config", name, "--groups", groups, "--out", self.policies / name,
+            "--steps", self.sizes.config_train_steps or self.sizes.train_steps,
+            "--image-size", self.sizes.image_size,
+        ]) for name in self.configs])
         self._step(f"eval_composition_{'-'.join(self.configs)}", [
             *self._eval_args(self.composition_run, self.sizes.eval_episodes, "left,center,right"),
             "--no-representations", *self._policy_args(*self.configs),
@@ -340,7 +420,7 @@ class Demo:
     def _augment(self, picks: dict) -> None:
         weak = picks["weakest_pose"]
         augment_data = self._collect_augmentation(weak)
-        self._train(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{augment_data}:H"])
+        self._step(*self._train_step(POLICY_AUGMENTED_H, [f"{self.data / 'diversified'}:H", f"{augment_data}:H"]))
         self._step("eval_augment", [
             *self._eval_args(self.study_run, self._probe_end(self.sizes.augment_eval_episodes), "left,center,right",
                              [weak]),
@@ -550,6 +630,17 @@ def table2_groups(root: Path) -> dict[str, list[str]]:
 
     manifest = load_manifest(root)
     return {group: [arg.rpartition(":")[0] for arg in row["dataset_args"]] for group, row in manifest["groups"].items()}
+
+
+def _last_lines(log: Path, n: int, containing: str | None = None) -> str:
+    """The last ``n`` non-empty lines of ``log`` (of those containing ``containing``, if given), joined."""
+    try:
+        lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]
+    except OSError:
+        return ""
+    if containing is not None:
+        lines = [line for line in lines if containing in line]
+    return "\n".join(lines[-n:])
 
 
 class DemoStepFailed(RuntimeError):
