@@ -11,7 +11,7 @@ augment) are read from the measurements, never fixed in advance:
    stand-in real set (high camera, teleoperation-like expert); then the 17-pose evaluation set derived from
    these datasets' first frames (``poses build --from-dataset``);
 3. the built-in policy trained on coupled-H, coupled-W, diversified-H and diversified-W (the paper's A1 and A2
-   before and after pose diversification);
+   before and after pose diversification), ``workers`` trainings side by side (their output in ``DEMO_DIR/logs``);
 4. all four evaluated on the 17 poses × apple left/center/right;
 5. the paper's interventions whatever the data say: teleop_default ↔ right_sim swapping R3,R5 and its
    control (R0,R6), both directions, for the W policies (R3 alone is infeasible in this scene); the
@@ -644,7 +644,8 @@ def _last_lines(log: Path, n: int, containing: str | None = None) -> str:
 
 
 class DemoStepFailed(RuntimeError):
-    """A step's command exited non-zero; its own message was printed above."""
+    """A step's command exited non-zero; its own message was printed above (for a step run side by side, the end
+    of its log is in this error's message)."""
 
 
 def choose_probes(metrics: dict, poses: dict[str, np.ndarray]) -> dict:
