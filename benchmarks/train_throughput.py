@@ -123,7 +123,7 @@ def child(spec: dict) -> dict:
         cpu = cpu_seconds() - cpu
     samples = result.steps * spec["batch_size"]
     return {
-        "workers": getattr(config, "workers", 1), "precision": getattr(config, "precision", "fp32"),
+        "workers": getattr(config, "workers", 1), "precision": config.settings().get("precision", "fp32"),
         # steady state: from the end of the first timed step to the end of the last (a worker process's start-up
         # and its first step's kernel builds are a fixed cost of a few seconds per run, not a rate)
         "samples_per_s": (len(finished) - 1) * spec["batch_size"] / (finished[-1] - finished[0]),

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from handprior.data.writer import DatasetWriter
-from handprior.embodiment import DOF, group_indices
+from handprior.embodiment import DOF, JOINT_NAMES, group_indices
 from handprior.poses import defaults
 from handprior.poses.builtin_datasets import COUPLED, DIVERSIFIED, REAL
 from handprior.poses.check import SimulatorChecks
 from handprior.poses.initial_states import load_initial_states
-from handprior.poses.posefile import load_pose_set
+from handprior.poses.posefile import Pose, PoseSet, load_pose_set
 
 from cli_helpers import run_poses as run
 
@@ -67,8 +67,35 @@ def test_provenance_names_inputs_and_holds_no_pose_arrays():
 
 
 def test_the_derivations_reproduce_the_shipped_set_from_the_shipped_first_frames(simulator):
+    # Within REDERIVATION_TOLERANCE_RAD (1e-9 rad), not bit for bit: synthetic_unseen's SVD differs in its last bits
+    # from one CPU's BLAS kernels to another's (6e-16 rad between AVX2 and AVX-512).
     derived = defaults.derive_default_set(defaults.shipped_inputs(), simulator.problems)
-    assert derived.as_json() == defaults.shipped_default_set().as_json()
+    assert defaults.differences_from_shipped(derived) == []
+    assert [p.provenance for p in derived.values()] == [p.provenance for p in defaults.shipped_default_set().values()]
+
+
+def test_the_comparison_with_the_shipped_set_ignores_last_bits_and_names_every_real_difference():
+    shipped = defaults.shipped_default_set()
+    unseen = shipped["synthetic_unseen"]
+
+    def with_unseen(values=unseen.values, provenance=unseen.provenance):
+        return PoseSet(Pose(p.name, values, provenance) if p.name == unseen.name else p for p in shipped.values())
+
+    last_bits = unseen.values.copy()
+    last_bits[3] = np.nextafter(last_bits[3], 1.0)
+    assert defaults.differences_from_shipped(with_unseen(last_bits)) == []
+    assert defaults.compare_with_shipped(with_unseen(last_bits)) == "identical to the shipped default set within 1e-09 rad"
+    moved = unseen.values.copy()
+    moved[3] += 1e-6
+    assert defaults.compare_with_shipped(with_unseen(moved)).splitlines() == [
+        "differs from the shipped default set (within 1e-09 rad):",
+        f"synthetic_unseen: {JOINT_NAMES[3]} differs by 1e-06 rad (tolerance 1e-09)"]
+    moved[5] = np.nan
+    assert defaults.differences_from_shipped(with_unseen(moved))[0].startswith(f"synthetic_unseen: {JOINT_NAMES[5]}")
+    other_factor = with_unseen(provenance={**unseen.provenance, "factor": 1.4})
+    assert defaults.differences_from_shipped(other_factor)[0].startswith("synthetic_unseen: provenance")
+    assert defaults.differences_from_shipped(shipped.select(list(shipped)[:-1])) == [
+        f"the poses are {', '.join(list(shipped)[:-1])}, not {', '.join(shipped)}"]
 
 
 def test_the_shipped_first_frames_are_the_builtin_designs_at_derivation_size():
@@ -95,7 +122,7 @@ def test_the_shipped_first_frames_are_the_builtin_designs_at_derivation_size():
 
 
 def test_teleop_default_differs_from_right_sim_as_in_the_paper_and_the_auto_swap_picks_r3_r5():
-    from handprior.poses.swap import plan_swap
+    from handprior.interventions.pose_swap import plan_swap
 
     poses = defaults.shipped_default_set()
     teleop, right_sim = poses["teleop_default"].values, poses["right_sim"].values
@@ -173,8 +200,8 @@ def test_regenerate_collects_the_builtin_designs_and_reproduces_the_shipped_file
         capture_output=True, text=True, timeout=900,
     )
     assert done.returncode == 0, done.stderr
-    assert "identical to the shipped default set" in done.stdout
-    assert load_pose_set(out).as_json() == defaults.shipped_default_set().as_json()
+    assert "identical to the shipped default set within 1e-09 rad" in done.stdout
+    assert defaults.differences_from_shipped(load_pose_set(out)) == []
     shipped = json.loads(json.dumps({r: s.as_json() for r, s in load_initial_states().items()}))
     assert {r: s.as_json() for r, s in load_initial_states(inputs).items()} == shipped
 

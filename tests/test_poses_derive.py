@@ -155,13 +155,15 @@ def test_designs_have_the_papers_sizes_and_fixed_seeds():
 
 
 def test_collect_configs_point_each_part_at_its_own_directory(tmp_path):
-    configs = COUPLED.collect_configs(tmp_path, size="derivation", cameras="none")
+    from handprior.designs.collect import collect_configs
+
+    configs = collect_configs(COUPLED, tmp_path, size="derivation", cameras="none")
     assert [c.out for c in configs] == [tmp_path / "coupled" / part for part in
                                         ("left_sim", "right_sim", "teleop_system_default")]
     assert [c.episodes for c in configs] == [p.derivation_episodes for p in COUPLED.parts]
     assert all(c.cameras == "none" for c in configs)
     assert [c.hand for c in configs] == ["left", "right", "right"]
-    assert REAL.collect_configs(tmp_path)[0].cameras == "high"
+    assert collect_configs(REAL, tmp_path)[0].cameras == "high"
     np.testing.assert_allclose(configs[1].poses["right_sim"], RIGHT_SIM_NOMINAL)
 
 
@@ -171,7 +173,8 @@ def test_poses_derivations_do_not_import_the_simulator():
 
     probe = (
         "import sys\n"
-        "import handprior.poses.defaults, handprior.poses.swap, handprior.poses.augment, handprior.poses.pca_map\n"
+        "import handprior.poses.defaults, handprior.poses.divergence, handprior.poses.augment, handprior.poses.pca_map\n"
+        "import handprior.interventions.pose_swap, handprior.interventions.pose_conditions\n"
         "print(sorted(m for m in ('mujoco', 'handprior.sim.env', 'handprior.evaluation.collect') if m in sys.modules))"
     )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)

@@ -2,7 +2,7 @@
 local multi-node Ray cluster survives losing a node (issue 17, point 4).
 
 The multi-node test starts a ``ray.cluster_utils.Cluster`` on this machine (a head without CPUs and two
-one-CPU nodes), so every episode runs on a worker node, and removes one node while both run an episode.
+one-CPU nodes), so every episode runs on a worker node, and removes a node while it holds an episode.
 """
 
 from __future__ import annotations
@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import filecmp
 import logging
+import os
+import threading
 import time
 from pathlib import Path
 
@@ -25,6 +27,7 @@ from handprior.poses.diversified import diversified_poses
 
 ray = pytest.importorskip("ray")
 
+TESTS = Path(__file__).parent
 SETTINGS = RolloutSettings(max_steps=80, cameras=("cam_high",), image_size=(32, 32), representations=False)
 """The scripted expert needs no images: one tiny camera, so the episodes spend their time on physics."""
 
@@ -67,45 +70,69 @@ def comparable(run: Path) -> dict[str, tuple]:
 
 
 @pytest.mark.slow
-def test_eval_over_a_multi_node_cluster_survives_a_lost_node(tmp_path, caplog):
-    """~2–3 min on 2 loaded cores: the cluster's start, and every episode of the plan twice (pool and Ray)."""
+def test_eval_over_a_multi_node_cluster_survives_a_lost_node(tmp_path, caplog, monkeypatch):
+    """~2–3 min on 2 loaded cores: the cluster's start, and every episode of the plan twice (pool and Ray).
+
+    No clock decides what the lost node was doing: once two episodes are committed the test arms
+    ``NodeHoldingPolicy``, whose next episode to start holds on its node until released; the test waits for that
+    hold, removes the node holding it and only then releases. So the removed node was running an episode."""
+    holds = tmp_path / "holds"
+    holds.mkdir()
+    # the cluster's nodes and the pool's workers import the policy from here (they inherit the environment)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(TESTS), os.environ.get("PYTHONPATH")])))
+    monkeypatch.syspath_prepend(str(TESTS))
     plan = EvaluationPlan(
-        policies=tuple(parse_policy_specs(["scripted"])),
+        policies=tuple(parse_policy_specs([f"held=python:faulty_policies:NodeHoldingPolicy?hold_dir={holds}"])),
         poses={"default": tuple(DEFAULT_POSE), "pose02": diversified_poses()["pose02"]},
         locations=("left", "right"), episodes=2, seed=3, settings=SETTINGS,
     )
     reference = tmp_path / "pool"
-    run_evaluation(plan, reference, backend="local", workers=2)
+    run_evaluation(plan, reference, backend="local", workers=2)  # unarmed: the scripted expert
 
     from ray.cluster_utils import Cluster
 
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
     nodes = [cluster.add_node(num_cpus=1) for _ in range(2)]
-    committed_before_loss: dict[str, tuple] = {}
+    lost: dict = {}
 
-    def lose_a_node(task, result, summary) -> None:
+    def remove_the_holding_node() -> None:
+        held, deadline = holds / "held", time.monotonic() + 600  # a broken hold fails the test instead of hanging it
+        while not held.exists() and time.monotonic() < deadline:  # the armed policy's next episode claims the hold:
+            time.sleep(0.05)                                        # six episodes are still to start
+        try:
+            node = next(n for n in nodes if n.node_id == held.read_text())
+            lost.update(committed=comparable(run), node=node.node_id)
+            cluster.remove_node(node)
+        finally:
+            (holds / "release").touch()
+
+    remover = threading.Thread(target=remove_the_holding_node, daemon=True)
+
+    def arm_after_two(task, result, summary) -> None:
         if summary.ran == 2:
-            time.sleep(1.0)  # both nodes have picked up their next episode
-            committed_before_loss.update(comparable(run))
-            cluster.remove_node(nodes[0])
+            (holds / "arm").touch()
+            remover.start()
 
     run = tmp_path / "ray"
     try:
         ray.init(address=cluster.address, log_to_driver=False)
         cluster.wait_for_nodes()
         with caplog.at_level(logging.WARNING, logger="handprior.evaluation.backends"):
-            summary = run_evaluation(plan, run, backend="ray", on_result=lose_a_node)
+            summary = run_evaluation(plan, run, backend="ray", on_result=arm_after_two)
+        remover.join()
     finally:
+        (holds / "release").touch()  # never leave a holding episode behind, whatever failed
         ray.shutdown()
         cluster.shutdown()
 
+    assert lost, "no episode held, or its node was not found: see the thread's exception above"
     rerun = [r for r in caplog.records if "was lost" in r.getMessage()]
-    assert rerun, "the removed node was running an episode, which ran again on the other node"
-    assert len(committed_before_loss) == 2
+    assert rerun, "the removed node was holding an episode, which ran again on the other node"
+    assert len(lost["committed"]) >= 2
     rows = store.read_episodes(run).to_pylist()
     ids = [row["episode_id"] for row in rows]
     assert len(ids) == len(set(ids)) == len(plan.tasks()) == summary.ran, "every episode committed exactly once"
     assert all(row["attempt"] == 1 and row["status"] == "ok" for row in rows)
     episodes = comparable(run)
-    assert all(episodes[eid] == value for eid, value in committed_before_loss.items()), "no committed episode lost"
+    assert all(episodes[eid] == value for eid, value in lost["committed"].items()), "no committed episode lost"
     assert episodes == comparable(reference), "the same episodes as the process pool"

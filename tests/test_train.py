@@ -18,6 +18,9 @@ from handprior.cli import _register, app
 from handprior.data.mixture import DatasetEntry, MixtureSampler, parse_dataset_args
 from handprior.data.writer import DEFAULT_TASK, DatasetWriter
 from handprior.embodiment import DOF
+from handprior.numerics import (
+    NUMERICS_FILE, PRECISIONS, checkpoint_numerics, choose_precision, current_numerics, parse_numerics,
+)
 from handprior.policies.builtin import (
     MIXTURE_FILE,
     WEIGHTS_FILE,
@@ -132,7 +135,11 @@ def test_training_lowers_the_loss_and_writes_a_checkpoint(wrist_dataset: Path, t
     assert np.mean(result.losses[-5:]) < 0.6 * np.mean(result.losses[:5])
     assert result.samples_per_second > 0 and result.steps == 40
     names = {p.name for p in (tmp_path / "ck").iterdir()}
-    assert names == {"model.safetensors", "config.json", "normalization.json", "mixture.json", TRAINING_STATE_FILE}
+    assert names == {"model.safetensors", "config.json", "normalization.json", "mixture.json", NUMERICS_FILE,
+                     TRAINING_STATE_FILE}
+    numerics = parse_numerics(checkpoint_numerics(tmp_path / "ck"))  # which numerics made these weights
+    assert numerics == current_numerics(choose_precision(cfg.precision))
+    assert numerics.precision in PRECISIONS and numerics.precision_reason and numerics.torch_cpu_capability
     mixture_json = json.loads((tmp_path / "ck" / MIXTURE_FILE).read_text())
     assert mixture_json["datasets"][0]["camera_format"] == "W" and mixture_json["datasets"][0]["weight"] == 1.0
     assert mixture_json["cameras"] == ["cam_high", "cam_left_wrist", "cam_right_wrist"]
@@ -211,6 +218,8 @@ def test_cli_tiny_run_resumes_and_reports(wrist_dataset: Path, high_dataset: Pat
     assert done.returncode == 0, done.stderr
     assert f"checkpoint: {out}" in done.stdout
     assert "50.00%" in done.stderr and "target-task share" in done.stderr  # the effective mixture weights
+    choice = choose_precision()
+    assert f"precision {choice.precision}: {choice.reason}" in done.stderr  # which numerics, and why
     again = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0 and "complete" in again.stderr
     bad = _cli(["train", "--dataset", f"{high_dataset}:W", "--out", str(tmp_path / "x"), "--steps", "1"])
@@ -296,12 +305,15 @@ def test_two_instructions_make_a_task_conditioned_checkpoint(wrist_dataset: Path
 
 
 def _groups(root: Path, wrist_dataset: Path, high_dataset: Path) -> Path:
-    """A groups directory: P_sim is a dataset, P_real a link to one, 7-task a directory of two datasets."""
+    """A groups directory: P_sim is a dataset, P_real a link to one, 7-task a directory of one dataset of each of
+    the seven pick tasks (a group must hold its tasks, each once)."""
+    from handprior.sim.tasks import TASKS, task_names
+
     (root / "7-task").mkdir(parents=True)
     (root / "P_sim").symlink_to(wrist_dataset)
     (root / "P_real").symlink_to(high_dataset)
-    for k in range(2):
-        write_dataset(root / "7-task" / f"pick{k}", cameras="high", lengths=(8, 9), seed=5 + k, task=f"pick cube {k}")
+    for k, name in enumerate(task_names("pick", auxiliary=True)):
+        write_dataset(root / "7-task" / name, cameras="high", lengths=(8,), seed=5 + k, task=TASKS[name].instruction)
     return root
 
 
@@ -316,9 +328,10 @@ def test_table_ii_configurations_train_by_name(wrist_dataset: Path, high_dataset
     assert mixture["target_share"] == pytest.approx(0.455)
     frames = [d["frames"] for d in mixture["datasets"]]
     assert mixture["natural_target_share"] == pytest.approx(frames[0] / sum(frames))
+    seven = sorted(p.name for p in (groups / "7-task").iterdir())
     assert [(Path(d["path"]).name, d["camera_format"], d["target_task"]) for d in mixture["datasets"]] == [
-        ("P_sim", "W", True), ("pick0", "Z", False), ("pick1", "Z", False)]
-    assert len(load_checkpoint(tmp_path / "E")[0].config.instructions) == 3
+        ("P_sim", "W", True), *((name, "Z", False) for name in seven)]
+    assert len(load_checkpoint(tmp_path / "E")[0].config.instructions) == 8
     study = tmp_path / "study.json"
     study.write_text(json.dumps({"P_sim": str(wrist_dataset), "P_real": [str(high_dataset)]}))
     result = _cli(["train", "--config", "C1", "--groups", str(study), "--out", str(tmp_path / "C1"), *common])

@@ -10,8 +10,10 @@ from typing import Optional
 
 import typer
 
+from handprior import MAX_IMAGE_SIDE
 from handprior.cli import app
-from handprior.cli._common import err, input_errors, progress
+from handprior.cli._common import InputError, err, input_errors, progress
+from handprior.cli._outputs import Input, Output, check_outputs
 
 
 @app.command()
@@ -41,9 +43,9 @@ def train(
         False, "--temporal-ensemble/--no-temporal-ensemble",
         help="At inference, average executed rows with the previous chunk's overlapping rows.",
     ),
-    image_size: int = typer.Option(64, "--image-size", min=16, help="Training image side, pixels (multiple of 16)."),
+    image_size: int = typer.Option(64, "--image-size", min=16, max=MAX_IMAGE_SIDE, help="Training image side, pixels (multiple of 16)."),
     shift: int = typer.Option(2, "--shift", min=0, help="Random-shift augmentation, ± pixels."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", min=0),
     threads: Optional[int] = typer.Option(
         None, "--threads", min=1,
         help="Workers, each computing the gradient of a shard of the batch on one torch thread (default: one per "
@@ -51,7 +53,8 @@ def train(
     ),
     precision: Optional[str] = typer.Option(
         None, "--precision", help="bf16 (autocast forward pass; the default on CPUs with native bfloat16, "
-        "AMX or AVX-512-BF16: ~24 % less CPU per sample, same closed-loop quality) or fp32 (the default elsewhere)."
+        "AMX or AVX-512-BF16: ~24 % less CPU per sample, same closed-loop quality) or fp32 (the default elsewhere); "
+        "$HANDPRIOR_PRECISION, when set, replaces that default on any machine."
     ),
     activation: str = typer.Option(
         "relu", "--activation", help="The CNNs' nonlinearity: relu (the recipe) or gelu (runs begun before "
@@ -61,17 +64,18 @@ def train(
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
 ) -> None:
     """Train the built-in vision policy (docs/builtin_policy.md) on expert demonstrations."""
-    from handprior.training.step import default_precision
     from handprior.training.trainer import TrainConfig, check_resumable, read_training_state
 
     with input_errors():
         entries, sim_ratio = _mixture(dataset, config_name, groups, sim_ratio)
+        check_outputs([Output("--out", out, "directory")],
+                      [*(Input("--dataset", e.path) for e in entries), Input("--groups", groups) if groups else None])
         config = TrainConfig(
             datasets=entries, out=out, sim_ratio=sim_ratio, configuration=config_name and config_name.upper(),
             steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
             steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble, image_size=image_size, shift=shift,
             seed=seed, checkpoint_every=checkpoint_every, threads=threads, device=device,
-            precision=precision or default_precision(), activation=activation,
+            precision=precision, activation=activation,
         )
         state = read_training_state(out)
         if state is not None:
@@ -81,6 +85,8 @@ def train(
                 print(f"checkpoint: {out}")
                 return
             err.print(f"resuming {out} at step {state['step']}")
+        choice = config.precision_choice()
+        err.print(f"precision {choice.precision}: {choice.reason}", highlight=False, soft_wrap=True)
         result = _train_with_progress(config, state)
     err.print(
         f"trained steps {result.start_step}→{result.steps} in {result.seconds:.0f} s "
@@ -119,6 +125,7 @@ def _train_with_progress(config, state: dict | None):
 def _mixture(dataset, config_name, groups, sim_ratio):
     """(entries, sim ratio) from --dataset/--sim-ratio, or from --config and --groups."""
     from handprior.data.mixture import parse_dataset_args
+    from handprior.designs.groups import check_group_tasks, is_groups_manifest, manifest_group_paths
     from handprior.training.configs import (
         configuration,
         configuration_entries,
@@ -136,5 +143,14 @@ def _mixture(dataset, config_name, groups, sim_ratio):
     if groups is None:
         raise typer.BadParameter("--config needs --groups DIR (or a study file)")
     chosen = configuration(config_name)
-    found = resolve_groups(groups, sorted({p.group for p in chosen.parts}))
+    needed = sorted({p.group for p in chosen.parts})
+    if is_groups_manifest(groups):  # `collect-groups --out G`: G or G/groups.json
+        listed = manifest_group_paths(groups)
+        missing = [g for g in needed if g not in listed]
+        if missing:
+            raise InputError(f"--groups {groups}: no group {', '.join(missing)} (it has {', '.join(listed)})")
+        found = {g: listed[g] for g in needed}
+    else:
+        found = resolve_groups(groups, needed)
+    check_group_tasks(found)
     return tuple(configuration_entries(chosen, found)), chosen.sim_ratio

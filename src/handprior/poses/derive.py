@@ -20,6 +20,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import DOF, group_slice
 from handprior.poses.initial_states import InitialStates
 from handprior.poses.pca import fit_pca
@@ -35,7 +36,7 @@ ADJUSTMENT_STEP = 0.01
 def mean_pose(name: str, poses: Mapping[str, np.ndarray]) -> Pose:
     """The joint-wise mean of ``poses`` (``pose_mean`` of pose01–08)."""
     if not poses:
-        raise ValueError(f"{name}: no poses to average")
+        raise InputError(f"{name}: no poses to average")
     values = np.mean([np.asarray(v, dtype=float) for v in poses.values()], axis=0)
     return Pose(name, values, {"method": "mean", "of": list(poses)})
 
@@ -69,7 +70,7 @@ def initial_state_mean(name: str, states: InitialStates, location: str | None = 
     chosen = states if location is None else states.at_location(location)
     if not len(chosen):
         where = "episodes" if location is None else f"episodes with apple_location {location!r}"
-        raise ValueError(f"{name}: {states.name} has no {where}")
+        raise InputError(f"{name}: {states.name} has no {where}")
     provenance = {
         "method": "initial_state_mean",
         "dataset": states.name,
@@ -88,7 +89,7 @@ def chosen_initial_state(name: str, states: InitialStates, location: str, positi
     """
     chosen = states.at_location(location)
     if position >= len(chosen):
-        raise ValueError(
+        raise InputError(
             f"{name}: {states.name} has {len(chosen)} episodes with apple_location {location!r}, "
             f"so there is no episode at position {position}"
         )
@@ -114,7 +115,7 @@ def outlying_initial_state(name: str, states: InitialStates, location: str, side
     """
     chosen = states.at_location(location)
     if not len(chosen):
-        raise ValueError(f"{name}: {states.name} has no episodes with apple_location {location!r}")
+        raise InputError(f"{name}: {states.name} has no episodes with apple_location {location!r}")
     arm = group_slice(side, "arm")
     distance = np.linalg.norm(chosen.states[:, arm] - chosen.states[:, arm].mean(axis=0), axis=1)
     position = int(np.argmax(distance))
@@ -153,7 +154,7 @@ def pca_extrapolation(
     values, fraction = _first_feasible_on_line(target, base.values, feasible, name)
     reached = (start + (1.0 - fraction) * (factor * extreme - start)) / extreme
     if reached <= 1.0:
-        raise ValueError(
+        raise InputError(
             f"{name}: every extrapolation of {base.name} beyond the range of {training.name} along PC{component} "
             "is infeasible"
         )
@@ -179,4 +180,4 @@ def _first_feasible_on_line(start: np.ndarray, end: np.ndarray, feasible: Feasib
         q = start + t * (end - start)
         if not feasible(q):
             return q, t
-    raise ValueError(f"{name}: no feasible pose on the line towards the reference: {'; '.join(feasible(end))}")
+    raise InputError(f"{name}: no feasible pose on the line towards the reference: {'; '.join(feasible(end))}")

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import ARM_INDICES, DOF
 
 ALL_DIMS = np.arange(DOF)
@@ -52,7 +53,7 @@ class PCAFit:
     def direction(self, component: int) -> np.ndarray:
         """The 28-D unit vector of 1-based ``component`` (zero outside :attr:`dims`)."""
         if not 1 <= component <= len(self.components):
-            raise ValueError(f"component {component} does not exist: the fit has {len(self.components)} components")
+            raise InputError(f"component {component} does not exist: the fit has {len(self.components)} components")
         out = np.zeros(DOF)
         out[self.dims] = self.components[component - 1]
         return out
@@ -62,9 +63,9 @@ def fit_pca(states: np.ndarray, arms_only: bool = False) -> PCAFit:
     """PCA of ``states`` (N, 28), N ≥ 2, over all joints or the arm joints only."""
     states = np.asarray(states, dtype=float)
     if states.ndim != 2 or states.shape[1] != DOF:
-        raise ValueError(f"states must have shape (N, {DOF}), got {states.shape}")
+        raise InputError(f"states must have shape (N, {DOF}), got {states.shape}")
     if len(states) < 2:
-        raise ValueError(f"a PCA needs at least 2 initial states, got {len(states)}")
+        raise InputError(f"a PCA needs at least 2 initial states, got {len(states)}")
     dims = ARM_INDICES if arms_only else ALL_DIMS
     x = states[:, dims]
     mean = x.mean(axis=0)
@@ -72,7 +73,7 @@ def fit_pca(states: np.ndarray, arms_only: bool = False) -> PCAFit:
     variance = singular**2 / (len(x) - 1)
     keep = variance > 1e-12 * max(variance.max(), 1e-300)
     if not keep.any():
-        raise ValueError(f"the {len(states)} initial states are all identical: no principal direction")
+        raise InputError(f"the {len(states)} initial states are all identical: no principal direction")
     vt, variance = vt[keep], variance[keep]
     largest = np.argmax(np.abs(vt), axis=1)
     vt = vt * np.sign(vt[np.arange(len(vt)), largest])[:, None]

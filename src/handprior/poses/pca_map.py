@@ -16,6 +16,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior import fileio
 from handprior.poses.label_layout import place_labels
 from handprior.poses.pca import PCAFit
@@ -104,7 +105,7 @@ def pose_map(
         starts: dataset label → (N, 28) first frames, projected into :attr:`PoseMap.starts`.
     """
     if len(fit.components) < 2:
-        raise ValueError(f"the fit on {fit_on} has only {len(fit.components)} principal component(s); a map needs 2")
+        raise InputError(f"the fit on {fit_on} has only {len(fit.components)} principal component(s); a map needs 2")
     points = []
     names = None if training_names is None else list(training_names)
     for name, pose in poses.items():

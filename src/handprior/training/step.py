@@ -18,48 +18,27 @@ so sharding changes the result only by float rounding.
 
 Precision: ``bf16`` runs the forward pass under CPU autocast (bfloat16 matmuls and convolutions, on oneDNN's
 AMX / AVX-512-BF16 kernels where the CPU has them; weights, optimizer state and the loss stay float32);
-``fp32`` is the plain float32 model.
+``fp32`` is the plain float32 model. Which one a run uses is :func:`handprior.numerics.choose_precision`'s call.
 """
 
 from __future__ import annotations
 
 import traceback
-from pathlib import Path
-from typing import Literal
 
 import numpy as np
 import torch
 import torch.multiprocessing as mp
 import torch.nn.functional as F
 
+from handprior.errors import InputError
 from handprior.memory import configure_process_memory
+from handprior.numerics import PRECISIONS, Precision
 from handprior.policies.builtin import BuiltinConfig, BuiltinModel
 from handprior.threads import make_single_threaded
 from handprior.training.data import Batch
 
-Precision = Literal["fp32", "bf16"]
-PRECISIONS: tuple[Precision, ...] = ("fp32", "bf16")
 WORKER_POLL_S = 1.0
 """How often the main process checks that a worker it waits for is still alive, seconds."""
-
-
-def bf16_is_fast() -> bool:
-    """Whether this CPU has native bfloat16 instructions (AMX or AVX-512-BF16, read from ``/proc/cpuinfo``), where
-    ``bf16`` pays off; elsewhere oneDNN emulates bfloat16 and it may be slower than fp32."""
-    if not torch.backends.mkldnn.is_available():
-        return False
-    try:
-        flags = set(Path("/proc/cpuinfo").read_text().split())
-    except OSError:  # not Linux: no cheap way to tell, so the safe precision
-        return False
-    return bool(flags & {"amx_bf16", "avx512_bf16"})
-
-
-def default_precision() -> Precision:
-    """``bf16`` on a CPU with native bfloat16 (:func:`bf16_is_fast`), else ``fp32``. The recipe trained with bf16
-    (and ReLU CNNs) reached 154/160 closed-loop successes on pose01–08 × L/R (96.2 %, Wilson [92.1, 98.3]) against
-    the fp32 recipe's 151/160 (94.4 % [89.7, 97.0]), at about 1.24× the samples per CPU-second."""
-    return "bf16" if bf16_is_fast() else "fp32"
 
 
 def shard_bounds(batch_size: int, workers: int) -> list[tuple[int, int]]:
@@ -108,7 +87,7 @@ def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.T
             for param, view in zip(params, gradients):
                 has_grad.append(param.grad is not None)
                 view.copy_(param.grad) if param.grad is not None else view.zero_()
-            conn.send(("ok", loss, has_grad))
+            conn.send(("gradient", loss, has_grad))
         except Exception:
             conn.send(("error", traceback.format_exc(), None))
 
@@ -149,8 +128,8 @@ class _WorkerProcess:
         while not self._conn.poll(WORKER_POLL_S):
             if not self.process.is_alive():
                 self._died()
-        status, value, has_grad = self._conn.recv()
-        if status != "ok":
+        kind, value, has_grad = self._conn.recv()
+        if kind != "gradient":  # "error": the worker's traceback
             raise RuntimeError(f"training worker {self.index} failed:\n{value}")
         with torch.no_grad():
             for param, mine, used in zip(params, self._gradients, has_grad):
@@ -193,9 +172,9 @@ class ShardedStep:
 
     def __init__(self, model: BuiltinModel, workers: int = 1, precision: Precision = "fp32") -> None:
         if workers < 1:
-            raise ValueError(f"workers {workers}: must be ≥ 1")
+            raise InputError(f"workers {workers}: must be ≥ 1")
         if precision not in PRECISIONS:
-            raise ValueError(f"precision {precision!r}: use one of {', '.join(PRECISIONS)}")
+            raise InputError(f"precision {precision!r}: use one of {', '.join(PRECISIONS)}")
         self.model = model
         self.workers = int(workers)
         self.precision = precision

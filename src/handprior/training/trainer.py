@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,8 +24,10 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from handprior.errors import HandpriorError, InputError
 from handprior import fileio
 from handprior.data.mixture import DatasetEntry, MixtureSampler, effective_weights
+from handprior.numerics import NUMERICS_FILE, Numerics, Precision, PrecisionChoice, choose_precision, current_numerics
 from handprior.policies.builtin import (
     CNN_ACTIVATIONS,
     BuiltinConfig,
@@ -42,19 +45,15 @@ from handprior.training.data import (
     mixture_instructions,
     model_cameras,
 )
-from handprior.training.step import (
-    PRECISIONS,
-    Precision,
-    ShardedStep,
-    default_precision,
-)
+from handprior.training.step import ShardedStep
 
 TRAINING_STATE_FILE = "training_state.pt"
 WARMUP_STEPS = 200
 WEIGHT_DECAY = 1e-4
-RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device")
+RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device", "out")
 """Settings that may differ between an interrupted run and its resumption (all others must match). A larger
-``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on."""
+``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on.
+``out`` is where the checkpoint is now: the same directory spelled otherwise, or moved, is the same run."""
 SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32", "activation": "gelu"}
 """What a training state saved before a setting existed ran with (such runs resume only with that value)."""
 
@@ -80,8 +79,8 @@ class TrainConfig:
         threads: workers, each computing the gradient of 1/threads of the batch with one torch thread
             (:class:`~handprior.training.step.ShardedStep`); ``None``: one per CPU core.
         device: ``cpu`` or ``cuda``.
-        precision: ``fp32`` or ``bf16`` (autocast forward pass); default
-            :func:`~handprior.training.step.default_precision`.
+        precision: ``fp32`` or ``bf16`` (autocast forward pass); ``None``: :func:`~handprior.numerics.choose_precision`
+            decides (``$HANDPRIOR_PRECISION``, else bf16 exactly where the CPU has native bfloat16).
         activation: the CNNs' nonlinearity (:attr:`~handprior.policies.builtin.BuiltinConfig.activation`).
         configuration: the Table II configuration the datasets come from (:mod:`handprior.training.configs`),
             recorded in ``mixture.json``; ``None`` for a mixture given dataset by dataset.
@@ -90,31 +89,34 @@ class TrainConfig:
     datasets: tuple[DatasetEntry, ...]
     out: Path
     sim_ratio: float | None = None
-    steps: int = 6000
+    steps: int = 4000
     batch_size: int = 64
     lr: float = 5e-4
-    chunk: int = 16
-    steps_per_query: int = 8
-    temporal_ensemble: bool = False
-    image_size: int = 64
+    chunk: int = BuiltinConfig.chunk
+    steps_per_query: int = BuiltinConfig.steps_per_query
+    temporal_ensemble: bool = BuiltinConfig.temporal_ensemble
+    image_size: int = BuiltinConfig.image_size
     shift: int = 2
     seed: int = 0
     checkpoint_every: int = 500
     threads: int | None = None
     device: str = "cpu"
-    precision: Precision = field(default_factory=default_precision)
-    activation: str = "relu"
+    precision: Precision | None = None
+    activation: str = BuiltinConfig.activation
     configuration: str | None = None
 
     def __post_init__(self) -> None:
         if self.device not in ("cpu", "cuda"):
-            raise ValueError(f"--device {self.device!r}: use cpu or cuda")
-        if self.precision not in PRECISIONS:
-            raise ValueError(f"--precision {self.precision!r}: use one of {', '.join(PRECISIONS)}")
+            raise InputError(f"--device {self.device!r}: use cpu or cuda")
+        self.precision_choice()  # validates --precision and $HANDPRIOR_PRECISION
         if self.activation not in CNN_ACTIVATIONS:
-            raise ValueError(f"--activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
+            raise InputError(f"--activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
+        if self.sim_ratio is not None and not 0 <= self.sim_ratio <= 1:
+            raise InputError(f"--sim-ratio {self.sim_ratio}: must lie in [0, 1]")
+        if not (math.isfinite(self.lr) and self.lr > 0):
+            raise InputError(f"--lr {self.lr}: the learning rate must be a positive number")
         if self.threads is not None and self.threads < 1:
-            raise ValueError(f"--threads {self.threads}: must be ≥ 1")
+            raise InputError(f"--threads {self.threads}: must be ≥ 1")
         self.model_config()  # validates image size, chunk and steps per query before any data is loaded
 
     def model_config(self, instructions: Sequence[str] = ()) -> BuiltinConfig:
@@ -134,9 +136,15 @@ class TrainConfig:
             instructions=conditioned,
         )
 
+    def precision_choice(self) -> PrecisionChoice:
+        """The precision this run trains at, and why (:func:`~handprior.numerics.choose_precision`)."""
+        return choose_precision(self.precision, self.device)
+
     def settings(self) -> dict:
-        """JSON-ready settings (saved in the training state, compared on resume)."""
+        """JSON-ready settings (saved in the training state, compared on resume: a run resumes at the precision
+        it began with)."""
         data = asdict(self)
+        data["precision"] = self.precision_choice().precision
         data["datasets"] = [f"{e.path.resolve()}:{e.camera_format}" for e in self.datasets]
         data["out"] = str(self.out)
         return data
@@ -165,7 +173,7 @@ class TrainResult:
     losses: list[float] = field(default_factory=list)
 
 
-class SettingsMismatch(ValueError):
+class SettingsMismatch(HandpriorError, ValueError):
     """``out`` holds a run with other settings."""
 
 
@@ -178,7 +186,16 @@ def learning_rate(step: int, config: TrainConfig) -> float:
 
 def read_training_state(out: Path) -> dict | None:
     path = out / TRAINING_STATE_FILE
-    return torch.load(path, weights_only=True) if path.is_file() else None
+    if not path.is_file():
+        return None
+    try:
+        state = torch.load(path, weights_only=True)
+    except (RuntimeError, EOFError, ValueError, pickle.UnpicklingError) as exc:
+        raise InputError(f"{path}: cannot read the training state ({exc}); the checkpoint is damaged: train into "
+                         "a new --out") from None
+    if not isinstance(state, dict) or not isinstance(state.get("settings"), dict) or "step" not in state:
+        raise InputError(f"{path}: not a handprior training state; train into a new --out")
+    return state
 
 
 def check_resumable(state: dict, config: TrainConfig) -> None:
@@ -219,7 +236,7 @@ def train(
             tests.
     """
     if config.device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("--device cuda: no CUDA device is available")
+        raise InputError("--device cuda: no CUDA device is available")
     out = Path(config.out)
     state = read_training_state(out)
     if state is not None:
@@ -254,7 +271,9 @@ def train(
     end = config.steps if stop_after is None else min(config.steps, start + stop_after)
     losses: list[float] = []
     began = time.perf_counter()
-    with ShardedStep(model, config.workers, config.precision if config.device == "cpu" else "fp32") as gradient:
+    precision = config.precision_choice()
+    numerics = current_numerics(precision)
+    with ShardedStep(model, config.workers, precision.precision) as gradient:
         for step in range(start, end):
             for group in optimizer.param_groups:
                 group["lr"] = learning_rate(step, config)
@@ -263,7 +282,7 @@ def train(
             optimizer.step()
             done = step + 1
             if done % config.checkpoint_every == 0 or done == end:
-                _save(out, model, normalization, mixture_record, optimizer, done, config)
+                _save(out, model, normalization, mixture_record, optimizer, done, config, numerics)
             if on_step is not None:
                 on_step(done, losses[-1])
     seconds = time.perf_counter() - began
@@ -281,11 +300,14 @@ def train(
 
 
 def _save(
-    out: Path, model: BuiltinModel, normalization, mixture: dict, optimizer, step: int, config: TrainConfig
+    out: Path, model: BuiltinModel, normalization, mixture: dict, optimizer, step: int, config: TrainConfig,
+    numerics: Numerics,
 ) -> None:
-    """The policy files, then the training state; the state carries its own copy of the weights, so a crash
-    between the two writes still resumes consistently."""
+    """The policy files and the numerics they were trained with (:data:`~handprior.numerics.NUMERICS_FILE`: those
+    of the process that trained up to this checkpoint), then the training state; the state carries its own copy of
+    the weights, so a crash between the writes still resumes consistently."""
     save_checkpoint(out, model, normalization, mixture)
+    fileio.write_json(out / NUMERICS_FILE, numerics.to_json())
     weights = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     state = {"step": step, "model": weights, "optimizer": optimizer.state_dict(), "settings": config.settings()}
     with fileio.atomic_path(out / TRAINING_STATE_FILE) as tmp:
