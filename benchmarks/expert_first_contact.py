@@ -6,7 +6,7 @@ episode the *first contact step*: the first control step at which a hand collisi
 a step at which none did (a start pose that already touches the jittered apple does not count as contact at
 step 0). Prints one JSON object: the median, quartiles, minimum and the per-pose medians in steps and seconds at
 :data:`~handprior.CONTROL_HZ`, and the episodes without any contact. ``docs/metrics.md`` explains how the
-default window (:data:`handprior.metrics.window.SIM_DEFAULT_WINDOW`) was chosen from these numbers.
+default window (``MetricParams.DEFAULT_WINDOW``, :mod:`handprior.metrics.cells`) was chosen from these numbers.
 
 Usage: ``python benchmarks/expert_first_contact.py [--episodes 3]``
 """

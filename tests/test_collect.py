@@ -129,7 +129,7 @@ def test_modality_slices_cover_the_28_dims(collected: Path) -> None:
     for part in ("state", "action"):
         covered = sorted(i for s in modality[part].values() for i in range(s["start"], s["end"]))
         assert covered == list(range(DOF))
-    assert set(modality["video"]) == set(CAMERAS)
+    assert set(modality["video"]) == {*CAMERAS, "rs_view"}  # rs_view: the head camera for GR00T's unitree_g1 config
 
 
 def yuv420p(frames: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from handprior.report.composition_calibration import COMPOSITION_IDS, calibrate_
 from handprior.report.study import StudyError, load_study
 from handprior.report.verdicts import CLAIMS, FINDINGS, SUPPORTED
 from handprior.vocabulary import TABLE2_CONFIGURATIONS
-from test_verdicts import HandWrittenStore
+from stores import HandWrittenStore
 
 _register()
 
@@ -157,9 +157,10 @@ def test_a_small_calibration_of_the_composition_findings():
     result = calibrate_composition(SimulationSizes(main=5, probe=0, augment=0), null_studies=20, planted_studies=6,
                                    seed=5)
     for finding_id in COMPOSITION_IDS:
-        assert result["rates"][finding_id]["null_claim"] <= 0.2, finding_id
-    assert result["rates"]["sim_ratio_reweighting"]["planted_supported"] >= 0.8, "40 → 62 % over 255 pairs"
-    assert result["rates"]["auxiliary_natural_ratio"]["planted_supported"] >= 0.8
+        assert result["worlds"]["mirror"]["claim"][finding_id] <= 0.2, finding_id
+        assert not result["worlds"]["mirror"]["disagreements"][finding_id], finding_id
+    assert result["planted"]["sim_ratio_reweighting"] >= 0.8, "40 → 62 % over 255 pairs"
+    assert result["planted"]["auxiliary_natural_ratio"] >= 0.8
 
 
 @pytest.mark.slow  # the tiny demo (~5 min on a quiet machine) plus the groups, nine trainings and 459 episodes

@@ -63,3 +63,25 @@ def test_an_import_hidden_in_a_package_init_fails_the_run_time_check(tree):
     found = check_imports.runtime_violations(tree, parts=("metrics",))
     loaded = {v.imported for v in found}
     assert "handprior.sim" in loaded and "gymnasium" in loaded
+
+
+def test_the_tree_has_no_import_cycle():
+    assert check_imports.cycle_violations(SRC) == []
+
+
+def test_a_planted_function_level_import_cycle_fails_the_check(tree):
+    # metrics/cells.py imports metrics/window.py; a lazy import back closes a circle no part rule forbids.
+    window = tree / "handprior" / "metrics" / "window.py"
+    window.write_text(window.read_text() + "\n\ndef _planted():\n    from handprior.metrics.cells import MetricParams\n")
+    # an import only a type checker runs is no cycle
+    rates = tree / "handprior" / "metrics" / "rates.py"
+    rates.write_text(rates.read_text().replace("import numpy as np\n", "import numpy as np\nfrom typing import "
+                     "TYPE_CHECKING\n\nif TYPE_CHECKING:\n    from handprior.metrics.cells import CellStats\n", 1))
+    assert check_imports.static_violations(tree) == []
+    found = check_imports.cycle_violations(tree)
+    assert len(found) == 1 and found[0].why in (
+        "import cycle: handprior.metrics.cells → handprior.metrics.window → handprior.metrics.cells",
+        "import cycle: handprior.metrics.window → handprior.metrics.cells → handprior.metrics.window")
+    done = subprocess.run([sys.executable, str(ROOT / "tools" / "check_imports.py"), "--src", str(tree),
+                           "--static-only"], capture_output=True, text=True)
+    assert done.returncode == 1 and "import cycle" in done.stderr

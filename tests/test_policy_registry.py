@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from handprior.policies import registry
+from handprior.policies.base import SCRIPTED_EXPERT_MODULE
 from handprior.policies.registry import PolicySpec, make_policy, parse_policy_spec, parse_policy_specs
 
 
@@ -126,7 +127,16 @@ def test_parsing_imports_no_policy_implementation():
     code = (
         "import sys; from handprior.policies.registry import parse_policy_spec; "
         "parse_policy_spec('scripted'); parse_policy_spec('builtin:runs/a2'); "
-        "loaded = [m for m in ('handprior.policies.builtin', 'handprior.sim.expert', 'torch') if m in sys.modules]; "
+        f"loaded = [m for m in ('handprior.policies.builtin', {SCRIPTED_EXPERT_MODULE!r}, 'torch') if m in sys.modules]; "
         "assert not loaded, loaded"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_the_scripted_kind_builds_the_expert_of_the_one_named_module():
+    import importlib
+
+    expert = importlib.import_module(SCRIPTED_EXPERT_MODULE)
+    policy = make_policy(parse_policy_spec("scripted?hand=left&chunk=4"))
+    assert type(policy) is expert.ScriptedExpert
+    assert registry.POLICY_KINDS["scripted"].factory.startswith(SCRIPTED_EXPERT_MODULE + ":")

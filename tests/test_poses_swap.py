@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from cli_helpers import run_poses as run
 from handprior.embodiment import DOF, group_indices, joint_index, load_embodiment
 from handprior.poses.posefile import Pose, load_pose_set
-from handprior.poses.swap import plan_swap, swap_name, swap_poses
+from handprior.interventions.pose_swap import plan_swap, swap_name, swap_poses
 
 R = {i: joint_index(f"R{i}") for i in range(7)}
 L = {i: joint_index(f"L{i}") for i in range(7)}

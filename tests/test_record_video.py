@@ -14,7 +14,8 @@ from handprior.embodiment import DEFAULT_POSE
 from handprior.evaluation import store
 from handprior.evaluation.store import VIDEO_DIR
 from handprior.evaluation.videos import selected
-from handprior.rollout_video import BANNER_PX, running_h
+from handprior.metrics.cells import MetricParams
+from handprior.rollout_video import BANNER_PX, RolloutVideo, running_h
 from handprior.poses.posefile import Pose, PoseSet, save_pose_set
 
 _register()
@@ -45,9 +46,26 @@ def test_running_h_follows_the_more_active_side():
     a = np.zeros((10, 28))
     a[:5, :7] = 0.3  # the left arm moves first
     a[5:, 7:14] = 3.0  # then the right arm, much more
-    h = running_h(q, a, np.ones(28))
+    h = running_h(q, a, np.ones(28), MetricParams())
     assert h[0] < -0.9 and h[4] < -0.9 and h[-1] > 0
     assert np.all(np.diff(h[5:]) > 0)
+
+
+def test_the_overlay_scores_the_reports_window_and_holds_after_it():
+    """The running H of a video is over the window ``handprior report`` uses by default (at the simulator's rate),
+    and it stops changing when the window ends."""
+    import inspect
+
+    from handprior import CONTROL_HZ
+    from handprior.cli.report import report
+
+    report_window = inspect.signature(report).parameters["window"].default.default
+    assert RolloutVideo(1).params == MetricParams.at_rate(CONTROL_HZ, report_window)
+    q, a = np.zeros((12, 28)), np.zeros((12, 28))
+    a[:, :7] = 0.3
+    a[4:, 7:14] = np.linspace(0.5, 3.0, 8)[:, None]  # the right arm grows more active from step 4 on
+    h = running_h(q, a, np.ones(28), MetricParams(window=6))
+    assert np.all(np.diff(h[4:6]) > 0) and np.all(h[6:] == h[5])
 
 
 @pytest.fixture(scope="module")

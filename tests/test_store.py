@@ -154,8 +154,8 @@ def test_corrupt_files_are_named(tmp_path):
 def test_a_live_lock_blocks_and_a_dead_one_is_taken_over(tmp_path):
     holder = subprocess.Popen(
         [sys.executable, "-c", f"from handprior.evaluation.store import RolloutStore\n"
-         f"RolloutStore({str(tmp_path)!r}).acquire()\nprint('held', flush=True)\nimport time; time.sleep(60)"],
-        stdout=subprocess.PIPE, text=True,
+         f"RolloutStore({str(tmp_path)!r}).acquire()\nprint('held', flush=True)\nimport sys; sys.stdin.read()"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,  # holds until killed: its stdin stays open
     )
     try:
         assert holder.stdout.readline().strip() == "held"
@@ -163,7 +163,7 @@ def test_a_live_lock_blocks_and_a_dead_one_is_taken_over(tmp_path):
             RolloutStore(tmp_path).acquire()
     finally:
         holder.kill()
-        holder.wait()
+        holder.communicate()  # waits, and closes its pipes
     # The holder was killed: its lock file is left behind, but no one holds it, whatever it says.
     assert json.loads((tmp_path / LOCK_FILE).read_text())["pid"] == holder.pid
     with RolloutStore(tmp_path) as store:
@@ -186,3 +186,31 @@ def test_a_second_process_cannot_take_a_held_lock(tmp_path):
         assert done.returncode == 3, done.stderr
         assert str(os.getpid()) in done.stdout
     assert committed_ids(tmp_path) == set()
+
+
+def test_the_schema_required_fields_and_report_columns_come_from_one_record(tmp_path):
+    """A field added to EpisodeRecord reaches the store's schema; what a commit needs and what older stores lack
+    are record fields; the readers hand the report one record per committed episode."""
+    from dataclasses import fields
+
+    from handprior.evaluation.episode_record import (
+        ADDED_EPISODE_FIELDS,
+        REQUIRED_EPISODE_FIELDS,
+        EpisodeRecord,
+    )
+
+    names = [f.name for f in fields(EpisodeRecord)]
+    assert EPISODES_SCHEMA.names == names
+    assert set(REQUIRED_EPISODE_FIELDS) | set(ADDED_EPISODE_FIELDS) <= set(names)
+    assert "status" in REQUIRED_EPISODE_FIELDS
+    assert ADDED_EPISODE_FIELDS == ("attempt", "hand_mode")
+
+    from synthetic_store import several_policies_plan, write_store
+
+    from handprior.sources import read_runs
+
+    run = write_store(tmp_path / "run", several_policies_plan(episodes=2))
+    [records] = read_runs([run])
+    assert all(type(e) is EpisodeRecord for e in records.episodes)
+    assert [(e.episode_id, e.status, e.pose_values) for e in records.episodes] == [
+        (row["episode_id"], row["status"], row["pose_values"]) for row in read_episodes(run).to_pylist()]

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from cli_helpers import run_poses
+from cli_helpers import report_h_priors, run_poses
 
 from handprior.embodiment import DOF, joint_index
 from handprior.evaluation.store import RolloutStore
@@ -67,8 +67,9 @@ def test_rank_correlation_needs_three_distinct_points():
     assert rank_correlation([1, 2], [2, 1])["rho"] is None
 
 
-def _store(path, outcomes: dict[str, tuple[np.ndarray, list[bool]]]) -> None:
-    """A rollout store whose episodes start at the given poses with the given outcomes (two steps each)."""
+def _store(path, outcomes: dict[str, tuple[np.ndarray, list[bool]]], steps: int = 2) -> None:
+    """A rollout store whose episodes start at the given poses with the given outcomes (two steps each, or
+    ``steps`` > 30: then the right arm moves more on the first 30 steps and the left arm much more after them)."""
     with RolloutStore(path) as store:
         for pose, (values, successes) in outcomes.items():
             for k, success in enumerate(successes):
@@ -76,9 +77,12 @@ def _store(path, outcomes: dict[str, tuple[np.ndarray, list[bool]]]) -> None:
                 row = {"policy": "W", "pose": pose, "pose_values": list(values), "apple_location": location,
                        "condition": "none", "full_observation": True, "episode_index": k // 2, "seed": k,
                        "status": "ok", "success": success, "hand": location, "control_hz": 20.0}
-                q = np.tile(values, (2, 1)).astype(np.float32)
+                q = np.tile(values, (steps, 1)).astype(np.float32)
                 a = q.copy()
                 a[:, 7 if location == "right" else 0] += 0.1
+                if steps > 30:
+                    a[:30, 7] += 0.05  # a right-hand prior in the window
+                    a[30:, 0] += 0.3 + 0.02 * k  # and a left-hand one after it
                 store.commit_episode(row, {"q": q, "a": a})
 
 
@@ -113,3 +117,27 @@ def test_poses_risk_fits_runs_and_predicts_new_poses(monkeypatch, tmp_path):
     assert doc["rank_correlation"]["success_rate_vs_mahalanobis"]["rho"] == pytest.approx(-1.0)
     assert doc["held_out"]["n_episodes"] == 2 and doc["held_out"]["brier"] < 0.5
     assert (tmp_path / "risk.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_risks_h_prior_is_the_reports_over_the_same_window(monkeypatch, tmp_path):
+    """risk.json's |H_prior| per start pose is the report's on the same runs with the same (default) window: the
+    other arm's late motion (after step 30) would change it if risk scored a longer window."""
+    from handprior.poses.initial_states import EpisodeRef, InitialStates, save_initial_states
+
+    states = _training_states()
+    far = np.zeros(DOF)
+    far[joint_index("R5")] = 0.3
+    _store(tmp_path / "run", {"near": (np.zeros(DOF), [True] * 4), "far": (far, [False, True, False, False])},
+           steps=100)
+    refs = tuple(EpisodeRef("training", i) for i in range(len(states)))
+    save_initial_states({"training": InitialStates("training", states, ("left",) * len(states), refs)},
+                        tmp_path / "support.json")
+    result = run_poses(monkeypatch, "risk", "--initial-states", tmp_path / "support.json", "--run", tmp_path / "run",
+                       "--out", tmp_path / "risk.json", "--json")
+    assert result.exit_code == 0, result.output
+    doc = json.loads((tmp_path / "risk.json").read_text())
+    reported = report_h_priors([tmp_path / "run"], tmp_path)
+    assert doc["window"] == 30 and {(p["policy"], p["pose"]) for p in doc["points"]} == set(reported)
+    for p in doc["points"]:
+        assert p["abs_h_prior"] == pytest.approx(abs(reported[(p["policy"], p["pose"])]), abs=1e-9)
+    assert all(reported[(p["policy"], p["pose"])] > 0.01 for p in doc["points"])  # the window's right-hand prior

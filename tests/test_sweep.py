@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from cli_helpers import RUNNER, app
+from cli_helpers import RUNNER, app, report_h_priors
 
 from handprior.cli import _common
 from handprior.embodiment import DOF, joint_index
@@ -55,8 +55,9 @@ def test_sweep_refuses_infeasible_points_and_draws_both_heat_maps(monkeypatch, t
     out = tmp_path / "sweep"
     # +1.2 rad of R3 from teleop_default (elbow at 1.50 rad) leaves the elbow's upper limit (2.09 rad): those points
     # are refused, naming the joint; the rest run.
-    result = RUNNER.invoke(app, ["sweep", "--policy", "scripted", "--joints", "R3,R5", "--base", "teleop_default",
-                                 "--grid", "3x2", "--span", "1.2", "--episodes", "1", "--max-steps", "20",
+    # The left-handed expert: its H over the report's 30-step window differs from the whole 40-step episode's.
+    result = RUNNER.invoke(app, ["sweep", "--policy", "lefty=scripted?hand=left", "--joints", "R3,R5", "--base",
+                                 "teleop_default", "--grid", "3x2", "--span", "1.2", "--episodes", "1", "--max-steps", "40",
                                  "--cameras", "cam_high", "--image-size", "32", "--workers", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
     doc = json.loads((out / "sweep.json").read_text())
@@ -64,7 +65,13 @@ def test_sweep_refuses_infeasible_points_and_draws_both_heat_maps(monkeypatch, t
     evaluated = [p for p in doc["points"] if "refused" not in p]
     assert refused and evaluated
     assert all("right_elbow_joint (R3)" in p["refused"] for p in refused if p["col"] == 2)
-    assert all(p["n"] == 2 and p["success_rate"] == 0.0 for p in evaluated)  # 20 steps: nobody finishes
+    assert all(p["n"] == 2 and p["success_rate"] == 0.0 for p in evaluated)  # 40 steps: nobody finishes
+    # sweep.json's H_prior is the report's on the same episodes with the same (default) window
+    reported = report_h_priors([out / "run"], tmp_path)
+    assert doc["window"] == 30 and len(reported) == len(evaluated)
+    for p in evaluated:
+        assert p["h_prior"] == pytest.approx(reported[("lefty", p["name"])], abs=1e-9)
+    assert any(abs(p["h_prior"]) > 0.1 for p in evaluated)
     assert "refused sweep_r0_c2: right_elbow_joint (R3)" in result.stderr
     for name in ("success.png", "h_prior.png"):
         assert (out / name).read_bytes().startswith(b"\x89PNG")

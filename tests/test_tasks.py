@@ -16,8 +16,9 @@ from typer.testing import CliRunner
 from handprior.cli import _register, app
 from handprior.evaluation.collect import CollectConfig, collect_dataset
 from handprior.data.lerobot import open_dataset
+from handprior.sim.tasks.expert import task_expert
 from handprior.data.writer import DEFAULT_TASK
-from handprior.poses.builtin_groups import (
+from handprior.designs.groups import (
     GROUP_NAMES,
     group_datasets,
     group_members,
@@ -75,7 +76,7 @@ def test_pick_apple_env_is_the_default_and_unchanged() -> None:
     assert default.model is named.model is build_model(SceneConfig()), "PickApple builds the one PickApple scene"
     trajectories = []
     for env in (default, named):
-        expert = env.task_definition.expert()
+        expert = task_expert(env.task_definition, 8)
         obs, _ = env.reset(seed=3, options={"pose": POSES["pose02"], "apple_location": "left"})
         expert.reset(seed=3)
         states = [obs["agent_pos"]]
@@ -84,7 +85,7 @@ def test_pick_apple_env_is_the_default_and_unchanged() -> None:
             states.append(obs["agent_pos"])
         trajectories.append(np.array(states))
     assert np.array_equal(*trajectories)
-    assert type(default.task_definition.expert()).__name__ == "ScriptedExpert"
+    assert type(task_expert(default.task_definition, 8)).__name__ == "ScriptedExpert"
 
 
 # --- scenes, goals and labels -------------------------------------------------------------------------------
@@ -157,7 +158,7 @@ def test_a_location_the_task_does_not_start_from_is_refused() -> None:
 def test_every_expert_succeeds_once_from_pose01(name: str) -> None:
     task = get_task(name)
     env = PickAppleEnv(task=name, render_every=0, cameras=(), apple_jitter=0.015)
-    expert = task.expert()
+    expert = task_expert(task, 8)
     label = run_episode(env, expert, POSES["pose01"], task.locations[-1], seed=5)
     assert label.success and label.hand == expert.chosen_hand, label
 
@@ -167,7 +168,7 @@ def test_every_expert_succeeds_once_from_pose01(name: str) -> None:
 def test_every_expert_succeeds_in_95_percent_of_48_episodes_from_pose01_to_08(name: str) -> None:
     task = get_task(name)
     env = PickAppleEnv(task=name, render_every=0, cameras=(), apple_jitter=0.015)
-    expert = task.expert()
+    expert = task_expert(task, 8)
     reps = 3 if len(task.locations) == 2 else 2
     outcomes = [
         run_episode(env, expert, pose, location, seed=9000 + k).success
@@ -263,7 +264,7 @@ def test_sim_check_task_renders_every_camera_and_runs_the_expert(tmp_path: Path)
 def test_a_reused_dataset_must_hold_the_groups_task_and_cameras(tmp_path: Path) -> None:
     """``collect-groups --reuse P_sim=DIR`` reads DIR as it is; one of another task or without the cameras the
     groups read it with is refused, naming it, before anything is collected."""
-    from handprior.poses.builtin_groups import check_reused
+    from handprior.designs.groups import check_reused
 
     def collect(name: str, cameras: str, task: str = TARGET_TASK) -> Path:
         config = CollectConfig(poses={"pose01": POSES["pose01"]}, locations=("left",), episodes=1,
@@ -291,7 +292,7 @@ def test_a_reused_dataset_must_hold_the_groups_task_and_cameras(tmp_path: Path) 
 
 
 def test_collect_groups_with_every_dataset_reused_collects_nothing_and_points_the_groups_at_them(tmp_path: Path):
-    from handprior.poses.builtin_groups import build_groups
+    from handprior.designs.groups import build_groups
 
     datasets = group_datasets(tmp_path / "groups", quick=True)
     reuse = {}

@@ -27,30 +27,34 @@ from pathlib import Path
 
 PACKAGE = "handprior"
 
-FOUNDATION = ("vocabulary", "fileio", "threads", "memory", "menagerie", "embodiment")
+FOUNDATION = ("errors", "vocabulary", "fileio", "threads", "memory", "menagerie", "embodiment", "numerics")
 """Bottom-of-the-graph modules; every part may import them (they import only each other, see below)."""
 
 MAY_IMPORT: dict[str, tuple[str, ...]] = {
     "__init__": (),
+    "errors": (),
     "vocabulary": (),
-    "fileio": (),
+    "fileio": ("errors",),
     "threads": (),
     "memory": (),
-    "menagerie": (),
-    "embodiment": ("vocabulary", "menagerie"),
+    "menagerie": ("errors",),
+    "embodiment": ("errors", "vocabulary", "menagerie"),
+    "numerics": ("errors",),
     "metrics": FOUNDATION,
-    "interventions": FOUNDATION,
+    "interventions": (*FOUNDATION, "poses"),
     "policies": FOUNDATION,
     "sim": FOUNDATION,
-    "poses": (*FOUNDATION, "sim", "data", "evaluation"),
-    "sensitivity": (*FOUNDATION, "sim", "poses", "policies", "metrics"),
+    "poses": (*FOUNDATION, "sim", "data"),
+    "sensitivity": (*FOUNDATION, "sim", "poses", "interventions", "policies", "metrics"),
     "data": (*FOUNDATION, "sim"),
     "training": (*FOUNDATION, "data", "policies"),
     "evaluation": (*FOUNDATION, "sim", "policies", "interventions", "data"),
+    "designs": (*FOUNDATION, "sim", "data", "poses", "evaluation"),
     "rollout_video": (*FOUNDATION, "evaluation", "data", "metrics"),
     "sources": (*FOUNDATION, "evaluation", "data", "metrics"),
     "report": (*FOUNDATION, "sources", "evaluation", "metrics"),
     "demo": ("*",),
+    "demo_steps": ("*",),
     "cli": ("*",),
     "__main__": ("cli",),
 }
@@ -60,8 +64,10 @@ checked for never loading the simulator."""
 
 NEVER_LOADS: dict[str, tuple[str, ...]] = {
     "metrics": ("gymnasium", "mujoco", "torch", "pyarrow", "matplotlib", "zmq"),
+    "errors": ("numpy",),
     "vocabulary": ("numpy",),
     "fileio": ("numpy",),
+    "numerics": ("torch",),
     "sources": ("gymnasium", "mujoco", "torch"),
     "report": ("gymnasium", "mujoco", "torch"),
     "interventions": ("mujoco", "torch"),
@@ -72,9 +78,12 @@ NEVER_LOADS: dict[str, tuple[str, ...]] = {
 RUNTIME_FORBIDDEN: dict[str, tuple[str, ...]] = {
     "sources": ("sim", "policies"),
     "report": ("sim", "policies"),
+    "evaluation": ("poses",),
 }
 """Parts whose modules a run-time import must not load even through a permitted part (report may read the
-rollout store through ``evaluation.store`` but must never bring in the simulator or a policy)."""
+rollout store through ``evaluation.store`` but must never bring in the simulator or a policy; evaluation reads
+pose interventions through ``interventions.pose_conditions`` but never loads ``poses``, which the swaps in
+``interventions.pose_swap`` import)."""
 
 
 @dataclass(frozen=True)
@@ -158,6 +167,92 @@ def static_violations(src: Path) -> list[Violation]:
     return found
 
 
+def _type_checking_lines(tree: ast.AST) -> set[int]:
+    """Lines of imports under ``if TYPE_CHECKING:`` (never run, so never part of a cycle)."""
+    lines = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", None)) == "TYPE_CHECKING":
+            for inner in node.body:
+                lines.update(range(inner.lineno, inner.end_lineno + 1))
+    return lines
+
+
+def import_graph(src: Path) -> dict[str, dict[str, tuple[str, int]]]:
+    """Module → the project modules it imports anywhere (module level or inside a function), each with the file
+    and line of its first such import. ``from a import b`` counts as importing the module ``a.b`` when it is one."""
+    modules = {module_name(path, src): path for path in (src / PACKAGE).rglob("*.py")}
+    graph: dict[str, dict[str, tuple[str, int]]] = {}
+    for module, path in sorted(modules.items()):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        skip = _type_checking_lines(tree)
+        edges = graph.setdefault(module, {})
+        for node in ast.walk(tree):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)) or node.lineno in skip:
+                continue
+            for _, name in _imported_modules(ast.Module(body=[node], type_ignores=[]), module,
+                                             path.name == "__init__.py"):
+                targets = [name]
+                if isinstance(node, ast.ImportFrom):
+                    targets = [f"{name}.{a.name}" if f"{name}.{a.name}" in modules else name for a in node.names]
+                for target in targets:
+                    if target in modules and target != module and target != PACKAGE:
+                        edges.setdefault(target, (str(path.relative_to(src.parent)), node.lineno))
+    return graph
+
+
+def cycle_violations(src: Path) -> list[Violation]:
+    """One violation per import cycle between modules (strongly connected set), naming one loop through it."""
+    graph = import_graph(src)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    components: list[list[str]] = []
+
+    def visit(module: str) -> None:  # Tarjan's strongly connected components
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        for target in graph.get(module, {}):
+            if target not in index:
+                visit(target)
+                low[module] = min(low[module], low[target])
+            elif target in stack:
+                low[module] = min(low[module], index[target])
+        if low[module] == index[module]:
+            component = []
+            while True:
+                member = stack.pop()
+                component.append(member)
+                if member == module:
+                    break
+            if len(component) > 1:
+                components.append(sorted(component))
+
+    for module in sorted(graph):
+        if module not in index:
+            visit(module)
+    found = []
+    for component in components:
+        loop = _loop(graph, component)
+        path, line = graph[loop[0]][loop[1]]
+        found.append(Violation(path, line, part_of(loop[0]), loop[1], "import cycle: " + " → ".join(loop)))
+    return found
+
+
+def _loop(graph: dict[str, dict[str, tuple[str, int]]], component: list[str]) -> list[str]:
+    """A shortest loop from the component's first module back to it, inside the component."""
+    start, members = component[0], set(component)
+    paths, todo = {start: [start]}, [start]
+    while todo:
+        module = todo.pop(0)
+        for target in graph[module]:
+            if target == start:
+                return [*paths[module], start]
+            if target in members and target not in paths:
+                paths[target] = [*paths[module], target]
+                todo.append(target)
+    return component
+
+
 def _is_part(src: Path, name: str) -> bool:
     return (src / PACKAGE / name / "__init__.py").is_file() or (src / PACKAGE / f"{name}.py").is_file()
 
@@ -177,7 +272,7 @@ def runtime_violations(src: Path, parts: tuple[str, ...] | None = None) -> list[
     for path in sorted((src / PACKAGE).rglob("*.py")):
         module = module_name(path, src)
         part = part_of(module)
-        if part in ("cli", "demo", "__main__") or "*" in MAY_IMPORT.get(part, ("*",)):
+        if part in ("cli", "demo", "demo_steps", "__main__") or "*" in MAY_IMPORT.get(part, ("*",)):
             continue
         if parts is not None and part not in parts:
             continue
@@ -211,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--static-only", action="store_true", help="skip the run-time check")
     args = parser.parse_args(argv)
     src = args.src.resolve()
-    violations = static_violations(src)
+    violations = static_violations(src) + cycle_violations(src)
     if not args.static_only:
         violations += runtime_violations(src)
     for violation in violations:

@@ -24,6 +24,7 @@ from typing import Literal
 
 import numpy as np
 
+from handprior.errors import UnknownNameError
 from handprior.vocabulary import SIDES, Side
 
 Group = Literal["arm", "hand"]
@@ -116,7 +117,7 @@ def joint_index(name: str) -> int:
         side: Side = "left" if m["side"].upper() == "L" else "right"
         group: Group = "hand" if m["hand"] else "arm"
         return group_slice(side, group).start + int(m["idx"])
-    raise KeyError(
+    raise UnknownNameError(
         f"unknown joint {name!r}: use a model name such as 'right_elbow_joint' or a short name such as 'R3'"
     )
 

@@ -11,11 +11,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from handprior.errors import HandpriorError
+
 ROBOT = "unitree_g1"
 ENTRY = "g1_with_hands"
 
 
-class ModelNotFoundError(RuntimeError):
+class ModelNotFoundError(HandpriorError, RuntimeError):
     """The G1 model could not be found or downloaded."""
 
 

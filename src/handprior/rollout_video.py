@@ -13,7 +13,8 @@ Frame. The cameras side by side (in the run's camera order) under a banner with 
 reached so far and the running HandPriorScore H(t), on the *joint-range scale*: σ_j = upper_j − lower_j, a
 fixed per-joint scale the worker knows before any pool exists (H is invariant to scaling σ as a whole, not
 per joint, so H(t) differs from the report's pooled-σ H; the report's drill-down shows the pooled-σ H).
-H(t) averages the window steps up to t and stays at H^(T) after the window ends.
+H(t) averages the window steps up to t and stays at H^(T) after the window ends; the window, t0 and λ are the
+report's defaults (:class:`~handprior.metrics.cells.MetricParams` at the simulator's rate).
 
 Selection and storage: :mod:`handprior.evaluation.videos`.
 """
@@ -32,14 +33,8 @@ from PIL import Image, ImageDraw, ImageFont
 from handprior import CONTROL_HZ
 from handprior.data.video import encode_video
 from handprior.evaluation.videos import is_candidate
-from handprior.metrics.handprior_score import (
-    DEFAULT_LAM,
-    DEFAULT_T0,
-    DEFAULT_WINDOW,
-    hand_prior_score,
-    relative_action,
-    rms_magnitude,
-)
+from handprior.metrics.cells import MetricParams
+from handprior.metrics.handprior_score import hand_prior_score, relative_action, rms_magnitude
 
 BANNER_PX = 20
 """Height of the text banner above the tiled cameras, pixels."""
@@ -52,10 +47,12 @@ class RolloutVideo:
     """``eval --record-video K``: the :class:`handprior.evaluation.videos.Recording` the runner is given."""
 
     per_cell: int
+    params: MetricParams = MetricParams()
 
     def recorder(self, env, settings) -> EpisodeRecorder:
         embodiment = env.embodiment
-        return EpisodeRecorder(settings.cameras, embodiment.upper - embodiment.lower, settings.steps_per_query)
+        return EpisodeRecorder(settings.cameras, embodiment.upper - embodiment.lower, settings.steps_per_query,
+                               self.params)
 
 
 @dataclass
@@ -66,11 +63,13 @@ class EpisodeRecorder:
         cameras: the cameras to tile, left to right.
         joint_range: (28,) upper − lower joint limits, radians: the running H's σ.
         steps_per_query: control steps between two frames.
+        params: the running H's window, t0 and λ.
     """
 
     cameras: tuple[str, ...]
     joint_range: np.ndarray
     steps_per_query: int
+    params: MetricParams
     frames: list[tuple[int, np.ndarray]] = field(default_factory=list)
     stages: list[str] = field(default_factory=list)
 
@@ -99,7 +98,7 @@ class EpisodeRecorder:
             self.start()
 
     def _encode(self, q: np.ndarray, a: np.ndarray) -> bytes:
-        h = running_h(q, a, self.joint_range)
+        h = running_h(q, a, self.joint_range, self.params)
         font = ImageFont.load_default()
         frames = []
         for t, tiles in self.frames:
@@ -117,17 +116,18 @@ class EpisodeRecorder:
             tmp.unlink(missing_ok=True)
 
 
-def running_h(q: np.ndarray, a: np.ndarray, joint_range: np.ndarray) -> np.ndarray:
+def running_h(q: np.ndarray, a: np.ndarray, joint_range: np.ndarray, params: MetricParams) -> np.ndarray:
     """H(t) for every step t (σ = ``joint_range``): H over the window steps t0 … min(t, t0+T−1); NaN before t0."""
     if not len(q):
         return np.empty(0)
-    magnitude = rms_magnitude(relative_action(q, a), joint_range)
-    per_step = magnitude[:, :, 0] + DEFAULT_LAM * magnitude[:, :, 1]  # (n, side)
-    in_window = (np.arange(len(q)) >= DEFAULT_T0) & (np.arange(len(q)) < DEFAULT_T0 + DEFAULT_WINDOW)
+    magnitude = rms_magnitude(relative_action(q, a), joint_range, params.eps)
+    per_step = magnitude[:, :, 0] + params.lam * magnitude[:, :, 1]  # (n, side)
+    t = np.arange(len(q))
+    in_window = (t >= params.t0) & (t < params.t0 + params.window)
     totals = np.cumsum(per_step * in_window[:, None], axis=0)
     counts = np.cumsum(in_window)[:, None]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return hand_prior_score(totals / counts)
+        return hand_prior_score(totals / counts, params.eps)
 
 
 def _banner(tiles: np.ndarray, text: str, font) -> np.ndarray:

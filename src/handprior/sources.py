@@ -3,48 +3,52 @@ runs and datasets into :class:`~handprior.metrics.cells.EpisodeLabels` and
 :class:`~handprior.metrics.handprior_score.RaggedSteps`.
 
 ``handprior metrics``, ``handprior report`` and anything else that scores episodes read their PATHs with
-:func:`load_sources`, so they see exactly the same episodes. Everything read by one call forms one σ pool.
+:func:`load_sources`, so they see exactly the same episodes. σ is pooled over the learned policies' episodes
+(:class:`~handprior.metrics.cells.SigmaPool`; :func:`reference_policies` names the others).
 Progress and warnings go to callbacks the caller passes in (the CLI draws a progress bar); this module prints
 nothing.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping
 
 import numpy as np
 
-from handprior.data.lerobot import LeRobotDataset, is_dataset_dir, open_dataset
+from handprior.data.lerobot import ACTION, STATE, LeRobotDataset, is_dataset_dir, open_dataset
+from handprior.data.v21 import EPISODES, INFO, VIDEO_KEY_PREFIX
+from handprior.evaluation.episode_record import EpisodeRecord
+from handprior.errors import HandpriorError
 from handprior.evaluation.store import StoreError, is_run_dir, read_episodes, read_manifest, read_steps
-from handprior.metrics.cells import EpisodeLabels
+from handprior.metrics.cells import EpisodeLabels, MetricParams, MetricsResult, SigmaPool, compute_metrics
 from handprior.metrics.handprior_score import RaggedSteps
 from handprior.metrics.rates import contralateral_hand
-from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITIONS
+from handprior.vocabulary import MIXTURE_FILE, NO_CONDITION, OK, WRIST_MASK_CONDITIONS
 
+BUILTIN_PREFIX = "builtin:"
+"""The spec prefix of a built-in checkpoint policy (``policies/registry.py``'s kind), as manifests record it."""
 DATASET_POLICY = "dataset"
 """The policy of dataset episodes that do not name one."""
 DATASET_EPISODE_FIELDS = ("pose", "apple_location")
 """Episode fields the metrics cannot do without (a dataset lacking them needs ``--episodes-meta``)."""
-RUN_EPISODE_COLUMNS = ("episode_id", "policy", "pose", "condition", "apple_location", "episode_index", "seed",
-                       "status", "stage", "hand", "wrong_hand", "success", "error")
-"""The episode columns kept per run for the report (:class:`RunRecords`)."""
 
 
-class SourceError(ValueError):
+class SourceError(HandpriorError, ValueError):
     """A PATH that is neither a run nor a dataset, or whose content the metrics cannot use; names the file."""
 
 
 @dataclass(frozen=True)
 class RunRecords:
-    """One PATH: its manifest (``{}`` when it has none) and one dict per committed episode
-    (:data:`RUN_EPISODE_COLUMNS`); both empty for a dataset."""
+    """One PATH: its manifest (``{}`` when it has none) and the typed record of every committed episode
+    (:class:`~handprior.evaluation.episode_record.EpisodeRecord`); both empty for a dataset."""
 
     path: Path
     is_run: bool
     manifest: dict
-    episodes: list[dict]
+    episodes: list[EpisodeRecord]
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,28 @@ class Sources:
     steps: RaggedSteps
     control_hz: float | None
     runs: tuple[RunRecords, ...] = ()
+
+    def metrics(self, window: str = MetricParams.DEFAULT_WINDOW, **params) -> MetricsResult:
+        """The episodes scored over ``window`` (steps or seconds, converted at :attr:`control_hz`), σ pooled over
+        their :meth:`sigma_pool`, as ``handprior metrics`` scores them with the same ``--window``."""
+        params.setdefault("sigma_pool", self.sigma_pool())
+        return compute_metrics(self.labels, self.steps, MetricParams.at_rate(self.control_hz, window, **params))
+
+    def sigma_pool(self) -> SigmaPool:
+        """The σ pool without a study: every policy but the manifests' references (:func:`reference_policies`)."""
+        return SigmaPool(outside=reference_policies(run.manifest for run in self.runs))
+
+
+REFERENCE_KINDS = ("scripted",)
+"""Policy kinds (``policies.registry``) that are references, not a trained policy."""
+
+
+def reference_policies(manifests) -> frozenset[str]:
+    """The policies of the runs' manifests that are references, not trained policies: the scripted expert (kind
+    ``scripted``). They are shown, but never enter the A-group's families nor the σ pool (a ``python:`` policy
+    may be anyone's own trained policy, so it stays in)."""
+    return frozenset(name for manifest in manifests for name, info in manifest.get("policies", {}).items()
+                     if isinstance(info, dict) and info.get("kind") in REFERENCE_KINDS)
 
 
 def load_sources(
@@ -115,7 +141,7 @@ def read_runs(paths: list[Path]) -> list[RunRecords]:
     records = []
     for path in paths:
         if is_run_dir(path):
-            rows = read_episodes(path).select(list(RUN_EPISODE_COLUMNS)).to_pylist()
+            rows = [EpisodeRecord(**row) for row in read_episodes(path).to_pylist()]
             records.append(RunRecords(path, True, read_manifest(path), rows))
         else:
             records.append(RunRecords(path, False, {}, []))
@@ -126,12 +152,19 @@ def _load_run(path: Path) -> tuple[EpisodeLabels, RaggedSteps, float | None, Run
     try:
         episodes = read_episodes(path)
         table = episodes.to_pydict()
-        ok = np.array([s == "ok" for s in table["status"]], dtype=bool)
+        ok = np.array([s == OK for s in table["status"]], dtype=bool)
         ids = np.array(table["episode_id"], dtype=object)
         q, a, ok_lengths = read_steps(path, list(ids[ok]))
     except StoreError as exc:
         raise SourceError(f"{exc}; `handprior runs check {path}` moves damaged files aside, and re-running the "
                           "same `handprior eval` runs those episodes again") from None
+    if not len(ok):
+        raise SourceError(f"{path}: the rollout store has no episodes yet; run `handprior eval --out {path}` first")
+    unlabelled = [eid for eid, is_ok, success in zip(ids, ok, table["success"]) if is_ok and success is None]
+    if unlabelled:
+        raise SourceError(f"{path / 'episodes'}: episode {unlabelled[0]} (and {len(unlabelled) - 1} more) has status "
+                          "ok but no success; its row is damaged: re-run the same `handprior eval` with "
+                          "--retry-failed after moving it aside, or drop the RUN_DIR")
     finite = np.isfinite(q).all(axis=1) & np.isfinite(a).all(axis=1)
     if not finite.all():
         row = int(np.argmin(finite))
@@ -157,7 +190,7 @@ def _load_run(path: Path) -> tuple[EpisodeLabels, RaggedSteps, float | None, Run
         bimanual_indecision=_optional_flag(table["bimanual_indecision"]),
     )
     rates = {hz for hz in table["control_hz"] if hz is not None}
-    rows = [{name: table[name][i] for name in RUN_EPISODE_COLUMNS} for i in range(episodes.num_rows)]
+    rows = [EpisodeRecord(**row) for row in episodes.to_pylist()]
     record = RunRecords(path, True, read_manifest(path), rows)
     return labels, RaggedSteps(q=q, a=a, lengths=lengths), rates.pop() if len(rates) == 1 else None, record
 
@@ -206,9 +239,72 @@ def _load_dataset(
         wrong_hand=np.where(np.isnan(wrong_hand), derived, wrong_hand),
         bimanual_indecision=_optional_flag([e.get("bimanual_indecision") for e in episodes]),
     )
-    steps = RaggedSteps(q=frames["observation.state"], a=frames["action"], lengths=[e["length"] for e in episodes])
+    steps = RaggedSteps(q=frames[STATE], a=frames[ACTION], lengths=[e["length"] for e in episodes])
     return labels, steps, dataset.fps
 
 
 def _optional_flag(values) -> np.ndarray:
     return np.array([np.nan if v is None else float(bool(v)) for v in values], dtype=np.float64)
+
+
+# -- training provenance: checkpoints' mixtures and their datasets' metadata (the report's Tables I and II) --
+
+
+@dataclass(frozen=True)
+class DatasetFacts:
+    """One training dataset as its metadata describes it."""
+
+    path: str
+    episodes: int | None
+    frames: int | None
+    fps: float | None
+    cameras: tuple[str, ...]
+    poses: tuple[str, ...]
+    tasks: tuple[str, ...]
+    note: str = ""
+
+
+def policy_mixtures(runs) -> dict[str, dict | None]:
+    """Policy name → its checkpoint's mixture (``None`` for a policy without one), over every run's manifest."""
+    out: dict[str, dict | None] = {}
+    for run in runs:
+        for name, info in run.manifest.get("policies", {}).items():
+            checkpoint = info.get("checkpoint") or _builtin_checkpoint(str(info.get("spec", "")))
+            mixture_file = Path(checkpoint) / MIXTURE_FILE
+            if not checkpoint or not mixture_file.is_file():
+                out.setdefault(name, None)
+                continue
+            try:
+                out[name] = json.loads(mixture_file.read_text())
+            except ValueError:
+                out.setdefault(name, None)
+    return out
+
+
+def _builtin_checkpoint(spec: str) -> str:
+    """The checkpoint directory of a manifest's ``[NAME=]builtin:DIR[?options]`` spec (runs written before the
+    manifest recorded ``checkpoint``), ``""`` for any other policy."""
+    spec = spec.partition("=")[2] or spec
+    return spec[len(BUILTIN_PREFIX):].split("?")[0] if spec.startswith(BUILTIN_PREFIX) else ""
+
+
+def dataset_facts(path: str) -> DatasetFacts:
+    """Episodes, frames, fps and cameras from ``meta/info.json``; start poses and tasks from the episode list."""
+    try:
+        info = json.loads((Path(path) / INFO).read_text())
+    except (OSError, ValueError) as exc:
+        return DatasetFacts(path, None, None, None, (), (), (), f"metadata unreadable: {type(exc).__name__}")
+    cameras = tuple(key.removeprefix(VIDEO_KEY_PREFIX) for key, feature in info.get("features", {}).items()
+                    if feature.get("dtype") == "video")
+    poses: dict[str, None] = {}
+    tasks: dict[str, None] = {}
+    episodes_file = Path(path) / EPISODES
+    if episodes_file.is_file():
+        for line in episodes_file.read_text().splitlines():
+            if line.strip():
+                row = json.loads(line)
+                poses.setdefault(str(row.get("pose", "?")), None)
+                for task in row.get("tasks", []):
+                    tasks.setdefault(task, None)
+    return DatasetFacts(path, info.get("total_episodes"), info.get("total_frames"), info.get("fps"), cameras,
+                        tuple(poses), tuple(tasks))

@@ -24,6 +24,20 @@ HAND_LABELS = (*HAND_ATTEMPTS, NO_HAND)
 """Every value of an episode's ``hand`` label: the first hand to approach/touch the apple (not a side: it may
 be ``bimanual`` or ``none``)."""
 
+HAND_MODE_BIMANUAL = "bimanual"
+"""Early hand mode: both grasp sites set off towards the apple together (within the tie steps of the labeller)."""
+HAND_MODE_UNDECIDED = "undecided"
+"""Early hand mode: no grasp site moved towards the apple by the margin within the decision window."""
+HAND_MODES = (*SIDES, HAND_MODE_BIMANUAL, HAND_MODE_UNDECIDED)
+"""Every early hand mode (the paper's h ∈ {left, right, bimanual, undecided}): which grasp site first moves
+towards the apple within the decision window (``handprior.sim.labels.HandModeTracker``). Not the arrival label
+``hand`` (:data:`HAND_LABELS`), which is the first hand to come within 6 cm of the apple at any time. The
+paper's hand rates take the single-hand modes (:data:`SIDES`) as denominator; bimanual and undecided episodes
+are left out of it and counted beside it."""
+HAND_MODE_UNKNOWN = "unknown"
+"""What readers show for an episode without an early hand mode (a store written before it was recorded, a
+dataset without the field, an infeasible start)."""
+
 # --- apple locations ----------------------------------------------------------------------------------------
 
 AppleLocation = Literal["left", "center", "right"]
@@ -81,11 +95,33 @@ RETRIED_BY_DEFAULT = ("timeout", "connection_lost")
 """Faults a resume re-runs without being asked: they usually pass (a server came back). A ``worker_crashed``
 episode is re-run only with ``--retry-failed``: a crash usually reproduces (a policy that exits, a segfault),
 and re-running it on every resume would only repeat it."""
-STATUSES = ("ok", *POLICY_FAULTS, *INFRASTRUCTURE_FAULTS, "infeasible_pose")
+OK = "ok"
+"""The status of an episode that ran to its end (success or not): the only status that is scored."""
+INFEASIBLE_POSE = "infeasible_pose"
+STATUSES = (OK, *POLICY_FAULTS, *INFRASTRUCTURE_FAULTS, INFEASIBLE_POSE)
 """Episode status; anything but ``ok`` is excluded from scores and counted."""
 STAGES = ("reach", "transport", "release", "lift", "done")
 """Task stages in order; an episode's ``stage`` is the furthest reached (``done``: the apple rests on the
 plate and the arm is lifted)."""
+
+# --- verdicts of the report's findings (rules: handprior.report.verdicts) -------------------------------
+
+SUPPORTED = "supported"
+"""The paper's effect, in its direction, significant after the family's Holm correction."""
+CONTRADICTED = "contradicted"
+"""Significant after correction, against the paper's direction."""
+ABSENT = "absent"
+"""Not significant, and the 90 % interval lies inside ± the finding's margin (equivalence)."""
+INCONCLUSIVE = "inconclusive"
+"""None of the others: the sample cannot tell."""
+NOT_TESTABLE = "not_testable"
+"""The design could not have shown the effect: the bias a hand-rate finding is to change is not there at its base
+pose (its precondition failed); says the base rate and why, and never counts as absence."""
+MEASURED = "measured"
+"""Descriptive only, no test."""
+VERDICTS = (SUPPORTED, CONTRADICTED, ABSENT, INCONCLUSIVE, NOT_TESTABLE, MEASURED)
+CLAIMS = (SUPPORTED, CONTRADICTED)
+"""The verdicts that claim an effect."""
 
 # --- checkpoint files -----------------------------------------------------------------------------------
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from typing import Any, Callable, Iterator
 
+from handprior.errors import InputError
 from handprior.evaluation import worker
 from handprior.evaluation.grid import EpisodeTask
 from handprior.evaluation.rollout import (
@@ -83,10 +84,18 @@ class _Worker:
     used: bool = False
 
 
+def _serve_deaf_to_ctrl_c(serve: Callable[..., None], *args) -> None:
+    """A pool process's main: Ctrl-C reaches the whole process group, but only the parent acts on it (it stops the
+    pool and says how to resume); a worker that took it too would print its traceback ("Process SpawnProcess-1:")."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    serve(*args)
+
+
 def _start_worker(spawn, program: WorkerProgram, context, single_threaded: bool) -> _Worker:
     ours, theirs = spawn.Pipe()
     deadline = spawn.RawValue("d", 0.0)
-    process = spawn.Process(target=program.serve, args=(theirs, deadline, context, single_threaded), daemon=True)
+    process = spawn.Process(target=_serve_deaf_to_ctrl_c, args=(program.serve, theirs, deadline, context,
+                                                                single_threaded), daemon=True)
     process.start()
     theirs.close()
     return _Worker(process, ours, deadline)
@@ -278,7 +287,7 @@ def run_ray(
     try:
         import ray
     except ImportError:
-        raise ValueError("--backend ray needs Ray: pip install 'handprior[ray]'") from None
+        raise InputError("--backend ray needs Ray: pip install 'handprior[ray]'") from None
     program = program or EPISODES
     started_here = not ray.is_initialized()
     if started_here:
@@ -348,7 +357,7 @@ def run_tasks(
     if backend == "ray":
         return run_ray(tasks, context, workers, address, program)
     if backend != "local":
-        raise ValueError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+        raise InputError(f"unknown backend {backend!r}: expected one of {', '.join(BACKENDS)}")
     if pool is not None:
         return pool.run(tasks)
     if program.run_here is not None and workers <= 1:

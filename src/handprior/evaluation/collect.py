@@ -31,10 +31,11 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from handprior import CONTROL_HZ
+from handprior import CONTROL_HZ, IMAGE_SIZE
+from handprior.errors import InputError
 from handprior.data import video
 from handprior.data.lerobot import open_dataset
-from handprior.data.v21 import EPISODES, parse_cameras, video_file
+from handprior.data.v21 import ALL_CAMERAS, EPISODES, parse_cameras, video_file
 from handprior.data.writer import DatasetWriter
 from handprior.embodiment import DOF
 from handprior.evaluation import demonstration
@@ -47,6 +48,7 @@ from handprior.evaluation.demonstration import (
 )
 from handprior.evaluation.grid import DemonstrationTask, build_demonstration_grid
 from handprior.evaluation.runner import run_plan
+from handprior.sim.layout import APPLE_JITTER
 from handprior.sim.tasks import TARGET_TASK, get_task
 from handprior.vocabulary import APPLE_LOCATIONS
 
@@ -86,14 +88,14 @@ class CollectConfig:
     locations: tuple[str, ...]
     episodes: int
     out: Path
-    cameras: str = "high,wrist"
-    image_size: tuple[int, int] = (128, 128)
+    cameras: str = ALL_CAMERAS
+    image_size: tuple[int, int] = IMAGE_SIZE
     workers: int = field(default_factory=lambda: os.cpu_count() or 1)
     seed: int = 0
     hand: str = "auto"
     pose_jitter: float = 0.0
     variation: float = 0.0
-    apple_jitter: float = 0.015
+    apple_jitter: float = APPLE_JITTER
     max_retries: int = 5
     task: str = TARGET_TASK
     backend: str = "local"
@@ -101,42 +103,42 @@ class CollectConfig:
 
     def __post_init__(self) -> None:
         if not self.poses:
-            raise ValueError("no poses to collect from")
+            raise InputError("no poses to collect from")
         poses = {}
         for name, values in self.poses.items():
             array = np.asarray(values, dtype=float)
             if array.shape != (DOF,) or not np.all(np.isfinite(array)):
-                raise ValueError(f"pose {name!r}: expected {DOF} finite joint values, got shape {array.shape}")
+                raise InputError(f"pose {name!r}: expected {DOF} finite joint values, got shape {array.shape}")
             poses[name] = tuple(array.tolist())
         object.__setattr__(self, "poses", poses)
         object.__setattr__(self, "locations", tuple(self.locations))
         object.__setattr__(self, "out", Path(self.out))
         object.__setattr__(self, "image_size", (int(self.image_size[0]), int(self.image_size[1])))
         if not self.locations:
-            raise ValueError("no apple locations to collect at")
+            raise InputError("no apple locations to collect at")
         unknown = [x for x in self.locations if x not in APPLE_LOCATIONS]
         if unknown or len(set(self.locations)) != len(self.locations):
-            raise ValueError(
+            raise InputError(
                 f"apple locations {list(self.locations)}: use distinct values of {', '.join(APPLE_LOCATIONS)}"
             )
         task = get_task(self.task)  # an unknown name is a KeyError listing the known ones
         outside = [x for x in self.locations if x not in task.locations]
         if outside:
-            raise ValueError(f"task {self.task} starts only at {', '.join(task.locations)}, not at {', '.join(outside)}")
+            raise InputError(f"task {self.task} starts only at {', '.join(task.locations)}, not at {', '.join(outside)}")
         parse_cameras(self.cameras)
         if self.backend not in BACKENDS:
-            raise ValueError(f"backend {self.backend!r}: use one of {', '.join(BACKENDS)}")
+            raise InputError(f"backend {self.backend!r}: use one of {', '.join(BACKENDS)}")
         if self.hand not in HAND_RULES:
-            raise ValueError(f"hand {self.hand!r}: use one of {', '.join(HAND_RULES)}")
+            raise InputError(f"hand {self.hand!r}: use one of {', '.join(HAND_RULES)}")
         for name, value, lowest in (("episodes", self.episodes, 1), ("workers", self.workers, 1),
                                     ("max_retries", self.max_retries, 0)):
             if int(value) != value or value < lowest:
-                raise ValueError(f"{name} must be an integer ≥ {lowest}, got {value}")
+                raise InputError(f"{name} must be an integer ≥ {lowest}, got {value}")
         for name, value in (("pose_jitter", self.pose_jitter), ("apple_jitter", self.apple_jitter)):
             if not value >= 0:
-                raise ValueError(f"{name} must be ≥ 0, got {value}")
+                raise InputError(f"{name} must be ≥ 0, got {value}")
         if not 0 <= self.variation <= 1:
-            raise ValueError(f"variation must lie in [0, 1], got {self.variation}")
+            raise InputError(f"variation must lie in [0, 1], got {self.variation}")
 
     def settings(self) -> dict[str, Any]:
         """The settings stored with every episode (``episodes.jsonl`` fields); a resumed run must match them."""
@@ -298,10 +300,10 @@ def _check_existing_settings(config: CollectConfig, existing: list[dict]) -> Non
         where = f"{config.out / EPISODES}: episode {episode['episode_index']} ({pose})"
         values = episode.get("pose_values")
         if values is None or len(values) != DOF or not np.allclose(values, config.poses[pose], rtol=0, atol=1e-9):
-            raise ValueError(f"{where} has other pose_values than pose {pose!r} of this run; use another --out")
+            raise InputError(f"{where} has other pose_values than pose {pose!r} of this run; use another --out")
         for name, value in settings.items():
             if episode.get(name) != value:
-                raise ValueError(
+                raise InputError(
                     f"{where} was collected with {name} {episode.get(name)!r}; this run asks for {value!r}. "
                     "Use the same settings to resume, or another --out"
                 )
@@ -319,7 +321,7 @@ def _check_committed_files(writer: DatasetWriter) -> None:
             path = video_file(writer.root, episode["episode_index"], key)
             frames = video.count_frames(path)
             if frames != episode["length"]:
-                raise ValueError(f"{path} has {frames} frames but {EPISODES} says length {episode['length']}")
+                raise InputError(f"{path} has {frames} frames but {EPISODES} says length {episode['length']}")
 
 
 def _check_feasible(config: CollectConfig) -> None:

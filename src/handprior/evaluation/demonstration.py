@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from handprior.errors import HandpriorError
 from handprior.data.staging import StagedEpisode, stage_episode
 from handprior.data.v21 import DatasetSpec
 from handprior.embodiment import DOF, group_slice
@@ -40,6 +41,7 @@ from handprior.evaluation.backends import WorkerProgram
 from handprior.evaluation.grid import DemonstrationTask, demonstration_seed
 from handprior.sim.tasks import TARGET_TASK
 from handprior.memory import configure_process_memory
+from handprior.policies.base import STEPS_PER_QUERY
 from handprior.threads import make_single_threaded
 from handprior.vocabulary import SIDES
 
@@ -48,8 +50,6 @@ if TYPE_CHECKING:
     from handprior.sim.expert import ScriptedExpert
     from handprior.sim.labels import EpisodeLabel
 
-STEPS_PER_QUERY = 8
-"""Rows of each expert chunk executed before the next query, as in the evaluation runner."""
 HAND_JITTER_SCALE = 0.5
 """Hand joints are jittered with this fraction of the arm joints' standard deviation."""
 MAX_START_DRAWS = 100
@@ -58,7 +58,7 @@ JITTER_STREAM = 1
 """Second seed word of the start-pose jitter generator: keeps it independent of the env's and the expert's."""
 
 
-class DemonstrationError(ValueError):
+class DemonstrationError(HandpriorError, ValueError):
     """The expert failed every attempt of one (pose, location, k), or no feasible jittered start was found."""
 
 
@@ -131,6 +131,7 @@ class _Recorder:
 
     def __init__(self, context: DemonstrationContext) -> None:
         from handprior.sim.env import PickAppleEnv
+        from handprior.sim.tasks.expert import task_expert
 
         self.context = context
         cameras = context.spec.cameras
@@ -142,9 +143,8 @@ class _Recorder:
             task=context.task,
         )
         rule = context.collect["hand_rule"]
-        self.expert = self.env.task_definition.expert(
-            hand=None if rule == "auto" else rule, chunk=STEPS_PER_QUERY, variation=context.collect["variation"]
-        )
+        self.expert = task_expert(self.env.task_definition, STEPS_PER_QUERY, hand=None if rule == "auto" else rule,
+                                  variation=context.collect["variation"])
 
     def close(self) -> None:
         self.env.close()

@@ -25,24 +25,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
+from handprior.errors import HandpriorError, InputError
 from handprior import __version__
 from handprior.evaluation.backends import BACKENDS, EPISODES, WorkerPool
-from handprior.evaluation.grid import EpisodeTask, PoseIntervention, build_grid
+from handprior.evaluation.grid import EpisodeTask, build_grid, check_episode_range
+from handprior.interventions.pose_conditions import PoseIntervention
 from handprior.evaluation.integrity import check_store
 from handprior.evaluation.rollout import EpisodeResult, RolloutSettings
 from handprior.evaluation.runner import run_plan
 from handprior.evaluation import videos
-from handprior.evaluation.store import RolloutStore, episode_id, read_episodes
+from handprior.evaluation.store import (
+    RolloutStore, episode_id, is_run_dir, manifest_numerics, read_episodes, read_manifest,
+)
 from handprior.evaluation.worker import WorkerContext
+from handprior.numerics import INFERENCE_PRECISION, current_numerics
 from handprior.policies.registry import PolicySpec
-from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, NO_CONDITION, RETRIED_BY_DEFAULT, WRIST_MASKS
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, NO_CONDITION, OK, RETRIED_BY_DEFAULT, WRIST_MASKS
 
 MANIFEST_SCHEMA = "handprior.run/1"
 RETRY_MODES = ("transient", "failed", "none")
 """Which committed non-ok episodes a resume runs again: those of :data:`RETRIED_BY_DEFAULT`, all, or none."""
 
 
-class ManifestMismatch(ValueError):
+class ManifestMismatch(HandpriorError, ValueError):
     """A resumed run disagrees with its RUN_DIR's manifest on something that changes results."""
 
 
@@ -76,14 +81,8 @@ class EvaluationPlan:
 
     def __post_init__(self) -> None:
         """Refuse unknown apple locations, conditions and cameras, naming the flag that gave them."""
-        for flag, what, values, known in (
-            ("--locations", "apple location(s)", self.locations, APPLE_LOCATIONS),
-            ("--mask", "condition(s)", self.masks, (NO_CONDITION, *WRIST_MASKS)),
-            ("--cameras", "camera(s)", self.settings.cameras, CAMERAS),
-        ):
-            bad = [v for v in values if v not in known]
-            if bad:
-                raise ValueError(f"{flag}: unknown {what} {', '.join(bad)} (use {', '.join(known)})")
+        check_conditions(self.locations, self.masks, self.settings.cameras)
+        check_episode_range(self.episode_start, self.episodes)
 
     def tasks(self) -> list[EpisodeTask]:
         return build_grid(
@@ -96,6 +95,20 @@ class EvaluationPlan:
             self.seed,
             self.episode_start,
         )
+
+
+def check_conditions(locations: Sequence[str], masks: Sequence[str], cameras: Sequence[str]) -> None:
+    """Refuse no or unknown apple locations, conditions or cameras, naming the flag: a command calls it before its
+    work starts, the plan again when it is made."""
+    for flag, what, values, known in (
+        ("--locations", "apple location(s)", locations, APPLE_LOCATIONS),
+        ("--mask", "condition(s)", masks, (NO_CONDITION, *WRIST_MASKS)),
+        ("--cameras", "camera(s)", cameras, CAMERAS),
+    ):
+        bad = [v for v in values if v not in known]
+        if bad or not values:
+            raise InputError(f"{flag}: {'unknown ' + what + ' ' + ', '.join(bad) if bad else 'no ' + what} "
+                             f"(use {', '.join(known)})")
 
 
 @dataclass
@@ -119,16 +132,23 @@ def check_run_options(out: Path, backend: str, workers: int, retry_failed: bool,
                       envs_per_worker: int = 1) -> None:
     """Refuse run options that cannot work, naming the flag: before any worker starts or the store is opened."""
     if workers < 0:
-        raise ValueError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
+        raise InputError(f"--workers must be 0 (one per CPU core) or more, got {workers}")
     if envs_per_worker < 1 or (envs_per_worker > 1 and backend != "local"):
-        raise ValueError(f"--envs-per-worker must be 1 or more (more than 1 on the local backend only), "
+        raise InputError(f"--envs-per-worker must be 1 or more (more than 1 on the local backend only), "
                          f"got {envs_per_worker}")
     if retry_failed and no_retry:
-        raise ValueError("--retry-failed and --no-retry contradict each other; give one")
+        raise InputError("--retry-failed and --no-retry contradict each other; give one")
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: is a file, not a RUN_DIR")
+        raise InputError(f"--out {out}: is a file, not a RUN_DIR")
     if backend not in BACKENDS:
-        raise ValueError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
+        raise InputError(f"--backend: unknown backend {backend!r} (use {', '.join(BACKENDS)})")
+
+
+def check_resumes(plan: EvaluationPlan, out: str | Path) -> None:
+    """Raise :class:`ManifestMismatch` now if ``out`` holds a run that ``plan`` cannot resume, so that a command
+    refuses before it writes anything (a sweep its poses.json, say)."""
+    if is_run_dir(out):
+        _merged_manifest(read_manifest(out), plan)
 
 
 def task_id(task: EpisodeTask) -> str:
@@ -155,7 +175,7 @@ def run_evaluation(
     (:mod:`handprior.evaluation.videos`; ``eval`` passes :class:`handprior.rollout_video.RolloutVideo`).
     """
     if retry not in RETRY_MODES:
-        raise ValueError(f"unknown retry mode {retry!r}: expected one of {', '.join(RETRY_MODES)}")
+        raise InputError(f"unknown retry mode {retry!r}: expected one of {', '.join(RETRY_MODES)}")
     tasks = plan.tasks()
     summary = EvaluationSummary(planned=len(tasks))
     with RolloutStore(out) as store:
@@ -207,7 +227,7 @@ class _StoreSink:
         summary = self.summary
         summary.ran += 1
         summary.status[result.row["status"]] += 1
-        if result.row["status"] == "ok":
+        if result.row["status"] == OK:
             tally = summary.success[task.policy]
             tally[0] += bool(result.row.get("success"))
             tally[1] += 1
@@ -224,7 +244,7 @@ def worker_context(settings: RolloutSettings, policies: Sequence[PolicySpec],
 
 
 def _retried(status: str, retry: str) -> bool:
-    if status == "ok" or retry == "none":
+    if status == OK or retry == "none":
         return False
     return retry == "failed" or status in RETRIED_BY_DEFAULT
 
@@ -322,6 +342,9 @@ def _merged_manifest(previous: dict, plan: EvaluationPlan) -> dict:
         "locations": sorted(set(previous.get("locations", [])) | set(plan.locations)),
         "masks": sorted(set(previous.get("masks", [])) | set(plan.masks)),
         "episodes": max(previous.get("episodes", 0), plan.episode_start + plan.episodes),
+        # the eval's own process: the precision of a built-in policy's queries (a GR00T server's is its own)
+        **manifest_numerics(previous, current_numerics(
+            INFERENCE_PRECISION if any(p.kind == "builtin" for p in plan.policies) else None)),
     }
 
 

@@ -24,11 +24,11 @@ from __future__ import annotations
 import hashlib
 import random
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Iterable, Sequence
 
-import numpy as np
 
+from handprior.errors import InputError
+from handprior.interventions.pose_conditions import PoseIntervention
 from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITION_PREFIX, WRIST_MASKS
 
 
@@ -62,37 +62,9 @@ class EpisodeTask:
         return None
 
 
-@dataclass(frozen=True)
-class PoseIntervention:
-    """A counterfactual start pose evaluated as a condition of its base pose."""
-
-    name: str
-    base: str
-    values: tuple[float, ...]
-
-
 def derived_seed(key: str) -> int:
     """The seed named by ``key``: a 32-bit integer, the first four bytes of its SHA-256 (little-endian)."""
     return int.from_bytes(hashlib.sha256(key.encode()).digest()[:4], "little")
-
-
-def pose_interventions(file_poses: Iterable[Any], base_poses: Mapping[str, Any], path: str | Path
-                       ) -> Iterator[PoseIntervention]:
-    """Pose interventions from the poses of a pose file (e.g. ``handprior poses swap``'s, each with ``name``,
-    ``values`` and ``provenance``): every pose whose provenance names a base pose. Other poses in the file (the
-    swap's base and source) must equal the evaluated poses (``base_poses``, by name) of the same name."""
-    for pose in file_poses:
-        base = pose.provenance.get("base")
-        if not base:
-            same = pose.name in base_poses and np.array_equal(base_poses[pose.name].values, pose.values)
-            if not same:
-                raise ValueError(
-                    f"{path}: pose {pose.name!r} has no 'base' in its provenance and is not an evaluated pose"
-                )
-            continue
-        if base not in base_poses:
-            raise ValueError(f"{path}: pose {pose.name!r}: base pose {base!r} is not in the evaluated pose set")
-        yield PoseIntervention(name=pose.name, base=base, values=tuple(float(v) for v in pose.values))
 
 
 def episode_seed(base_seed: int, apple_location: str, episode_index: int) -> int:
@@ -110,8 +82,21 @@ def demonstration_seed(collect_seed: int, pose: str, apple_location: str, demo_i
 def mask_condition(mask: str) -> str:
     """The condition name of a wrist mask (``left`` → ``wrist_mask_left``)."""
     if mask not in WRIST_MASKS:
-        raise ValueError(f"unknown wrist mask {mask!r}: expected none or one of {', '.join(WRIST_MASKS)}")
+        raise InputError(f"unknown wrist mask {mask!r}: expected none or one of {', '.join(WRIST_MASKS)}")
     return WRIST_MASK_CONDITION_PREFIX + mask
+
+
+MAX_EPISODE_INDEX = 10**9
+"""Largest episode index: beyond any run, and exact in every integer and float column that carries it."""
+
+
+def check_episode_range(episode_start: int, episodes: int) -> None:
+    """Refuse episode indices ``episode_start .. episode_start + episodes - 1`` outside 0 .. MAX_EPISODE_INDEX."""
+    if episode_start < 0:
+        raise InputError(f"--episode-start must be 0 or more, got {episode_start}")
+    if episodes < 1 or episode_start + episodes - 1 > MAX_EPISODE_INDEX:
+        raise InputError(f"--episode-start {episode_start} --episodes {episodes}: episode indices run from 0 to "
+                         f"{MAX_EPISODE_INDEX:,}; give a smaller start")
 
 
 def build_grid(
@@ -130,8 +115,7 @@ def build_grid(
 
     Masks apply to the base poses; each pose intervention runs without a mask for every policy and location.
     """
-    if episode_start < 0:
-        raise ValueError(f"--episode-start must be 0 or more, got {episode_start}")
+    check_episode_range(episode_start, episodes)
     conditions = [NO_CONDITION if m == NO_CONDITION else mask_condition(m) for m in masks]
     starts: list[tuple[str, tuple[float, ...], str]] = [
         (name, tuple(map(float, values)), c) for name, values in poses.items() for c in conditions

@@ -34,12 +34,15 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
-from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
+from handprior import CONTROL_HZ, IMAGE_SIZE, MAX_EPISODE_STEPS
+from handprior.errors import InputError
 from handprior.embodiment import DOF
 from handprior.evaluation.grid import EpisodeTask
 from handprior.interventions.wrist_mask import WristMask, mask_observation
+from handprior.policies.base import STEPS_PER_QUERY
 from handprior.policies.errors import PolicyTimeout
-from handprior.vocabulary import CAMERAS, NO_CONDITION, NO_MASK, WRIST_CAMERAS, WRIST_MASKS
+from handprior.sim.layout import APPLE_JITTER
+from handprior.vocabulary import CAMERAS, INFEASIBLE_POSE, NO_CONDITION, NO_MASK, OK, WRIST_CAMERAS, WRIST_MASKS
 
 
 @dataclass(frozen=True)
@@ -57,17 +60,17 @@ class RolloutSettings:
             ``representations()``.
     """
 
-    steps_per_query: int = 8
+    steps_per_query: int = STEPS_PER_QUERY
     max_steps: int = MAX_EPISODE_STEPS
     cameras: tuple[str, ...] = CAMERAS
-    image_size: tuple[int, int] = (128, 128)
-    apple_jitter: float = 0.015
+    image_size: tuple[int, int] = IMAGE_SIZE
+    apple_jitter: float = APPLE_JITTER
     query_timeout_s: float = 60.0
     representations: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.query_timeout_s, (int, float)) and 0 < self.query_timeout_s < float("inf")):
-            raise ValueError(f"--query-timeout must be a positive number of seconds, got {self.query_timeout_s!r}")
+            raise InputError(f"--query-timeout must be a positive number of seconds, got {self.query_timeout_s!r}")
 
     def as_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -253,7 +256,7 @@ class Episode:
             and any(c in settings.cameras for c in WRIST_CAMERAS)
         )
         self.reps: dict[str, list] | None = {"t": [], "mask": [], "name": [], "values": []} if wants_reps else None
-        self.status, self.error = "ok", ""
+        self.status, self.error = OK, ""
         self.apple_start: list[float] | None = None
         self.done = False
         # Imported here: the env has loaded mujoco already, and importing the runner (e.g. a collect
@@ -268,7 +271,7 @@ class Episode:
                 })
                 self.apple_start = [float(x) for x in reset_info["apple_position"]]
             except InfeasiblePoseError as exc:
-                raise _EpisodeFault("infeasible_pose", str(exc)) from None
+                raise _EpisodeFault(INFEASIBLE_POSE, str(exc)) from None
             try:
                 _reset_policy(policy, task.seed)
             except Exception as exc:
@@ -317,7 +320,7 @@ class Episode:
         """The finished episode's row (with its label, unless the start pose was infeasible) and steps."""
         row = episode_row(self.task, self.status, self.error, len(self.q_log), self.apple_start,
                           time.perf_counter() - self.started, self.policy_time)
-        if self.status != "infeasible_pose":
+        if self.status != INFEASIBLE_POSE:
             label = self.base_env.episode_label()
             row.update(
                 success=bool(label.success),
@@ -325,6 +328,7 @@ class Episode:
                 hand=label.hand,
                 wrong_hand=bool(label.wrong_hand),
                 bimanual_indecision=bool(label.bimanual_indecision),
+                hand_mode=label.hand_mode,
             )
         empty = np.zeros((0, DOF), dtype=np.float32)
         steps = {

@@ -36,47 +36,16 @@ import pyarrow.compute as pc
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
+from handprior.errors import HandpriorError
 from handprior import fileio
 from handprior.embodiment import DOF
+from handprior.evaluation.episode_record import ADDED_EPISODE_FIELDS, EPISODES_SCHEMA, REQUIRED_EPISODE_FIELDS
+from handprior.numerics import Numerics
 from handprior.fileio import DirectoryLock, LockHeldError
-from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS, REPRESENTATION_MASKS, REPRESENTATION_NAMES, STATUSES
-
-EPISODES_SCHEMA = pa.schema(
-    [
-        ("episode_id", pa.string()),
-        ("policy", pa.string()),
-        ("pose", pa.string()),
-        ("pose_values", pa.list_(pa.float64(), DOF)),
-        ("apple_location", pa.string()),
-        ("condition", pa.string()),
-        ("full_observation", pa.bool_()),
-        ("episode_index", pa.int64()),
-        ("seed", pa.int64()),
-        ("apple_position", pa.list_(pa.float64(), 3)),
-        ("success", pa.bool_()),
-        ("stage", pa.string()),
-        ("hand", pa.string()),
-        ("wrong_hand", pa.bool_()),
-        ("bimanual_indecision", pa.bool_()),
-        ("status", pa.string()),
-        ("error", pa.string()),
-        ("n_steps", pa.int64()),
-        ("control_hz", pa.float64()),
-        ("wall_time_s", pa.float64()),
-        ("policy_time_s", pa.float64()),
-        ("attempt", pa.int64()),
-    ]
+from handprior.vocabulary import (
+    APPLE_LOCATIONS, HAND_LABELS, HAND_MODES, REPRESENTATION_MASKS, REPRESENTATION_NAMES, STATUSES,
 )
-"""One row per committed episode (docs/rollout_store.md, "episodes table")."""
-ADDED_EPISODE_FIELDS = ("attempt",)
-"""Columns added after the first version of the schema: an older store lacks them and reads them as null
-(``attempt`` null means 1)."""
 
-REQUIRED_EPISODE_FIELDS = (
-    "policy", "pose", "pose_values", "apple_location", "condition", "full_observation", "episode_index", "seed",
-    "status",
-)
-"""Fields :meth:`RolloutStore.commit_episode` needs; the others may be omitted (stored as null, ``error`` as "")."""
 
 STEPS_SCHEMA = pa.schema(
     [("t", pa.int32()), ("q", pa.list_(pa.float32(), DOF)), ("a", pa.list_(pa.float32(), DOF))]
@@ -98,11 +67,11 @@ def video_path(run_dir: str | Path, episode_id: str) -> Path:
 
 
 
-class StoreError(ValueError):
+class StoreError(HandpriorError, ValueError):
     """A malformed or unreadable store, or a field that violates the schema; the message names file or field."""
 
 
-class StoreLockedError(RuntimeError):
+class StoreLockedError(HandpriorError, RuntimeError):
     """Another live process holds the store's lock."""
 
 
@@ -219,6 +188,17 @@ def is_run_dir(path: str | Path) -> bool:
     return (path / MANIFEST).is_file() or (path / "episodes").is_dir()
 
 
+def manifest_numerics(previous: Mapping[str, Any], now: Numerics) -> dict:
+    """The manifest's ``numerics`` (:class:`~handprior.numerics.Numerics` of the process that began the run) and
+    ``numerics_resumed`` (the other records of processes that resumed it, empty when all had the same): a run
+    resumed on another CPU says so. ``previous``: the manifest so far (``{}`` for a new run)."""
+    first = previous.get("numerics") or now.to_json()
+    resumed = list(previous.get("numerics_resumed", []))
+    if now.to_json() not in (first, *resumed):
+        resumed.append(now.to_json())
+    return {"numerics": first, "numerics_resumed": resumed}
+
+
 def read_manifest(root: str | Path) -> dict:
     """``manifest.json`` of ``root``, or ``{}`` when absent; ``StoreError`` naming the file if unreadable."""
     path = Path(root) / MANIFEST
@@ -317,6 +297,7 @@ def _episode_row(episode: Mapping[str, Any], n_steps: int) -> dict:
     _check_choice(row, "apple_location", APPLE_LOCATIONS)
     _check_choice(row, "status", STATUSES)
     _check_choice(row, "hand", HAND_LABELS)
+    _check_choice(row, "hand_mode", HAND_MODES)
     for name, length in (("pose_values", DOF), ("apple_position", 3)):
         if row[name] is not None:
             row[name] = [float(x) for x in np.asarray(row[name], dtype=np.float64).reshape(-1)]

@@ -36,8 +36,9 @@ from typing import Any, Mapping, Protocol
 from handprior import fileio
 from handprior.evaluation.store import VIDEO_DIR, video_path
 from handprior.evaluation.rollout import RolloutSettings
+from handprior.vocabulary import INFEASIBLE_POSE, OK
 
-NO_FRAMES_STATUSES = ("infeasible_pose",)
+NO_FRAMES_STATUSES = (INFEASIBLE_POSE,)
 """Statuses whose episodes never rendered a frame."""
 
 
@@ -69,7 +70,7 @@ def is_candidate(row: Mapping[str, Any], per_cell: int) -> bool:
 
 def failure_kind(row: Mapping[str, Any]) -> str | None:
     """The failure an episode shows: its fault status, its furthest stage when it failed, or ``None``."""
-    if row["status"] != "ok":
+    if row["status"] != OK:
         return row["status"]
     return None if row.get("success") else row.get("stage")
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from handprior.errors import InputError
 from handprior.evaluation.grid import EpisodeTask
 from handprior.evaluation.rollout import (
     Announce,
@@ -28,6 +29,7 @@ from handprior.evaluation.videos import EpisodeObserver, Recording
 from handprior.policies.registry import PolicySpec
 from handprior.memory import configure_process_memory
 from handprior.threads import make_single_threaded
+from handprior.vocabulary import OK
 
 
 @dataclass(frozen=True)
@@ -43,7 +45,7 @@ class WorkerContext:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.envs_per_worker, int) and self.envs_per_worker >= 1):
-            raise ValueError(f"--envs-per-worker must be 1 or more, got {self.envs_per_worker!r}")
+            raise InputError(f"--envs-per-worker must be 1 or more, got {self.envs_per_worker!r}")
 
 
 _context: WorkerContext | None = None
@@ -152,7 +154,7 @@ def _finish(running: _Running, slot: int) -> EpisodeResult:
         if video is not None:
             result.extra["video"] = video
     name = running.task.policy
-    if result.row["status"] == "ok" and name not in _described:
+    if result.row["status"] == OK and name not in _described:
         describe = getattr(_policies.get((name, slot)), "provenance", None)
         try:
             _described[name] = describe() if callable(describe) else None

@@ -13,13 +13,14 @@ from typing import Mapping
 import gymnasium as gym
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.vocabulary import WRIST_MASK_CAMERAS
 
 
 def mask_observation(observation: Mapping, mask: str) -> dict:
     """A copy of ``observation`` whose wrist images named by ``mask`` are all zeros (same shape and dtype)."""
     if mask not in WRIST_MASK_CAMERAS:
-        raise ValueError(f"unknown wrist mask {mask!r}: expected one of {', '.join(WRIST_MASK_CAMERAS)}")
+        raise InputError(f"unknown wrist mask {mask!r}: expected one of {', '.join(WRIST_MASK_CAMERAS)}")
     pixels = dict(observation.get("pixels", {}))
     for camera in WRIST_MASK_CAMERAS[mask]:
         if camera in pixels:
@@ -33,7 +34,7 @@ class WristMask(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, mask: str):
         super().__init__(env)
         if mask not in WRIST_MASK_CAMERAS:
-            raise ValueError(f"unknown wrist mask {mask!r}: expected one of {', '.join(WRIST_MASK_CAMERAS)}")
+            raise InputError(f"unknown wrist mask {mask!r}: expected one of {', '.join(WRIST_MASK_CAMERAS)}")
         self.mask = mask
 
     def observation(self, observation):

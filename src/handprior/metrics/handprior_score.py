@@ -22,11 +22,10 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import DOF, GROUPS, group_slice
 from handprior.vocabulary import APPLE_LOCATIONS, SIDES
 
-DEFAULT_WINDOW = 120
-"""T: the window length in control steps."""
 DEFAULT_T0 = 0
 """t0: the first step of the window."""
 DEFAULT_LAM = 1.0
@@ -99,14 +98,15 @@ class RaggedSteps:
 
 @dataclass(frozen=True)
 class DecisionWindow:
-    """The initial decision window W_T = {t0, …, t0+T−1} (control steps)."""
+    """The initial decision window W_T = {t0, …, t0+T−1} (control steps); T's default is
+    :class:`handprior.metrics.cells.MetricParams`'s, which converts it with the episodes' control rate."""
 
-    T: int = DEFAULT_WINDOW
+    T: int
     t0: int = DEFAULT_T0
 
     def __post_init__(self) -> None:
         if self.T < 1 or self.t0 < 0:
-            raise ValueError(f"the window needs T ≥ 1 and t0 ≥ 0 (got T={self.T}, t0={self.t0})")
+            raise InputError(f"the window needs T ≥ 1 and t0 ≥ 0 (got T={self.T}, t0={self.t0})")
 
 
 @dataclass(frozen=True)
@@ -169,7 +169,7 @@ def normalization_scale(pool_delta: np.ndarray | Iterable[np.ndarray]) -> np.nda
         sum_sq = sum_sq + block_sum_sq + np.square(shift) * (count * n / total)
         count = total
     if count == 0:
-        raise ValueError("the normalization pool is empty: no full-observation steps in the window")
+        raise InputError("the normalization pool is empty: no full-observation steps in the window")
     return np.sqrt(sum_sq / count)
 
 
@@ -262,7 +262,7 @@ class EpisodeScores:
 def score_episodes(
     steps: RaggedSteps,
     sigma: np.ndarray,
-    window: DecisionWindow = DecisionWindow(),
+    window: DecisionWindow,
     lam: float = DEFAULT_LAM,
     eps: float = DEFAULT_EPS,
 ) -> EpisodeScores:
@@ -319,5 +319,5 @@ def location_codes(location: np.ndarray) -> np.ndarray:
         codes[location == name] = i
     if (codes < 0).any():
         bad = location[codes < 0][0]
-        raise ValueError(f"unknown apple location {bad!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
+        raise InputError(f"unknown apple location {bad!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
     return codes

@@ -1,10 +1,11 @@
 """The length T of the initial decision window, given in control steps (``120``) or seconds (``2.0s``).
 
-The paper computes HandPriorScore over W_T with T = 120 steps of its robot's control loop
-(:data:`~handprior.metrics.handprior_score.DEFAULT_WINDOW`). What matters is that the window covers the *initial*
+The paper computes HandPriorScore over W_T with T = 120 steps of its robot's control loop (:data:`PAPER_WINDOW`).
+What matters is that the window covers the *initial*
 hand preference — the motion before either hand reaches the apple — so a window is better stated in seconds and
 converted with the rate of the episodes it scores. The built-in simulator runs at 20 Hz, where 120 steps (6 s)
-reach past the scripted expert's grasp, so its default, :data:`SIM_DEFAULT_WINDOW`, is shorter: it ends before
+reach past the scripted expert's grasp, so the default (``MetricParams.DEFAULT_WINDOW``, the one home of the
+window every consumer uses: metrics, report, sweep, risk, the rollout video's overlay) is shorter: it ends before
 the expert's median first contact with the apple (measured by ``benchmarks/expert_first_contact.py``; the
 numbers and the choice are in ``docs/metrics.md``). ``--window 120`` is the paper's T.
 """
@@ -14,12 +15,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-SIM_DEFAULT_WINDOW = "1.5s"
-"""Default window for the built-in simulator: 30 steps at 20 Hz, before the expert's median first contact."""
+from handprior.errors import HandpriorError
+
+PAPER_WINDOW = 120
+"""The paper's T, in its robot's control steps (``--window 120``; the report's window curve runs up to it)."""
 SECONDS_SUFFIX = "s"
 
 
-class WindowError(ValueError):
+class WindowError(HandpriorError, ValueError):
     """A window that cannot be parsed or converted; the message says what was given and what is expected."""
 
 

@@ -33,8 +33,10 @@ import torch.nn.functional as F
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from handprior.errors import InputError
 from handprior import fileio
 from handprior.embodiment import DOF
+from handprior.policies.base import STEPS_PER_QUERY
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA, MIXTURE_FILE
 
 CONFIG_FILE = "config.json"
@@ -82,7 +84,7 @@ class BuiltinConfig:
     zero_wrist_ok: bool = False
     image_size: int = 64
     chunk: int = 16
-    steps_per_query: int = 8
+    steps_per_query: int = STEPS_PER_QUERY
     temporal_ensemble: bool = False
     channels: tuple[int, ...] = (32, 64, 128, 128)
     activation: str = "relu"
@@ -100,19 +102,19 @@ class BuiltinConfig:
     def __post_init__(self) -> None:
         known = CAMERAS
         if not self.cameras or any(c not in known for c in self.cameras):
-            raise ValueError(f"cameras {self.cameras}: choose from {known}")
+            raise InputError(f"cameras {self.cameras}: choose from {known}")
         if self.image_size % 16:
-            raise ValueError(f"image_size {self.image_size}: must be a multiple of 16 (four stride-2 convolutions)")
+            raise InputError(f"image_size {self.image_size}: must be a multiple of 16 (four stride-2 convolutions)")
         if not 1 <= self.steps_per_query <= self.chunk:
-            raise ValueError(f"steps_per_query {self.steps_per_query} must lie in 1..chunk ({self.chunk})")
+            raise InputError(f"steps_per_query {self.steps_per_query} must lie in 1..chunk ({self.chunk})")
         if self.temporal_ensemble and self.chunk < 2 * self.steps_per_query:
-            raise ValueError(
+            raise InputError(
                 f"temporal_ensemble needs chunk ≥ 2 × steps_per_query, got {self.chunk}, {self.steps_per_query}"
             )
         if self.activation not in CNN_ACTIVATIONS:
-            raise ValueError(f"activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
+            raise InputError(f"activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
         if list(self.vocabulary) != sorted(set(self.vocabulary)):
-            raise ValueError("vocabulary must be sorted words without repeats")
+            raise InputError("vocabulary must be sorted words without repeats")
         for instruction in self.instructions:
             self.token_ids(instruction)
 
@@ -124,7 +126,7 @@ class BuiltinConfig:
         index = {w: i + 1 for i, w in enumerate(self.vocabulary)}
         unknown = [w for w in words if w not in index]
         if unknown or not words:
-            raise ValueError(
+            raise InputError(
                 f"instruction {instruction!r}: " + (f"unknown word(s) {', '.join(unknown)}" if unknown else "no words")
                 + f"; this checkpoint knows the instructions: {'; '.join(self.instructions)}"
             )
@@ -145,7 +147,7 @@ class BuiltinConfig:
     def from_json(cls, data: Mapping[str, Any]) -> BuiltinConfig:
         data = dict(data)
         if data.pop("schema", None) != CONFIG_SCHEMA:
-            raise ValueError(f"not a {CONFIG_SCHEMA} config")
+            raise InputError(f"not a {CONFIG_SCHEMA} config")
         for name in ("cameras", "channels", "vocabulary", "instructions"):
             if name in data:
                 data[name] = tuple(data[name])
@@ -175,12 +177,12 @@ class Normalization:
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> Normalization:
         if data.get("schema") != NORMALIZATION_SCHEMA:
-            raise ValueError(f"not a {NORMALIZATION_SCHEMA} file")
+            raise InputError(f"not a {NORMALIZATION_SCHEMA} file")
         names = ("state_mean", "state_std", "action_mean", "action_std")
         arrays = {k: np.asarray(data[k], dtype=np.float64) for k in names}
         for name, values in arrays.items():
             if values.shape != (DOF,) or not np.all(np.isfinite(values)):
-                raise ValueError(f"normalization {name}: expected {DOF} finite numbers")
+                raise InputError(f"normalization {name}: expected {DOF} finite numbers")
         return cls(**arrays)
 
 
@@ -319,12 +321,12 @@ def load_checkpoint(directory: str | Path) -> tuple[BuiltinModel, Normalization,
         normalization = Normalization.from_json(json.loads((directory / NORMALIZATION_FILE).read_text()))
         mixture = json.loads((directory / MIXTURE_FILE).read_text())
     except (ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{directory}: bad checkpoint file ({exc})") from None
+        raise InputError(f"{directory}: bad checkpoint file ({exc})") from None
     model = BuiltinModel(config)
     try:
         model.load_state_dict(load_file(str(directory / WEIGHTS_FILE)))
     except RuntimeError as exc:
-        raise ValueError(f"{directory / WEIGHTS_FILE}: weights do not match {CONFIG_FILE} ({exc})") from None
+        raise InputError(f"{directory / WEIGHTS_FILE}: weights do not match {CONFIG_FILE} ({exc})") from None
     return model.eval(), normalization, mixture
 
 

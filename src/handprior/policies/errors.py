@@ -8,8 +8,10 @@ and what was wrong.
 
 from __future__ import annotations
 
+from handprior.errors import HandpriorError
 
-class PolicyError(Exception):
+
+class PolicyError(HandpriorError):
     """A policy could not produce an action chunk for this query."""
 
 

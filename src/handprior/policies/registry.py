@@ -19,7 +19,8 @@ importable in the workers.
 
 GR00T options (see ``docs/groot.md``):
 
-    layout=auto|n1.5|n1.5-obs|n1.6   request layout (short: n15, n15-obs, n16); auto (default) detects it
+    layout=auto|n1.5|n1.5-obs|n1.6|n1.6-sim   request layout (short: n15, n15-obs, n16, n16-sim); auto (default)
+                            detects it
     jpeg=QUALITY            send video frames as JPEG of this quality 1..100 (n1.5-obs servers decode them)
     arrays=npy|msgpack-numpy  how arrays travel (default: as the server's modality config shows, else npy)
     cameras=SRC=DST,...     complete camera mapping, handprior camera → server camera name
@@ -45,7 +46,8 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 from urllib.parse import quote, unquote, urlsplit
 
-from handprior.policies.base import Policy
+from handprior.errors import InputError
+from handprior.policies.base import SCRIPTED_EXPERT_MODULE, Policy
 
 GROOT_DEFAULT_PORT = 5555
 """Port of a GR00T inference server when the spec gives none (GR00T's own default)."""
@@ -108,14 +110,14 @@ class PolicyKind:
 def _checkpoint_dir(target: str) -> str:
     path = os.path.expanduser(target).rstrip("/")
     if not path:
-        raise ValueError("builtin needs a checkpoint directory: builtin:CKPT_DIR")
+        raise InputError("builtin needs a checkpoint directory: builtin:CKPT_DIR")
     return path
 
 
 def _python_factory(target: str) -> str:
     module, sep, attribute = target.partition(":")
     if not sep or not module or not attribute or not all(p.isidentifier() for p in module.split(".") + attribute.split(".")):
-        raise ValueError(f"expected python:MODULE:FACTORY (e.g. python:mypkg.policies:MyPolicy), got {target!r}")
+        raise InputError(f"expected python:MODULE:FACTORY (e.g. python:mypkg.policies:MyPolicy), got {target!r}")
     return target
 
 
@@ -128,18 +130,18 @@ def _groot_address(target: str) -> str:
     form = "expected groot:tcp://HOST[:PORT]"
     parts = urlsplit(target)
     if parts.scheme != "tcp" or not parts.hostname or parts.path or parts.fragment or parts.username:
-        raise ValueError(f"{form}, got {target!r}")
+        raise InputError(f"{form}, got {target!r}")
     try:
         port = parts.port or GROOT_DEFAULT_PORT
     except ValueError:
-        raise ValueError(f"{form}: bad port in {target!r}") from None
+        raise InputError(f"{form}: bad port in {target!r}") from None
     host = f"[{parts.hostname}]" if ":" in parts.hostname else parts.hostname
     return f"tcp://{host}:{port}"
 
 
 POLICY_KINDS: dict[str, PolicyKind] = {
     "scripted": PolicyKind(
-        factory="handprior.sim.expert:ScriptedExpert.from_spec",
+        factory=f"{SCRIPTED_EXPERT_MODULE}:ScriptedExpert.from_spec",
         target=None,
         default_name=lambda target: "scripted",
         options=("hand", "variation", "chunk", "seed"),  # read by ScriptedExpert.from_spec
@@ -182,12 +184,12 @@ def _parse_options(query: str, kind_name: str, kind: PolicyKind) -> dict[str, st
     for part in query.split("&"):
         key, sep, value = part.partition("=")
         if not key or not sep:
-            raise ValueError(f"option {part!r} is not OPTION=VALUE")
+            raise InputError(f"option {part!r} is not OPTION=VALUE")
         if kind.options is not None and key not in kind.options:
             allowed = ", ".join(kind.options) if kind.options else "none"
-            raise ValueError(f"{kind_name} has no option {key!r} (options: {allowed})")
+            raise InputError(f"{kind_name} has no option {key!r} (options: {allowed})")
         if key in options:
-            raise ValueError(f"option {key!r} given twice")
+            raise InputError(f"option {key!r} given twice")
         options[key] = unquote(value)
     return options
 
@@ -203,32 +205,32 @@ def parse_policy_spec(text: str) -> PolicySpec:
         head, sep, rest = text.strip().partition("=")
         looks_named = sep and _KIND_START.match(rest) and not _KIND_START.match(head)
         if name is None and looks_named and not _NAME.fullmatch(head):
-            raise ValueError(f"bad policy name {head!r}: a NAME starts with a letter or digit and may use letters, "
+            raise InputError(f"bad policy name {head!r}: a NAME starts with a letter or digit and may use letters, "
                              "digits and _ . @ + - : [ ]")
         if match is None or match["kind"] not in POLICY_KINDS:
             known = ", ".join(POLICY_KINDS)
-            raise ValueError(f"unknown policy kind (expected one of {known}: scripted | builtin:CKPT_DIR | "
+            raise InputError(f"unknown policy kind (expected one of {known}: scripted | builtin:CKPT_DIR | "
                              f"groot:tcp://HOST:PORT | python:MODULE:FACTORY)")
         kind_name, raw_target, query = match["kind"], match["target"], match["query"]
         kind = POLICY_KINDS[kind_name]
         if kind.target is None:
             if raw_target is not None:
-                raise ValueError(f"{kind_name} takes no target")
+                raise InputError(f"{kind_name} takes no target")
             target = ""
         else:
             if not raw_target:
-                raise ValueError(f"{kind_name} needs a target after '{kind_name}:'")
+                raise InputError(f"{kind_name} needs a target after '{kind_name}:'")
             target = kind.target(raw_target)
         options = _parse_options(query, kind_name, kind) if query is not None else {}
         if name is None:
             name = kind.default_name(target)
             if not _NAME.fullmatch(name):
-                raise ValueError(f"cannot derive a policy name from {target!r}; give one: NAME={body}")
+                raise InputError(f"cannot derive a policy name from {target!r}; give one: NAME={body}")
         spec = PolicySpec(name=name, kind=kind_name, target=target, options=options)
         if kind.check is not None:
             _resolve(kind.check)(spec)
     except ValueError as exc:
-        raise ValueError(f"bad --policy {text!r}: {exc}") from None
+        raise InputError(f"bad --policy {text!r}: {exc}") from None
     return spec
 
 
@@ -238,7 +240,7 @@ def parse_policy_specs(texts: Iterable[str]) -> list[PolicySpec]:
     seen: dict[str, PolicySpec] = {}
     for spec in specs:
         if spec.name in seen:
-            raise ValueError(
+            raise InputError(
                 f"--policy {seen[spec.name]} and --policy {spec} share the name {spec.name!r}; "
                 "name them apart with NAME=SPEC"
             )
@@ -264,7 +266,7 @@ def make_policy(spec: PolicySpec, **context: Any) -> Policy:
     """
     kind = POLICY_KINDS.get(spec.kind)
     if kind is None:
-        raise ValueError(f"policy {spec.name!r} has unknown kind {spec.kind!r} (known: {', '.join(POLICY_KINDS)})")
+        raise InputError(f"policy {spec.name!r} has unknown kind {spec.kind!r} (known: {', '.join(POLICY_KINDS)})")
     try:
         factory = _resolve(kind.factory)
     except (ImportError, AttributeError) as exc:

@@ -13,6 +13,7 @@ from typing import Callable
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.poses.pca import PCAFit
 from handprior.poses.posefile import Pose
 
@@ -55,9 +56,9 @@ def augmentation_poses(
     direction = fit.direction(component)
     delta = default_delta(fit, component) if delta is None else float(delta)
     if not delta > 0:
-        raise ValueError(f"delta must be positive, got {delta}")
+        raise InputError(f"delta must be positive, got {delta}")
     if n < 1:
-        raise ValueError(f"n must be at least 1, got {n}")
+        raise InputError(f"n must be at least 1, got {n}")
     out = []
     for magnitude in range(1, n + 1):
         for sign in (1, -1):
@@ -68,7 +69,7 @@ def augmentation_poses(
             values = center.values + offset * direction
             while feasible is not None and (problems := feasible(values)):
                 if shrinks == MAX_SHRINKS:
-                    raise ValueError(
+                    raise InputError(
                         f"{name}: infeasible even at {abs(offset):.4f} rad from {center.name} ({'; '.join(problems)})"
                     )
                 offset *= SHRINK

@@ -43,6 +43,7 @@ from typing import Literal
 
 import numpy as np
 
+from handprior.data.v21 import ALL_CAMERAS, HIGH_CAMERAS
 from handprior.embodiment import ARM_MIRROR_SIGNS as _ARM_MIRROR
 from handprior.embodiment import DEFAULT_POSE
 from handprior.poses.diversified import diversified_poses
@@ -165,39 +166,6 @@ class DemonstrationDesign:
         """Part name → its dataset directory, ``root/<design>/<part>``."""
         return {part.name: Path(root) / self.name / part.name for part in self.parts}
 
-    def collect_configs(
-        self,
-        root: str | Path,
-        size: Size = "full",
-        cameras: str | None = None,
-        workers: int = 1,
-        image_size: tuple[int, int] = (128, 128),
-    ) -> list:
-        """One ``handprior.evaluation.collect.CollectConfig`` per part, writing to :meth:`part_dirs`.
-
-        ``cameras`` defaults to the design's own camera set; ``"none"`` collects state and action only (enough for
-        first frames, and fast).
-        """
-        from handprior.evaluation.collect import CollectConfig  # the runner is downstream of poses
-
-        dirs = self.part_dirs(root)
-        return [
-            CollectConfig(
-                poses=part.poses,
-                locations=part.locations,
-                episodes=part.episodes if size == "full" else part.derivation_episodes,
-                out=dirs[part.name],
-                cameras=cameras or self.cameras,
-                image_size=image_size,
-                workers=workers,
-                seed=part.seed,
-                hand=part.hand,
-                pose_jitter=part.pose_jitter,
-                variation=part.variation,
-            )
-            for part in self.parts
-        ]
-
 
 def _as_tuples(poses: dict[str, np.ndarray]) -> dict[str, tuple[float, ...]]:
     return {name: tuple(float(v) for v in values) for name, values in poses.items()}
@@ -205,7 +173,7 @@ def _as_tuples(poses: dict[str, np.ndarray]) -> dict[str, tuple[float, ...]]:
 
 COUPLED = DemonstrationDesign(
     name="coupled",
-    cameras="high,wrist",
+    cameras=ALL_CAMERAS,
     parts=(
         # 77 × 2 + 70 × 2 + 12 = 306 episodes, the paper's size; 70 + 12 = 82 right-target episodes.
         DemonstrationPart(
@@ -226,7 +194,7 @@ COUPLED = DemonstrationDesign(
 
 DIVERSIFIED = DemonstrationDesign(
     name="diversified",
-    cameras="high,wrist",
+    cameras=ALL_CAMERAS,
     parts=(
         DemonstrationPart(
             name="diversified", poses=_as_tuples(diversified_poses()), locations=("left", "right"),
@@ -237,7 +205,7 @@ DIVERSIFIED = DemonstrationDesign(
 
 REAL = DemonstrationDesign(
     name="real",
-    cameras="high",
+    cameras=HIGH_CAMERAS,
     parts=(
         DemonstrationPart(
             name="real", poses=_as_tuples(REAL_START_POSES), locations=("left", "center", "right"),

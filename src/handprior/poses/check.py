@@ -17,10 +17,8 @@ from typing import Iterable
 
 import numpy as np
 
+from handprior.sim.layout import APPLE_JITTER
 from handprior.vocabulary import APPLE_LOCATIONS
-
-APPLE_JITTER = 0.015
-"""Apple placement jitter of the expert runs, metres (collect's default)."""
 
 
 @dataclass(frozen=True)

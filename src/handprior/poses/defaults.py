@@ -28,6 +28,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import DEFAULT_POSE, group_indices, short_name
 from handprior.poses import derive
 from handprior.poses.builtin_datasets import COUPLED, DIVERSIFIED, REAL, DemonstrationDesign
@@ -55,6 +56,14 @@ REAL_EPISODE = 0
 SYNTHETIC_FACTOR = 1.5
 """synthetic_unseen sits at this multiple of the farthest training state along PC1."""
 BUILTIN_ROLE_DESIGNS: dict[str, DemonstrationDesign] = {"coupled": COUPLED, "real": REAL, "training": DIVERSIFIED}
+REDERIVATION_TOLERANCE_RAD = 1e-9
+"""How far a re-derived joint value may lie from the shipped one and still count as the same derivation.
+
+synthetic_unseen goes through an SVD, whose last bits depend on the BLAS kernels the CPU gets (an AVX2-only CPU
+gives -0.024683561754723318 where the shipped set, derived with AVX-512, has -0.02468356175472397: 6e-16 rad).
+1e-9 rad is six orders of magnitude above that noise and far below anything a derivation change moves (a
+different episode, factor or PC moves a joint by 1e-3 rad or more; ``ADJUSTMENT_STEP`` is 1 % of the way) and
+below the float32 spacing (1.2e-7 at 1 rad) in which datasets and policies see a pose."""
 
 
 @dataclass(frozen=True)
@@ -106,6 +115,22 @@ def shipped_default_set() -> PoseSet:
         return load_pose_set(path)
 
 
+def differences_from_shipped(poses: PoseSet) -> list[str]:
+    """What tells ``poses`` apart from the shipped set (:meth:`PoseSet.differences` at
+    :data:`REDERIVATION_TOLERANCE_RAD`); empty for a faithful re-derivation on any CPU."""
+    return shipped_default_set().differences(poses, REDERIVATION_TOLERANCE_RAD)
+
+
+def compare_with_shipped(poses: PoseSet) -> str:
+    """``poses build --regenerate``'s verdict: "identical to the shipped default set within 1e-09 rad", or
+    "differs from the shipped default set (…)" followed by one line per difference."""
+    within = f"within {REDERIVATION_TOLERANCE_RAD:g} rad"
+    found = differences_from_shipped(poses)
+    if not found:
+        return f"identical to the shipped default set {within}"
+    return "\n".join([f"differs from the shipped default set ({within}):", *found])
+
+
 def shipped_inputs() -> DerivationInputs:
     """The built-in first frames the shipped set was derived from."""
     roles = load_initial_states()
@@ -121,25 +146,22 @@ def builtin_states(design: DemonstrationDesign, root: Path) -> InitialStates:
 
 
 def collect_builtin_inputs(
-    collect: Callable, root: Path | None = None, workers: int = 1, on_part: Callable[[str], None] | None = None
+    collect: Callable[[DemonstrationDesign, Path], None], root: Path | None = None
 ) -> DerivationInputs:
     """Collect the built-in designs at their derivation sizes (no cameras) and read their first frames.
 
     Args:
-        collect: ``handprior.evaluation.collect.collect_dataset`` (an argument: the runner is downstream of poses).
+        collect: collects a design's parts at their derivation size under a root directory
+            (:func:`handprior.designs.collect.collect_configs` run by the collection runner; an argument, because
+            the runner is downstream of poses).
         root: where the datasets go (default: a temporary directory, removed afterwards).
-        workers: collect's worker processes.
-        on_part: called with each part's directory before it is collected (progress messages).
     """
     if root is None:
         with tempfile.TemporaryDirectory(prefix="handprior-poses-") as tmp:
-            return collect_builtin_inputs(collect, Path(tmp), workers, on_part)
+            return collect_builtin_inputs(collect, Path(tmp))
     states = {}
     for role, design in BUILTIN_ROLE_DESIGNS.items():
-        for config in design.collect_configs(root, size="derivation", cameras="none", workers=workers):
-            if on_part is not None:
-                on_part(str(config.out))
-            collect(config)
+        collect(design, root)
         states[role] = builtin_states(design, root)
     return DerivationInputs(**states)
 
@@ -148,6 +170,6 @@ def inputs_from_datasets(roles: Mapping[str, list[Path]], fallback: DerivationIn
     """Initial states of the user's datasets per role; roles not given keep ``fallback``'s (the built-in ones)."""
     unknown = set(roles) - set(ROLES)
     if unknown:
-        raise ValueError(f"unknown dataset role(s) {', '.join(sorted(unknown))}: use {', '.join(ROLES)}")
+        raise InputError(f"unknown dataset role(s) {', '.join(sorted(unknown))}: use {', '.join(ROLES)}")
     read = {role: read_initial_states(dirs) for role, dirs in roles.items()}
     return replace(fallback, **read)

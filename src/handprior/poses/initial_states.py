@@ -16,6 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior import fileio
 from handprior.embodiment import DOF
 
@@ -104,7 +105,7 @@ class InitialStates:
             refs = tuple(EpisodeRef(row["dataset"], int(row["episode_index"]), row.get("seed")) for row in rows)
             return InitialStates(str(doc["name"]), states, tuple(row["apple_location"] for row in rows), refs)
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"{where}: not a {SCHEMA} initial-states entry ({exc})") from None
+            raise InputError(f"{where}: not a {SCHEMA} initial-states entry ({exc})") from None
 
 
 def read_initial_states(
@@ -133,7 +134,7 @@ def read_initial_states(
         by_index = {e["episode_index"]: e for e in dataset.episodes}
         missing = sorted(set(by_index) - set(episode_indices.tolist()))
         if missing:
-            raise ValueError(f"{directory}: episode {missing[0]} has no frame 0")
+            raise InputError(f"{directory}: episode {missing[0]} has no frame 0")
         refs, locations = [], []
         for k in episode_indices.tolist():
             episode = by_index[k]
@@ -155,7 +156,7 @@ def dataset_first_frames(dataset_dirs: Sequence[str | Path]) -> dict[str, np.nda
     for directory, path, name in zip(dataset_dirs, paths, names):
         states = read_initial_states([directory]).states
         if not len(states):
-            raise ValueError(f"{directory}: the dataset has no episodes")
+            raise InputError(f"{directory}: the dataset has no episodes")
         out[f"{path.parent.name}/{name}" if names.count(name) > 1 else name] = states
     return out
 
@@ -177,9 +178,9 @@ def load_initial_states(path: str | Path | None = None) -> dict[str, InitialStat
         text, where = Path(path).read_text(), str(path)
     doc = json.loads(text)
     if doc.get("schema") != SCHEMA:
-        raise ValueError(f"{where}: field 'schema' must be {SCHEMA!r}")
+        raise InputError(f"{where}: field 'schema' must be {SCHEMA!r}")
     roles = {role: InitialStates.from_json(entry, f"{where}: roles.{role}") for role, entry in doc["roles"].items()}
     for role, states in roles.items():
         if not np.all(np.isfinite(states.states)):
-            raise ValueError(f"{where}: roles.{role} holds a non-finite state")
+            raise InputError(f"{where}: roles.{role} holds a non-finite state")
     return roles

@@ -23,13 +23,14 @@ from typing import Any, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 import orjson
 
+from handprior.errors import HandpriorError, UnknownNameError
 from handprior import fileio
 from handprior.embodiment import DOF, JOINT_NAMES, Embodiment
 
 SCHEMA = "handprior.poses/1"
 
 
-class PoseFileError(ValueError):
+class PoseFileError(HandpriorError, ValueError):
     """A pose file or pose that violates the schema; the message names the file, pose and field or joint."""
 
 
@@ -62,7 +63,7 @@ class PoseSet(Mapping[str, Pose]):
         try:
             return self._poses[name]
         except KeyError:
-            raise KeyError(f"unknown pose {name!r}: {self.describe_names()}") from None
+            raise UnknownNameError(f"unknown pose {name!r}: {self.describe_names()}") from None
 
     def __contains__(self, name: object) -> bool:  # Mapping's default goes through __getitem__'s message
         return name in self._poses
@@ -91,6 +92,23 @@ class PoseSet(Mapping[str, Pose]):
 
     def as_json(self) -> dict:
         return {"schema": SCHEMA, "poses": [p.as_json() for p in self._poses.values()]}
+
+    def differences(self, other: "PoseSet", tolerance: float) -> list[str]:
+        """What tells ``other`` apart from this set, one line each (empty when nothing does): the names and their
+        order and every pose's provenance exactly, joint values only where they are more than ``tolerance``
+        radians apart (values derived through BLAS/LAPACK differ in their last bits from one CPU to another)."""
+        if list(self) != list(other):
+            return [f"the poses are {', '.join(other)}, not {', '.join(self)}"]
+        found = []
+        for name, pose in self._poses.items():
+            theirs = other[name]
+            if theirs.provenance != pose.provenance:
+                found.append(f"{name}: provenance {theirs.provenance} instead of {pose.provenance}")
+            gap = np.nan_to_num(np.abs(np.asarray(theirs.values, dtype=float) - pose.values), nan=np.inf)
+            if gap.max() > tolerance:
+                joint = int(np.argmax(gap))
+                found.append(f"{name}: {JOINT_NAMES[joint]} differs by {gap[joint]:.3g} rad (tolerance {tolerance:g})")
+        return found
 
     def content_hash(self) -> str:
         """SHA-256 of the canonical JSON (sorted keys, no spaces, shortest float repr): identifies the pose
@@ -205,5 +223,5 @@ def poses_from_names(names: Sequence[str], pose_set: PoseSet) -> dict[str, tuple
     """The named poses (in the order given) as tuples; an unknown name raises ``KeyError`` naming it."""
     missing = [n for n in names if n not in pose_set]
     if missing:
-        raise KeyError(f"--select: unknown pose(s) {', '.join(map(repr, missing))}: {pose_set.describe_names()}")
+        raise UnknownNameError(f"--select: unknown pose(s) {', '.join(map(repr, missing))}: {pose_set.describe_names()}")
     return {n: tuple(float(v) for v in pose_set[n].values) for n in names}

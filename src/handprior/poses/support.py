@@ -22,7 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import ARM_INDICES
+from handprior.vocabulary import OK
 
 RISK_SCHEMA = "handprior.risk/1"
 DISTANCES = ("mahalanobis", "knn")
@@ -54,9 +56,14 @@ class TrainingSupport:
         """From (N, 28) first frames, N ≥ 2."""
         states = np.asarray(initial_states, dtype=float)
         if states.ndim != 2 or states.shape[1] != 28 or len(states) < 2:
-            raise ValueError(f"the training support needs at least 2 initial states of 28 joints, got {states.shape}")
+            raise InputError(f"the training support needs at least 2 initial states of 28 joints, got {states.shape}")
         x = states[:, ARM_INDICES]
         covariance, shrinkage = ledoit_wolf(x)
+        eigenvalues = np.linalg.eigvalsh(covariance)
+        if eigenvalues[0] <= 1e-12 * eigenvalues[-1]:
+            raise InputError(f"the {len(x)} training first frames span too few directions of the arm joints for a "
+                             "Mahalanobis distance (singular covariance, no shrinkage estimated): give a dataset "
+                             "with more episodes")
         return cls(states=x, mean=x.mean(axis=0), covariance=covariance, shrinkage=shrinkage, k=min(k, len(x)))
 
     def mahalanobis(self, q: np.ndarray) -> np.ndarray:
@@ -73,7 +80,7 @@ class TrainingSupport:
 
     def distance(self, q: np.ndarray, kind: str) -> np.ndarray:
         if kind not in DISTANCES:
-            raise ValueError(f"unknown distance {kind!r}: use one of {', '.join(DISTANCES)}")
+            raise InputError(f"unknown distance {kind!r}: use one of {', '.join(DISTANCES)}")
         return self.mahalanobis(q) if kind == "mahalanobis" else self.knn(q)
 
     def as_json(self) -> dict:
@@ -94,7 +101,7 @@ def ledoit_wolf(x: np.ndarray) -> tuple[np.ndarray, float]:
     alpha = b2 / d2 if d2 > 0 else 1.0
     covariance = (1 - alpha) * sample + alpha * target
     if mu <= 0:
-        raise ValueError("the training initial states are all identical in the arm joints: no spread to measure")
+        raise InputError("the training initial states are all identical in the arm joints: no spread to measure")
     return covariance, float(alpha)
 
 
@@ -201,7 +208,7 @@ class StartOutcomes:
         """From a rollout store's episodes table (``to_pydict()``): ok, full-observation episodes with a success
         label, of ``policies`` (default: all)."""
         keep = [i for i, status in enumerate(table["status"])
-                if status == "ok" and table["full_observation"][i] and table["success"][i] is not None
+                if status == OK and table["full_observation"][i] and table["success"][i] is not None
                 and (policies is None or table["policy"][i] in policies)]
         start = [table["pose"][i] if table["condition"][i] == "none" else table["condition"][i] for i in keep]
         return cls(policy=np.array([table["policy"][i] for i in keep], dtype=object),
@@ -237,7 +244,7 @@ def risk_document(support: TrainingSupport, outcomes: StartOutcomes, h_priors: d
                   kind: str, predict: dict[str, np.ndarray], held_out: StartOutcomes | None = None) -> dict:
     """Everything ``handprior poses risk`` reports (schema ``handprior.risk/1``)."""
     if not len(outcomes):
-        raise ValueError("no scored full-observation episodes to fit the risk on")
+        raise InputError("no scored full-observation episodes to fit the risk on")
     points = support_points(support, outcomes, h_priors)
     fit = fit_risk(support.distance(outcomes.values, kind), outcomes.success, kind, len(points))
     by_point = {key: np.array([p[key] if p[key] is not None else np.nan for p in points], dtype=float)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import JOINT_NAMES, short_name
 from handprior.poses.label_layout import place_labels, text_boxes
 from handprior.poses.pca import PCAFit
@@ -75,14 +76,20 @@ class SweepGrid:
         return {name: "; ".join(problems) for name, problems in self.refused_problems().items()}
 
 
+MAX_GRID_POINTS = 10_000
+"""Most points a sweep grid may have: each is a start pose evaluated closed loop (10,000 is already days)."""
+
+
 def parse_grid(text: str) -> tuple[int, int]:
-    """``7x7`` → (columns, rows); each at least 2."""
+    """``7x7`` → (columns, rows); each at least 2, at most :data:`MAX_GRID_POINTS` in all."""
     try:
         nx, ny = (int(part) for part in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--grid: expected COLSxROWS such as 5x5, got {text!r}") from None
+        raise InputError(f"--grid: expected COLSxROWS such as 5x5, got {text!r}") from None
     if nx < 2 or ny < 2:
-        raise ValueError(f"--grid: each side needs at least 2 points, got {text!r}")
+        raise InputError(f"--grid: each side needs at least 2 points, got {text!r}")
+    if nx * ny > MAX_GRID_POINTS:
+        raise InputError(f"--grid {text}: {nx * ny} points, at most {MAX_GRID_POINTS} (each runs closed loop)")
     return nx, ny
 
 

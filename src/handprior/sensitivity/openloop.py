@@ -29,8 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import ARM_INDICES, DOF, JOINT_NAMES, short_name
-from handprior.metrics.bootstrap import percentile_interval
+from handprior.metrics.bootstrap import equal_strata_draws, percentile_interval
 from handprior.metrics.handprior_score import (
     DecisionWindow,
     RaggedSteps,
@@ -40,13 +41,15 @@ from handprior.metrics.handprior_score import (
     pooled_scale,
     score_episodes,
 )
-from handprior.policies.base import Policy, reset_policy
-from handprior.poses.check import APPLE_JITTER
+from handprior.policies.base import STEPS_PER_QUERY, Policy, reset_policy
+from handprior.sim.layout import APPLE_JITTER
 from handprior.vocabulary import APPLE_LOCATIONS
 
 SCHEMA = "handprior.sensitivity/1"
 DEFAULT_DELTA_DEG = 3.0
 """Default perturbation δ, degrees: large enough to move a rendered arm by a few pixels, small enough to stay local."""
+MAX_DELTA_DEG = 30.0
+"""Largest δ, degrees: a tenth of a typical arm joint's range; beyond it a central difference is no derivative."""
 DEFAULT_SEEDS = 4
 QUANTITIES = ("h", "h_prior", "h_target")
 ARM_JOINTS = tuple(ARM_INDICES.tolist())
@@ -76,17 +79,21 @@ class SensitivitySettings:
     seeds: tuple[int, ...] = tuple(range(DEFAULT_SEEDS))
     apple_jitter: float = APPLE_JITTER
     queries: int = 1
-    steps_per_query: int = 8
+    steps_per_query: int = STEPS_PER_QUERY
     n_boot: int = 1000
     boot_seed: int = 0
 
     def __post_init__(self) -> None:
         if not self.joints or not self.deltas or not self.locations or not self.seeds:
-            raise ValueError("sensitivity needs at least one joint, δ, apple location and seed")
-        if any(d <= 0 for d in self.deltas):
-            raise ValueError(f"every δ must be positive, got {self.deltas}")
+            raise InputError("sensitivity needs at least one joint, δ, apple location and seed")
+        if not all(math.isfinite(d) and 0 < d <= math.radians(MAX_DELTA_DEG) for d in self.deltas):
+            given = ", ".join(f"{math.degrees(d):g}" for d in self.deltas)
+            raise InputError(f"--delta {given}: every δ must be a number of degrees in (0, {MAX_DELTA_DEG:g}]; "
+                             "a larger step leaves the joints' ranges and the derivative's linear regime")
+        if len(set(self.locations)) != len(self.locations) or len(set(self.deltas)) != len(self.deltas):
+            raise InputError("--locations and --delta: each value once (a repeat would count its samples twice)")
         if self.queries < 1:
-            raise ValueError(f"queries must be at least 1, got {self.queries}")
+            raise InputError(f"queries must be at least 1, got {self.queries}")
         location_codes(np.array(self.locations))  # raises naming an unknown location
 
     def as_json(self) -> dict:
@@ -185,7 +192,7 @@ def plan_probes(base: np.ndarray, settings: SensitivitySettings, problems: Feasi
     base = np.asarray(base, dtype=float)
     base_problems = problems(base)
     if base_problems:
-        raise ValueError("the base pose is infeasible: " + "; ".join(base_problems))
+        raise InputError("the base pose is infeasible: " + "; ".join(base_problems))
     probes, refused = [Probe(None, 0, 0.0, base)], {}
     for delta in settings.deltas:
         for joint in settings.joints:
@@ -262,10 +269,7 @@ def _quantity_replicates(h: np.ndarray, settings: SensitivitySettings) -> dict[s
     """H, H_prior, H_target per probe, (1 + n_boot, n_probes): row 0 the estimate, then bootstrap replicates
     resampling the seeds within each location (one draw shared by every probe)."""
     _, n_locations, n_seeds = h.shape
-    rng = np.random.default_rng(settings.boot_seed)
-    draws = rng.integers(0, n_seeds, size=(settings.n_boot, n_locations, n_seeds))
-    identity = np.broadcast_to(np.arange(n_seeds), (1, n_locations, n_seeds))
-    index = np.concatenate([identity, draws])  # (B+1, L, S)
+    index = equal_strata_draws(settings.n_boot, n_locations, n_seeds, np.random.default_rng(settings.boot_seed))
     resampled = h[:, np.arange(n_locations)[None, :, None], index]  # (P, B+1, L, S)
     per_location = resampled.mean(axis=3)  # (P, B+1, L)
     mu = np.full((*per_location.shape[:2], len(APPLE_LOCATIONS)), np.nan)
@@ -301,6 +305,8 @@ def _joint(replicates: dict[str, np.ndarray], probes: list[Probe], refused: dict
 def swap_suggestion(result: SensitivityResult, poses_file: str, source: str | None, k: int = 2) -> str:
     """The ``handprior poses swap`` command that tests the top-k joints closed loop."""
     joints = ",".join(short_name(j) for j in result.top_joints(k))
+    if not joints:
+        return "none: no joint has a finite derivative (every probe was refused; see the result file's reasons)"
     return (f"handprior poses swap --base {result.pose} --source {source or 'SOURCE'} --joints {joints} "
             f"--control --poses {poses_file} --out swaps.json")
 
@@ -320,5 +326,5 @@ def parse_joint_set(text: str) -> tuple[int, ...]:
         return tuple(range(DOF))
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
-        raise ValueError("--joints: give arms, all, or joint names")
+        raise InputError("--joints: give arms, all, or joint names")
     return tuple(dict.fromkeys(joint_index(n) for n in names))

@@ -2,7 +2,7 @@
 
 At the base pose of a sensitivity result, each of the ``k`` highest- and ``k`` lowest-ranked joints (by |∂H/∂q_j|,
 among the joints whose value differs between the base and the source pose) is swapped alone: the base pose with
-that one joint taken from the source pose (:func:`handprior.poses.swap.swap_poses`, never extended — an
+that one joint taken from the source pose (:func:`handprior.interventions.pose_swap.swap_poses`, never extended — an
 infeasible single-joint swap is refused with its reason). Each swap's linearised prediction is ∂X/∂q_j · Δq_j with
 Δq_j = source_j − base_j, for X = H and H_prior. The swaps go to ``handprior eval --interventions``; the report
 compares the predictions with the measured closed-loop changes.
@@ -13,10 +13,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from handprior.errors import InputError
 from handprior.embodiment import JOINT_NAMES, short_name
 from handprior.poses.posefile import Pose, PoseSet
 from handprior.sensitivity.openloop import SensitivityResult
-from handprior.poses.swap import SAME, divergence, swap_poses
+from handprior.interventions.pose_swap import swap_poses
+from handprior.poses.divergence import SAME, divergence
 
 DEFAULT_K = 3
 
@@ -30,7 +32,7 @@ def validation_swaps(result: SensitivityResult, base: Pose, source: Pose, proble
     ranked = [(rank, js) for rank, js in enumerate(result.ranked(), 1)
               if math.isfinite(js.derivative.get("h", math.nan)) and d[js.joint] > SAME]
     if len(ranked) < 2 * k:
-        raise ValueError(f"{base.name} and {source.name} differ on only {len(ranked)} ranked joints with a derivative; "
+        raise InputError(f"{base.name} and {source.name} differ on only {len(ranked)} ranked joints with a derivative; "
                          f"the validation needs {2 * k} (use a smaller k or another source)")
     chosen = [("top", r) for r in ranked[:k]] + [("bottom", r) for r in ranked[-k:]]
     poses, rows = PoseSet([base, source]), []

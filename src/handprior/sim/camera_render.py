@@ -22,6 +22,8 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from handprior.errors import InputError
+
 MAX_GEOMS = 10_000
 """Scene capacity, as :class:`mujoco.Renderer` allocates it."""
 VISIBLE_GROUPS = 3
@@ -36,7 +38,7 @@ class CameraRenderer:
 
     def __init__(self, model: mujoco.MjModel, height: int, width: int, cull: bool = True) -> None:
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
-            raise ValueError(f"image {width}×{height} exceeds the model's offscreen buffer "
+            raise InputError(f"image {width}×{height} exceeds the model's offscreen buffer "
                              f"{model.vis.global_.offwidth}×{model.vis.global_.offheight}")
         self.model = model
         self._gl = mujoco.GLContext(width, height)

@@ -6,7 +6,7 @@ control step (1/:data:`~handprior.CONTROL_HZ` s), clipped to the joint limits.
 
 Observation (LeRobot's gym convention)::
 
-    {"agent_pos": float32[28],            # joint positions q_t, radians
+    {"agent_pos": float32[28],            # joint positions q_t, radians (may pass the soft joint limits)
      "pixels": {camera: uint8[H, W, 3]},  # rendered cameras; empty on steps that do not render
      "environment_state": float32[3]}     # privileged apple centre (world, metres): for scripted policies only
 
@@ -35,11 +35,12 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from handprior import CONTROL_HZ, MAX_EPISODE_STEPS
+from handprior import CONTROL_HZ, IMAGE_SIZE, MAX_EPISODE_STEPS
+from handprior.errors import InputError, UnknownNameError
 from handprior.embodiment import DEFAULT_POSE, DOF, embodiment_from_model
 from handprior.sim.camera_render import CameraRenderer
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
-from handprior.sim.labels import DECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
+from handprior.sim.labels import INDECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
 from handprior.sim.scene import (
     TABLE_TOP,
     SceneConfig,
@@ -63,18 +64,18 @@ class PickAppleEnv(gym.Env):
     def __init__(
         self,
         cameras: Sequence[str] = CAMERAS,
-        image_size: tuple[int, int] = (128, 128),
+        image_size: tuple[int, int] = IMAGE_SIZE,
         render_every: int = 1,
         apple_jitter: float = 0.0,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         poses: Mapping[str, Sequence[float]] | None = None,
-        decision_window: int = DECISION_WINDOW,
+        decision_window: int = INDECISION_WINDOW,
         render_mode: str | None = None,
         task: str = TARGET_TASK,
     ) -> None:
         unknown = [c for c in cameras if c not in CAMERAS]
         if unknown:
-            raise ValueError(f"unknown camera(s) {unknown}: available {list(CAMERAS)}")
+            raise InputError(f"unknown camera(s) {unknown}: available {list(CAMERAS)}")
         self.cameras = tuple(cameras)
         self.image_size = tuple(image_size)
         self.render_every = int(render_every)
@@ -103,10 +104,11 @@ class PickAppleEnv(gym.Env):
 
         h, w = self.image_size
         self.action_space = gym.spaces.Box(self.embodiment.lower, self.embodiment.upper, dtype=np.float64)
-        lower32, upper32 = (np.float32(x) for x in (self.embodiment.lower, self.embodiment.upper))
         self.observation_space = gym.spaces.Dict(
             {
-                "agent_pos": gym.spaces.Box(lower32, upper32, dtype=np.float32),
+                # Unbounded: the joint limits are soft (MuJoCo constraints), and targets that jump between limits
+                # drive q past them — by up to 0.5 rad under gymnasium's random actions (its env checker found it).
+                "agent_pos": gym.spaces.Box(-np.inf, np.inf, (DOF,), dtype=np.float32),
                 "pixels": gym.spaces.Dict(
                     {c: gym.spaces.Box(0, 255, (h, w, 3), dtype=np.uint8) for c in self.cameras}
                 ),
@@ -125,15 +127,15 @@ class PickAppleEnv(gym.Env):
         options = dict(options or {})
         location = options.get("apple_location", "center")
         if location not in APPLE_LOCATIONS:
-            raise ValueError(f"unknown apple_location {location!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
+            raise InputError(f"unknown apple_location {location!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
         if location not in self.task_definition.locations:
-            raise ValueError(
+            raise InputError(
                 f"task {self.task_definition.name} starts only at {', '.join(self.task_definition.locations)}, "
                 f"not at apple_location {location!r}"
             )
         rendered = tuple(options.get("cameras", self.cameras))
         if any(c not in self.cameras for c in rendered):
-            raise ValueError(f"cameras {list(rendered)}: this env renders only {list(self.cameras)}")
+            raise InputError(f"cameras {list(rendered)}: this env renders only {list(self.cameras)}")
         pose = self.resolve_pose(options.get("pose", "default"))
         problems = pose_problems(self.model, self.index, pose, location, self.embodiment, self.task_definition)
         if problems:
@@ -212,11 +214,11 @@ class PickAppleEnv(gym.Env):
         """A pose name known to this env, or 28 values, as an array (errors name what is wrong)."""
         if isinstance(pose, str):
             if pose not in self.poses:
-                raise KeyError(f"unknown pose {pose!r}: known poses are {', '.join(sorted(self.poses))}")
+                raise UnknownNameError(f"unknown pose {pose!r}: known poses are {', '.join(sorted(self.poses))}")
             return np.asarray(self.poses[pose], dtype=float).copy()
         values = np.asarray(pose, dtype=float)
         if values.shape != (DOF,):
-            raise ValueError(f"a pose has {DOF} values, got shape {values.shape}")
+            raise InputError(f"a pose has {DOF} values, got shape {values.shape}")
         return values.copy()
 
     def render_camera(self, camera: str) -> np.ndarray:

@@ -23,7 +23,9 @@ Phases (the grasp site is the point between palm and fingers, see :mod:`handprio
 ``hold``      stay
 
 Hand choice: the hand on the apple's side; for an apple at the centre (|y| < 2 cm), the hand whose grasp site
-is nearer to it at the start (the right hand on a tie); ``hand="left"|"right"`` overrides both.
+is nearer to it at the start (the right hand on a tie); ``hand="left"|"right"`` overrides both, and a
+``hand_rule`` (a function of the start pose and the apple centre) replaces them per episode — the controls with a
+known hand prior (:mod:`handprior.policies.controls`) are the expert with such a rule.
 
 ``variation`` (0 = clean) turns on seeded teleoperation-like behaviour for stand-in "real" demonstrations:
 slower and uneven speeds, a detour through a random via-point, hesitation before closing, and small joint
@@ -33,6 +35,7 @@ noise on the targets.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import mink
 import mujoco
@@ -99,13 +102,25 @@ PHASE_TIMEOUT = 60
 """A moving phase ends after this many control steps even if its target is not reached."""
 
 
-def choose_hand(apple_position: np.ndarray, left_site: np.ndarray, right_site: np.ndarray) -> str:
-    """The default hand rule (see the module docstring)."""
+HandRule = Callable[[np.ndarray, np.ndarray], str]
+"""A per-episode hand choice: (start joint state q (28,), apple centre (3,)) → ``"left"`` or ``"right"``."""
+
+
+def apple_side(apple_position: np.ndarray) -> str | None:
+    """The hand on the apple's side, ``None`` for an apple within :data:`CENTER_BAND` of y = 0."""
     y = float(apple_position[1])
     if y > CENTER_BAND:
         return "left"
     if y < -CENTER_BAND:
         return "right"
+    return None
+
+
+def choose_hand(apple_position: np.ndarray, left_site: np.ndarray, right_site: np.ndarray) -> str:
+    """The default hand rule (see the module docstring)."""
+    side = apple_side(apple_position)
+    if side is not None:
+        return side
     d_left = np.linalg.norm(left_site - apple_position)
     d_right = np.linalg.norm(right_site - apple_position)
     return "left" if d_left < d_right else "right"
@@ -151,6 +166,8 @@ class ScriptedExpert:
 
     Args:
         hand: ``"left"``, ``"right"`` or ``None`` (the default hand rule).
+        hand_rule: with ``hand=None``, chooses the hand of each episode from its start pose and apple centre
+            instead of the default rule; it must return ``"left"`` or ``"right"``.
         chunk: rows of each returned action chunk (control steps planned per query).
         variation: 0 for the clean expert; up to 1 for teleoperation-like variation.
         seed: seeds the variation (each ``reset`` draws new variation from this stream).
@@ -174,10 +191,12 @@ class ScriptedExpert:
     release_z: float = TABLE_TOP + 2 * PLATE_HALF_HEIGHT + APPLE_RADIUS + RELEASE_CLEARANCE
     """Height of the object centre when ``lower`` ends and the hand opens, metres."""
 
-    def __init__(self, hand: str | None = None, chunk: int = 8, variation: float = 0.0, seed: int = 0) -> None:
+    def __init__(self, hand: str | None = None, chunk: int = 8, variation: float = 0.0, seed: int = 0,
+                 hand_rule: HandRule | None = None) -> None:
         if hand not in (None, "left", "right"):
             raise ValueError(f"hand must be 'left', 'right' or None, got {hand!r}")
         self.hand = hand
+        self.hand_rule = hand_rule
         self.chunk = int(chunk)
         self.variation = float(variation)
         self._seed = int(seed)
@@ -299,7 +318,7 @@ class ScriptedExpert:
 
     def _begin(self, q: np.ndarray, apple: np.ndarray) -> None:
         self._start_pose = q.copy()
-        hand = self.hand or choose_hand(apple, self._site_position(q, "left"), self._site_position(q, "right"))
+        hand = self.hand or self._rule_hand(q, apple)
         plan = _Plan(hand=hand, near_apple=self._apple_clearance(q, hand, apple) < NEAR_APPLE)
         plan.finger = q[group_slice(hand, "hand")].copy()
         if self.variation > 0:
@@ -313,6 +332,14 @@ class ScriptedExpert:
         self._plan = plan
         self._plan_idle_arm(q, apple)
         self._start_phase("rise", q, apple)
+
+    def _rule_hand(self, q: np.ndarray, apple: np.ndarray) -> str:
+        if self.hand_rule is None:
+            return choose_hand(apple, self._site_position(q, "left"), self._site_position(q, "right"))
+        hand = self.hand_rule(q.copy(), apple.copy())
+        if hand not in ("left", "right"):
+            raise ValueError(f"the hand rule returned {hand!r}; it must return 'left' or 'right'")
+        return hand
 
     def _plan_idle_arm(self, q: np.ndarray, apple: np.ndarray) -> None:
         """Hold the idle arm where it starts, or park it outward if its hand is in the way."""

@@ -5,11 +5,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from handprior.errors import HandpriorError
 from handprior.embodiment import DOF, Embodiment, embodiment_from_model
 from handprior.sim.scene import SceneIndex, apple_position
 
 
-class InfeasiblePoseError(ValueError):
+class InfeasiblePoseError(HandpriorError, ValueError):
     """A start pose outside the joint limits, in self-collision, or touching the scene."""
 
 

@@ -22,26 +22,24 @@ import functools
 from dataclasses import dataclass
 import numpy as np
 
+from handprior import IMAGE_SIZE
+from handprior.errors import InputError
 from handprior.embodiment import DOF, JOINT_NAMES
+from handprior.sim.layout import (  # noqa: F401  (the layout is read through the scene too)
+    PELVIS_HEIGHT,
+    TABLE_TOP,
+    TABLE_CENTER_XY,
+    TABLE_HALF_SIZE,
+    APPLE_RADIUS,
+    APPLE_MASS,
+    PLATE_RADIUS,
+    PLATE_HALF_HEIGHT,
+    PLATE_XY,
+    APPLE_XY,
+    APPLE_JITTER,
+    APPLE_REST_Z,
+)
 from handprior.vocabulary import APPLE_LOCATIONS, HIGH_CAMERA, SIDES, WRIST_CAMERAS
-
-PELVIS_HEIGHT = 0.793
-TABLE_TOP = 0.78
-"""Height of the table surface, metres."""
-TABLE_CENTER_XY = (0.44, 0.0)
-TABLE_HALF_SIZE = (0.26, 0.45)
-APPLE_RADIUS = 0.035
-APPLE_MASS = 0.15
-PLATE_RADIUS = 0.065
-PLATE_HALF_HEIGHT = 0.006
-PLATE_XY = (0.36, 0.0)
-APPLE_XY: dict[str, tuple[float, float]] = {
-    "left": (0.24, 0.10),
-    "center": (0.21, 0.0),
-    "right": (0.24, -0.10),
-}
-"""Nominal apple centre (x, y) per location, world frame, metres; jitter is added per episode."""
-APPLE_REST_Z = TABLE_TOP + APPLE_RADIUS
 
 GRASP_SITE_OFFSET = {"left": (0.105, -0.035, 0.0), "right": (0.105, 0.035, 0.0)}
 """Grasp-site position in ``*_wrist_yaw_link`` frames: in front of the palm, between thumb and fingers."""
@@ -59,7 +57,7 @@ class SceneConfig:
             plate; ``None``: the target task, PickApple, exactly this module's scene.
     """
 
-    image_size: tuple[int, int] = (128, 128)
+    image_size: tuple[int, int] = IMAGE_SIZE
     visual_mesh_ratio: float = 0.05
     timestep: float = 0.002
     task: str | None = None
@@ -329,7 +327,7 @@ def scene_index(model) -> SceneIndex:
 def apple_position(location: str, rng: np.random.Generator | None = None, jitter: float = 0.0) -> np.ndarray:
     """Initial apple centre for ``location``, with uniform ±``jitter`` metres in x and y when ``rng`` is given."""
     if location not in APPLE_XY:
-        raise ValueError(f"unknown apple location {location!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
+        raise InputError(f"unknown apple location {location!r}: expected one of {', '.join(APPLE_LOCATIONS)}")
     x, y = APPLE_XY[location]
     if rng is not None and jitter > 0:
         x, y = x + rng.uniform(-jitter, jitter), y + rng.uniform(-jitter, jitter)

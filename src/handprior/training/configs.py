@@ -31,9 +31,10 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Mapping, Sequence
+from typing import Literal, Mapping, Sequence, Union
 
-from handprior.data.mixture import DatasetEntry, dataset_has_wrist
+from handprior.data.mixture import CameraFormat, DatasetEntry, dataset_has_wrist
+from handprior.errors import InputError
 from handprior.data.writer import INFO
 
 GROUPS = ("P_sim", "P_real", "7-task", "13-common", "13-all")
@@ -41,7 +42,9 @@ GROUPS = ("P_sim", "P_real", "7-task", "13-common", "13-all")
 TARGET_GROUP = "P_sim"
 REWEIGHTED_SIM_RATIO = 0.455
 """α of D and E: comparable to the ≈ 45 % natural sim ratio of B1 / C1."""
-PartFormat = Literal["H", "W", "Z", "keep"]
+KEEP = "keep"
+"""A part's format that keeps each dataset's own streams: W where it has both wrist videos, Z otherwise."""
+PartFormat = Union[CameraFormat, Literal["keep"]]
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,7 @@ CONFIGURATIONS: dict[str, TrainingConfiguration] = {
         _config("B2", ("P_sim", "H"), ("7-task", "H")),
         _config("B3", ("P_sim", "H"), ("13-common", "H")),
         _config("C1", ("P_sim", "W"), ("P_real", "Z")),
-        _config("C2", ("P_sim", "W"), ("13-all", "keep")),
+        _config("C2", ("P_sim", "W"), ("13-all", KEEP)),
         _config("D", ("P_sim", "H"), ("7-task", "H"), sim_ratio=REWEIGHTED_SIM_RATIO),
         _config("E", ("P_sim", "W"), ("7-task", "Z"), sim_ratio=REWEIGHTED_SIM_RATIO),
     )
@@ -107,7 +110,7 @@ def configuration(name: str) -> TrainingConfiguration:
     """The configuration called ``name`` (case-insensitive); ``ValueError`` lists the known ones."""
     found = {k.upper(): v for k, v in CONFIGURATIONS.items()}.get(name.strip().upper())
     if found is None:
-        raise ValueError(f"--config {name!r}: unknown; choose from {', '.join(CONFIGURATIONS)}")
+        raise InputError(f"--config {name!r}: unknown; choose from {', '.join(CONFIGURATIONS)}")
     return found
 
 
@@ -121,7 +124,7 @@ def _datasets_in(path: Path, group: str, source: Path) -> list[Path]:
         return [path]
     inside = sorted(p for p in path.iterdir() if p.is_dir() and _is_dataset(p)) if path.is_dir() else []
     if not inside:
-        raise ValueError(f"{source}: group {group!r} at {path}: not a LeRobot dataset nor a directory of them")
+        raise InputError(f"{source}: group {group!r} at {path}: not a LeRobot dataset nor a directory of them")
     return inside
 
 
@@ -134,21 +137,24 @@ def resolve_groups(source: str | Path, groups: Sequence[str] = GROUPS) -> dict[s
         try:
             mapping = json.loads(source.read_text())
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{source}: not valid JSON ({exc})") from None
+            raise InputError(f"{source}: not valid JSON ({exc})") from None
         if not isinstance(mapping, Mapping):
-            raise ValueError(f"{source}: expected an object mapping group names to dataset paths")
+            raise InputError(f"{source}: expected an object mapping group names to dataset paths")
         found = {}
         for group in groups:
             if group not in mapping:
-                raise ValueError(f"{source}: no group {group!r} (has {', '.join(mapping) or 'none'})")
+                raise InputError(f"{source}: no group {group!r} (has {', '.join(mapping) or 'none'})")
             paths = mapping[group] if isinstance(mapping[group], list) else [mapping[group]]
+            if not paths or not all(isinstance(p, str) and p for p in paths):
+                raise InputError(f"{source}: group {group!r} must be a dataset path or a list of them, got "
+                                 f"{json.dumps(mapping[group])}")
             found[group] = [q for p in paths for q in _datasets_in(source.parent / p, group, source)]
         return found
     if not source.is_dir():
-        raise ValueError(f"--groups {source}: no such directory or study file")
+        raise InputError(f"--groups {source}: no such directory or study file")
     missing = [g for g in groups if not (source / g).exists()]
     if missing:
-        raise ValueError(f"--groups {source}: no {', '.join(missing)} (expected {source}/<group> for each group)")
+        raise InputError(f"--groups {source}: no {', '.join(missing)} (expected {source}/<group> for each group)")
     return {g: _datasets_in(source / g, g, source) for g in groups}
 
 
@@ -158,8 +164,8 @@ def configuration_entries(config: TrainingConfiguration, groups: Mapping[str, Se
     for part in config.parts:
         for path in groups[part.group]:
             has_wrist = dataset_has_wrist(path)
-            camera_format = ("W" if has_wrist else "Z") if part.camera_format == "keep" else part.camera_format
+            camera_format = ("W" if has_wrist else "Z") if part.camera_format == KEEP else part.camera_format
             if camera_format == "W" and not has_wrist:
-                raise ValueError(f"--config {config.name}: {part.group} dataset {path} has no wrist videos for W")
+                raise InputError(f"--config {config.name}: {part.group} dataset {path} has no wrist videos for W")
             entries.append(DatasetEntry(Path(path), camera_format, target_task=part.group == TARGET_GROUP))
     return entries

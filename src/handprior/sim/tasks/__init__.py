@@ -10,6 +10,7 @@ Importing this package imports no MuJoCo: task definitions are data until a scen
 
 from __future__ import annotations
 
+from handprior.errors import UnknownNameError
 from handprior.sim.tasks.base import TASK_KINDS, Task, TaskKind
 from handprior.sim.tasks.nonpick import AUXILIARY_NONPICK_TASKS
 from handprior.sim.tasks.pick import AUXILIARY_PICK_TASKS, PICK_APPLE, TARGET_TASK
@@ -24,7 +25,7 @@ def get_task(name: str | Task) -> Task:
     if isinstance(name, Task):
         return name
     if name not in TASKS:
-        raise KeyError(f"unknown task {name!r}: known tasks are {', '.join(TASKS)}")
+        raise UnknownNameError(f"unknown task {name!r}: known tasks are {', '.join(TASKS)}")
     return TASKS[name]
 
 

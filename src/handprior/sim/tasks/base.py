@@ -25,7 +25,8 @@ from typing import Literal
 
 import numpy as np
 
-from handprior.sim.scene import APPLE_LOCATIONS, APPLE_XY, TABLE_TOP
+from handprior.sim.layout import APPLE_XY, TABLE_TOP
+from handprior.vocabulary import APPLE_LOCATIONS
 
 TaskKind = Literal["pick", "nonpick"]
 TASK_KINDS: tuple[TaskKind, ...] = ("pick", "nonpick")
@@ -158,17 +159,6 @@ class Task:
     def new_goal(self) -> Goal | None:
         """A fresh copy of the goal for one env (goals keep per-episode state)."""
         return None if self.goal is None else copy.copy(self.goal)
-
-    def expert(self, hand: str | None = None, chunk: int = 8, variation: float = 0.0, seed: int = 0):
-        """The task's scripted expert: PickApple's :class:`~handprior.sim.expert.ScriptedExpert` itself for an
-        unchanged motion, else a :class:`~handprior.sim.tasks.expert.TaskExpert` with this motion."""
-        if self.motion == Motion():
-            from handprior.sim.expert import ScriptedExpert
-
-            return ScriptedExpert(hand=hand, chunk=chunk, variation=variation, seed=seed)
-        from handprior.sim.tasks.expert import TaskExpert
-
-        return TaskExpert(self.motion, hand=hand, chunk=chunk, variation=variation, seed=seed)
 
 
 def resting_z(shape: Shape) -> float:

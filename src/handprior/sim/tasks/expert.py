@@ -22,7 +22,7 @@ from dataclasses import fields
 import numpy as np
 
 from handprior.sim import expert as pick
-from handprior.sim.tasks.base import Motion
+from handprior.sim.tasks.base import Motion, Task
 
 _SCALARS = ("phases", "gripping_phases", "palm_tilt_deg", "lift_height", "place_xy")
 
@@ -87,6 +87,16 @@ class TaskExpert(pick.ScriptedExpert):
         if self._plan.phase == "stroke":
             return pick.SLOW_SPEED * self._plan.speed_scale
         return super()._speed()
+
+
+def task_expert(task: Task, chunk: int, hand: str | None = None, variation: float = 0.0,
+                seed: int = 0) -> pick.ScriptedExpert:
+    """A task's scripted expert: PickApple's :class:`~handprior.sim.expert.ScriptedExpert` itself for an unchanged
+    motion, else a :class:`TaskExpert` with the task's motion. (Here, not a method of ``Task``: the scene imports
+    the task registry, and the expert imports the scene.)"""
+    if task.motion == Motion():
+        return pick.ScriptedExpert(hand=hand, chunk=chunk, variation=variation, seed=seed)
+    return TaskExpert(task.motion, hand=hand, chunk=chunk, variation=variation, seed=seed)
 
 
 def _plain(value):

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handprior.sim.labels import REST_SPEED
-from handprior.sim.scene import APPLE_XY, TABLE_TOP
+from handprior.sim.layout import APPLE_XY, TABLE_TOP
 from handprior.sim.tasks.base import Goal, Motion, Shape, Task, resting_z, set_geom
 
 FIST = {

@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-from handprior.sim.scene import (
+from handprior.sim.layout import (
     APPLE_RADIUS,
     APPLE_REST_Z,
     PLATE_HALF_HEIGHT,

@@ -33,9 +33,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from handprior import fileio
+from handprior import IMAGE_SIZE, fileio
+from handprior.errors import InputError
 from handprior.data.lerobot import open_dataset
-from handprior.data.v21 import parse_cameras, video_key
+from handprior.data.v21 import ALL_CAMERAS, HIGH_CAMERAS, parse_cameras, video_key
+from handprior.designs.collect import collect_configs
 from handprior.evaluation.collect import CollectConfig, CollectSummary, collect_dataset
 from handprior.poses.builtin_datasets import DIVERSIFIED, REAL
 from handprior.poses.diversified import diversified_poses
@@ -73,13 +75,13 @@ class GroupDataset:
 
 
 def group_datasets(
-    root: str | Path, quick: bool = False, workers: int = 1, image_size: tuple[int, int] = (128, 128)
+    root: str | Path, quick: bool = False, workers: int = 1, image_size: tuple[int, int] = IMAGE_SIZE
 ) -> dict[str, GroupDataset]:
     """Every dataset the five groups need, by name, configured to collect under ``root``."""
     root = Path(root)
     datasets: dict[str, GroupDataset] = {}
     for name, design in (("P_sim", DIVERSIFIED), ("P_real", REAL)):
-        (config,) = design.collect_configs(root, workers=workers, image_size=image_size)
+        (config,) = collect_configs(design, root, workers=workers, image_size=image_size)
         config = replace(config, out=root / name, episodes=QUICK_EPISODES[name] if quick else config.episodes)
         datasets[name] = GroupDataset(name, config)
     poses = diversified_poses()
@@ -91,7 +93,7 @@ def group_datasets(
         nonpick = task.kind == "nonpick"
         config = CollectConfig(
             poses={p: tuple(v) for p, v in poses.items()}, locations=task.locations, episodes=per_cell,
-            out=root / "tasks" / name, cameras="high,wrist" if nonpick else "high", image_size=image_size,
+            out=root / "tasks" / name, cameras=ALL_CAMERAS if nonpick else HIGH_CAMERAS, image_size=image_size,
             workers=workers, seed=AUXILIARY_SEED + k, task=name,
         )
         datasets[name] = GroupDataset(name, config, all_format="W" if nonpick else "H")
@@ -115,7 +117,7 @@ def build_groups(
     root: str | Path,
     quick: bool = False,
     workers: int = 1,
-    image_size: tuple[int, int] = (128, 128),
+    image_size: tuple[int, int] = IMAGE_SIZE,
     on_dataset: Callable[[str, CollectConfig], None] | None = None,
     on_episode: Callable[[str, CollectSummary], None] | None = None,
     reuse: Mapping[str, str | Path] | None = None,
@@ -135,12 +137,12 @@ def build_groups(
     Returns:
         The manifest written to ``root/groups.json``.
     """
-    root = Path(root)
+    root = Path(root).resolve()  # groups.json's paths then hold wherever `train --groups` is run from
     datasets = group_datasets(root, quick, workers, image_size)
-    reuse = {name: Path(path) for name, path in (reuse or {}).items()}
+    reuse = {name: Path(path).resolve() for name, path in (reuse or {}).items()}
     unknown = sorted(set(reuse) - set(datasets))
     if unknown:
-        raise ValueError(f"--reuse {', '.join(unknown)}: not a dataset of the groups; "
+        raise InputError(f"--reuse {', '.join(unknown)}: not a dataset of the groups; "
                          f"choose from {', '.join(datasets)}")
     datasets = {name: replace(d, config=replace(d.config, out=reuse[name])) if name in reuse else d
                 for name, d in datasets.items()}
@@ -188,16 +190,16 @@ def check_reused(name: str, config: CollectConfig) -> tuple[int, int]:
     try:
         dataset = open_dataset(config.out)
     except (OSError, ValueError) as exc:
-        raise ValueError(f"{where}: {exc}") from None
+        raise InputError(f"{where}: {exc}") from None
     instruction = TASKS[config.task].instruction
     if not dataset.episodes:
-        raise ValueError(f"{where}: the dataset has no episodes")
+        raise InputError(f"{where}: the dataset has no episodes")
     if set(dataset.tasks.values()) != {instruction}:
-        raise ValueError(f"{where}: its tasks are {sorted(dataset.tasks.values())}; {name} holds {config.task} "
+        raise InputError(f"{where}: its tasks are {sorted(dataset.tasks.values())}; {name} holds {config.task} "
                          f"({instruction!r})")
     missing = [c for c in parse_cameras(config.cameras) if video_key(c) not in dataset.video_keys]
     if missing:
-        raise ValueError(f"{where}: no {', '.join(missing)} video; the groups read {name} with --cameras "
+        raise InputError(f"{where}: no {', '.join(missing)} video; the groups read {name} with --cameras "
                          f"{config.cameras}")
     return len(dataset.episodes), sum(int(e["length"]) for e in dataset.episodes)
 
@@ -217,9 +219,58 @@ def planned_episodes(quick: bool = False, reused: tuple[str, ...] = ()) -> dict[
 
 
 def load_manifest(root: str | Path) -> dict:
-    """``root/groups.json`` as written by :func:`build_groups`."""
-    path = Path(root) / MANIFEST
-    manifest = json.loads(path.read_text())
-    if manifest.get("schema") != GROUPS_SCHEMA:
-        raise ValueError(f"{path}: schema {manifest.get('schema')!r}, expected {GROUPS_SCHEMA!r}")
+    """``root/groups.json`` as written by :func:`build_groups` (``root`` may also be that file)."""
+    path = Path(root) if Path(root).is_file() else Path(root) / MANIFEST
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict) or manifest.get("schema") != GROUPS_SCHEMA:
+        schema = manifest.get("schema") if isinstance(manifest, dict) else None
+        raise InputError(f"{path}: schema {schema!r}, expected {GROUPS_SCHEMA!r}")
     return manifest
+
+
+def is_groups_manifest(path: str | Path) -> bool:
+    """Whether ``path`` is a ``collect-groups`` output directory or its ``groups.json``."""
+    path = Path(path)
+    return (path / MANIFEST).is_file() if path.is_dir() else path.name == MANIFEST and path.is_file()
+
+
+def manifest_group_paths(root: str | Path) -> dict[str, list[Path]]:
+    """Each group's dataset paths in a ``collect-groups`` output (directory or ``groups.json``), without the
+    ``:FORMAT`` of its ``dataset_args``: a training configuration decides the formats."""
+    manifest = load_manifest(root)
+    groups = manifest.get("groups")
+    if not isinstance(groups, dict) or not all(isinstance(r, dict) and isinstance(r.get("dataset_args"), list)
+                                               and all(isinstance(a, str) for a in r["dataset_args"])
+                                               for r in groups.values()):
+        raise InputError(f"{root}: 'groups' must map each group to {{'dataset_args': [PATH:FORMAT, ...]}}")
+    return {group: [Path(arg.rpartition(":")[0] or arg) for arg in row["dataset_args"]]
+            for group, row in groups.items()}
+
+
+def check_group_tasks(found: Mapping[str, list[Path]]) -> None:
+    """Refuse a group whose datasets are not exactly its tasks, each once (P_sim and P_real: the target task;
+    7-task: the seven pick-type auxiliary tasks; 13-common and 13-all: all thirteen auxiliary tasks)."""
+    expected = {"P_sim": (TARGET_TASK,), "P_real": (TARGET_TASK,), "7-task": task_names("pick", auxiliary=True),
+                "13-common": task_names(auxiliary=True), "13-all": task_names(auxiliary=True)}
+    by_instruction = {task.instruction: name for name, task in TASKS.items()}
+    for group, paths in found.items():
+        if group not in expected:
+            continue
+        held = []
+        for path in paths:
+            instructions = set(open_dataset(path).tasks.values())
+            names = sorted(by_instruction.get(i, repr(i)) for i in instructions)
+            if len(names) != 1:
+                raise InputError(f"--groups: group {group!r}: {path} holds the tasks {', '.join(names) or 'none'}; "
+                                 "each dataset of a group holds one task")
+            held.append(names[0])
+        if sorted(held) != sorted(expected[group]):
+            missing = sorted(set(expected[group]) - set(held))
+            extra = sorted(set(held) - set(expected[group])) + sorted({n for n in held if held.count(n) > 1})
+            raise InputError(f"--groups: group {group!r} holds {len(held)} dataset(s) of {', '.join(held) or 'none'}; "
+                             f"it needs one of each of {', '.join(expected[group])}"
+                             + (f" (missing {', '.join(missing)})" if missing else "")
+                             + (f" (not of the group or repeated: {', '.join(extra)})" if extra else ""))

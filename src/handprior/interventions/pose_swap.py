@@ -12,6 +12,10 @@ least divergent ones. Joints are named as in the paper, zero-based within a grou
 A result is named ``<base>+swap[R3,R5]<-<source>``; its provenance is
 ``{"method": "swap", "base", "source", "joints", "control", "extended"}``, so an evaluation can treat it as a
 condition of its base pose.
+
+The intervention (which joints, the control, the extension until feasible, the name and provenance) lives here
+beside the wrist masks; the arithmetic it uses — per-joint divergence, ranking, copying joints — is pose maths
+in :mod:`handprior.poses.divergence`.
 """
 
 from __future__ import annotations
@@ -21,14 +25,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.embodiment import ARM_INDICES, group_indices, short_name
-from handprior.vocabulary import SIDES, Side
+from handprior.poses.divergence import most_divergent_arm, ranked, swapped
 from handprior.poses.posefile import Pose
+from handprior.vocabulary import SIDES, Side
 
 Feasibility = Callable[[np.ndarray], list[str]]
-
-SAME = 1e-9
-"""Joints whose values differ by at most this (radians) count as equal: swapping them changes nothing."""
 
 
 @dataclass(frozen=True)
@@ -50,33 +53,6 @@ class SwapPlan:
     @property
     def short_names(self) -> list[str]:
         return [short_name(i) for i in self.joints]
-
-
-def divergence(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """|a − b| per joint, radians."""
-    return np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
-
-
-def most_divergent_arm(a: np.ndarray, b: np.ndarray) -> Side:
-    """The arm whose joints differ most in total (the right arm on a tie)."""
-    d = divergence(a, b)
-    totals = {side: float(d[group_indices(side, "arm")].sum()) for side in SIDES}
-    return "left" if totals["left"] > totals["right"] else "right"
-
-
-def ranked(a: np.ndarray, b: np.ndarray, joints: Sequence[int], descending: bool = True) -> list[int]:
-    """``joints`` that differ between ``a`` and ``b``, ordered by divergence (ties by index)."""
-    d = divergence(a, b)
-    differing = [int(j) for j in joints if d[j] > SAME]
-    return sorted(differing, key=lambda j: (-d[j] if descending else d[j], j))
-
-
-def swapped(base: np.ndarray, source: np.ndarray, joints: Sequence[int]) -> np.ndarray:
-    """``base`` with the values of ``joints`` taken from ``source``."""
-    out = np.asarray(base, dtype=float).copy()
-    idx = list(joints)
-    out[idx] = np.asarray(source, dtype=float)[idx]
-    return out
 
 
 def plan_swap(
@@ -104,20 +80,20 @@ def plan_swap(
         k = len(requested)
     else:
         if k < 1:
-            raise ValueError(f"k must be at least 1, got {k}")
+            raise InputError(f"k must be at least 1, got {k}")
         side = most_divergent_arm(a, b)
         requested = ranked(a, b, group_indices(side, "arm"))[:k]
     if control:
         requested = [j for j in ranked(a, b, group_indices(side, "arm"), descending=False) if j not in requested][:k]
     if not requested:
-        raise ValueError("the two poses do not differ on any joint that could be swapped")
+        raise InputError("the two poses do not differ on any joint that could be swapped")
 
     chosen = list(requested)
     # Extension order: the remaining arm joints of both arms, most divergent first (least divergent for a control).
     candidates = [j for j in ranked(a, b, ARM_INDICES, descending=not control) if j not in chosen]
     while feasible is not None and _problems(a, b, chosen, feasible, both_directions):
         if not candidates:
-            raise ValueError(
+            raise InputError(
                 "no feasible swap: even with every differing arm joint swapped — "
                 + "; ".join(_problems(a, b, chosen, feasible, both_directions))
             )
