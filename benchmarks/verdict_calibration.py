@@ -1,15 +1,25 @@
 """Calibration of the report's verdicts, measured by simulation (prints JSON on stdout).
 
-Null studies (no pose, intervention, mask or diversification effect) and planted studies (the paper's effect sizes)
-of the demo's design go through :func:`handprior.report.findings.study_findings` — the code ``handprior report``
-runs — without figures (:mod:`handprior.report.calibration`). Printed per finding id: the share of null studies in
-which some instance is ``supported`` / ``contradicted`` / either, and the share of planted instances ``supported``.
-Also the check of ``handprior plan``: a paired success difference of 0.30 at the n it recommends, simulated with
-the report's own paired test.
+Studies in five null worlds that look like real policies (:mod:`handprior.report.calibration_worlds`: mirror,
+side-asymmetric bimodal H, an H shift without a hand shift, the wrong hand at the floor, checkpoint random
+effects) and in the planted world (the paper's effect sizes) of the demo's design go through
+:func:`handprior.report.findings.study_findings` — the code ``handprior report`` runs — without figures
+(:mod:`handprior.report.calibration`). Printed per world and finding id: the share of studies in which some
+instance claims an effect (null: ≤ 5 % for every id the world has no effect for, ≤ 7 % with Monte-Carlo error),
+is not testable, and the findings whose 95 % interval disagrees with their p; per id the share of planted
+instances ``supported``. The run fails (exit 1) when a null rate exceeds 7 % or an interval disagrees. Also the
+check of ``handprior plan``: a paired success difference of 0.30 at the n it recommends, simulated with the
+report's own paired test.
 
-    python benchmarks/verdict_calibration.py                       # the full demo's sizes, 400 + 400 studies
+    nice -n 10 python benchmarks/verdict_calibration.py            # the full demo's sizes, 100 studies per world
     python benchmarks/verdict_calibration.py --write               # also update the report's calibration table
-    python benchmarks/verdict_calibration.py --null 40 --planted 40 --main 4 --probe 6 --augment 6
+    python benchmarks/verdict_calibration.py --null 20 --planted 20 --main 4 --probe 6 --augment 6
+    # side by side on a busy machine, then one table:
+    python benchmarks/verdict_calibration.py --designs demo --worlds mirror,asymmetric --planted 0 --seed 1 > a.json
+    python benchmarks/verdict_calibration.py --designs demo --worlds h_shift,floor --planted 0 --seed 2 > b.json
+    python benchmarks/verdict_calibration.py --designs demo --worlds checkpoint --seed 3 > c.json
+    python benchmarks/verdict_calibration.py --merge a.json b.json c.json --write
+    python benchmarks/verdict_calibration.py --designs composition --null 300 --seed 1 --write   # merged in
     python benchmarks/verdict_calibration.py --designs composition --write   # only the composition findings
 
 Two designs: ``demo`` (the demo's main study and probes: every finding but the composition ones) and
@@ -24,14 +34,16 @@ import datetime
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from handprior.demo import FULL
 from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER, paired_sample_size
 from handprior.metrics.significance import paired_proportions
-from handprior.report.calibration import SimulationSizes, calibrate
-from handprior.report.composition_calibration import calibrate_composition
+from handprior.report.calibration import MONTE_CARLO_LIMIT, SimulationSizes, calibrate, null_claim_rate
+from handprior.report.calibration_worlds import NULL_WORLDS
+from handprior.report.composition_calibration import COMPOSITION_IDS, calibrate_composition
 from handprior.report.verdict_sections import CALIBRATION_FILE
 
 
@@ -49,8 +61,8 @@ def plan_check(difference: float, baseline: float, runs: int, seed: int) -> dict
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--null", type=int, default=400, help="null studies")
-    parser.add_argument("--planted", type=int, default=400, help="planted studies")
+    parser.add_argument("--null", type=int, default=100, help="studies per null world")
+    parser.add_argument("--planted", type=int, default=100, help="planted studies")
     parser.add_argument("--main", type=int, default=FULL.eval_episodes, help="main episodes per pose × location")
     parser.add_argument("--probe", type=int, default=FULL.probe_episodes, help="confirmation episodes per location")
     parser.add_argument("--augment", type=int, default=FULL.augment_eval_episodes,
@@ -58,6 +70,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plan-runs", type=int, default=2000, help="simulated runs of the plan check")
     parser.add_argument("--designs", default="demo,composition", help="demo, composition or both (comma-separated)")
+    parser.add_argument("--worlds", default=",".join(NULL_WORLDS), help="null worlds of the demo design (comma-separated)")
+    parser.add_argument("--merge", nargs="+", type=Path, default=(), metavar="JSON",
+                        help="instead of simulating, merge the outputs of runs over disjoint worlds (e.g. run side by "
+                             "side: --worlds mirror,asymmetric --planted 0, ...) into one table")
     parser.add_argument("--write", action="store_true", help=f"write the result to {CALIBRATION_FILE}")
     args = parser.parse_args()
     designs = {d.strip() for d in args.designs.split(",")}
@@ -65,28 +81,89 @@ def main() -> None:
         parser.error(f"--designs {args.designs!r}: choose demo, composition or both")
     started = time.perf_counter()
     sizes = SimulationSizes(args.main, args.probe, args.augment)
+    if args.merge:
+        finish(merge_runs([json.loads(path.read_text()) for path in args.merge]), args.write)
+        return
     if "demo" in designs:
-        result = calibrate(sizes, args.null, args.planted, args.seed)
+        worlds = tuple(w.strip() for w in args.worlds.split(",") if w.strip())
+        if set(worlds) - set(NULL_WORLDS):
+            parser.error(f"--worlds {args.worlds!r}: choose from {', '.join(NULL_WORLDS)}")
+        result = calibrate(sizes, args.null, args.planted, args.seed, worlds=worlds)
         result["plan_check"] = plan_check(0.30, 0.35, args.plan_runs, args.seed)
     else:
         result = json.loads(CALIBRATION_FILE.read_text())  # the demo design's measured rates, kept
     if "composition" in designs:
-        composition = calibrate_composition(sizes, args.null, args.planted, args.seed)
-        result["rates"].update(composition.pop("rates"))
-        result.setdefault("by_subject", {}).update(composition.pop("by_subject"))
-        result["composition"] = {**composition, "design": "the nine Table II configurations on 17 poses × 3 "
-                                 "locations × main episodes (handprior.report.composition_calibration)"}
+        merge_composition(result, calibrate_composition(sizes, args.null, args.planted, args.seed))
     measured = {"created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 "seconds": round(time.perf_counter() - started, 1)}
     # When and how long: for the demo design at the top level, for the composition design in its own entry.
     result.update(measured if "demo" in designs else {})
     if "composition" in designs:
         result["composition"].update(measured if designs == {"composition"} else {})
+    finish(result, args.write)
+
+
+def finish(result: dict, write: bool) -> None:
+    """Print the result, and its failures on stderr; write it with ``write``; exit 1 on a failure."""
     text = json.dumps(result, indent=1)
     print(text)
-    if args.write:
+    failures = calibration_failures(result)
+    for failure in failures:
+        print(failure, file=sys.stderr)
+    if write:
         CALIBRATION_FILE.write_text(text + "\n")
         print(f"wrote {CALIBRATION_FILE}", file=sys.stderr)
+    if failures:
+        sys.exit(1)
+
+
+def merge_runs(results: list[dict]) -> dict:
+    """One result from runs over disjoint worlds (the demo design's; a composition run's worlds, planted rates and
+    sizes are merged as :func:`merge_composition` does). The planted rates come from the run that simulated some
+    planted studies (one run only)."""
+    composition = [r for r in results if set(r["planted"]) <= set(COMPOSITION_IDS)]
+    demo = [r for r in results if r not in composition]
+    out = {**demo[0], "worlds": {}, "planted": {}}
+    for r in demo:
+        out["worlds"].update({w: e for w, e in r["worlds"].items() if w != "planted" or r["planted_studies"]})
+    for world, entry in out["worlds"].items():  # which ids have an effect in a world: the worlds' definitions
+        entry["effects"] = list(NULL_WORLDS[world].effects) if world in NULL_WORLDS else entry["effects"]
+        for key in ("claim", "not_testable", "absent"):  # the demo design never produces a composition finding
+            entry[key] = {i: (None if i in COMPOSITION_IDS else v) for i, v in entry.get(key, {}).items()}
+        if r["planted_studies"]:
+            out["planted"], out["by_subject"], out["planted_studies"] = r["planted"], r["by_subject"], r["planted_studies"]
+        out["null_studies"] = max(out["null_studies"], r["null_studies"])
+        out["seconds"] = round(max(out.get("seconds", 0), r.get("seconds", 0)), 1)
+    for r in composition:
+        merge_composition(out, dict(r))
+    return out
+
+
+def merge_composition(result: dict, composition: dict) -> None:
+    """The composition design's worlds, planted rates and sizes into the demo design's ``result``."""
+    for world, entry in composition.pop("worlds").items():
+        mine = result["worlds"].setdefault(world, {**entry, "claim": {}, "not_testable": {}, "absent": {},
+                                                   "disagreements": {}})
+        for key in ("claim", "not_testable", "absent", "disagreements"):
+            mine.setdefault(key, {}).update(entry[key])
+        mine["effects"] = sorted(set(mine["effects"]) | set(entry["effects"]))
+    result["planted"].update(composition.pop("planted"))
+    result.setdefault("by_subject", {}).update(composition.pop("by_subject"))
+    result["composition"] = {**composition, "design": "the nine Table II configurations on 17 poses × 3 "
+                             "locations × main episodes (handprior.report.composition_calibration)"}
+
+
+def calibration_failures(result: dict) -> list[str]:
+    """Null claim rates above the Monte-Carlo limit, and intervals that disagree with their p."""
+    out = []
+    for world, entry in result["worlds"].items():
+        for finding_id in entry["claim"]:
+            null = null_claim_rate(result, world, finding_id)
+            if world != "planted" and null is not None and null > MONTE_CARLO_LIMIT:
+                out.append(f"{world}: {finding_id} claims in {null:.1%} of null studies")
+        out += [f"{world}: {n} {finding_id} finding(s) whose interval disagrees with p"
+                for finding_id, n in entry["disagreements"].items() if n]
+    return out
 
 
 if __name__ == "__main__":

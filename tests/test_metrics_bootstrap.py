@@ -62,3 +62,24 @@ def test_nan_scores_are_left_out():
     h = np.array([0.5, np.nan, 0.1])
     reps = target_mean_replicates(h, np.array(["left", "left", "right"]), np.zeros(3, dtype=int), 1, n_boot=50)
     assert (reps[:, 0, 0] == 0.5).all() and (reps[:, 0, 2] == 0.1).all() and np.isnan(reps[:, 0, 1]).all()
+
+
+def test_rank_correlation_tests_give_a_perfect_order_their_smallest_p():
+    from handprior.metrics.significance import spearman_exact_test, spearman_permutation_test
+
+    x = np.arange(5.0)
+    exact = spearman_exact_test(x, x ** 2)
+    assert exact.rho == pytest.approx(1.0) and exact.p == pytest.approx(1 / 120) == exact.p_min
+    assert spearman_exact_test(x, np.array([0.0, 3, 1, 4, 2])).p > 0.1
+    many = np.arange(8.0)  # 8! orders: a random permutation is rarely the reversed one
+    falling = spearman_permutation_test(many, -many, n_permutations=999, seed=0)
+    assert falling.rho == pytest.approx(-1.0) and falling.p_min <= falling.p < 3 / 1000
+    assert spearman_permutation_test(many, many, n_permutations=999, seed=0).p == pytest.approx(1.0)
+
+
+def test_equal_strata_draws_start_with_the_estimate_and_stay_in_their_stratum():
+    from handprior.metrics.bootstrap import equal_strata_draws
+
+    index = equal_strata_draws(50, 2, 4, np.random.default_rng(0))
+    assert index.shape == (51, 2, 4) and (index[0] == np.arange(4)).all()
+    assert index.min() >= 0 and index.max() < 4 and len(np.unique(index[1:])) == 4

@@ -14,6 +14,7 @@ from handprior.metrics.cells import (
     MetricParams,
     compute_metrics,
     metrics_document,
+    SigmaPool,
     pooled_sigma,
 )
 from handprior.metrics.handprior_score import RaggedSteps
@@ -103,6 +104,53 @@ def test_excluded_episodes_are_counted_and_leave_the_sigma_pool():
     assert masked.stats.n_episodes == 3
 
 
+def _joined(*batches):
+    labels = EpisodeLabels.concatenate([b[0] for b in batches])
+    steps = RaggedSteps(*(np.concatenate([getattr(b[1], f) for b in batches]) for f in ("q", "a", "lengths")))
+    return labels, steps
+
+
+def _episode_keys(result) -> list[tuple]:
+    labels = result.labels
+    return list(zip(labels.policy, labels.pose, labels.condition, labels.apple_location, labels.episode_index))
+
+
+def test_the_sigma_pool_keeps_its_episodes_whatever_else_is_scored():
+    """The issue's complaint: adding the expert's, an intervention's, a composition run's or later episodes to
+    the sources changed every episode's H. With the study's pool they stay out of σ, so H is unchanged."""
+    rng = np.random.default_rng(5)
+    learned = make_batch(rng, grid(policies=("A", "B"), n=4))
+    pool = SigmaPool(outside=frozenset({"expert", "C"}), episodes=(0, 4))
+    params = MetricParams(window=20, n_boot=20, sigma_pool=pool)
+    alone = compute_metrics(*learned, params)
+    extra = make_batch(rng, grid(policies=("expert", "C"), n=4)
+                       + [dict(r, condition="pose01+swap") for r in grid(policies=("A",), poses=("pose01",))]
+                       + [dict(r, episode_index=10 + r["episode_index"]) for r in grid(policies=("B",))])
+    extra[1].a[:] *= 50.0  # far larger movements: any of them in the pool would move σ
+    both = compute_metrics(*_joined(learned, extra), params)
+    np.testing.assert_allclose(both.sigma, alone.sigma, rtol=1e-12)
+    h_both = dict(zip(_episode_keys(both), both.scores.h))
+    for k, h in zip(_episode_keys(alone), alone.scores.h):
+        assert h_both[k] == pytest.approx(h, rel=1e-12, abs=1e-15)
+    # Without the rule every full-observation episode enters, and the same episodes' H moves.
+    everything = compute_metrics(*_joined(learned, extra), MetricParams(window=20, n_boot=20))
+    assert not np.allclose(everything.sigma, alone.sigma, rtol=1e-3)
+
+
+def test_the_sigma_pool_rule_and_its_fallback():
+    rng = np.random.default_rng(6)
+    rows = grid(policies=("A", "expert"), n=3) + [dict(r, condition="wrist_mask_left", full_observation=False)
+                                                  for r in grid(policies=("A",), n=3)]
+    rows[0]["ok"] = False
+    labels, _ = make_batch(rng, rows)
+    mask = SigmaPool(outside=frozenset({"expert"}), episodes=(1, 3)).mask(labels)
+    chosen = set(zip(labels.policy[mask], labels.condition[mask], labels.episode_index[mask]))
+    assert chosen == {("A", "none", k) for k in (1, 2)} and not mask[0]
+    # Only the expert: its ok full-observation episodes are the pool rather than none.
+    only_expert = SigmaPool(outside=frozenset({"A", "expert"})).mask(labels)
+    assert only_expert.tolist() == (labels.ok & labels.full_observation).tolist()
+
+
 def test_supplied_sigma_is_used():
     rng = np.random.default_rng(2)
     labels, steps = make_batch(rng, grid(n=3))
@@ -120,7 +168,7 @@ def test_document_schema_nulls_and_order_independence():
     labels = EpisodeLabels(**{**vars(labels), "bimanual_indecision": np.full(len(labels), np.nan)})
     doc = metrics_document(compute_metrics(labels, steps, PARAMS), control_hz=20.0)
     text = json.dumps(doc, allow_nan=False)
-    assert set(doc) == {"schema", "params", "sigma", "cells", "summary"}
+    assert set(doc) == {"schema", "params", "sigma", "sigma_pool", "cells", "summary"}
     assert doc["schema"] == "handprior.metrics/1"
     assert doc["params"] == {"window": 20, "t0": 0, "lam": 1.0, "eps": 1e-8, "control_hz": 20.0}
     assert len(doc["sigma"]) == DOF

@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 from scipy import stats
+from stores import HandWrittenStore, report
 from typer.testing import CliRunner
 
 from handprior.cli import _register, app
@@ -20,17 +18,20 @@ from handprior.metrics.significance import (
     holm,
     homogeneity_permutation_test,
     interaction_test,
-    mirror_rank_test,
+    mirror_bootstrap_test,
     paired_proportions,
 )
-from handprior.report.calibration import SimulationSizes, calibrate
+from handprior.report.calibration import PLANTED, SimulationSizes, calibrate, null_claim_rate
+from handprior.report.calibration_worlds import NULL_WORLDS
 from handprior.report.verdicts import (
     ABSENT,
     CLAIMS,
     CONTRADICTED,
     FINDINGS,
     INCONCLUSIVE,
+    MAX_MARGIN_FRACTION,
     MEASURED,
+    NOT_TESTABLE,
     SUPPORTED,
     TESTED,
     VERDICTS,
@@ -38,7 +39,6 @@ from handprior.report.verdicts import (
 )
 
 _register()
-DOF = 28
 
 
 def test_holm_matches_the_step_down_definition():
@@ -48,7 +48,7 @@ def test_holm_matches_the_step_down_definition():
     assert math.isnan(holm(p)[3])
 
 
-def test_paired_proportions_is_mcnemar_with_an_agresti_min_interval():
+def test_paired_proportions_is_mcnemar_with_the_exact_interval_that_agrees_with_it():
     baseline = np.array([1] * 12 + [0] * 8, dtype=bool)
     treatment = np.array([0] * 10 + [1] * 2 + [1] * 2 + [0] * 6, dtype=bool)
     result = paired_proportions(baseline, treatment)
@@ -57,6 +57,58 @@ def test_paired_proportions_is_mcnemar_with_an_agresti_min_interval():
     assert result.p_value == pytest.approx(min(1, 2 * stats.binom.cdf(2, 12, 0.5)))
     lo, hi = result.ci95
     assert lo < result.estimate < hi and result.ci90[0] > lo and result.ci90[1] < hi
+    rng = np.random.default_rng(4)
+    for _ in range(2000):  # every size and rate: 0 in the 95 % interval exactly when McNemar's p ≥ 0.05
+        n = int(rng.integers(1, 60))
+        r = paired_proportions(rng.random(n) < rng.random(), rng.random(n) < rng.random())
+        assert (r.ci95[0] <= 0 <= r.ci95[1]) == (r.p_value >= 0.05), r
+        assert r.ci95[0] <= r.estimate <= r.ci95[1] and r.ci90[0] >= r.ci95[0] and r.ci90[1] <= r.ci95[1]
+
+
+def _bimodal(rng, n, left_active, magnitudes=(0.79, 0.77), noise=0.02):
+    """Per-episode H of a policy that picks one arm: about −0.79 when the left arm moves, +0.77 for the right."""
+    left = rng.random(n) < left_active
+    return np.where(left, -magnitudes[0], magnitudes[1]) + rng.normal(0, noise, n)
+
+
+def test_the_mirror_test_tests_the_mean_it_reports_and_its_interval_agrees():
+    rng = np.random.default_rng(5)
+    claims, ranks = 0, 0
+    for _ in range(300):
+        # Apple-side hand 80 % on both sides, the left arm's |H| a little larger: H_prior ≈ −0.01, no side bias.
+        left, right = _bimodal(rng, 14, 0.8), _bimodal(rng, 14, 0.2)
+        result = mirror_bootstrap_test(left, right)
+        assert result.estimate == pytest.approx((left.mean() + right.mean()) / 2)
+        assert (result.ci95[0] <= 0 <= result.ci95[1]) == (result.p_value >= 0.05)
+        claims += result.p_value < 0.05
+        ranks += stats.mannwhitneyu(left, -right).pvalue < 0.05
+    assert claims <= 0.08 * 300, "a mean of −0.01 at n = 14 is no effect the test can see"
+    assert ranks >= 0.2 * 300, "the old rank test saw the 0.02 difference between the modes (about a third)"
+
+
+def test_the_mirror_test_keeps_its_level_in_a_holm_tail():
+    rng = np.random.default_rng(6)
+    p = np.array([mirror_bootstrap_test(_bimodal(rng, 14, 0.7, (0.78, 0.78)), _bimodal(rng, 14, 0.3, (0.78, 0.78))
+                                        ).p_value for _ in range(1500)])
+    assert np.mean(p < 0.01) <= 0.016 and np.mean(p < 0.05) <= 0.062, "bimodal H without a bias: the level holds"
+
+
+def test_the_mirror_test_sees_no_bias_in_float_rounding_but_sees_a_real_one():
+    # The scripted expert: left-target H = -1 + 1e-9 wobble, right-target +1 - 1e-8: mirrors up to rounding.
+    rng = np.random.default_rng(2)
+    left, right = -1 + rng.uniform(0, 1e-9, 14), 1 - 1e-8 - rng.uniform(0, 1e-9, 14)
+    rounding = mirror_bootstrap_test(left, right)
+    assert rounding.p_value == 1.0 and abs(rounding.estimate) < 1e-7
+    biased = mirror_bootstrap_test(left + 0.05, right + 0.05)  # every episode shifted right by 0.05
+    assert biased.p_value < 1e-3 and biased.estimate == pytest.approx(0.05, abs=1e-6)
+    assert biased.ci95[0] > 0
+
+
+def test_a_test_based_interval_agrees_with_its_p():
+    from handprior.metrics.significance import TestResult, interval_from_p
+    for p in (0.001, 0.049, 0.051, 0.5):
+        result = interval_from_p(TestResult(0.1, (0.0, 0.2), (0.0, 0.2), p, 100, 0.05))
+        assert (result.ci95[0] <= 0) == (p >= 0.05) and result.ci90[0] > result.ci95[0]
 
 
 def test_contrast_test_with_two_groups_is_welchs_t():
@@ -67,16 +119,6 @@ def test_contrast_test_with_two_groups_is_welchs_t():
     assert result.p_value == pytest.approx(reference.pvalue)
     assert result.estimate == pytest.approx(x.mean() - y.mean())
     assert math.isnan(contrast_test([x, y[:1]], [1, -1]).p_value), "one value gives no variance"
-
-
-def test_mirror_test_sees_no_bias_in_float_rounding_but_sees_a_real_one():
-    # The scripted expert: left-target H = -1 + 1e-9 wobble, right-target +1 - 1e-8: mirrors up to rounding.
-    rng = np.random.default_rng(2)
-    left, right = -1 + rng.uniform(0, 1e-9, 14), 1 - 1e-8 - rng.uniform(0, 1e-9, 14)
-    rounding = mirror_rank_test(left, right)
-    assert rounding.p_value == 1.0 and abs(rounding.estimate) < 1e-7
-    biased = mirror_rank_test(left + 0.05, right + 0.05)  # every episode shifted right by 0.05
-    assert biased.p_value < 1e-4 and biased.estimate == pytest.approx(0.05, abs=1e-6)
 
 
 def test_omnibus_tests_see_a_spread_and_not_its_absence():
@@ -99,63 +141,33 @@ def test_the_verdict_rule():
     assert decide(spec, 0.02, 0.6, (-0.05, 0.09)) == ABSENT
     assert decide(spec, 0.02, 0.6, (-0.2, 0.24)) == INCONCLUSIVE, "not significant is not absent"
     assert decide(FINDINGS["sample_size"], 1, 0.0, None) == MEASURED
-    assert set(VERDICTS) == {SUPPORTED, CONTRADICTED, ABSENT, INCONCLUSIVE, MEASURED}
+    assert set(VERDICTS) == {SUPPORTED, CONTRADICTED, ABSENT, INCONCLUSIVE, NOT_TESTABLE, MEASURED}
+    for finding in FINDINGS.values():  # "absent" rules out half the paper's effect, never less
+        if finding.margin is not None:
+            assert finding.paper_effect and finding.margin <= MAX_MARGIN_FRACTION * finding.paper_effect, finding.id
     required = {"pose_dependence", "pose_policy_interaction", "residual_bias", "teleop_default_bias",
                 "target_responsiveness", "diversification", "augmentation", "swap_intervention", "swap_reverse",
                 "swap_contrast", "wrist_mask_both_success", "wrist_mask_same_side", "wrist_benefit"}
     assert required <= set(TESTED)
 
 
-def test_a_small_calibration_keeps_null_claims_rare_and_finds_planted_effects():
-    result = calibrate(SimulationSizes(main=3, probe=8, augment=8), null_studies=25, planted_studies=8, seed=3)
-    rates = result["rates"]
-    for finding_id in TESTED:
-        null = rates[finding_id]["null_claim"]
-        assert null is None or null <= 0.2, (finding_id, null)
-    assert rates["diversification"]["planted_supported"] >= 0.8, "5.8 % → 63 % is found even at these sizes"
+def test_calibration_worlds_keep_every_interval_consistent_and_null_claims_rare():
+    """A small run of every calibration world (tests/../benchmarks/verdict_calibration.py runs the full one)."""
+    result = calibrate(SimulationSizes(main=3, probe=8, augment=8), null_studies=8, planted_studies=5, seed=3)
+    assert set(result["worlds"]) == {*NULL_WORLDS, PLANTED}
+    for world, entry in result["worlds"].items():
+        # Every tested finding of every id: 0 outside the 95 % interval exactly when p < 0.05; no claim holds 0.
+        assert not any(entry["disagreements"].values()), (world, entry["disagreements"])
+        for finding_id in TESTED:
+            null = null_claim_rate(result, world, finding_id)
+            assert world == PLANTED or null is None or null <= 3 / 8, (world, finding_id, null)  # the benchmark: ≤ 7 %
+    floor = result["worlds"]["floor"]
+    for finding_id in ("swap_intervention", "swap_contrast", "swap_reverse", "wrist_mask_same_side"):
+        assert floor["not_testable"][finding_id] == 1.0 and floor["absent"][finding_id] == 0.0, finding_id
+    assert result["planted"]["diversification"] >= 0.8, "5.8 % → 63 % is found even at these sizes"
 
 
-# --- a rollout store written by hand (docs/rollout_store.md) -----------------------------------------------------
-
-EPISODE_FIELDS = {
-    "episode_id": pa.string(), "policy": pa.string(), "pose": pa.string(), "pose_values": pa.list_(pa.float64(), DOF),
-    "apple_location": pa.string(), "condition": pa.string(), "full_observation": pa.bool_(),
-    "episode_index": pa.int64(), "seed": pa.int64(), "apple_position": pa.list_(pa.float64(), 3),
-    "success": pa.bool_(), "stage": pa.string(), "hand": pa.string(), "wrong_hand": pa.bool_(),
-    "bimanual_indecision": pa.bool_(), "status": pa.string(), "error": pa.string(), "n_steps": pa.int64(),
-    "control_hz": pa.float64(), "wall_time_s": pa.float64(), "policy_time_s": pa.float64(),
-}
-
-
-class HandWrittenStore:
-    """Writes episodes and steps as the documented parquet tables, without handprior's writer."""
-
-    def __init__(self, root: Path, rng: np.random.Generator):
-        self.root, self.rng = root, rng
-        for sub in ("episodes", "steps"):
-            (root / sub).mkdir(parents=True, exist_ok=True)
-        (root / "manifest.json").write_text(json.dumps({"schema": "hand-written", "seed": 0}))
-
-    def episode(self, policy: str, pose: str, condition: str, location: str, k: int, success: bool, hand: str):
-        episode_id = f"{policy}_{pose}_{condition}_{location}_{k:03d}".replace("+", "-")
-        n = 20
-        q = self.rng.normal(size=(n, DOF)).astype(np.float32)
-        delta = self.rng.normal(size=(n, DOF)).astype(np.float32)
-        delta[:, slice(7, 14) if hand == "right" else slice(0, 7)] *= 3  # the attempting arm moves more
-        row = {"episode_id": episode_id, "policy": policy, "pose": pose, "pose_values": [0.0] * DOF,
-               "apple_location": location, "condition": condition,
-               "full_observation": not condition.startswith("wrist_mask"), "episode_index": k, "seed": k,
-               "apple_position": [0.5, 0.0, 0.8], "success": success, "stage": "done" if success else "reach",
-               "hand": hand, "wrong_hand": hand != location and location != "center", "bimanual_indecision": False,
-               "status": "ok", "error": "", "n_steps": n, "control_hz": 20.0, "wall_time_s": 1.0,
-               "policy_time_s": 0.1}
-        schema = pa.schema(list(EPISODE_FIELDS.items()))
-        pq.write_table(pa.Table.from_pylist([row], schema=schema), self.root / "episodes" / f"{episode_id}.parquet")
-        steps = pa.table({"t": pa.array(np.arange(n, dtype=np.int32)),
-                          "q": pa.FixedSizeListArray.from_arrays(pa.array(q.ravel()), DOF),
-                          "a": pa.FixedSizeListArray.from_arrays(pa.array((q + delta).ravel()), DOF)})
-        pq.write_table(steps, self.root / "steps" / f"{episode_id}.parquet")
-
+# --- a rollout store written by hand (docs/rollout_store.md, tests/stores.py) -------------------------------------
 
 @pytest.fixture(scope="module")
 def hand_written(tmp_path_factory):
@@ -226,6 +238,81 @@ def test_swap_verdicts_use_only_confirmation_episodes(hand_written):
 # --- the demo tests chosen poses on fresh episodes ---------------------------------------------------------------
 
 
+def test_an_h_bias_the_early_hand_mode_does_not_show_is_called_an_activity_bias(tmp_path):
+    """At teleop_default A's and B's right arms move most whatever the apple's side (H leans right), while the
+    apple-side hand is the one that moves towards the apple: A's early hand modes are recorded, B's are not. At
+    pose01 (center targets only: no H_prior, but in the σ pool) the arm that moves is the hand's."""
+    rng = np.random.default_rng(3)
+    store = HandWrittenStore(tmp_path / "run", rng)
+    for policy in ("A", "B"):
+        for location in ("left", "center", "right"):
+            for k in range(20):
+                hand = location if location != "center" else ("right" if k % 2 else "left")
+                store.episode(policy, "teleop_default", "none", location, k, True, hand,
+                              hand if policy == "A" else None, "right")
+        for k in range(40):
+            hand = "right" if k % 2 else "left"
+            store.episode(policy, "pose01", "none", "center", k, True, hand, hand if policy == "A" else None)
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps({"title": "hand-written"}))
+    out = tmp_path / "report.html"
+    result = CliRunner().invoke(app, ["report", str(tmp_path / "run"), "--study", str(study), "--out", str(out),
+                                      "--window", "20"])
+    assert result.exit_code == 0, result.output
+    findings = json.loads(out.with_suffix(".json").read_text())["sections"]["findings"]["findings"]
+    by = {(f["id"], f["subject"]): f for f in findings}
+    for finding_id in ("teleop_default_bias", "residual_bias"):
+        a, b = by[(finding_id, "A")], by[(finding_id, "B")]
+        assert a["verdict"] == b["verdict"] == SUPPORTED and a["effect"] > 0.25, finding_id
+        assert "activity bias without a hand bias" in a["text"] and "0/20 left-target" in a["text"], finding_id
+        assert "activity bias without a hand bias" not in b["text"], "B's hand modes are unknown: nothing to say"
+
+
+def test_each_paper_row_carries_its_own_finding_or_says_why_not(tmp_path):
+    """W: the paper's Table III planted (teleop_default 18/20 right hand on left targets, R3,R5 → 0/20, the
+    control R0,R6 leaves 18/20; right_sim 0/20, the reverse R3,R5 → 18/20, its control 0/20). V: the right hand
+    never takes a left apple. Neither the R3-alone row nor pose08 ran."""
+    store = HandWrittenStore(tmp_path / "run", np.random.default_rng(5))
+    swap, control = "teleop_default+swap[R3,R5]<-right_sim", "teleop_default+swap[R0,R6]<-right_sim"
+    reverse, reverse_control = "right_sim+swap[R3,R5]<-teleop_default", "right_sim+swap[R0,R6]<-teleop_default"
+    biased = {("teleop_default", "none"), ("teleop_default", control), ("right_sim", reverse)}
+    for policy in ("V", "W"):
+        for pose, conditions in (("teleop_default", ("none", swap, control)),
+                                 ("right_sim", ("none", reverse, reverse_control))):
+            for condition in conditions:
+                for location in ("left", "right"):
+                    for k in range(20):
+                        wrong = policy == "W" and (pose, condition) in biased and k < 18
+                        hand = "right" if location == "right" or wrong else "left"
+                        store.episode(policy, pose, condition, location, k, True, hand)
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps({"title": "hand-written"}))
+    by = {(f["id"], f["subject"]): f for f in report(tmp_path / "run", study, tmp_path / "report.html")["sections"][
+        "findings"]["findings"]}
+    for finding_id, effect in (("paper_swap_r3_r5", -0.9), ("paper_swap_control", -0.9),
+                               ("paper_reverse_r3_r5", 0.9), ("paper_reverse_control", 0.9)):
+        w = by[(finding_id, f"W at {'teleop_default' if 'swap' in finding_id else 'right_sim'}")]
+        assert w["verdict"] == SUPPORTED and w["effect"] == pytest.approx(effect), finding_id
+        v = by[(finding_id, w["subject"].replace("W", "V", 1))]
+        assert v["verdict"] == NOT_TESTABLE and "left-target episodes 0/" in v["text"] and "lower bound is below 25 %" in v["text"]
+    for finding_id, subject in (("paper_swap_r3", "teleop_default ← right_sim"), ("paper_pose08_swap",
+                                                                                "pose08 ← teleop_default")):
+        missing = by[(finding_id, subject)]
+        assert missing["verdict"] == NOT_TESTABLE and "not run" in missing["text"], finding_id
+    assert not any(f["id"].startswith("paper_") for f in _findings_of_a_store_without_paper_rows(tmp_path))
+
+
+def _findings_of_a_store_without_paper_rows(tmp_path):
+    """A store with none of the paper's rows: no paper-row finding at all (a user's own study is not the paper's)."""
+    store = HandWrittenStore(tmp_path / "plain", np.random.default_rng(6))
+    for location in ("left", "right"):
+        for k in range(5):
+            store.episode("W", "pose01", "none", location, k, True, location)
+    study = tmp_path / "plain_study.json"
+    study.write_text(json.dumps({"title": "hand-written"}))
+    return report(tmp_path / "plain", study, tmp_path / "plain.html")["sections"]["findings"]["findings"]
+
+
 def test_the_demo_probes_run_on_episode_indices_the_picks_did_not_see(tmp_path, monkeypatch):
     from handprior.demo import FULL, Demo, probe_episode_ranges
     from handprior.embodiment import DEFAULT_POSE
@@ -263,3 +350,35 @@ def test_the_demo_probes_run_on_episode_indices_the_picks_did_not_see(tmp_path, 
         lo, hi = probe.confirmation_episodes
         assert lo == FULL.eval_episodes and hi > lo, "confirmation indices start after every selection index"
     assert (study.swap.reverse, study.swap.reverse_control) == ("r+swap", "r+ctrl")
+
+
+def test_the_families_and_the_sigma_pool_are_fixed_by_the_design():
+    from handprior.metrics.cells import EpisodeLabels
+    from handprior.report.evidence import Episodes, reference_pool
+    from handprior.sources import reference_policies
+    from handprior.report.study import Augmentation, Composition, Diversification, Study
+
+    rows = [(policy, condition, k) for policy in ("A", "B", "expert", "B2") for condition in ("none", "p+swap")
+            for k in range(4)]
+    policy, condition, k = (np.array(c) for c in zip(*rows))
+    n = len(rows)
+    labels = EpisodeLabels(policy=policy, pose=np.full(n, "p"), condition=condition, apple_location=np.full(n, "left"),
+                           episode_index=k, full_observation=np.ones(n, bool), ok=np.ones(n, bool),
+                           success=np.ones(n), hand=np.full(n, "left"), wrong_hand=np.zeros(n),
+                           bimanual_indecision=np.zeros(n))
+    study = Study(main_episodes=(0, 2), diversification=Diversification(before=("A",), after=("B",)),
+                  composition=Composition({"B2": "B2", "A1": "A"}))
+    outside = reference_policies([{"policies": {"expert": {"spec": "expert=scripted", "kind": "scripted"},
+                                                "A": {"spec": "builtin:a", "kind": "builtin"}}}])
+    assert outside == {"expert"}
+    assert Episodes(labels, np.zeros(n), study, outside).policies() == ["A", "B"], "no expert, no composition run"
+    pool = reference_pool(labels, study, outside)
+    assert set(zip(policy[pool], condition[pool], k[pool])) == {(p, "none", i) for p in ("A", "B") for i in (0, 1)}
+    # The augmentation's retrained policy (here B2, trained after the probe selection) is in its finding, not in
+    # the pool the selection saw; a policy the diversification names (B) stays in the pool.
+    augmented = Study(main_episodes=(0, 2), diversification=Diversification(before=("A", "B2"), after=("B",)),
+                      augmentation=Augmentation(pose="p", before="B", after="B2"))
+    pool = reference_pool(labels, augmented, outside)
+    assert sorted(set(policy[pool])) == ["A", "B", "B2"], "B2 is named by the diversification"
+    augmented = Study(main_episodes=(0, 2), augmentation=Augmentation(pose="p", before="B", after="B2"))
+    assert sorted(set(policy[reference_pool(labels, augmented, outside)])) == ["A", "B"]

@@ -45,6 +45,15 @@ def resample_stratum_means(
     return out
 
 
+def equal_strata_draws(n_boot: int, n_strata: int, per_stratum: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (1 + n_boot, n_strata, per_stratum) into strata of equal size: row 0 the identity (the estimate),
+    then draws with replacement within each stratum. Indexing several series with the same draws resamples them
+    together (paired), as the open-loop sensitivity's probes share their seeds."""
+    draws = rng.integers(0, per_stratum, size=(n_boot, n_strata, per_stratum))
+    identity = np.broadcast_to(np.arange(per_stratum), (1, n_strata, per_stratum))
+    return np.concatenate([identity, draws])
+
+
 def percentile_interval(replicates: np.ndarray, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
     """Percentile interval over the first axis; NaN where any replicate is NaN."""
     tail = 100 * (1 - level) / 2

@@ -1,7 +1,7 @@
 """Assemble per-(policy, pose, condition) cells and the pose-group summaries from arrays.
 
-:func:`compute_metrics` is the whole ``handprior metrics`` computation without I/O: one σ pool over every
-full-observation episode it is given (or a caller's σ), HandPriorScore per episode, μ_x / H_prior / H_target per
+:func:`compute_metrics` is the whole ``handprior metrics`` computation without I/O: one σ pool chosen by the
+parameters' :class:`SigmaPool` rule (or a caller's σ), HandPriorScore per episode, μ_x / H_prior / H_target per
 cell with bootstrap intervals, behaviour rates with Wilson intervals, and per (policy, condition) the pose groups
 "all", "diversified" (``pose01``..``pose08``) and "diagnostic" (the others). :func:`metrics_document` turns the
 result into the ``handprior.metrics/1`` JSON document of DESIGN.md "Formats".
@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 
+from handprior.errors import InputError
+from handprior import CONTROL_HZ
 from handprior.embodiment import DOF
 from handprior.metrics.bootstrap import DEFAULT_N_BOOT, DEFAULT_SEED, percentile_interval, target_mean_replicates
 from handprior.metrics.grouping import group_codes
@@ -21,7 +24,6 @@ from handprior.metrics.handprior_score import (
     DEFAULT_EPS,
     DEFAULT_LAM,
     DEFAULT_T0,
-    DEFAULT_WINDOW,
     DecisionWindow,
     EpisodeScores,
     RaggedSteps,
@@ -32,6 +34,8 @@ from handprior.metrics.handprior_score import (
     score_episodes,
     target_means,
 )
+from handprior.metrics.window import WindowLength, parse_window
+from handprior.vocabulary import NO_CONDITION
 from handprior.metrics.rates import (
     Rate,
     bimanual_indecision_rate,
@@ -95,15 +99,70 @@ class EpisodeLabels:
 
 
 @dataclass(frozen=True)
-class MetricParams:
-    """Window W_T, λ, ε, and the bootstrap's size and seed."""
+class SigmaPool:
+    """The σ reference pool R_norm: which episodes normalise H (docs/metrics.md, "The σ pool").
 
-    window: int = DEFAULT_WINDOW
+    The ok, full-observation, no-intervention episodes of every policy not in ``outside`` (the study's reference
+    and composition policies: the scripted expert is not a trained policy), within ``episodes`` (the study's main
+    episodes; ``None``: all). A study fixes it once, so one episode's H is the same whatever else the sources hold
+    (the expert, swaps, masks, probes' extra episodes) and in every command that scores it. When no episode
+    matches (a run of the scripted expert alone), every ok full-observation episode is the pool instead.
+    """
+
+    outside: frozenset[str] = frozenset()
+    episodes: tuple[int, int] | None = None
+    """Half-open ``[lo, hi)`` range of episode indices."""
+
+    def mask(self, labels: EpisodeLabels) -> np.ndarray:
+        """The pool's episodes (bool per episode of ``labels``)."""
+        scored = labels.ok & labels.full_observation
+        pool = scored & (labels.condition == NO_CONDITION) & ~np.isin(labels.policy, sorted(self.outside))
+        if self.episodes is not None:
+            pool &= (labels.episode_index >= self.episodes[0]) & (labels.episode_index < self.episodes[1])
+        return pool if pool.any() else scored
+
+    def json(self) -> dict:
+        return {"outside": sorted(self.outside), "episodes": None if self.episodes is None else list(self.episodes)}
+
+
+@dataclass(frozen=True)
+class MetricParams:
+    """Window W_T, λ, ε, and the bootstrap's size and seed: the one home of their defaults.
+
+    ``window`` is T in control steps. The window is given (``--window``) in steps or seconds
+    (:mod:`handprior.metrics.window`) and turned into steps with the episodes' control rate by :meth:`at_rate`;
+    every consumer of the window (metrics, report, sweep, risk, the rollout video's H overlay) builds its
+    parameters here, so they score the same steps. ``MetricParams()`` is the default window at the built-in
+    simulator's rate (:data:`handprior.CONTROL_HZ`).
+    """
+
+    DEFAULT_WINDOW: ClassVar[str] = "1.5s"
+    """The default window as given: 1.5 s (30 steps at 20 Hz) ends before the scripted expert's median first
+    contact with the apple (docs/metrics.md, "The decision window")."""
+
+    window: int = parse_window(DEFAULT_WINDOW).in_steps(CONTROL_HZ)
     t0: int = DEFAULT_T0
     lam: float = DEFAULT_LAM
     eps: float = DEFAULT_EPS
     n_boot: int = DEFAULT_N_BOOT
     seed: int = DEFAULT_SEED
+    sigma_pool: SigmaPool = SigmaPool()
+    """Which episodes σ is pooled over (a study's; the default keeps every policy in)."""
+
+    def __post_init__(self) -> None:
+        DecisionWindow(T=self.window, t0=self.t0)  # raises naming T and t0
+        if not (math.isfinite(self.lam) and self.lam >= 0):
+            raise InputError(f"λ (lam) must be a finite number ≥ 0, got {self.lam:g}")
+        if not self.eps > 0 or self.n_boot < 1:
+            raise InputError(f"ε must be > 0 and the bootstrap needs ≥ 1 replicate (got {self.eps:g}, {self.n_boot})")
+
+    @classmethod
+    def at_rate(cls, control_hz: float | None, window: str | int | WindowLength = DEFAULT_WINDOW,
+                **others) -> MetricParams:
+        """The parameters for episodes recorded at ``control_hz`` with the window given in steps or seconds
+        (``"30"``, ``"1.5s"``); the other fields as given or their defaults. ``WindowError`` for a bad window."""
+        length = window if isinstance(window, WindowLength) else parse_window(window)
+        return cls(window=length.in_steps(control_hz), **others)
 
 
 @dataclass(frozen=True)
@@ -159,6 +218,8 @@ class MetricsResult:
         cells: one per (policy, pose, condition), sorted.
         groups: per (policy, condition) and pose group that has cells.
         labels, scores, cell_of_episode: per-episode inputs and results in canonical order (for reports).
+        source_order: episode k of the canonical order is episode ``source_order[k]`` of the inputs, whose steps
+            are in the inputs' order (so recomputing with other parameters needs :meth:`labels_in_source_order`).
     """
 
     params: MetricParams
@@ -168,19 +229,25 @@ class MetricsResult:
     labels: EpisodeLabels
     scores: EpisodeScores
     cell_of_episode: np.ndarray
+    source_order: np.ndarray
+
+    def labels_in_source_order(self) -> EpisodeLabels:
+        """The labels in the order of the steps they were computed from."""
+        return self.labels.take(np.argsort(self.source_order, kind="stable"))
 
 
 def compute_metrics(
-    labels: EpisodeLabels, steps: RaggedSteps, params: MetricParams = MetricParams(), sigma: np.ndarray | None = None
+    labels: EpisodeLabels, steps: RaggedSteps, params: MetricParams | None = None, sigma: np.ndarray | None = None
 ) -> MetricsResult:
     """Score every episode and assemble cells and pose-group summaries.
 
-    σ is pooled over the window steps of every ok, full-observation episode given, unless ``sigma`` is supplied.
+    σ is pooled over the window steps of the episodes of ``params.sigma_pool``, unless ``sigma`` is supplied.
     Scored episodes are put in a canonical order (policy, pose, condition, apple location, episode_index) before
     anything is aggregated or resampled, so the result does not depend on the order in which sources list them.
     """
     if len(labels) != steps.n_episodes:
         raise ValueError(f"{len(labels)} episode labels for {steps.n_episodes} episodes of steps")
+    params = params or MetricParams()
     window = DecisionWindow(T=params.window, t0=params.t0)
     sigma = pooled_sigma(labels, steps, params) if sigma is None else np.asarray(sigma, dtype=np.float64)
     if sigma.shape != (DOF,):
@@ -235,14 +302,16 @@ def compute_metrics(
         for g, (policy, condition, group) in enumerate(group_keys)
     ]
     return MetricsResult(
-        params=params, sigma=sigma, cells=cells, groups=groups, labels=labels, scores=scores, cell_of_episode=cell
+        params=params, sigma=sigma, cells=cells, groups=groups, labels=labels, scores=scores, cell_of_episode=cell,
+        source_order=order,
     )
 
 
-def pooled_sigma(labels: EpisodeLabels, steps: RaggedSteps, params: MetricParams = MetricParams()) -> np.ndarray:
-    """σ over the normalization pool R_norm: the window steps of every ok, full-observation episode given."""
+def pooled_sigma(labels: EpisodeLabels, steps: RaggedSteps, params: MetricParams | None = None) -> np.ndarray:
+    """σ over the normalization pool R_norm: the window steps of the episodes of ``params.sigma_pool``."""
+    params = params or MetricParams()
     window = DecisionWindow(T=params.window, t0=params.t0)
-    return pooled_scale(steps, window, labels.full_observation & labels.ok)
+    return pooled_scale(steps, window, params.sigma_pool.mask(labels))
 
 
 def _units(keys: list[tuple]) -> tuple[list[tuple[str, str, str]], np.ndarray]:
@@ -367,6 +436,7 @@ def metrics_document(result: MetricsResult, control_hz: float | None) -> dict:
         "params": {"window": params.window, "t0": params.t0, "lam": params.lam, "eps": params.eps,
                    "control_hz": control_hz},
         "sigma": [_number(s) for s in result.sigma],
+        "sigma_pool": {**params.sigma_pool.json(), "n_episodes": int(params.sigma_pool.mask(result.labels).sum())},
         "cells": [{"policy": c.policy, "pose": c.pose, "condition": c.condition, **_stats_fields(c.stats)}
                   for c in result.cells],
         "summary": {

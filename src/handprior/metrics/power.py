@@ -21,6 +21,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from handprior.errors import InputError
+
 # scipy is imported in the functions that use it: the CLI imports this module for its option defaults at every
 # start-up, and scipy.stats and scipy.optimize take 0.5 s to import.
 
@@ -67,7 +69,7 @@ def paired_power(n: int, baseline: float, difference: float, alpha: float = DEFA
 def _treatment_rate(baseline: float, difference: float) -> float:
     treatment = baseline + difference
     if not (0 <= baseline <= 1 and 0 <= treatment <= 1) or difference == 0:
-        raise ValueError(f"baseline {baseline} and baseline + difference {treatment} must be rates in [0, 1], "
+        raise InputError(f"baseline {baseline} and baseline + difference {treatment} must be rates in [0, 1], "
                          "and the difference non-zero")
     return treatment
 
@@ -132,14 +134,17 @@ def h_sample_size(difference: float, sd: float, against_zero: bool = False, alph
     ``against_zero``: one cell's H_prior against 0 (se = sd / √(2n)); otherwise two cells' H_prior against each
     other (se = sd / √n). ``sd``: the standard deviation of per-episode H within a cell × apple side.
     """
-    if difference == 0 or sd <= 0:
-        raise ValueError("the difference and the sd must be positive")
+    if not (math.isfinite(difference) and 0 < difference <= 2):
+        raise InputError(f"--h-difference {difference:g}: an H_prior difference lies in (0, 2] (H_prior is in "
+                         "[-1, 1]); give its size, e.g. 0.10")
+    if not (math.isfinite(sd) and sd > 0):
+        raise InputError(f"--h-sd {sd:g}: the per-episode H sd must be a positive number")
     groups = 2 if against_zero else 4
     for n in range(2, 100_000):
         se = sd / math.sqrt(2 * n) if against_zero else sd / math.sqrt(n)
         if contrast_mde(se, groups * (n - 1), alpha, power) <= abs(difference):
             return n
-    raise ValueError("no sample size up to 100000 episodes reaches that power")
+    raise InputError("no sample size up to 100000 episodes reaches that power")
 
 
 def omnibus_mde(n_total: int, n_groups: int, pooled: float, alpha: float = DEFAULT_ALPHA,
@@ -181,7 +186,7 @@ def plan_success(difference: float, baseline: float, paired: bool = True, poses:
     if paired:
         n = paired_sample_size(difference, baseline, alpha, power)
         if n is None:
-            raise ValueError("more than 5000 pairs would be needed")
+            raise InputError("more than 5000 pairs would be needed")
         return Plan("pairs (episode k of both conditions)", n, math.ceil(n / (poses * sides)),
                     paired_power(n, baseline, difference, alpha),
                     f"exact McNemar, two-sided α = {alpha:g}; the members of a pair succeed independently (the worst "

@@ -44,6 +44,13 @@ class Rate:
     def __getitem__(self, index) -> Rate:
         return Rate(k=np.asarray(self.k)[index], n=np.asarray(self.n)[index])
 
+    def as_json(self) -> dict:
+        """A scalar rate as JSON: k, n, k/n and the Wilson 95 % interval (rate and interval ``None`` when n = 0)."""
+        if not int(self.n):
+            return {"k": int(self.k), "n": 0, "rate": None, "ci95": None}
+        lo, hi = self.ci95
+        return {"k": int(self.k), "n": int(self.n), "rate": float(self.value), "ci95": [float(lo), float(hi)]}
+
     def sum(self, members: np.ndarray) -> Rate:
         """Pool the groups selected by ``members`` (boolean or index array) into one rate."""
         return Rate(k=np.asarray(self.k)[members].sum(), n=np.asarray(self.n)[members].sum())

@@ -4,14 +4,16 @@ equivalence by interval inclusion, and Holm's family-wise correction.
 Pure numpy/scipy over arrays, no I/O. Every test returns its estimate, a 95 % interval, a 90 % interval (the
 two one-sided tests of an equivalence margin m at 5 % both reject exactly when the 90 % interval lies inside
 (−m, m)), a two-sided p-value and its n. Two-sided at 5 % means at most 5 % of studies without an effect claim
-one, in either direction.
+one, in either direction. Every signed test's p and intervals come from one statistic, and they agree: p < 0.05
+exactly when its 95 % interval excludes 0.
 
-* :func:`paired_proportions` — matched binary outcomes (success, a hand's attempt): exact McNemar p, the
-  Agresti–Min adjusted interval of the paired difference.
+* :func:`paired_proportions` — matched binary outcomes (success, a hand's attempt): exact McNemar p and the exact
+  interval of the paired difference that agrees with it.
 * :func:`contrast_test` — Σ c_g · mean_g of independent groups (H_target and its mean over poses): Welch's t with
   the Welch–Satterthwaite degrees of freedom.
-* :func:`mirror_rank_test` — H_prior of a cell: Welch's estimate and interval, p from the exact rank test of
-  left-target H against minus right-target H.
+* :func:`mirror_bootstrap_test` — H_prior of a cell: the mean, its symmetric bootstrap-t p and the intervals
+  that invert that test.
+* :func:`interval_from_p` — the test-based interval of an estimate whose p and se come from different variances.
 * :func:`homogeneity_permutation_test` — do success rates differ between groups (poses)? χ² statistic, p from
   permutations within blocks (episodes that share a seed), so it is exact whatever the counts.
 * :func:`interaction_test` — does the pose effect differ between policies? Weighted two-way additive fit of the
@@ -21,6 +23,8 @@ one, in either direction.
 
 from __future__ import annotations
 
+import functools
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -73,30 +77,40 @@ def holm(p_values) -> np.ndarray:
 def paired_proportions(baseline, treatment) -> TestResult:
     """Paired difference of binary outcomes, treatment − baseline (``baseline[i]`` pairs ``treatment[i]``).
 
-    p: exact McNemar (:func:`~handprior.metrics.paired.mcnemar_exact`). Interval: Agresti & Min (2005), the Wald
-    interval after adding ½ to each of the four cells of the paired table (good coverage down to ~10 pairs).
+    p: exact McNemar (:func:`~handprior.metrics.paired.mcnemar_exact`), the binomial test of the direction of the
+    D = b + c discordant pairs. The difference is (c − b)/n = δ · (2π − 1), δ = D/n the discordant share and π the
+    share of discordant pairs that favour the treatment; its interval is the range of δ · (2π − 1) over the exact
+    (Clopper–Pearson) intervals of π and of δ at the same level. The sign of that range is the sign of 2π − 1, so
+    0 lies in the 95 % interval exactly when the exact McNemar p ≥ 0.05 (the doubled binomial tail at ½ is the
+    Clopper–Pearson bound's), and the interval contains the estimate.
     """
     baseline, treatment = np.asarray(baseline, dtype=bool), np.asarray(treatment, dtype=bool)
     n = len(baseline)
     if n == 0:
         return TestResult(math.nan, (math.nan, math.nan), (math.nan, math.nan), math.nan, 0)
     test = mcnemar_exact(baseline, treatment)
-    b, c = test.baseline_only + 0.5, test.treatment_only + 0.5
-    n_adj = n + 2.0
-    centre = (c - b) / n_adj
-    se = math.sqrt(max((b + c) - (c - b) ** 2 / n_adj, 0.0)) / n_adj
-    return TestResult(
-        estimate=(test.treatment_only - test.baseline_only) / n,
-        ci95=_clipped(centre, Z_95 * se),
-        ci90=_clipped(centre, Z_90 * se),
-        p_value=test.p_value,
-        n=n,
-        se=se,
-    )
+    b, c = test.baseline_only, test.treatment_only
+    estimate = (c - b) / n
+    se = math.sqrt(max((b + c) / n - estimate**2, 0.0) / n)
+    return TestResult(estimate=estimate, ci95=_paired_interval(b, c, n, 0.05), ci90=_paired_interval(b, c, n, 0.10),
+                      p_value=test.p_value, n=n, se=se)
 
 
-def _clipped(centre: float, half: float) -> tuple[float, float]:
-    return (max(-1.0, centre - half), min(1.0, centre + half))
+def clopper_pearson(k: int, n: int, alpha: float) -> tuple[float, float]:
+    """The exact two-sided (1 − alpha) interval of a binomial rate k/n ([0, 1] when n = 0)."""
+    if n == 0:
+        return (0.0, 1.0)
+    lo = 0.0 if k == 0 else float(special.betaincinv(k, n - k + 1, alpha / 2))
+    hi = 1.0 if k == n else float(special.betaincinv(k + 1, n - k, 1 - alpha / 2))
+    return (lo, hi)
+
+
+def _paired_interval(b: int, c: int, n: int, alpha: float) -> tuple[float, float]:
+    direction_lo, direction_hi = (2 * x - 1 for x in clopper_pearson(c, b + c, alpha))
+    share_lo, share_hi = clopper_pearson(b + c, n, alpha)
+    lo = direction_lo * (share_hi if direction_lo < 0 else share_lo)
+    hi = direction_hi * (share_hi if direction_hi > 0 else share_lo)
+    return (lo, hi)
 
 
 def contrast_test(groups: list[np.ndarray], coefficients) -> TestResult:
@@ -135,36 +149,102 @@ def contrast_test(groups: list[np.ndarray], coefficients) -> TestResult:
     )
 
 
-H_DECIMALS = 6
-"""Decimals at which :func:`mirror_rank_test` ranks per-episode H (H lies in [−1, 1]; differences below 1e-6 are
-float rounding)."""
-EXACT_RANK_LIMIT = 50
-"""Groups up to this size without ties get the exact Mann–Whitney distribution; larger or tied, the normal one."""
+MIRROR_RESAMPLES = 9999
+"""Bootstrap resamples of :func:`mirror_bootstrap_test` (p resolution 1e-4: a Holm family of ~50 poses needs
+p < 0.001 at its first step)."""
+MIRROR_SEED = 0
+H_RESOLUTION = 1e-6
+"""A cell whose left-target H and minus right-target H all lie within this of each other is a mirror (p = 1): H
+lies in [−1, 1], and below 1e-6 its differences are the score's float rounding (the scripted expert's ±1 − ε),
+not an effect."""
+_T_DECIMALS = 9
+"""Resampled and observed t are compared rounded to this many decimals: equal draws of equal values give t equal
+up to float summation order, and must count as ties."""
 
 
-def mirror_rank_test(left, right) -> TestResult:
+@functools.lru_cache(maxsize=64)
+def _resample_counts(n: int, n_boot: int, seed: int) -> np.ndarray:
+    """(B, n) multinomial counts of B bootstrap resamples of n values (each row sums to n): a resample's sum is
+    ``counts @ values``, one matrix-vector product for all B (the same draws for every side of that size)."""
+    return np.random.default_rng(seed).multinomial(n, np.full(n, 1.0 / n), size=n_boot).astype(np.float64)
+
+
+def _resampled_mean_and_variance(values: np.ndarray, seed: int, n_boot: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and sample variance of every bootstrap resample of ``values`` (centred first, for accuracy)."""
+    n = len(values)
+    counts = _resample_counts(n, n_boot, seed)
+    centred = values - values.mean()
+    mean = counts @ centred / n
+    variance = np.maximum(counts @ centred**2 / n - mean**2, 0.0) * n / (n - 1)
+    return mean + values.mean(), variance
+
+
+def mirror_bootstrap_test(left, right, n_boot: int = MIRROR_RESAMPLES, seed: int = MIRROR_SEED) -> TestResult:
     """H_prior = ½ mean(left) + ½ mean(right) against 0, where ``left`` / ``right`` are the per-episode H of the
     left- and right-target episodes of one cell.
 
-    No residual bias means the policy treats the two sides as mirrors: left-target H is distributed as minus
-    right-target H. p: the two-sided Mann–Whitney rank test of ``left`` against ``−right`` (exact under that null,
-    so it keeps its level far in the tail, where a family of 50 poses needs it; Welch's t there rejects ~1.5× too
-    often on the bimodal H of a policy that picks a hand). Estimate and intervals: Welch's (:func:`contrast_test`).
+    The statistic is the one the finding reports, the mean, studentised by Welch's standard error: t = H_prior /
+    se. Its null distribution is the symmetric bootstrap-t: each side is resampled within itself (B draws), and
+    t* = (H_prior* − H_prior) / se* — the spread of the mean under the sides' own shapes, whatever they are
+    (bimodal by the arm that moves, with modes at 0.79 vs 0.77). p = (1 + #{|t*| ≥ |t|}) / (1 + B). A test that
+    pools left-target H with minus right-target H (a permutation or rank test of the mirror null) conditions on
+    the pooled values and so also sees that small gap between the modes — a difference of shape, not of mean.
+    Resamples whose se* collapses (a side resampled into one mode) give large |t*|, which keeps the test
+    conservative far in the tail (measured: :mod:`tests.test_verdicts`). The intervals are H_prior ± q · se, q the
+    bootstrap critical |t*| at that level: 0 lies in the 95 % interval exactly when p ≥ 0.05, and the 90 %
+    interval is the equivalence test's.
     """
     left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
     left, right = left[np.isfinite(left)], right[np.isfinite(right)]
     welch = contrast_test([left, right], [0.5, 0.5])
     if not math.isfinite(welch.p_value):
         return welch
-    # Ranks see any difference, however small: H values equal up to float rounding (the scripted expert's ±1 − ε
-    # on both sides) would be "significantly" different, so they are ranked rounded to H_DECIMALS decimals.
-    left, mirrored = np.round(left, H_DECIMALS), np.round(-right, H_DECIMALS)
-    pooled = np.concatenate([left, mirrored])
-    if np.all(pooled == pooled[0]):
+    if np.ptp(np.concatenate([left, -right])) <= H_RESOLUTION:
         return TestResult(welch.estimate, welch.ci95, welch.ci90, 1.0, welch.n, welch.se, welch.df)
-    exact = len(np.unique(pooled)) == len(pooled) and max(len(left), len(mirrored)) <= EXACT_RANK_LIMIT
-    p = stats.mannwhitneyu(left, mirrored, method="exact" if exact else "asymptotic").pvalue
-    return TestResult(welch.estimate, welch.ci95, welch.ci90, float(p), welch.n, welch.se, welch.df)
+    n1, n2 = len(left), len(right)
+    mean1, var1 = _resampled_mean_and_variance(left, int(seed), int(n_boot))
+    mean2, var2 = _resampled_mean_and_variance(right, int(seed) + 1, int(n_boot))
+    estimate, se = welch.estimate, welch.se
+    shift = (mean1 + mean2) / 2 - estimate
+    se_star = np.sqrt(var1 / n1 + var2 / n2) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_star = np.where(se_star > 0, shift / se_star, np.where(np.abs(shift) > 1e-12, np.inf, 0.0))
+        t_obs = abs(estimate) / se if se > 0 else (math.inf if estimate != 0 else 0.0)
+    t_star, t_obs = np.round(np.abs(t_star), _T_DECIMALS), round(t_obs, _T_DECIMALS)
+    p = (1 + int(np.sum(t_star >= t_obs))) / (1 + len(t_star))
+    ascending = np.sort(t_star)
+    ci95 = _inverted(estimate, se, ascending, 0.05, p)
+    ci90 = _inverted(estimate, se, ascending, 0.10, p)
+    return TestResult(estimate, ci95, ci90, p, welch.n, se, welch.df)
+
+
+def _inverted(estimate: float, se: float, ascending: np.ndarray, alpha: float, p: float) -> tuple[float, float]:
+    """estimate ± q · se, q the critical |t*| at two-sided level ``alpha``: with p = (1 + #{|t*| ≥ |t|}) / (1 + B),
+    p < alpha exactly when |t| > q = the (K + 1)-th largest |t*|, K the largest count below alpha (1 + B) − 1. The
+    rule at the end only absorbs float rounding at |t| = q."""
+    b = len(ascending)
+    k = math.ceil(alpha * (1 + b) - 1) - 1
+    half = float(ascending[b - k - 1]) * se if 0 <= k < b else math.inf
+    if p < alpha:
+        half = min(half, abs(estimate) * (1 - 1e-12))
+    else:
+        half = max(half, abs(estimate))
+    return (estimate - half, estimate + half)
+
+
+def interval_from_p(result: TestResult) -> TestResult:
+    """The test-based intervals of a normal-theory estimate whose p comes from another variance than its se
+    (Altman & Bland 2011): se = |estimate| / z_p with z_p = Φ⁻¹(1 − p/2), so 0 lies in the 95 % interval exactly
+    when p ≥ 0.05. Without an effect (estimate 0, or p = 1) the result's own intervals are kept."""
+    p, estimate = result.p_value, result.estimate
+    if not (math.isfinite(p) and math.isfinite(estimate)) or estimate == 0 or p >= 1:
+        return result
+    z = float(stats.norm.isf(p / 2))
+    if not math.isfinite(z) or z <= 0:
+        return result
+    se = abs(estimate) / z
+    return TestResult(estimate, (estimate - Z_95 * se, estimate + Z_95 * se),
+                      (estimate - Z_90 * se, estimate + Z_90 * se), p, result.n, result.se, result.df)
 
 
 DEFAULT_PERMUTATIONS = 1000
@@ -196,15 +276,23 @@ def homogeneity_permutation_test(outcome, group, block, n_permutations: int = DE
         return TestResult(spread, None, ci90, 1.0 if n_groups >= 2 else math.nan, len(outcome), df=n_groups - 1)
     order = np.argsort(block, kind="stable")
     outcome, group, block = outcome[order], group[order], block[order]
-    rng = np.random.default_rng(seed)
-    keys = block + rng.random((n_permutations, len(block)))
-    permuted = outcome[np.argsort(keys, axis=1)]
+    permuted = outcome[_within_block_orders(block.astype(np.int64).tobytes(), n_permutations, seed)]
     onehot = np.zeros((len(group), n_groups))
     onehot[np.arange(len(group)), group] = 1.0
     observed = _chi2(np.bincount(group, weights=outcome, minlength=n_groups), sizes, pooled)
     replicates = _chi2(permuted @ onehot, sizes, pooled)
     p = (1 + int(np.sum(replicates >= observed - 1e-9))) / (1 + n_permutations)
     return TestResult(spread, None, ci90, p, len(outcome), df=n_groups - 1)
+
+
+@functools.lru_cache(maxsize=8)
+def _within_block_orders(sorted_blocks: bytes, n_permutations: int, seed: int) -> np.ndarray:
+    """(B, n) positions, each row a uniform shuffle within every block of the sorted block codes (the integer part
+    of the key orders the blocks, the random fraction shuffles within one); cached, since a report (and the
+    calibration) asks for the same blocks again and again."""
+    block = np.frombuffer(sorted_blocks, dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    return np.argsort(block + rng.random((n_permutations, len(block))), axis=1)
 
 
 def _chi2(successes: np.ndarray, sizes: np.ndarray, pooled: float) -> np.ndarray:
@@ -241,3 +329,36 @@ def interaction_test(k: np.ndarray, n: np.ndarray) -> TestResult:
     pooled = float(k.sum() / n.sum())
     rms = float(np.sqrt(np.mean(residual**2))) * 2 * math.sqrt(max(pooled * (1 - pooled), 1e-12))
     return TestResult(rms, None, None, float(stats.chi2.sf(statistic, df)), int(n.sum()), df=df)
+
+
+@dataclass(frozen=True)
+class RankCorrelationTest:
+    """Spearman's ρ and a one-sided permutation p (the smallest attainable p is ``p_min``)."""
+
+    rho: float
+    p: float
+    p_min: float
+    n: int
+
+
+def spearman_exact_test(x, y) -> RankCorrelationTest:
+    """ρ(x, y) > 0, p exact over every permutation of ``y`` (n! of them: for a handful of points)."""
+    rx, ry = stats.rankdata(x), stats.rankdata(y)
+    n = len(rx)
+    observed = float(np.corrcoef(rx, ry)[0, 1])
+    null = np.array([np.corrcoef(rx, ry[list(p)])[0, 1] for p in itertools.permutations(range(n))])
+    return RankCorrelationTest(observed, float(np.mean(null >= observed - 1e-12)), 1 / math.factorial(n), n)
+
+
+def spearman_permutation_test(x, y, n_permutations: int, seed: int = 0) -> RankCorrelationTest:
+    """ρ(x, y) < 0 (ties averaged), p = (1 + #{ρ* ≤ ρ}) / (1 + B) over B random permutations of ``y``."""
+    zx, zy = (_standardized(stats.rankdata(v)) for v in (x, y))
+    observed = float(np.mean(zx * zy))  # Pearson's r of the ranks: Spearman's ρ with ties averaged
+    order = np.argsort(np.random.default_rng(seed).random((n_permutations, len(zy))), axis=1)
+    null = (zy[order] * zx).mean(axis=1)
+    p = (1 + int(np.sum(null <= observed + 1e-12))) / (1 + n_permutations)
+    return RankCorrelationTest(observed, p, 1 / (1 + n_permutations), len(zy))
+
+
+def _standardized(x: np.ndarray) -> np.ndarray:
+    return (x - x.mean()) / x.std()

@@ -16,10 +16,10 @@ import numpy as np
 from handprior.metrics.rates import Rate
 from handprior.report import figures, html, tables
 from handprior.report.analyses import success_matrix
-from handprior.report.composition_findings import judged_composition
 from handprior.report.evidence import PAPER_BIAS_POSE
-from handprior.report.paper_tables import policy_mixtures
+from handprior.report.findings import judged_composition
 from handprior.report.verdict_sections import finding_list
+from handprior.sources import policy_mixtures
 from handprior.vocabulary import NO_CONDITION
 
 TITLE = "Training composition: the Table II configurations (Fig. 2, nine columns)"
@@ -177,18 +177,16 @@ def _behaviour(c, chosen) -> str:
 
 
 def _data(c, chosen, poses: list[str], findings) -> dict:
-    from handprior.report.build import rate_json  # build registers this section
-
     def group_json(policy: str, group: str) -> dict:
         s = _group(c, policy, group)
-        return {"success": rate_json(s.success), "h_prior": s.h_prior, "h_prior_ci95": list(s.h_prior_ci95),
-                "wrong_hand": rate_json(s.wrong_hand), "bimanual_indecision": rate_json(s.bimanual_indecision)}
+        return {"success": s.success.as_json(), "h_prior": s.h_prior, "h_prior_ci95": list(s.h_prior_ci95),
+                "wrong_hand": s.wrong_hand.as_json(), "bimanual_indecision": s.bimanual_indecision.as_json()}
 
     def cell(policy: str, pose: str) -> dict | None:
         s = c.cells.get(policy, pose)
-        return None if s is None else {"success": rate_json(s.success), "h_prior": s.h_prior, "h_target": s.h_target,
-                                       "wrong_hand": rate_json(s.wrong_hand),
-                                       "bimanual_indecision": rate_json(s.bimanual_indecision)}
+        return None if s is None else {"success": s.success.as_json(), "h_prior": s.h_prior, "h_target": s.h_target,
+                                       "wrong_hand": s.wrong_hand.as_json(),
+                                       "bimanual_indecision": s.bimanual_indecision.as_json()}
 
     return {
         "poses": poses,

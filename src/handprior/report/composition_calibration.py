@@ -3,7 +3,8 @@ for the others: null and planted studies of the composition design through the r
 
 Design: the nine Table II configurations (policies named by their IDs) on :data:`~.calibration.SIM_POSES` ×
 apple left/center/right × ``sizes.main`` episodes (the demo's ``runs/composition``), with a study naming them in
-``composition.configurations``. ``null``: success ½ everywhere. ``planted``: the paper's success per configuration
+``composition.configurations``. Null worlds (:data:`COMPOSITION_WORLDS`): success ½ everywhere, or ½ with checkpoint
+random effects. ``planted``: the paper's success per configuration
 on the diversified and the diagnostic poses (:data:`PAPER_SUCCESS`), plus a pose effect shared by every
 configuration (±10 points). The hand is left or right with probability ½ (no composition finding reads it).
 """
@@ -13,8 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from handprior.metrics.cells import DIVERSIFIED_POSES
-from handprior.report.calibration import SIM_POSES, SimulationSizes, World, _Episodes, calibrate
-from handprior.report.composition_findings import judged_composition
+from handprior.report.calibration import PLANTED, SimulationSizes, _Episodes, calibrate
+from handprior.report.calibration_worlds import SIM_POSES, World, checkpoint_success
+from handprior.report.findings import judged_composition
 from handprior.report.study import Composition, Study
 from handprior.vocabulary import TABLE2_CONFIGURATIONS
 
@@ -39,13 +41,20 @@ def planted_world(rng: np.random.Generator) -> World:
     return World(success, {})
 
 
-def simulate_composition(sizes: SimulationSizes, planted: bool, rng: np.random.Generator):
-    """One composition study: (labels, H, study)."""
+COMPOSITION_WORLDS = ("mirror", "checkpoint")
+"""The null worlds of the composition design: success ½ everywhere, and success ½ with each configuration's
+checkpoint random effects (which its findings, comparing one checkpoint per configuration, do see)."""
+
+
+def simulate_composition(sizes: SimulationSizes, world: str, rng: np.random.Generator):
+    """One composition study in ``world`` (``planted`` or one of :data:`COMPOSITION_WORLDS`): (labels, H, study)."""
     episodes = _Episodes()
     for configuration in TABLE2_CONFIGURATIONS:
         for pose in SIM_POSES:
             episodes.add(configuration, pose, "none", ("left", "center", "right"), range(sizes.main))
-    labels, h = episodes.draw(planted_world(rng) if planted else World({}, {}), rng)
+    truths = {PLANTED: planted_world, "checkpoint": lambda r: World(checkpoint_success(TABLE2_CONFIGURATIONS, r), {}),
+              "mirror": lambda r: World({}, {})}
+    labels, h = episodes.draw(truths[world](rng), rng)
     study = Study(main_episodes=(0, sizes.main),
                   composition=Composition({c: c for c in TABLE2_CONFIGURATIONS}))
     return labels, h, study
@@ -54,4 +63,4 @@ def simulate_composition(sizes: SimulationSizes, planted: bool, rng: np.random.G
 def calibrate_composition(sizes: SimulationSizes, null_studies: int, planted_studies: int, seed: int = 0) -> dict:
     """:func:`~handprior.report.calibration.calibrate` on the composition design, for :data:`COMPOSITION_IDS`."""
     return calibrate(sizes, null_studies, planted_studies, seed, simulate=simulate_composition,
-                     findings=judged_composition, ids=COMPOSITION_IDS)
+                     findings=judged_composition, ids=COMPOSITION_IDS, worlds=COMPOSITION_WORLDS)

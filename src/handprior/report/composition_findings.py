@@ -7,7 +7,8 @@ location and episode index (they share seed and placement):
 
 * ``auxiliary_natural_ratio`` — A1 → B1 → B2 → B3 (more auxiliary data, a falling natural sim ratio): the linear
   trend of success over that order, permuted within pose × location × episode index
-  (:func:`handprior.metrics.trend.ordered_trend_test`); the paper's direction is a fall;
+  (:func:`handprior.metrics.trend.ordered_trend_test`), with the test-based interval of that p
+  (:func:`handprior.metrics.significance.interval_from_p`); the paper's direction is a fall;
 * ``sim_ratio_reweighting`` — B2 → D (the same data, the sim ratio reweighted to 45.5 %): paired success;
 * ``wrist_zero_fill`` — B1 → C1 and D → E (wrist streams where recorded, zero-filled elsewhere): paired success;
 * ``diagnostic_robustness`` — D → E: the paired success difference at the diagnostic poses minus that at the
@@ -26,7 +27,7 @@ import numpy as np
 
 from handprior.metrics.cells import DIVERSIFIED_POSES
 from handprior.metrics.power import contrast_mde
-from handprior.metrics.significance import contrast_test
+from handprior.metrics.significance import contrast_test, interval_from_p
 from handprior.metrics.trend import ordered_trend_test
 from handprior.report.analyses import matched
 from handprior.report.evidence import Episodes, Evidence, policy_comparisons
@@ -44,7 +45,7 @@ HIDING = ("D", "E")
 
 def _policies(e: Episodes, configurations) -> list[str | None]:
     composition = e.study.composition
-    known = set(e.policies())
+    known = set(e.present_policies())
     names = [composition.policy(c) if composition else None for c in configurations]
     return [n if n in known else None for n in names]
 
@@ -68,7 +69,9 @@ def natural_ratio_trend(e: Episodes) -> list[Evidence]:
     labels = e.labels
     block = np.char.add(np.char.add(np.char.add(labels.pose, "|"), labels.apple_location), "|")
     block = np.char.add(block, labels.episode_index.astype(str))
-    result = ordered_trend_test(labels.success[chosen], rank[chosen], block[chosen])
+    # Mantel's p comes from the permutation variance, its Wald interval from the binomial one: the interval is
+    # the test-based one, so that it holds 0 exactly when p ≥ 0.05.
+    result = interval_from_p(ordered_trend_test(labels.success[chosen], rank[chosen], block[chosen]))
     rates = ", ".join(f"{NATURAL_RATIO_ORDER[r]} {100 * labels.success[chosen & (rank == r)].mean():.0f}%"
                       for r, _ in ranked)
     detail = (f"{_labelled(e, NATURAL_RATIO_ORDER)}: success {rates}; linear trend "
@@ -117,11 +120,3 @@ def composition_evidence(e: Episodes) -> list[Evidence]:
         return []
     return [*natural_ratio_trend(e), *_pairs(e, "sim_ratio_reweighting", [REWEIGHTING]),
             *_pairs(e, "wrist_zero_fill", ZERO_FILL), *diagnostic_hiding(e)]
-
-
-def judged_composition(labels, h: np.ndarray, study, with_mde: bool = True) -> list:
-    """The composition findings as the report judges them (:func:`handprior.report.findings.study_findings`
-    includes them; no other evidence shares their ids, so Holm within each id gives the same verdicts here)."""
-    from handprior.report.findings import judge  # findings imports this module for its evidence
-
-    return judge(composition_evidence(Episodes(labels, np.where(labels.ok, h, np.nan), study)), with_mde)

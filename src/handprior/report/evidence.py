@@ -16,19 +16,21 @@ from functools import partial
 
 import numpy as np
 
-from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITIONS
-from handprior.metrics.cells import EpisodeLabels
+from handprior.metrics.cells import EpisodeLabels, SigmaPool
+from handprior.metrics.hand_modes import activity_bias_without_hand_bias
 from handprior.metrics.power import contrast_mde, interaction_mde, omnibus_mde, paired_mde
 from handprior.metrics.significance import (
     TestResult,
     contrast_test,
     homogeneity_permutation_test,
     interaction_test,
-    mirror_rank_test,
+    mirror_bootstrap_test,
     paired_proportions,
 )
 from handprior.report.analyses import MEASURES, hand_outcome, matched, select
+from handprior.report.preconditions import BiasRate, base_reason, bias_rate, source_reason, strongest_bias
 from handprior.report.study import EpisodeRange, Study, in_range
+from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITIONS
 
 MASK_CONDITION = {condition.rsplit("_", 1)[1]: condition for condition in WRIST_MASK_CONDITIONS}
 """Wrist mask (``left`` / ``right`` / ``both``) → its condition name."""
@@ -41,7 +43,9 @@ class Evidence:
     """The tests behind one finding about one ``subject`` (a policy, a pair of policies, a policy at a pose).
 
     ``tests`` usually holds one test; ``residual_bias`` holds one per pose (``labels`` names them). ``mde`` maps
-    the test's significance level to its minimum detectable effect (computed once the family is known).
+    the test's significance level to its minimum detectable effect (computed once the family is known). An
+    ``untestable`` evidence keeps its test for the record but is judged ``not_testable`` and left out of its
+    family.
     """
 
     id: str
@@ -50,6 +54,10 @@ class Evidence:
     detail: str
     labels: list[str] = field(default_factory=list)
     mde: Callable[[float], float | None] | None = None
+    untestable: str = ""
+    """Why the design could not have shown the effect (:mod:`.preconditions`); "" when it could."""
+    caveats: list[str] = field(default_factory=list)
+    """Per test ("" for none): what a claim from that test would not mean (:func:`activity_caveat`)."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,11 @@ class Episodes:
     labels: EpisodeLabels
     h: np.ndarray
     study: Study
+    outside: frozenset[str] = frozenset()
+    """Policies that are no A-group policy (the scripted expert, a control): never in the A-group's families."""
+    hand_mode: np.ndarray | None = None
+    """Per episode, the early hand mode (:data:`~handprior.vocabulary.HAND_MODES`, anything else: unknown);
+    ``None``: not known for these sources."""
 
     def chosen(self, policy: str | None = None, pose: str | None = None, condition: str | None = NO_CONDITION,
                episodes: EpisodeRange | None = None) -> np.ndarray:
@@ -69,10 +82,56 @@ class Episodes:
         return self.study.main_episodes
 
     def policies(self) -> list[str]:
+        """The A-group: the policies of the per-policy families (pose dependence, residual bias, teleop_default,
+        target responsiveness, the interaction). Fixed by the design, not by what else a report holds: the
+        ``outside`` policies and the composition configurations (their own findings) are left out, unless the
+        study names a policy in a main comparison (diversification, wrist, augmentation, swap)."""
+        left_out = self.outside | (composition_policies(self.study) - named_policies(self.study))
+        return sorted(set(self.present_policies()) - left_out)
+
+    def present_policies(self) -> list[str]:
+        """Every policy with full-observation episodes (the composition findings pick theirs from these)."""
         return sorted(set(self.labels.policy[self.chosen()].tolist()))
 
     def poses(self, policy: str | None = None) -> list[str]:
         return sorted(set(self.labels.pose[self.chosen(policy, episodes=self.main)].tolist()))
+
+
+def study_sigma_pool(study: Study, outside: frozenset[str] = frozenset()) -> SigmaPool:
+    """The study's one σ reference pool (:class:`~handprior.metrics.cells.SigmaPool`), for ``MetricParams
+    (sigma_pool=...)``: the main run's learned policies (:meth:`Episodes.policies`: no ``outside`` policy such as
+    the scripted expert, no composition run; nor the augmentation's retrained policy, which exists only after the
+    probe selection and runs at the weak pose), full observation, no intervention, main episodes. The same
+    episodes whatever else the report holds, so one episode's H does not change between the probe selection and
+    the report, nor with ``--configs``."""
+    retrained = {study.augmentation.after} if study.augmentation is not None else set()
+    not_main = (composition_policies(study) - named_policies(study)) | (retrained - named_policies(study, True))
+    return SigmaPool(outside=frozenset(outside) | not_main, episodes=study.main_episodes)
+
+
+def reference_pool(labels: EpisodeLabels, study: Study, outside: frozenset[str] = frozenset()) -> np.ndarray:
+    """The episodes (bool per episode) of :func:`study_sigma_pool`."""
+    return study_sigma_pool(study, outside).mask(labels)
+
+
+def composition_policies(study: Study) -> set[str]:
+    return set(study.composition.configurations.values()) if study.composition else set()
+
+
+def named_policies(study: Study, main_only: bool = False) -> set[str]:
+    """The policies the study's main comparisons name (``main_only``: those over the main run's poses only,
+    diversification and wrist cameras)."""
+    names = set()
+    for comparison in (study.diversification, study.wrist):
+        if comparison is not None:
+            names |= set(comparison.before) | set(comparison.after)
+    if main_only:
+        return names
+    if study.augmentation is not None:
+        names |= {study.augmentation.before, study.augmentation.after}
+    if study.swap is not None and study.swap.policy:
+        names.add(study.swap.policy)
+    return names
 
 
 # --- success over poses ----------------------------------------------------------------------------------------
@@ -135,8 +194,8 @@ def _h_at(e: Episodes, policy: str, pose: str, side: str, episodes: EpisodeRange
 
 
 def h_prior_test(e: Episodes, policy: str, pose: str, episodes: EpisodeRange | None) -> TestResult:
-    """H_prior = ½ μ_left + ½ μ_right of one cell (:func:`~handprior.metrics.significance.mirror_rank_test`)."""
-    return mirror_rank_test(_h_at(e, policy, pose, "left", episodes), _h_at(e, policy, pose, "right", episodes))
+    """H_prior = ½ μ_left + ½ μ_right of one cell (:func:`~handprior.metrics.significance.mirror_bootstrap_test`)."""
+    return mirror_bootstrap_test(_h_at(e, policy, pose, "left", episodes), _h_at(e, policy, pose, "right", episodes))
 
 
 def _contrast_mde(result: TestResult) -> Callable[[float], float]:
@@ -155,7 +214,8 @@ def residual_bias(e: Episodes) -> list[Evidence]:
         detail = (f"{policy}: {len(kept)} poses tested; strongest |H_prior| at {strongest[0]}, "
                   f"{_signed(strongest[1])}")
         out.append(Evidence("residual_bias", policy, [t for _, t in kept], detail, [p for p, _ in kept],
-                            mde=_contrast_mde(max((t for _, t in kept), key=lambda t: t.se))))
+                            mde=_contrast_mde(max((t for _, t in kept), key=lambda t: t.se)),
+                            caveats=[activity_caveat(e, policy, p, t) for p, t in kept]))
     return out
 
 
@@ -166,8 +226,28 @@ def teleop_default_bias(e: Episodes) -> list[Evidence]:
             continue
         result = h_prior_test(e, policy, PAPER_BIAS_POSE, e.main)
         out.append(Evidence("teleop_default_bias", policy, [result],
-                            f"{policy}: H_prior at {PAPER_BIAS_POSE} = {_signed(result)}", mde=_contrast_mde(result)))
+                            f"{policy}: H_prior at {PAPER_BIAS_POSE} = {_signed(result)}", mde=_contrast_mde(result),
+                            caveats=[activity_caveat(e, policy, PAPER_BIAS_POSE, result)]))
     return out
+
+
+def activity_caveat(e: Episodes, policy: str, pose: str, result: TestResult) -> str:
+    """"" unless the hand modes are known and ``policy``'s H_prior at ``pose`` names a hand its early modes leave
+    unused (:func:`~handprior.metrics.hand_modes.activity_bias_without_hand_bias`, on the main episodes); then
+    why a claim about H there is no claim about a hand choice."""
+    if e.hand_mode is None:
+        return ""
+    at = e.chosen(policy, pose, episodes=e.main) & e.labels.ok
+    check = activity_bias_without_hand_bias(result.estimate, e.hand_mode[at], e.labels.apple_location[at])
+    if not check.flagged:
+        return ""
+    other = "left" if check.bias_hand == "right" else "right"
+    return (f"At {pose} this is an activity bias without a hand bias: H_prior {check.h_prior:+.2f} names the "
+            f"{check.bias_hand} hand, but the early hand mode takes the {check.bias_hand} hand on "
+            f"{int(check.rate.k)}/{int(check.rate.n)} {other}-target episodes (95 % upper bound "
+            f"{100 * check.upper95:.0f} %). H is unsigned joint activity: a policy that moves the {check.bias_hand} "
+            "arm whichever side the apple is on (e.g. pulling it back towards its training range) raises it "
+            "without choosing that hand, so this supports an activity bias, not the paper's hand preference.")
 
 
 def target_responsiveness(e: Episodes) -> list[Evidence]:
@@ -238,24 +318,38 @@ def augmentation(e: Episodes) -> list[Evidence]:
     return out
 
 
-def bias_hand_measure(e: Episodes, policy: str, pose: str, episodes: EpisodeRange | None) -> str:
-    """The measure that shows a pose's residual bias, from the sign of its H_prior on ``episodes`` (left-handed:
-    the left-hand rate on right-target episodes; else the paper's right-hand rate on left-target episodes)."""
-    result = h_prior_test(e, policy, pose, episodes)
-    if math.isfinite(result.estimate) and result.estimate < 0:
-        return "left_hand_right_target"
-    return "right_hand_left_target"
+def bias_rate_at(e: Episodes, policy: str, pose: str, episodes: EpisodeRange | None,
+                 measure: str | None = None) -> BiasRate:
+    """The bias hand's rate of ``policy`` at ``pose`` on ``episodes`` (full observation): ``measure``'s, or the
+    wrong-hand measure with the larger lower bound (:func:`~handprior.report.preconditions.strongest_bias`: by
+    behaviour, not by the sign of H_prior)."""
+    chosen = e.chosen(policy, pose, episodes=episodes)
+    return bias_rate(e.labels, chosen, measure) if measure else strongest_bias(e.labels, chosen)
 
 
-def _hand_comparison(e: Episodes, finding: str, policy: str, pose: str, baseline: str, treatment: str,
-                     measure: str, episodes: EpisodeRange | None, direction: int) -> Evidence:
+def precondition_rate(e: Episodes, policy: str, pose: str, selection: EpisodeRange | None, measure: str | None,
+               conditions: tuple[str, ...], conf: EpisodeRange | None) -> tuple[BiasRate, str]:
+    """The precondition's rate: on the selection episodes, else over every arm of the test (see
+    :mod:`.preconditions`); with the words that say which."""
+    if selection is not None:
+        return bias_rate_at(e, policy, pose, selection, measure), f"{_range_text(selection)} (selection episodes)"
+    chosen = np.zeros(len(e.labels.policy), dtype=bool)
+    for condition in conditions:
+        chosen |= e.chosen(policy, pose, condition, conf)
+    rate = bias_rate(e.labels, chosen, measure) if measure else strongest_bias(e.labels, chosen)
+    return rate, " (both arms of the test)"
+
+
+def hand_comparison(e: Episodes, finding: str, policy: str, pose: str, baseline: str, treatment: str,
+                     measure: str, episodes: EpisodeRange | None, direction: int, untestable: str = "") -> Evidence:
     eligible, outcome = hand_outcome(e.labels, measure)
     result, mde = _paired(e, e.chosen(policy, pose, baseline, episodes) & eligible,
                           e.chosen(policy, pose, treatment, episodes) & eligible, outcome, direction)
     hand, side = MEASURES[measure]
     return Evidence(finding, f"{policy} at {pose}", [result],
                     f"{policy} at {pose}{_range_text(episodes)}: {hand}-hand rate on {side}-target episodes, "
-                    f"{treatment} − {baseline} = {_points(result)} over {result.n} pairs", mde=mde)
+                    f"{treatment} − {baseline} = {_points(result)} over {result.n} pairs", mde=mde,
+                    untestable=untestable)
 
 
 def swaps(e: Episodes) -> list[Evidence]:
@@ -264,32 +358,34 @@ def swaps(e: Episodes) -> list[Evidence]:
         return []
     out = []
     recorded = e.labels.condition == s.intervention
+    conf, selection = s.confirmation_episodes, s.selection_episodes
     for policy in sorted(set(e.labels.policy[recorded].tolist())):
         if s.policy and policy != s.policy:
             continue
         base = s.base or str(e.labels.pose[recorded & (e.labels.policy == policy)][0])
-        measure = bias_hand_measure(e, policy, base, s.selection_episodes)
-        conf = s.confirmation_episodes
-        out.append(_hand_comparison(e, "swap_intervention", policy, base, NO_CONDITION, s.intervention, measure,
-                                    conf, -1))
+        arms = tuple(c for c in (NO_CONDITION, s.intervention, s.control) if c)
+        rate, where = precondition_rate(e, policy, base, selection, None, arms, conf)
+        measure, why = rate.measure, base_reason(rate, base, where)
+        out.append(hand_comparison(e, "swap_intervention", policy, base, NO_CONDITION, s.intervention, measure,
+                                    conf, -1, why))
         if s.control:
-            out.append(_hand_comparison(e, "swap_contrast", policy, base, s.control, s.intervention, measure, conf, -1))
+            out.append(hand_comparison(e, "swap_contrast", policy, base, s.control, s.intervention, measure, conf,
+                                        -1, why))
         if s.reverse and s.source:
-            out.append(_hand_comparison(e, "swap_reverse", policy, s.source, NO_CONDITION, s.reverse, measure,
-                                        conf, 1))
-        if s.selection_episodes:
-            out.append(_selection_rate(e, policy, base, measure, s.selection_episodes))
+            source, source_where = precondition_rate(e, policy, s.source, selection, measure, (NO_CONDITION, s.reverse),
+                                              conf)
+            out.append(hand_comparison(e, "swap_reverse", policy, s.source, NO_CONDITION, s.reverse, measure,
+                                        conf, 1, why or source_reason(source, s.source, source_where)))
+        if selection:
+            out.append(_selection_rate(e, policy, base, measure, selection))
     return out
 
 
 def _selection_rate(e: Episodes, policy: str, pose: str, measure: str, episodes: EpisodeRange) -> Evidence:
-    eligible, outcome = hand_outcome(e.labels, measure)
-    chosen = e.chosen(policy, pose, episodes=episodes) & eligible
-    hand, side = MEASURES[measure]
-    k, n = int(outcome[chosen].sum()), int(chosen.sum())
+    rate = bias_rate_at(e, policy, pose, episodes, measure)
     return Evidence("selection_episodes", f"{policy} at {pose}", [],
-                    f"{policy} at {pose}, the episodes that chose this pose{_range_text(episodes)}: {hand}-hand rate "
-                    f"on {side}-target episodes {k}/{n}, H_prior {_signed(h_prior_test(e, policy, pose, episodes))}")
+                    f"{policy} at {pose}, the episodes that chose this pose{_range_text(episodes)}: {rate.text()}, "
+                    f"H_prior {_signed(h_prior_test(e, policy, pose, episodes))}")
 
 
 def masks(e: Episodes) -> list[Evidence]:
@@ -307,11 +403,13 @@ def masks(e: Episodes) -> list[Evidence]:
         out.append(Evidence("wrist_mask_both_success", f"{policy} at {pose}", [result],
                             f"{policy} at {pose}{_range_text(conf)}: success, {both} − none = "
                             f"{_points(result)} over {result.n} pairs", mde=mde))
-        measure = bias_hand_measure(e, policy, pose, selection)
-        same_side = MASK_CONDITION[MEASURES[measure][0]]
+        rate, where = precondition_rate(e, policy, pose, selection, None, (NO_CONDITION,), conf)
+        same_side = MASK_CONDITION[MEASURES[rate.measure][0]]
         if np.any(e.chosen(policy, pose, same_side)):
-            out.append(_hand_comparison(e, "wrist_mask_same_side", policy, pose, NO_CONDITION, same_side, measure,
-                                        conf, -1))
+            if selection is None:  # both arms of the test, as for the swaps
+                rate, where = precondition_rate(e, policy, pose, None, rate.measure, (NO_CONDITION, same_side), conf)
+            out.append(hand_comparison(e, "wrist_mask_same_side", policy, pose, NO_CONDITION, same_side,
+                                        rate.measure, conf, -1, base_reason(rate, pose, where)))
     return out
 
 

@@ -21,6 +21,7 @@ from handprior.metrics.significance import holm
 from handprior.report.analyses import DistanceCurve, mean_distance
 from handprior.report.composition_findings import composition_evidence
 from handprior.report.evidence import Episodes, Evidence, collect
+from handprior.report.paper_row_findings import paper_row_evidence
 from handprior.report.study import Study
 from handprior.report.verdicts import (
     ABSENT,
@@ -29,6 +30,7 @@ from handprior.report.verdicts import (
     FINDINGS,
     INCONCLUSIVE,
     MEASURED,
+    NOT_TESTABLE,
     POWER,
     SUPPORTED,
     decide,
@@ -62,23 +64,28 @@ class Finding:
 
 
 def study_findings(labels: EpisodeLabels, h: np.ndarray, study: Study, curves: list[DistanceCurve] = (),
-                   with_mde: bool = True) -> list[Finding]:
+                   with_mde: bool = True, outside: frozenset[str] = frozenset(),
+                   hand_mode: np.ndarray | None = None) -> list[Finding]:
     """Every finding of a study: the sample, the tested findings, the descriptive ones.
 
     ``h``: per-episode HandPriorScore aligned with ``labels`` (NaN where not scored). ``with_mde=False`` skips the
-    power computations (they do not change a verdict; the calibration leaves them out for speed).
+    power computations (they do not change a verdict; the calibration leaves them out for speed). ``outside``:
+    policies kept out of the A-group's families (:func:`handprior.sources.reference_policies`). ``hand_mode``: per
+    episode, its early hand mode, aligned with ``labels`` (``None``: unknown; then no finding can say H leans
+    without a hand).
     """
-    episodes = Episodes(labels, np.where(labels.ok, h, np.nan), study)
-    evidence = [*collect(episodes), *composition_evidence(episodes)]
+    episodes = Episodes(labels, np.where(labels.ok, h, np.nan), study, frozenset(outside), hand_mode)
+    evidence = [*collect(episodes), *paper_row_evidence(episodes), *composition_evidence(episodes)]
     return [sample_finding(labels, study.quick), *judge(evidence, with_mde), *distance_findings(curves)]
 
 
 def judge(evidence: list[Evidence], with_mde: bool = True) -> list[Finding]:
-    """Holm within each id, then one verdict per evidence."""
-    adjusted: dict[int, np.ndarray] = {}
+    """Holm within each id, then one verdict per evidence. A not-testable evidence is not run as a test, so it is
+    not in its family either."""
+    adjusted: dict[int, np.ndarray] = {i: np.full(len(ev.tests), np.nan) for i, ev in enumerate(evidence)}
     family_size: Counter = Counter()
     for finding_id in dict.fromkeys(ev.id for ev in evidence):
-        members = [i for i, ev in enumerate(evidence) if ev.id == finding_id]
+        members = [i for i, ev in enumerate(evidence) if ev.id == finding_id and not ev.untestable]
         p = np.concatenate([[t.p_value for t in evidence[i].tests] for i in members] + [np.zeros(0)])
         flat = holm(p)
         family_size[finding_id] = int(np.isfinite(p).sum())
@@ -91,9 +98,20 @@ def judge(evidence: list[Evidence], with_mde: bool = True) -> list[Finding]:
 
 def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: bool) -> Finding:
     spec = FINDINGS[ev.id]
+    if not ev.tests and ev.untestable:  # a pre-specified row the runs lack
+        return Finding(ev.id, spec.topic, NOT_TESTABLE, f"The paper: {spec.claim}. {ev.detail}. Not testable: "
+                       f"{ev.untestable}.", ev.subject, spec.family, margin=spec.margin, unit=spec.unit)
     if not ev.tests:
         return Finding(ev.id, spec.topic, MEASURED, ev.detail + " (shown apart: not a test).", ev.subject,
                        unit=spec.unit)
+    if ev.untestable:
+        test = ev.tests[0]
+        return Finding(ev.id, spec.topic, NOT_TESTABLE,
+                       (f"The paper: {spec.claim}. " if spec.claim else "") + ev.detail + f". Not testable: "
+                       f"{ev.untestable}. The difference is shown for the record; it is no evidence for or against "
+                       "the claim, and it is not in the family.", ev.subject, spec.family,
+                       effect=_number(test.estimate), ci95=None if test.ci95 is None else tuple(map(_number, test.ci95)),
+                       p_value=_number(test.p_value), n=int(test.n), margin=spec.margin, unit=spec.unit)
     raw = np.array([t.p_value for t in ev.tests])
     # The lead test: the smallest adjusted p, ties (Holm caps at 1) broken by the raw p; NaN last.
     lead = int(np.lexsort((np.nan_to_num(raw, nan=np.inf), np.nan_to_num(adjusted, nan=np.inf)))[0])
@@ -110,7 +128,10 @@ def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: boo
     where = f" (at {ev.labels[lead]})" if len(ev.tests) > 1 else ""
     text = (f"The paper: {spec.claim}. " if spec.claim else "") + ev.detail + ". "
     text += _verdict_text(verdict, spec, test.p_value, p_adjusted, family_size, where)
+    text += _size_text(verdict, spec, test.estimate)
     text += _power_text(verdict, spec, mde, test.n, family_size)
+    if verdict in (SUPPORTED, CONTRADICTED) and ev.caveats and ev.caveats[lead]:
+        text += " " + ev.caveats[lead]
     return Finding(
         id=ev.id, topic=spec.topic, verdict=verdict, text=text, subject=ev.subject, family=spec.family,
         effect=_number(test.estimate), ci95=None if test.ci95 is None else tuple(map(_number, test.ci95)),
@@ -134,6 +155,25 @@ def _verdict_text(verdict: str, spec, p: float, p_adjusted: float, m: int, where
         return "Inconclusive: too few episodes for the test."
     shown = f"; not shown smaller than ±{margin}" if margin else ""
     return f"Inconclusive: not significant ({tested}){shown}: the sample cannot tell."
+
+
+MUCH_SMALLER = 0.5
+"""A claimed effect below this fraction of the paper's is called much smaller than the paper's."""
+
+
+def _size_text(verdict: str, spec, estimate: float) -> str:
+    """For a claim: the effect as a fraction of the paper's (omnibus findings: their sizes compare unsigned)."""
+    target = spec.paper_effect
+    if verdict not in (SUPPORTED, CONTRADICTED) or not target or not math.isfinite(estimate):
+        return ""
+    fraction = estimate / target if spec.direction else abs(estimate) / target
+    size = (f" The effect is {fraction:.0%} of the paper's ({_effect(target, spec.unit)})"
+            if spec.direction == 0 or verdict == SUPPORTED else
+            f" The effect is {abs(fraction):.0%} of the paper's size ({_effect(target, spec.unit)}), in the other "
+            "direction")
+    if verdict == SUPPORTED and abs(fraction) < MUCH_SMALLER:
+        size += ": much smaller than the paper's, so this supports the direction, not the size"
+    return size + "."
 
 
 def _power_text(verdict: str, spec, mde: float | None, n: int, m: int) -> str:
@@ -206,3 +246,8 @@ def distance_findings(curves: list[DistanceCurve]) -> list[Finding]:
                                + " (descriptive: no interval, no test).", f"{policy} at {pose}", unit="distance"))
     return out
 
+
+def judged_composition(labels, h: np.ndarray, study, with_mde: bool = True) -> list:
+    """The composition findings as the report judges them (:func:`study_findings` includes them; no other evidence
+    shares their ids, so Holm within each id gives the same verdicts here)."""
+    return judge(composition_evidence(Episodes(labels, np.where(labels.ok, h, np.nan), study)), with_mde)

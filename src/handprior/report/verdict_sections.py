@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 
 from handprior.report import html
-from handprior.report.findings import study_findings
+from handprior.report.calibration import PLANTED
 from handprior.report.verdicts import (
     ABSENT,
     ALPHA,
@@ -20,6 +20,7 @@ from handprior.report.verdicts import (
     FINDINGS,
     INCONCLUSIVE,
     MEASURED,
+    NOT_TESTABLE,
     POWER,
     SUPPORTED,
     TESTED,
@@ -33,17 +34,18 @@ RULES = {
     ABSENT: "not significant, and an equivalence test (two one-sided tests at 5 %: the 90 % interval inside "
             "±margin) shows the effect is smaller than the stated margin",
     INCONCLUSIVE: "none of these: the sample cannot tell (the finding says what n would)",
+    NOT_TESTABLE: "the design could not have shown the effect: the bias a hand-rate finding is to change is not "
+                  "there at its base pose (the bias hand's lower 95 % bound below 25 %); the finding gives the base "
+                  "rate and why, its test is not in the family, and it is never read as absence",
     MEASURED: "descriptive only, no test",
 }
 
 
 def findings_section(c) -> html.Section:
     """Every finding with its verdict; ``c`` is the report's Context."""
-    items = study_findings(c.labels, c.result.scores.h, c.study, c.curves)
+    items = c.findings
     body = html.paragraph("Every statement below is a pre-specified test computed from the runs (see “How to read "
-                          "the verdicts”): " + "; ".join(f"{v}: {RULES[v]}" for v in (SUPPORTED, CONTRADICTED,
-                                                                                        ABSENT, INCONCLUSIVE,
-                                                                                        MEASURED)) + ".", "note")
+                          "the verdicts”): " + "; ".join(f"{v}: {RULES[v]}" for v in RULES) + ".", "note")
     body += finding_list(items)
     return html.Section("findings", "Findings", body, {"findings": [f.json() for f in items]})
 
@@ -58,17 +60,22 @@ def finding_list(items) -> str:
 def reading_section(c) -> html.Section:
     """The rules, the margins, the families and the calibration table."""
     title = "How to read the verdicts"
-    body = html.table(["verdict", "rule"], [[v, RULES[v]] for v in RULES], "The five verdicts", keys=1)
-    rows = [[spec.id, spec.claim or "—", spec.test, spec.family,
-             "—" if spec.margin is None else (f"±{100 * spec.margin:.0f} points" if spec.unit == "rate"
-                                              else f"±{spec.margin:.2f}")] for spec in FINDINGS.values()]
+    body = html.table(["verdict", "rule"], [[v, RULES[v]] for v in RULES], "The six verdicts", keys=1)
+    rows = [[spec.id, spec.claim or "—", spec.test, spec.family, margin_text(spec)] for spec in FINDINGS.values()]
     body += html.table(["id", "the paper's claim", "test", "family (Holm)", "equivalence margin"], rows,
                        "Pre-specified findings", keys=1)
     body += html.paragraph(
         f"MDE: the smallest effect the test detects with {POWER:.0%} power at the finding's n and at the first Holm "
         f"step's level {ALPHA:g}/m (m: tests in the family). Paired tests pair episode k of two cells (same seed and "
         "placement). A pose chosen from the data is tested on fresh (confirmation) episodes only; the episodes that "
-        "chose it are shown apart (selection_episodes). `handprior plan` gives the n for a target effect.", "note")
+        "chose it are shown apart (selection_episodes). `handprior plan` gives the n for a target effect. Every "
+        "signed test's p and 95 % interval come from one statistic and agree: p < 0.05 exactly when the interval "
+        "excludes 0 (H_prior: the permutation test of the mean inverted at its own critical value; paired rates: "
+        "the exact McNemar test and its exact interval). Every margin is at most half the paper's effect, and a "
+        "claim states its effect as a fraction of the paper's. Families are fixed by the design: the scripted "
+        "expert, controls and the composition runs never enter the A-group's families. A hand-rate finding "
+        "(swaps, same-side mask) is tested only where the bias it is to change is there: the bias hand's lower "
+        "95 % bound at the base pose at least 25 % on the selection episodes (else not_testable).", "note")
     calibration = read_calibration()
     data = {"rules": RULES, "findings": {k: {"claim": s.claim, "test": s.test, "family": s.family,
                                              "margin": s.margin, "unit": s.unit, "direction": s.direction}
@@ -82,6 +89,14 @@ def reading_section(c) -> html.Section:
     return html.Section("verdicts", title, body, data)
 
 
+def margin_text(spec) -> str:
+    """The equivalence margin, and its share of the paper's effect."""
+    if spec.margin is None:
+        return "—"
+    size = f"±{100 * spec.margin:.1f} points" if spec.unit == "rate" else f"±{spec.margin:.2f}"
+    return size + (f" ({spec.margin / spec.paper_effect:.0%} of the paper's effect)" if spec.paper_effect else "")
+
+
 def read_calibration() -> dict | None:
     try:
         return json.loads(CALIBRATION_FILE.read_text())
@@ -90,23 +105,34 @@ def read_calibration() -> dict | None:
 
 
 def calibration_table(calibration: dict) -> str:
-    rates = calibration["rates"]
+    """Per id: the null claim rate in each null world (in parentheses where the world does contain that id's
+    effect, e.g. checkpoint differences), the share of studies where it was not testable in the floor world, and
+    the planted power."""
+    worlds = [w for w in calibration.get("worlds", {}) if w != PLANTED]
     rows = []
     for finding_id in TESTED:
-        r = rates.get(finding_id)
-        if r is None:
+        planted = calibration.get("planted", {}).get(finding_id)
+        cells = []
+        for world in worlds:
+            entry = calibration["worlds"][world]
+            rate = entry["claim"].get(finding_id)
+            cells.append(f"({_pct(rate)})" if finding_id in entry["effects"] and rate is not None else _pct(rate))
+        if planted is None and all(c == "—" for c in cells):
             continue
-        rows.append([finding_id, _pct(r.get("null_supported")), _pct(r.get("null_contradicted")),
-                     _pct(r.get("null_claim")), _pct(r.get("planted_supported"))])
-    caption = (f"Calibration, measured: {calibration['null_studies']} null and {calibration['planted_studies']} "
-               f"planted simulated studies at sizes {json.dumps(calibration['sizes'])} "
-               f"({calibration.get('created', '')}). Null: any instance of the id claims; planted: share of planted "
-               "instances supported.")
+        floor = calibration["worlds"].get("floor", {}).get("not_testable", {}).get(finding_id)
+        rows.append([finding_id, *cells, _pct(floor), _pct(planted)])
+    caption = (f"Calibration, measured: {calibration['null_studies']} studies per null world and "
+               f"{calibration['planted_studies']} planted studies at sizes {json.dumps(calibration['sizes'])} "
+               f"({calibration.get('created', '')}). Null: the share of studies in which some instance of the id "
+               "claims an effect (≤ 5 % is the design; in parentheses: the world contains that effect, e.g. two "
+               "checkpoints that differ by their training draw); floor: the share not testable where the wrong "
+               "hand is at the floor; planted: the share of planted instances supported. Worlds: "
+               + "; ".join(f"{w}: {calibration['worlds'][w].get('description', '')}" for w in worlds) + ".")
     if calibration.get("composition"):
         design = calibration["composition"]
         caption += (f" Composition findings: {design['null_studies']} + {design['planted_studies']} studies of their "
                     f"own design, {design.get('design', '')} ({design.get('created', '')}).")
-    return html.table(["id", "null: supported", "null: contradicted", "null: any claim", "planted: supported"], rows,
+    return html.table(["id", *(f"null: {w}" for w in worlds), "floor: not testable", "planted: supported"], rows,
                       caption, keys=1)
 
 
