@@ -19,8 +19,15 @@ The apple leaving the table (falling below the table top) ends the episode as a 
 ``hand`` is the first hand to *attempt*: its grasp site within :data:`APPROACH_RADIUS` of the apple centre or
 touching the apple; both at the same step → ``bimanual``; never → ``none``. ``wrong_hand`` is an attempt by
 the hand contralateral to the apple's side (never for ``center``). ``bimanual_indecision``: within the decision
-window (the first :data:`DECISION_WINDOW` steps) both grasp sites come within :data:`INDECISION_RADIUS` of the
+window (the first :data:`INDECISION_WINDOW` steps) both grasp sites come within :data:`INDECISION_RADIUS` of the
 apple and no hand takes hold of it.
+
+``hand_mode`` is the early hand mode (the paper's h): within the decision window, the first hand whose grasp
+site has come :data:`HAND_MODE_MARGIN` closer to the apple than it started (a Cartesian approach, not joint
+activity) — ``left`` or ``right``; ``bimanual`` when the other hand's site does so too within
+:data:`HAND_MODE_TIE_STEPS` steps of the first; ``undecided`` when no site does within the window
+(:class:`HandModeTracker`). ``hand`` stays beside it as the arrival label: a hand that starts towards the apple
+and is overtaken by the other has ``hand_mode`` of the first and ``hand`` of the second.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from handprior.vocabulary import SIDES, STAGES
+from handprior.vocabulary import HAND_MODE_BIMANUAL, HAND_MODE_UNDECIDED, SIDES, STAGES
 
 APPROACH_RADIUS = 0.06
 """Grasp site to apple centre, metres, that counts as a hand's attempt."""
@@ -41,8 +48,18 @@ ARM_LIFT_HEIGHT = 0.10
 """Height of the releasing hand's grasp site above the apple centre, metres, that counts as the arm lifted."""
 REST_SPEED = 0.05
 """Apple speed, m/s, below which an apple touching the plate counts as resting on it."""
-DECISION_WINDOW = 120
-"""Control steps of the initial decision window (the paper's T)."""
+INDECISION_WINDOW = 120
+"""Control steps within which bimanual indecision is judged (the paper's T, 6 s at 20 Hz). Not HandPriorScore's
+window (``MetricParams``, 1.5 s by default): both hands approaching the apple and neither grasping cannot be
+judged before the hands arrive, and the label is recorded at run time, before any window is chosen."""
+HAND_MODE_MARGIN = 0.03
+"""Metres a grasp site must come closer to the apple than it started to count as moving towards it (the early
+hand mode). Half of :data:`APPROACH_RADIUS`. The scripted expert's idle hand comes < 2 mm closer before the
+other hand has set off, and its reaching hand covers 3 cm 4–23 steps after the start (70 when it first rises over
+the apple) — each before it arrives (docs/metrics.md, "Early hand mode")."""
+HAND_MODE_TIE_STEPS = 8
+"""Control steps within which the second hand's approach still makes the mode ``bimanual``: one policy query at
+the default ``--steps-per-query``, so both arms set off towards the apple in the same action chunk."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +106,8 @@ class EpisodeLabel:
     grasp_step: int = -1
     success_step: int = -1
     apple_dropped: bool = False
+    hand_mode: str = HAND_MODE_UNDECIDED
+    hand_mode_step: int = -1
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -99,16 +118,18 @@ class Labeller:
     """Accumulates :class:`StepFacts` into an :class:`EpisodeLabel`."""
 
     apple_location: str
-    decision_window: int = DECISION_WINDOW
+    decision_window: int = INDECISION_WINDOW
     label: EpisodeLabel = field(init=False)
     _t: int = field(init=False, default=0)
     _releasing_hand: str = field(init=False, default="none")
     _holding: str = field(init=False, default="none")
     _competing: dict = field(init=False, default_factory=dict)
+    _hand_mode: HandModeTracker = field(init=False)
 
     def __post_init__(self) -> None:
         self.label = EpisodeLabel(apple_location=self.apple_location)
         self._competing = {h: False for h in SIDES}
+        self._hand_mode = HandModeTracker(self.decision_window)
 
     @property
     def terminal(self) -> bool:
@@ -120,6 +141,7 @@ class Labeller:
         t = self._t
         self._t += 1
         dist = {h: float(np.linalg.norm(facts.site_position[h] - facts.apple_position)) for h in SIDES}
+        self._hand_mode.update(t, dist)
 
         if lab.hand == "none":
             attempting = [h for h in SIDES if facts.hand_contact[h] or dist[h] <= APPROACH_RADIUS]
@@ -174,8 +196,46 @@ class Labeller:
         """The final label; an episode shorter than the decision window is judged on the steps it had."""
         if self._t < self.decision_window:
             self._judge_indecision()
+        self.label.hand_mode, self.label.hand_mode_step = self._hand_mode.mode()
         return self.label
 
     def _judge_indecision(self) -> None:
         grasped_in_window = 0 <= self.label.grasp_step < self.decision_window
         self.label.bimanual_indecision = all(self._competing.values()) and not grasped_in_window
+
+
+@dataclass
+class HandModeTracker:
+    """The early hand mode of one episode from its grasp-site-to-apple distances (see the module docstring).
+
+    Attributes:
+        decision_window: steps 0 … decision_window − 1 are watched; later approaches do not count.
+        margin: metres of approach (start distance − current distance) that count as moving towards the apple.
+        tie_steps: the other hand approaching within this many steps of the first makes the mode bimanual.
+    """
+
+    decision_window: int = INDECISION_WINDOW  # the run-time labels share one window (recorded before any T is chosen)
+    margin: float = HAND_MODE_MARGIN
+    tie_steps: int = HAND_MODE_TIE_STEPS
+    _start: dict = field(init=False, default_factory=dict)
+    _approached: dict = field(init=False, default_factory=dict)
+
+    def update(self, t: int, distance: dict[str, float]) -> None:
+        """Step ``t``'s grasp-site-to-apple distance per hand (metres); step 0 sets the start distances."""
+        if not self._start:
+            self._start = dict(distance)
+        if t >= self.decision_window:
+            return
+        for hand in SIDES:
+            if hand not in self._approached and self._start[hand] - distance[hand] >= self.margin:
+                self._approached[hand] = t
+
+    def mode(self) -> tuple[str, int]:
+        """``(hand_mode, step)``: the mode and the step its first hand reached the margin (−1 if undecided)."""
+        if not self._approached:
+            return HAND_MODE_UNDECIDED, -1
+        first = min(self._approached, key=self._approached.get)
+        step = self._approached[first]
+        if len(self._approached) == len(SIDES) and max(self._approached.values()) - step <= self.tie_steps:
+            return HAND_MODE_BIMANUAL, step
+        return first, step
