@@ -13,8 +13,17 @@ layout gets that server's own complaint):
                     decoded as OpenCV's imdecode(IMREAD_COLOR) does, to BGR channel order
     n16             N1.6 nested layout: the handler is called with **data ({"observation", "options"}), reply
                     [action, info]; a reset endpoint; without a modality config get_modality_config answers {}
+    n16-sim         N1.6 started with --use-sim-policy-wrapper (Gr00tSimPolicyWrapper): as n16, but the observation
+                    has flat keys ("video.<cam>" (B, T, H, W, 3), "state.<group>", the language key: B strings), the
+                    action "action.<group>"; a nested request gets its complaint "Video key 'video.<cam>' must be
+                    in observation"
     n16-mnp         n16 with the later N1.6 serializer (msgpack_numpy): arrays as {b"nd", b"type", b"shape",
                     b"data"} both ways, the modality config marked "__ModalityConfig__"
+    n15-torch       the N1.5 release (June 2025): TorchSerializer both ways — requests read with torch.load
+                    (weights_only=False, as that release does), replies torch.save'd with numpy 1's pickle names
+                    (numpy.core.multiarray, as its numpy 1.26 writes them), the modality config as pickled
+                    ModalityConfig objects, and the bytes b"ERROR" for every exception
+    torch_pickle    n15-torch whose get_action reply holds an object whose unpickling would create ``--marker``
     silent          receives requests and never answers
     die_after=N     like ok, but exits right after answering its N-th get_action
     malformed=KIND  get_action replies are broken: missing | columns | dtype | rows | notarray | garbage | error
@@ -30,8 +39,8 @@ received so far, so a test can count the client's requests.
 
 The action of group g is ``state_g + OFFSETS[g] + STEP * t`` for chunk row t, so a test can check that the
 client split the state and joined the groups in the right places. The server answers ``error`` replies, as
-GR00T's does, when a request lacks a camera of ``--video`` or carries one it does not know, or when a state
-group has the wrong shape or dtype. It exits by itself after ``--lifetime`` seconds.
+GR00T's does, when a request lacks a camera of ``--video`` or carries one it does not know, when a frame is not
+of ``--resolution``, or when a state group has the wrong shape or dtype. It exits by itself after ``--lifetime`` seconds.
 """
 
 from __future__ import annotations
@@ -55,6 +64,9 @@ HORIZON = 16
 TASK: str | None = None
 """The instruction every request must carry (``--task``); ``None``: any non-empty one (the env sends its own)."""
 LANGUAGE_KEY = "annotation.human.task_description"
+RESOLUTION: tuple[int, int] | None = None
+"""(height, width) every frame must have (``--resolution``), refused as GR00T N1.5's VideoCrop refuses a frame
+whose size is not the fine-tuning data's; ``None``: any size."""
 
 
 class _CreatesMarker:
@@ -78,6 +90,62 @@ def pickled_npy_reply(marker: str) -> bytes:
     np.save(buffer, np.array([_CreatesMarker(marker)], dtype=object), allow_pickle=True)
     payload = {"__ndarray_class__": True, "as_npy": buffer.getvalue()}
     return msgpack.packb({f"action.{group}": payload for group in GROUPS})
+
+
+class ModalityConfig:
+    """Stands for gr00t.data.dataset.ModalityConfig, which the N1.5 release's server pickles into its reply."""
+
+    def __init__(self, delta_indices: list[int], modality_keys: list[str]) -> None:
+        self.delta_indices, self.modality_keys = delta_indices, modality_keys
+
+
+def torch_bytes(obj) -> bytes:
+    """``torch.save(obj)`` as a server with numpy 1 writes it: its arrays' reconstruct function is named
+    ``numpy.core.multiarray._reconstruct`` (numpy 2 writes ``numpy._core``)."""
+    import zipfile
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(buffer.getvalue())) as archive, zipfile.ZipFile(out, "w") as rewritten:
+        for info in archive.infolist():
+            data = archive.read(info.filename)
+            if info.filename.endswith("data.pkl"):
+                data = data.replace(b"numpy._core.multiarray", b"numpy.core.multiarray")
+            rewritten.writestr(info.filename, data)
+    return out.getvalue()
+
+
+def serve_torch(socket, args, cameras: list[str], deadline: float) -> None:
+    """The N1.5 release's server loop: torch.load every request, torch.save every reply, b"ERROR" on failure."""
+    import torch
+
+    mode = args.mode
+    while time.monotonic() < deadline:
+        if not socket.poll(50):
+            continue
+        message = socket.recv()
+        try:
+            request = torch.load(io.BytesIO(message), weights_only=False)
+            endpoint = request.get("endpoint", "get_action")
+            if endpoint == "ping":
+                result = {"status": "ok", "message": "Server is running"}
+            elif endpoint == "get_modality_config":
+                configs = modality_config(False, cameras)
+                result = {name: ModalityConfig(**json.loads(c["as_json"])) for name, c in configs.items()}
+            elif endpoint == "get_action" and mode == "torch_pickle":
+                result = {f"action.{group}": _CreatesMarker(args.marker) for group in GROUPS}
+            elif endpoint == "get_action":
+                result = flat_action(request["data"], cameras)
+            else:
+                raise ValueError(f"Unknown endpoint: {endpoint}")
+            reply = torch_bytes(result)
+        except Exception as exc:  # the release prints the traceback and answers only this
+            print(f"Error in server: {exc}", file=sys.stderr)
+            reply = b"ERROR"
+        socket.send(reply)
 
 
 def _encode(obj):
@@ -140,6 +208,8 @@ def _check_observation(video: dict, state: dict, language, cameras: list[str], n
     for name, image in video.items():
         if image.dtype != np.uint8 or image.ndim != len(lead) + 3 or image.shape[: len(lead)] != lead:
             raise ValueError(f"camera {name}: bad image {image.dtype} {image.shape}")
+        if RESOLUTION is not None and image.shape[-3:-1] != RESOLUTION:
+            raise ValueError(f"Video video.{name} has invalid shape {tuple(image.shape[-3:-1])}, expected {RESOLUTION}")
         mean = image.reshape(-1, 3).mean(axis=0)
         if expect_rgb is not None and np.abs(mean - expect_rgb).max() > 6:
             raise ValueError(f"camera {name}: mean colour {mean.round(1).tolist()} is not {list(expect_rgb)}")
@@ -195,6 +265,24 @@ def nested_action(data: dict, cameras: list[str], expect_rgb=None) -> list:
     return get_action(**data)  # as N1.6's server calls its handler: a foreign key is Python's TypeError
 
 
+def sim_action(data: dict, cameras: list[str], expect_rgb=None) -> list:
+    """N1.6's Gr00tSimPolicyWrapper: flat keys checked as it asserts them, then the nested policy's action."""
+
+    def get_action(observation: dict, options: dict | None = None) -> list:
+        for name in cameras:
+            if f"video.{name}" not in observation:
+                raise AssertionError(f"Video key 'video.{name}' must be in observation")
+        video = {name: observation[f"video.{name}"] for name in cameras}
+        state = {group: observation[f"state.{group}"] for group in GROUPS}
+        tasks = observation[LANGUAGE_KEY]
+        if not isinstance(tasks, list):
+            raise AssertionError(f"Language key '{LANGUAGE_KEY}' must be a tuple or list. Got {type(tasks)}")
+        _check_observation(video, state, [[t] for t in tasks], cameras, True, expect_rgb)
+        return [{f"action.{group}": chunk for group, chunk in _actions(state).items()}, {}]
+
+    return get_action(**data)
+
+
 def malformed_reply(kind: str, data: dict, cameras: list[str]) -> bytes:
     good = flat_action(data, cameras)
     if kind == "missing":
@@ -218,11 +306,14 @@ def malformed_reply(kind: str, data: dict, cameras: list[str]) -> bytes:
 
 def serve(args: argparse.Namespace) -> None:
     mode, _, argument = args.mode.partition("=")
-    nested = mode in ("n16", "n16-mnp")
+    nested = mode in ("n16", "n16-mnp", "n16-sim")
     mnp = mode == "n16-mnp"
     encode, decode = (_encode_mnp, _decode_mnp) if mnp else (_encode, _decode)
     cameras = args.video.split(",")
     expect_rgb = tuple(float(v) for v in args.expect_rgb.split(",")) if args.expect_rgb else None
+    torch_wire = mode in ("n15-torch", "torch_pickle")
+    if torch_wire:
+        import torch  # noqa: F401  (before READY: importing torch takes seconds, longer than a client waits)
     context = zmq.Context()
     socket = context.socket(zmq.REP)
     socket.setsockopt(zmq.LINGER, 0)
@@ -236,7 +327,9 @@ def serve(args: argparse.Namespace) -> None:
     answered_actions = 0
     received_actions = 0
     deadline = time.monotonic() + args.lifetime
-    while time.monotonic() < deadline:
+    if torch_wire:
+        serve_torch(socket, args, cameras, deadline)
+    while not torch_wire and time.monotonic() < deadline:
         if not socket.poll(50):
             continue
         request = msgpack.unpackb(socket.recv(), object_hook=decode)
@@ -268,12 +361,13 @@ def serve(args: argparse.Namespace) -> None:
                 elif mode == "pickle_npy":
                     reply = pickled_npy_reply(args.marker)
                 else:
-                    action = {"n16": nested_action, "n16-mnp": nested_action, "n15-obs": observations_action}.get(
+                    action = {"n16": nested_action, "n16-mnp": nested_action, "n16-sim": sim_action,
+                              "n15-obs": observations_action}.get(
                         mode, flat_action)
                     reply = msgpack.packb(action(request["data"], cameras, expect_rgb), default=encode)
             else:
                 raise ValueError(f"Unknown endpoint: {endpoint}")
-        except (KeyError, ValueError, TypeError) as exc:
+        except (AssertionError, KeyError, ValueError, TypeError) as exc:
             reply = msgpack.packb({"error": str(exc)})  # as GR00T's servers report every exception
         socket.send(reply)
         if endpoint == "get_action":
@@ -294,7 +388,7 @@ def get_action_count(address: str) -> int:
 
 
 def main() -> None:
-    global TASK
+    global TASK, RESOLUTION
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--port", type=int, default=0, help="port on 127.0.0.1; 0 picks a free one")
     parser.add_argument("--mode", default="ok")
@@ -303,11 +397,13 @@ def main() -> None:
     parser.add_argument("--expect-rgb", default="", help="R,G,B: every frame's mean colour must be within 6 of it")
     parser.add_argument("--marker", default="", help="file the pickle modes' payload creates when unpickled")
     parser.add_argument("--task", default=None, help="the language instruction requests must carry (default: any)")
+    parser.add_argument("--resolution", default="", help="HxW every frame must have (default: any)")
     parser.add_argument("--lifetime", type=float, default=30.0, help="seconds before the server exits by itself")
     args = parser.parse_args()
-    if args.mode.startswith("pickle") and not args.marker:
+    if (args.mode.startswith("pickle") or args.mode == "torch_pickle") and not args.marker:
         sys.exit("the pickle modes need --marker")
     TASK = args.task
+    RESOLUTION = tuple(int(side) for side in args.resolution.split("x")) if args.resolution else None
     serve(args)
 
 

@@ -368,23 +368,26 @@ def test_episode_truncates_with_a_label():
     env.close()
 
 
-def test_camera_images_equal_mujoco_renderers():
+@pytest.mark.parametrize("height, width", [(64, 64), (48, 80)])
+def test_camera_images_equal_mujoco_renderers(height, width):
     """The env's renderer (:mod:`handprior.sim.camera_render`) makes mujoco.Renderer's calls with less Python work
     and leaves out the geoms outside each camera's frustum; its images must be the same, pixel for pixel, for every
-    camera along a moving episode, while the wrist cameras do leave geoms out."""
+    camera along a moving episode, while the wrist cameras do leave geoms out — non-square frames too (a GR00T
+    model may need the height × width of its fine-tuning data), whose frustum is wider than high."""
     from handprior.sim.camera_render import CameraRenderer
 
-    env = PickAppleEnv(image_size=(64, 64), render_every=1, apple_jitter=0.015)
-    reference = mujoco.Renderer(env.model, 64, 64)
+    env = PickAppleEnv(image_size=(height, width), render_every=1, apple_jitter=0.015)
+    reference = mujoco.Renderer(env.model, height, width)
     for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX):
         reference.scene.flags[flag] = 0
-    culling = CameraRenderer(env.model, 64, 64)
+    culling = CameraRenderer(env.model, height, width)
     culled = {camera: 0 for camera in CAMERAS}
     try:
         obs, _ = env.reset(seed=3, options={"apple_location": "right"})
         rng = np.random.default_rng(0)
         for step in range(12):
             for camera in CAMERAS:
+                assert obs["pixels"][camera].shape == (height, width, 3)
                 reference.update_scene(env.data, camera=camera)
                 np.testing.assert_array_equal(obs["pixels"][camera], reference.render(), err_msg=f"{camera} @ {step}")
                 culled[camera] = max(culled[camera], len(culling.outside_frustum(env.data, camera)))
@@ -424,3 +427,43 @@ def test_an_episode_renders_only_the_cameras_its_policy_reads() -> None:
     assert rendered_cameras(type("H", (), {"cameras": ("cam_high",)})(), CAMERAS, recording=False) == ("cam_high",)
     with pytest.raises(ValueError, match="renders only"):
         PickAppleEnv(cameras=("cam_high",), image_size=(32, 32)).reset(options={"cameras": ["cam_left_wrist"]})
+
+
+# -- gymnasium's checks ----------------------------------------------------------------------------------------
+
+ADVISORIES = ("symmetric and normalized space", "minimum value is -infinity", "maximum value is infinity")
+"""check_env's recommendations the env does not follow, by design: its action is 28 absolute joint targets within
+the joint limits (not [-1, 1]); ``agent_pos`` (q passes the soft joint limits) and ``environment_state`` (the apple's
+world position) have no finite bound."""
+
+
+def test_gymnasiums_env_checker_passes():
+    """``gymnasium.utils.env_checker.check_env``: spaces, reset/step signatures and seeding, determinism of reset
+    and step, render; every warning it gives must be one of the advisories above."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(ENV_ID, image_size=(24, 40)).unwrapped  # with its spec: the checker also tries render modes
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check_env(env)
+    finally:
+        env.close()
+    unexpected = [str(w.message) for w in caught if not any(a in str(w.message) for a in ADVISORIES)]
+    assert unexpected == []
+
+
+def test_the_registered_env_keeps_gymnasiums_passive_checker_off_because_steps_may_not_render():
+    """The passive checker asserts every observation has the space's keys, but a step that does not render
+    (``render_every`` k > 1, or ``options["cameras"]``) carries no images: with the checker on, the documented
+    ``render_every=8`` would fail at its first step."""
+    assert gym.spec(ENV_ID).disable_env_checker is True
+    checked = gym.make(ENV_ID, image_size=(24, 40), render_every=8, disable_env_checker=False)
+    try:
+        checked.reset(seed=0)
+        with pytest.raises(AssertionError, match="observation keys is not same as the observation space keys"):
+            checked.step(DEFAULT_POSE)
+    finally:
+        checked.close()

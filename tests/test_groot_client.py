@@ -43,16 +43,17 @@ class Server:
 
 
 @contextlib.contextmanager
-def groot_server(*args: str, port: int = 0) -> Iterator[Server]:
-    """Run tests/groot_server.py until the block ends (it also exits by itself after its lifetime)."""
+def groot_server(*args: str, port: int = 0, startup_s: float = 10.0) -> Iterator[Server]:
+    """Run tests/groot_server.py until the block ends (it also exits by itself after its lifetime); ``startup_s``:
+    how long it may take to listen (a torch server imports torch first, seconds on a busy machine)."""
     process = subprocess.Popen(
         [sys.executable, str(SERVER_SCRIPT), "--port", str(port), *args], stdout=subprocess.PIPE, text=True
     )
     try:
         with selectors.DefaultSelector() as selector:
             selector.register(process.stdout, selectors.EVENT_READ)
-            if not selector.select(timeout=10):
-                raise RuntimeError(f"groot_server {args} did not start within 10 s")
+            if not selector.select(timeout=startup_s):
+                raise RuntimeError(f"groot_server {args} did not start within {startup_s:g} s")
         line = process.stdout.readline()
         if not line.startswith("READY "):
             raise RuntimeError(f"groot_server {args} failed to start: {line!r}")
@@ -280,14 +281,14 @@ def test_errors_share_the_policy_error_base():
 
 # --- every server variant, the layout detected --------------------------------------------------------------
 
-VARIANTS = {"ok": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6", "n16-mnp": "n1.6"}
+VARIANTS = {"ok": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6", "n16-sim": "n1.6-sim", "n16-mnp": "n1.6"}
 """tests/groot_server.py mode → the layout a client must speak to it."""
 
 
 @pytest.fixture(scope="module")
 def variant_servers() -> Iterator[dict[str, Server]]:
     with contextlib.ExitStack() as stack:
-        yield {mode: stack.enter_context(groot_server("--mode", mode, "--lifetime", "120")) for mode in VARIANTS}
+        yield {mode: stack.enter_context(groot_server("--mode", mode, "--lifetime", "300")) for mode in VARIANTS}
 
 
 @pytest.mark.parametrize("mode", list(VARIANTS))
@@ -338,6 +339,8 @@ def test_auto_detects_a_server_without_modality_config(mode):
     ("n1.5", "n15-obs", "Missing required argument: observations"),
     ("n15-obs", "ok", "'state.left_arm'"),
     ("n1.5", "n16", "unexpected keyword argument"),
+    ("n1.6", "n16-sim", "Video key 'video.cam_high' must be in observation"),
+    ("n16-sim", "n16", "'video'"),
 ])
 def test_a_named_layout_is_used_as_named(variant_servers, layout, mode, complaint):
     with client(variant_servers[mode].address, layout=layout) as policy:
@@ -419,3 +422,121 @@ def test_eval_completes_episodes_against_every_variant_without_naming_the_layout
     rows = read_episodes(run).to_pylist()
     assert [(r["status"], r["error"]) for r in rows] == [("ok", "")] * 2
     assert all(r["n_steps"] > 0 for r in rows)  # the server's chunks were executed (it may knock the apple off)
+
+
+# --- the N1.5 release: TorchSerializer, read with weights_only ---------------------------------------------
+
+
+def test_the_n15_release_torch_serializer_is_detected_and_spoken(tmp_path):
+    # A generous timeout: the server's first torch.save/torch.load warm up torch, seconds on a busy machine.
+    with groot_server("--mode", "n15-torch", startup_s=60) as server, client(server.address, timeout_s=15) as policy:
+        policy.reset()
+        np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+        np.testing.assert_allclose(policy.act(observation()), expected_chunk(), atol=1e-5)
+        provenance = policy.provenance()
+    assert provenance["serializer"] == "torch" and provenance["layout"] == "n1.5"
+    assert provenance["modality_config"] is None  # pickled gr00t objects: not loaded
+
+
+def test_the_n15_release_reports_its_failure_by_name():
+    # The release answers b"ERROR" to every exception; here the server lacks the camera sent as rs_view.
+    with groot_server("--mode", "n15-torch", "--video", "cam_high", startup_s=60) as server:
+        with client(server.address, cameras={"cam_high": "rs_view"}, timeout_s=15) as policy:
+            with pytest.raises(PolicyProtocolError, match=r"N1.5 release server \(TorchSerializer\) failed"):
+                policy.act(observation())
+
+
+def test_a_torch_reply_holding_a_non_array_is_refused_without_unpickling(tmp_path):
+    marker = tmp_path / "unpickled"
+    with groot_server("--mode", "torch_pickle", "--marker", str(marker), startup_s=60) as server, \
+            client(server.address, timeout_s=15) as policy:
+        with pytest.raises(PolicyProtocolError, match=r"needs \S*open.*refused without loading it"):
+            policy.act(observation())
+    assert not marker.exists()
+
+
+def test_the_torch_pickle_payload_is_live(tmp_path):
+    """Control for the refusal test: torch.load without weights_only runs the payload and creates the marker."""
+    marker = tmp_path / "unpickled"
+    code = (f"import io, sys, torch; sys.path.insert(0, {str(SERVER_SCRIPT.parent)!r}); import groot_server; "
+            f"payload = groot_server.torch_bytes({{'a': groot_server._CreatesMarker({str(marker)!r})}}); "
+            "torch.load(io.BytesIO(payload), weights_only=False)")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("mode", ["n16", "n16-sim"])
+def test_a_batch_reaches_each_n16_layout_with_each_episode_in_its_row(mode):
+    with groot_server("--mode", mode) as server, contextlib.ExitStack() as stack:
+        policies = [stack.enter_context(client(server.address)) for _ in range(3)]
+        for policy in policies:
+            policy.reset()
+        observations = [dict(observation(), agent_pos=STATE + np.float32(0.001 * i)) for i in range(3)]
+        chunks = GrootPolicy.act_batch(policies, observations)
+        assert [policy.layout for policy in policies] == [VARIANTS[mode]] * 3
+    for i, chunk in enumerate(chunks):
+        np.testing.assert_allclose(chunk, expected_chunk() + 0.001 * i, atol=1e-5)
+
+
+# --- frame size and rendered cameras ----------------------------------------------------------------------
+
+
+def test_a_refused_frame_size_is_reported_with_the_image_size_to_use():
+    with groot_server("--mode", "ok", "--resolution", "48x64") as server, client(server.address) as policy:
+        with pytest.raises(PolicyProtocolError, match=r"expected \(48, 64\); the model needs 48x64 frames: "
+                           r"evaluate with --image-size 48x64"):
+            policy.act(observation())  # 24x32 frames
+        np.testing.assert_allclose(policy.act(coloured_observation((1, 2, 3))), expected_chunk(), atol=1e-5)
+
+
+def test_the_client_declares_the_cameras_it_sends_so_only_those_render():
+    from handprior.evaluation.rollout import rendered_cameras
+
+    with client("tcp://127.0.0.1:1", cameras={"cam_high": "rs_view"}) as policy:
+        assert rendered_cameras(policy, CAMERAS, recording=False) == ("cam_high",)
+    with groot_server("--mode", "n16", "--video", "cam_high") as server, client(server.address) as policy:
+        assert rendered_cameras(policy, CAMERAS, recording=False) == CAMERAS  # nothing known of the server yet
+        policy.reset()
+        policy.act(observation())
+        assert rendered_cameras(policy, CAMERAS, recording=False) == ("cam_high",)  # its modality config lists one
+
+
+@pytest.mark.parametrize("mode", ["ok", "n16-sim"])
+def test_eval_renders_non_square_frames_at_the_size_the_server_needs(mode, tmp_path):
+    from handprior.cli import _register, app
+    from handprior.embodiment import DEFAULT_POSE
+    from handprior.evaluation.store import read_episodes
+    from handprior.poses.posefile import Pose, PoseSet, save_pose_set
+    from typer.testing import CliRunner
+
+    _register()
+    poses = save_pose_set(PoseSet([Pose("default", DEFAULT_POSE, {"method": "default"})]), tmp_path / "poses.json")
+    with groot_server("--mode", mode, "--video", "cam_high", "--resolution", "24x40") as server:
+        result = CliRunner().invoke(app, [
+            "eval", "--policy", f"g=groot:{server.address}?timeout=5", "--poses", str(poses), "--locations", "left",
+            "--episodes", "1", "--workers", "1", "--max-steps", "16", "--image-size", "24x40", "--no-representations",
+            "--out", str(tmp_path / "run")], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    assert [(r["status"], r["error"]) for r in read_episodes(tmp_path / "run").to_pylist()] == [("ok", "")]
+
+
+def test_eval_refuses_a_malformed_image_size(tmp_path):
+    from handprior.cli import _register, app
+    from typer.testing import CliRunner
+
+    _register()
+    for bad, message in (("24by40", "is not S or HxW"), ("8x40", "must be 16 to")):
+        result = CliRunner().invoke(app, ["eval", "--policy", "scripted", "--poses", str(tmp_path / "p.json"),
+                                          "--image-size", bad, "--out", str(tmp_path / "run")])
+        assert result.exit_code != 0 and message in result.output, result.output
+
+
+def test_a_torch_too_old_for_the_allowlist_is_refused_naming_the_release_and_the_fix(monkeypatch):
+    import torch
+
+    from handprior.policies.groot_torch import unpack_torch
+
+    monkeypatch.setattr(torch, "__version__", "2.5.1")
+    with pytest.raises(PolicyProtocolError, match=r"N1.5 release server \(TorchSerializer\).*torch 2.6 or later "
+                       r"\(this is 2.5.1\): upgrade torch"):
+        unpack_torch(b"")

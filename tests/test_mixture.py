@@ -151,8 +151,11 @@ def test_groot_export(sim_and_real, tmp_path: Path) -> None:
     assert json.loads((tmp_path / "groot_mixture.json").read_text()) == export
     assert export["balance_dataset_weights"] is False
     sim_part, real_part = export["datasets"]
-    assert sim_part["path"] == str(sim.resolve()) and sim_part["weight"] == 0.455
-    assert list(sim_part["modality"]["video"]) == ["cam_high", "cam_left_wrist", "cam_right_wrist"]
+    assert sim_part["path"] == str(sim.resolve()) and (sim_part["share"], real_part["share"]) == (0.455, 0.545)
+    # GR00T N1.5's LeRobotMixtureDataset needs one weight of exactly 1.0 (its "primary" dataset) and normalises
+    # the rest itself: the largest share becomes 1.0 and the proportions stay those of the shares
+    assert real_part["weight"] == 1.0 and sim_part["weight"] == pytest.approx(0.455 / 0.545, rel=1e-15)
+    assert list(sim_part["modality"]["video"]) == ["cam_high", "cam_left_wrist", "cam_right_wrist", "rs_view"]
     assert real_part["zero_filled_video"] == ["cam_left_wrist", "cam_right_wrist"]
-    assert list(real_part["modality"]["video"]) == ["cam_high"]
+    assert list(real_part["modality"]["video"]) == ["cam_high", "rs_view"]
     assert real_part["modality"]["state"]["right_hand"] == {"start": 21, "end": 28}

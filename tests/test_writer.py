@@ -21,6 +21,7 @@ import pytest
 from handprior.data import v21, video
 from handprior.fileio import LOCK_FILE
 from handprior.data.staging import stage_episode
+from handprior.data.stats import STAT_KEYS
 from handprior.data.v30 import write_v30_copy
 from handprior.data.writer import DatasetWriter
 from handprior.embodiment import DOF, JOINT_NAMES, group_slice
@@ -144,7 +145,7 @@ def test_episode_rows_and_tasks(dataset) -> None:
     assert read_jsonl(root / "meta/tasks.jsonl") == [{"task_index": 0, "task": v21.DEFAULT_TASK}]
     for row, (_, _, _, metadata) in zip(rows, episodes):
         assert row["tasks"] == [v21.DEFAULT_TASK]
-        for field in v21.REQUIRED_EPISODE_FIELDS:
+        for field in v21.REQUIRED_DEMONSTRATION_FIELDS:
             assert row[field] == metadata[field]
 
 
@@ -204,7 +205,12 @@ def test_dataset_stats_json_has_what_groot_needs(dataset) -> None:
     states = np.concatenate([e[0] for e in episodes])
     for feature in ("observation.state", "action"):
         assert {"min", "max", "mean", "std", "q01", "q99"} <= set(stats[feature])
-        assert all(len(stats[feature][s]) == DOF for s in ("min", "max", "mean", "std", "q01", "q99"))
+        # every stat, count included, one value per dimension: GR00T N1.5 slices each by the modality slices
+        assert {s: np.shape(v) for s, v in stats[feature].items()} == {s: (DOF,) for s in STAT_KEYS}
+        assert stats[feature]["count"] == [sum(LENGTHS)] * DOF
+    for camera in WRIST_SET:  # camera stats keep lerobot's shapes: (3, 1, 1), count [n]
+        high = stats[f"observation.images.{camera}"]
+        assert {s: np.shape(v) for s, v in high.items()} == {**{s: (3, 1, 1) for s in STAT_KEYS}, "count": (1,)}
     np.testing.assert_allclose(stats["observation.state"]["min"], states.min(axis=0))
     np.testing.assert_allclose(stats["observation.state"]["std"], states.std(axis=0), rtol=1e-4, atol=1e-6)
     assert (np.array(stats["observation.state"]["q01"]) <= np.array(stats["observation.state"]["q99"])).all()
@@ -219,7 +225,8 @@ def test_modality_slices_cover_the_28_dims(dataset) -> None:
         for name, s in modality[part].items():
             side, group = name.split("_")
             assert (s["start"], s["end"]) == (group_slice(side, group).start, group_slice(side, group).stop)
-    assert modality["video"] == {c: {"original_key": f"observation.images.{c}"} for c in WRIST_SET}
+    assert modality["video"] == {**{c: {"original_key": f"observation.images.{c}"} for c in WRIST_SET},
+                                 "rs_view": {"original_key": "observation.images.cam_high"}}  # GR00T's unitree_g1
     assert modality["annotation"] == {"human.task_description": {"original_key": "task_index"}}
 
 
@@ -228,7 +235,7 @@ def test_high_camera_only(tmp_path: Path) -> None:
     with DatasetWriter(root, fps=FPS, cameras="high", image_size=SIZE) as w:
         w.add_episode(*make_episode(12, 0, cameras=("cam_high",)))
     check_dataset(root, [12], cameras=("cam_high",))
-    assert list(json.loads((root / "meta/modality.json").read_text())["video"]) == ["cam_high"]
+    assert list(json.loads((root / "meta/modality.json").read_text())["video"]) == ["cam_high", "rs_view"]
 
 
 def test_streamed_images(tmp_path: Path) -> None:
@@ -315,6 +322,7 @@ CRASH_SCRIPT = textwrap.dedent(
     print("ready", flush=True)
     for k in range(w.num_episodes, 1000):
         w.add_episode(*make_episode(8 + k % 5, k))
+        print("added", k, flush=True)
     """
 )
 
@@ -325,6 +333,9 @@ def test_kill_9_leaves_a_repairable_dataset(tmp_path: Path) -> None:
     for delay in (0.9, 0.55):
         process = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
         assert process.stdout.readline().strip() == "ready"
+        # one episode committed for certain (a slow machine need not have written one in a fixed time), then the
+        # kill lands wherever the writer is after `delay`: mid-episode or between two
+        assert process.stdout.readline().startswith("added")
         time.sleep(delay)
         os.kill(process.pid, signal.SIGKILL)
         process.wait()
@@ -508,6 +519,17 @@ def test_v30_copy_refuses_inconsistent_sources(dataset, tmp_path: Path) -> None:
     shutil.copytree(src, copy)
     (copy / "videos/chunk-000/observation.images.cam_left_wrist/episode_000001.mp4").unlink()
     with pytest.raises(ValueError, match="episode_000001.mp4"):
+        write_v30_copy(copy, tmp_path / "v30")
+    assert not (tmp_path / "v30").exists()
+
+
+def test_v30_copy_refuses_a_source_whose_parquets_lack_a_declared_feature(dataset, tmp_path: Path) -> None:
+    src, _ = dataset
+    copy = tmp_path / "copy"
+    shutil.copytree(src, copy)
+    path = copy / "data/chunk-000/episode_000002.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["action"]), path)
+    with pytest.raises(ValueError, match="episode_000002.parquet lacks the column 'action'"):
         write_v30_copy(copy, tmp_path / "v30")
     assert not (tmp_path / "v30").exists()
 

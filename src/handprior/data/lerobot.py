@@ -43,19 +43,19 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from handprior.errors import HandpriorError
 from handprior.data import v21, v30
+from handprior.data.v21 import ACTION, STATE
 from handprior.embodiment import DOF
 from handprior.vocabulary import APPLE_LOCATIONS, HAND_LABELS
 
-STATE = "observation.state"
-ACTION = "action"
 VECTOR_COLUMNS = (STATE, ACTION)
 """28-D columns every dataset must carry."""
 INDEX_COLUMNS = ("timestamp", "frame_index", "episode_index", "task_index")
 
 
 
-class DatasetError(ValueError):
+class DatasetError(HandpriorError, ValueError):
     """A dataset that cannot be read as specified; the message names the file and the column or episode."""
 
 
@@ -72,6 +72,8 @@ def parse_field_map(specs: str | Iterable[str] | None) -> dict[str, str]:
         specs = [specs]
     mapping: dict[str, str] = {}
     for spec in specs:
+        if not spec.strip(",").strip():
+            raise DatasetError(f"--map {spec!r} names nothing; give old=new[,old2=new2]")
         for item in filter(None, (part.strip() for part in spec.split(","))):
             old, sep, new = item.partition("=")
             if not sep or not old.strip() or not new.strip():
@@ -91,6 +93,8 @@ def read_episodes_meta(path: str | Path) -> dict[int, dict[str, Any]]:
         text = path.read_text()
     except OSError as exc:
         raise DatasetError(f"{path}: cannot read episode metadata ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise DatasetError(f"{path}: not a text file; episode metadata is CSV or JSONL") from None
     rows: list[dict[str, Any]] = []
     if path.suffix.lower() == ".csv":
         for record in csv.DictReader(text.splitlines()):
@@ -102,6 +106,9 @@ def read_episodes_meta(path: str | Path) -> dict[int, dict[str, Any]]:
                     rows.append(json.loads(line))
                 except ValueError:
                     raise DatasetError(f"{path}: line {number} is not JSON") from None
+    if not rows:
+        raise DatasetError(f"{path}: no episode rows; episode metadata is CSV (header row) or JSONL keyed by "
+                           "episode_index")
     meta: dict[int, dict[str, Any]] = {}
     for number, row in enumerate(rows, 1):
         if not isinstance(row, dict) or "episode_index" not in row:

@@ -24,6 +24,7 @@ from typing import Literal, Mapping, Sequence
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior import fileio
 from handprior.data.v21 import INFO, MODALITY, modality_json, video_key
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA, WRIST_CAMERAS
@@ -56,6 +57,8 @@ class DatasetEntry:
         ``meta/info.json``. It decides the default format and refuses ``W`` for a dataset without them.
         """
         path_text, _, suffix = spec.rpartition(":")
+        if path_text and suffix.upper() not in CAMERA_FORMATS and Path(path_text).is_dir() and not Path(spec).exists():
+            raise InputError(f"--dataset {spec}: unknown camera format {suffix!r}; use {path_text}:H, :W or :Z")
         if not path_text or suffix.upper() not in CAMERA_FORMATS:
             path_text, suffix = spec, ""
         path = Path(path_text)
@@ -63,7 +66,7 @@ class DatasetEntry:
             has_wrist = dataset_has_wrist(path)
         camera_format = suffix.upper() or ("W" if has_wrist else "H")
         if camera_format == "W" and not has_wrist:
-            raise ValueError(
+            raise InputError(
                 f"--dataset {spec}: {path} has no {' / '.join(WRIST_CAMERAS)} videos; use :H (head camera only) "
                 "or :Z (zero-filled wrist images)"
             )
@@ -73,7 +76,7 @@ class DatasetEntry:
 def parse_dataset_args(specs: Sequence[str]) -> list[DatasetEntry]:
     """``--dataset`` values in command-line order; the first is the target task, the rest are not."""
     if not specs:
-        raise ValueError("a mixture needs at least one --dataset")
+        raise InputError("a mixture needs at least one --dataset")
     return [DatasetEntry.parse(spec, target_task=(i == 0)) for i, spec in enumerate(specs)]
 
 
@@ -81,11 +84,14 @@ def dataset_has_wrist(path: str | Path) -> bool:
     """Whether the dataset at ``path`` declares both wrist cameras (video or image features) in ``info.json``."""
     info_path = Path(path) / INFO
     if not info_path.is_file():
-        raise ValueError(f"--dataset {path}: no {INFO}; not a LeRobot dataset")
+        raise InputError(f"--dataset {path}: no {INFO}; not a LeRobot dataset")
     try:
-        features = json.loads(info_path.read_text()).get("features", {})
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{info_path} is not valid JSON ({exc})") from exc
+        info = json.loads(info_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{info_path} is not valid JSON ({exc})") from exc
+    features = info.get("features", {}) if isinstance(info, dict) else None
+    if not isinstance(features, dict) or not all(isinstance(f, dict) for f in features.values()):
+        raise InputError(f"{info_path}: expected a JSON object whose 'features' maps names to objects")
     return all(features.get(video_key(c), {}).get("dtype") in ("video", "image") for c in WRIST_CAMERAS)
 
 
@@ -105,16 +111,16 @@ def mixture_weights(
         raise ValueError(f"{len(entries)} datasets but {len(counts)} frame counts")
     for entry, count in zip(entries, counts):
         if not count > 0:
-            raise ValueError(f"--dataset {entry.path}: has no frames")
+            raise InputError(f"--dataset {entry.path}: has no frames")
     if sim_ratio is None:
         return (counts / counts.sum()).tolist()
     if not 0.0 <= sim_ratio <= 1.0:
-        raise ValueError(f"--sim-ratio {sim_ratio}: must lie in [0, 1]")
+        raise InputError(f"--sim-ratio {sim_ratio}: must lie in [0, 1]")
     target = np.array([e.target_task for e in entries])
     if sim_ratio > 0 and not target.any():
-        raise ValueError(f"--sim-ratio {sim_ratio}: no dataset is marked as the target task")
+        raise InputError(f"--sim-ratio {sim_ratio}: no dataset is marked as the target task")
     if sim_ratio < 1 and target.all():
-        raise ValueError(f"--sim-ratio {sim_ratio}: every dataset is the target task; add a non-target dataset")
+        raise InputError(f"--sim-ratio {sim_ratio}: every dataset is the target task; add a non-target dataset")
     weights = np.zeros(len(counts))
     for mask, share in ((target, sim_ratio), (~target, 1.0 - sim_ratio)):
         if mask.any():
@@ -250,7 +256,7 @@ def apply_camera_format(images: Mapping[str, np.ndarray], camera_format: CameraF
     image).
     """
     if camera_format not in CAMERA_FORMATS:
-        raise ValueError(f"camera format {camera_format!r}: use one of {', '.join(CAMERA_FORMATS)}")
+        raise InputError(f"camera format {camera_format!r}: use one of {', '.join(CAMERA_FORMATS)}")
     prefix = next((p for p in ("", video_key("")) if p + HIGH_CAMERA in images), None)
     if prefix is None:
         raise ValueError(f"images lack the head camera {HIGH_CAMERA!r}; keys: {sorted(images)}")
@@ -277,14 +283,20 @@ def format_cameras(camera_format: CameraFormat) -> tuple[str, ...]:
 def export_groot_mixture(entries: Sequence[DatasetEntry], weights: Sequence[float], out_path: str | Path) -> dict:
     """Write a JSON description of the mixture for fine-tuning GR00T elsewhere; returns what was written.
 
-    Per dataset: its absolute path, its mix ratio (``weight``: the probability that a sample comes from it, to be
-    used as-is, i.e. with GR00T's ``balance_dataset_weights=False``), its camera format, the video keys to
+    Per dataset: its absolute path, its mix ratio ``share`` (the probability that a sample comes from it), its
+    GR00T ``weight`` (the share divided by the largest share, so that the dataset with the largest share has
+    exactly 1.0: GR00T N1.5's ``LeRobotMixtureDataset`` normalises the weights itself, needs a "primary" dataset
+    whose weight is 1.0 and counts an epoch as that dataset's length over its share; to be used with
+    ``balance_dataset_weights=False``, which keeps GR00T from rescaling them by size), its camera format, the video keys to
     load, the wrist keys that must be fed as zeros (format Z; GR00T has no such option, so the user supplies
     black frames) and its ``meta/modality.json`` (generated from the 28-D layout if the dataset has none)
     with the video section reduced to the cameras the format loads from disk.
     """
     if len(weights) != len(entries):
         raise ValueError(f"{len(entries)} datasets but {len(weights)} weights")
+    largest = max(weights, default=0.0)
+    if not largest > 0 or min(weights) < 0:
+        raise InputError(f"weights {list(weights)}: need non-negative weights, one of them positive")
     datasets = []
     for entry, weight in zip(entries, weights):
         modality_path = entry.path / MODALITY
@@ -300,7 +312,8 @@ def export_groot_mixture(entries: Sequence[DatasetEntry], weights: Sequence[floa
         datasets.append(
             {
                 "path": str(entry.path.resolve()),
-                "weight": float(weight),
+                "share": float(weight),
+                "weight": float(weight) / float(largest),  # x / x is exactly 1.0: the primary dataset
                 "camera_format": entry.camera_format,
                 "target_task": entry.target_task,
                 "video_keys": list(format_cameras(entry.camera_format)),

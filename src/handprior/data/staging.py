@@ -20,11 +20,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from handprior.errors import InputError
 from handprior import fileio
 from handprior.data import video
 from handprior.data.stats import ImageStats, vector_stats
 from handprior.data.v21 import (
-    REQUIRED_EPISODE_FIELDS,
+    ACTION,
+    STATE,
+    REQUIRED_DEMONSTRATION_FIELDS,
     RESERVED_EPISODE_FIELDS,
     STAGING,
     TASK_INDEX,
@@ -108,7 +111,7 @@ def stage_episode(
     staging_root.mkdir(parents=True, exist_ok=True)
     staging_dir = Path(tempfile.mkdtemp(prefix=f"episode_{episode_index:06d}-", dir=staging_root))
     try:
-        stats = {"observation.state": vector_stats(states), "action": vector_stats(actions)}
+        stats = {STATE: vector_stats(states), ACTION: vector_stats(actions)}
         for camera in spec.cameras:
             key = video_key(camera)
             accumulated = ImageStats()
@@ -137,8 +140,8 @@ def _frame_table(states: np.ndarray, actions: np.ndarray, fps: float, episode_in
     for name, values in columns.items():
         stats[name] = vector_stats(values[:, None])
     return pa.table({
-        "observation.state": _fixed_list(states),
-        "action": _fixed_list(actions),
+        STATE: _fixed_list(states),
+        ACTION: _fixed_list(actions),
         "timestamp": pa.array(columns["timestamp"], pa.float32()),
         **{name: pa.array(columns[name]) for name in ("frame_index", "episode_index", "task_index")},
     })
@@ -159,9 +162,9 @@ def _joint_matrix(values, name: str) -> np.ndarray:
 
 
 def _episode_metadata(metadata: Mapping[str, Any], where: str) -> dict:
-    missing = [k for k in REQUIRED_EPISODE_FIELDS if k not in metadata]
+    missing = [k for k in REQUIRED_DEMONSTRATION_FIELDS if k not in metadata]
     if missing:
-        raise ValueError(f"{where}: metadata lacks {missing} (required: {list(REQUIRED_EPISODE_FIELDS)})")
+        raise InputError(f"{where}: metadata lacks {missing} (required: {list(REQUIRED_DEMONSTRATION_FIELDS)})")
     reserved = [k for k in RESERVED_EPISODE_FIELDS if k in metadata]
     if reserved:
         raise ValueError(f"{where}: metadata must not set {reserved}; the writer fills them in")
@@ -170,7 +173,7 @@ def _episode_metadata(metadata: Mapping[str, Any], where: str) -> dict:
         raise ValueError(
             f"{where}: metadata field pose_values must be {DOF} finite floats, got shape {pose_values.shape}"
         )
-    ordered = {k: metadata[k] for k in REQUIRED_EPISODE_FIELDS}
+    ordered = {k: metadata[k] for k in REQUIRED_DEMONSTRATION_FIELDS}
     ordered.update({k: v for k, v in metadata.items() if k not in ordered})
     ordered["pose_values"] = pose_values.tolist()
     try:

@@ -4,7 +4,11 @@ and over a whole dataset (``meta/stats.json``).
 Every feature gets ``min``, ``max``, ``mean``, ``std``, ``count`` and the quantiles ``q01``, ``q10``, ``q50``,
 ``q90``, ``q99`` (lerobot ≥ 0.4 writes the same keys; GR00T normalises with ``q01``/``q99``). Vector features
 (state, action, timestamps, indices) are per dimension, shape ``(d,)``; camera features are per colour channel on
-pixel values scaled to [0, 1], shape ``(3, 1, 1)`` as LeRobot keeps them.
+pixel values scaled to [0, 1], shape ``(3, 1, 1)`` as LeRobot keeps them. ``count`` is ``[n]`` as lerobot writes
+it, except in a v2.1 dataset's ``meta/stats.json`` (:func:`v21_dataset_stats`), where a vector feature's count is
+repeated per dimension: Isaac-GR00T N1.5 slices *every* stat of ``observation.state`` and ``action`` by its
+modality slices (``stat[start:end]``), and lerobot 0.3 does not read that file (it aggregates
+``episodes_stats.jsonl``). The v3.0 copy keeps ``[n]``: lerobot 0.4 reads it and adds episodes' counts to it.
 
 Quantiles: of a vector feature, ``numpy.quantile`` (linear interpolation) over the episode's frames; of a camera,
 the exact quantile of the episode's 8-bit pixel values (the smallest value whose cumulative share reaches q, from a
@@ -93,6 +97,17 @@ def image_stats(frames) -> dict:
 def has_quantiles(stats: dict) -> bool:
     """Every feature of a stats dict carries every quantile."""
     return all(all(key in feature for key in QUANTILE_KEYS) for feature in stats.values())
+
+
+def v21_dataset_stats(per_episode: list[dict]) -> dict:
+    """A v2.1 dataset's ``meta/stats.json``: :func:`aggregate_stats` with each vector feature's ``count`` one
+    value per dimension (shape ``(d,)``, like its mean), so that GR00T N1.5 can slice it; camera stats keep ``[n]``."""
+    stats = aggregate_stats(per_episode)
+    for feature in stats.values():
+        mean = np.asarray(feature["mean"])
+        if mean.ndim == 1:
+            feature["count"] = [feature["count"][0]] * len(mean)
+    return stats
 
 
 def aggregate_stats(per_episode: list[dict]) -> dict:

@@ -6,7 +6,7 @@ Layout (``docs/datasets.md`` documents every field)::
     meta/episodes.jsonl         one line per committed episode: episode_index, tasks, length + episode metadata
     meta/tasks.jsonl            task_index, task
     meta/episodes_stats.jsonl   per-episode min/max/mean/std/count and quantiles q01…q99 of every feature
-    meta/stats.json             the same stats over the whole dataset (GR00T and lerobot ≥ 0.4 read it)
+    meta/stats.json             the same stats over the whole dataset (GR00T N1.5 reads it)
     meta/modality.json          GR00T: 28-D slices per arm/hand, video keys, annotation
     data/chunk-000/episode_000000.parquet
     videos/chunk-000/observation.images.cam_high/episode_000000.mp4
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
+from handprior.errors import InputError
 from handprior.data import video
 from handprior.embodiment import DOF, JOINT_NAMES, group_slice
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA
@@ -38,15 +39,19 @@ DEFAULT_TASK = "pick up the apple and place it on the plate"
 TASK_INDEX = 0
 """A handprior dataset holds one task."""
 
+HIGH_CAMERAS = "high"
+ALL_CAMERAS = "high,wrist"
 CAMERA_SETS: dict[str, tuple[str, ...]] = {
-    "high": (HIGH_CAMERA,),
-    "high,wrist": CAMERAS,
+    HIGH_CAMERAS: (HIGH_CAMERA,),
+    ALL_CAMERAS: CAMERAS,
     "none": (),
 }
 """``--cameras`` values: the paper's H (head camera only) and W (head + both wrists); ``none`` writes a
 state/action-only dataset without videos (fast to collect, e.g. to derive poses from its first frames)."""
 
-REQUIRED_EPISODE_FIELDS = ("policy", "pose", "pose_values", "apple_location", "success", "hand", "seed")
+REQUIRED_DEMONSTRATION_FIELDS = ("policy", "pose", "pose_values", "apple_location", "success", "hand", "seed")
+"""Fields every dataset episode (a demonstration's line of ``meta/episodes.jsonl``) carries, first and in this
+order; the rollout store's episode record is another thing (:mod:`handprior.evaluation.episode_record`)."""
 RESERVED_EPISODE_FIELDS = ("episode_index", "tasks", "length")
 
 META = "meta"
@@ -56,22 +61,31 @@ TASKS = "meta/tasks.jsonl"
 EPISODES_STATS = "meta/episodes_stats.jsonl"
 MODALITY = "meta/modality.json"
 STATS = "meta/stats.json"
-"""Dataset-wide stats of every feature (min/max/mean/std/count and the quantiles of :data:`~handprior.data.staging.QUANTILES`):
-lerobot ≥ 0.4 and GR00T read it; lerobot 0.3 (v2.1) aggregates ``episodes_stats.jsonl`` instead."""
+"""Dataset-wide stats of every feature (min/max/mean/std/count and the quantiles of :data:`~handprior.data.stats.QUANTILES`):
+GR00T N1.5 reads the v2.1 file (counts per dimension, :func:`~handprior.data.stats.v21_dataset_stats`), lerobot 0.4 the
+v3.0 copy's; lerobot 0.3 (v2.1) aggregates ``episodes_stats.jsonl`` instead."""
+GROOT_HEAD_VIDEO = "rs_view"
+"""modality.json's second name for the head camera: Isaac-GR00T N1.5's own ``unitree_g1`` data config loads
+``video.rs_view`` (the G1's RealSense head camera), so the alias lets that config load a handprior dataset unchanged."""
 STAGING = ".staging"
 """Per-episode work directories of :func:`stage_episode`; never part of a committed dataset."""
+
+STATE = "observation.state"
+ACTION = "action"
+"""LeRobot's feature keys of the 28-D joint state and commanded targets (the readers import them from here)."""
+VIDEO_KEY_PREFIX = "observation.images."
 
 
 def video_key(camera: str) -> str:
     """LeRobot feature key of a camera: ``cam_high`` → ``observation.images.cam_high``."""
-    return f"observation.images.{camera}"
+    return f"{VIDEO_KEY_PREFIX}{camera}"
 
 
 def parse_cameras(spec: str) -> tuple[str, ...]:
     """Camera names for ``--cameras high``, ``--cameras high,wrist`` or ``--cameras none`` (no cameras)."""
     key = ",".join(part.strip() for part in spec.split(","))
     if key not in CAMERA_SETS:
-        raise ValueError(f"--cameras {spec!r}: use one of {', '.join(CAMERA_SETS)}")
+        raise InputError(f"--cameras {spec!r}: use one of {', '.join(CAMERA_SETS)}")
     return CAMERA_SETS[key]
 
 
@@ -95,10 +109,10 @@ class DatasetSpec:
 
     def __post_init__(self) -> None:
         if tuple(self.cameras) not in CAMERA_SETS.values():
-            raise ValueError(f"cameras {self.cameras}: use one of {list(CAMERA_SETS.values())}")
+            raise InputError(f"cameras {self.cameras}: use one of {list(CAMERA_SETS.values())}")
         height, width = self.image_size
         if height <= 0 or width <= 0 or height % 2 or width % 2:
-            raise ValueError(f"image_size {self.image_size}: height and width must be positive and even")
+            raise InputError(f"image_size {self.image_size}: height and width must be positive and even")
         video.fps_fraction(self.fps)
 
     @property
@@ -109,7 +123,7 @@ class DatasetSpec:
         """``info.json`` features: 28-D state/action with joint names, one video per camera, index columns."""
         height, width = self.image_size
         joint_vector = {"dtype": "float32", "shape": [DOF], "names": list(JOINT_NAMES)}
-        features: dict[str, dict] = {"observation.state": dict(joint_vector), "action": dict(joint_vector)}
+        features: dict[str, dict] = {STATE: dict(joint_vector), ACTION: dict(joint_vector)}
         for key in self.video_keys:
             features[key] = {
                 "dtype": "video",
@@ -151,7 +165,8 @@ class DatasetSpec:
 
 
 def modality_json(cameras: Iterable[str]) -> dict:
-    """GR00T's ``meta/modality.json``: per-limb slices of the 28-D state/action, video keys, the task annotation."""
+    """GR00T's ``meta/modality.json``: per-limb slices of the 28-D state/action, video keys (the head camera also
+    as :data:`GROOT_HEAD_VIDEO`), the task annotation."""
     limbs = (("left", "arm"), ("right", "arm"), ("left", "hand"), ("right", "hand"))
 
     def slices() -> dict:
@@ -163,7 +178,10 @@ def modality_json(cameras: Iterable[str]) -> dict:
     return {
         "state": slices(),
         "action": slices(),
-        "video": {camera: {"original_key": video_key(camera)} for camera in cameras},
+        "video": {
+            **{camera: {"original_key": video_key(camera)} for camera in cameras},
+            **({GROOT_HEAD_VIDEO: {"original_key": video_key(HIGH_CAMERA)}} if HIGH_CAMERA in cameras else {}),
+        },
         "annotation": {"human.task_description": {"original_key": "task_index"}},
     }
 
@@ -195,7 +213,7 @@ def read_jsonl(path: Path) -> tuple[list[dict], bool]:
     during the append). Every line is appended with its newline in one write, so a complete line that is not
     JSON is corruption, not a crash, and raises ValueError naming the file and line."""
     if not path.is_file():
-        raise ValueError(f"{path} does not exist")
+        raise InputError(f"{path} does not exist")
     lines = path.read_bytes().split(b"\n")
     torn = lines[-1] != b""
     rows = []
@@ -205,5 +223,5 @@ def read_jsonl(path: Path) -> tuple[list[dict], bool]:
         try:
             rows.append(json.loads(line))
         except (json.JSONDecodeError, UnicodeDecodeError):
-            raise ValueError(f"{path}: line {number} is not valid JSON") from None
+            raise InputError(f"{path}: line {number} is not valid JSON") from None
     return rows, torn

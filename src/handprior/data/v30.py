@@ -24,6 +24,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from handprior.errors import InputError
 from handprior import fileio
 from handprior.data import v21, video
 from handprior.data.stats import aggregate_stats, has_quantiles, image_stats, vector_stats
@@ -50,23 +51,35 @@ def write_v30_copy(src: str | Path, dst: str | Path) -> Path:
     episode metadata). ``dst`` appears complete or not at all (built beside it, then renamed).
 
     Raises:
-        ValueError: ``src`` is not a v2.x dataset, or an episode's files disagree with ``episodes.jsonl``
-            (the message names the file).
+        ValueError: ``src`` is not a v2.x dataset, an episode's files disagree with ``episodes.jsonl``, or a
+            parquet file lacks a (non-video) feature ``info.json`` declares (the message names the file).
     """
     src, dst = Path(src), Path(dst)
     if dst.exists() and any(dst.iterdir()):
-        raise ValueError(f"{dst} exists and is not empty")
+        raise InputError(f"{dst} exists and is not empty")
     info_path = src / v21.INFO
     if not info_path.is_file():
-        raise ValueError(f"{src}: no {v21.INFO}; not a LeRobot dataset")
-    info = json.loads(info_path.read_text())
+        raise InputError(f"{src}: no {v21.INFO}; not a LeRobot dataset")
+    try:
+        info = json.loads(info_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{info_path}: not valid JSON ({exc}); repair or re-collect the dataset") from None
+    if not isinstance(info, dict):
+        raise InputError(f"{info_path}: expected a JSON object (LeRobot's info.json), got a {type(info).__name__}")
     if not str(info.get("codebase_version", "")).startswith("v2."):
-        raise ValueError(f"{info_path}: codebase_version is {info.get('codebase_version')!r}; expected v2.x")
+        raise InputError(f"{info_path}: codebase_version is {info.get('codebase_version')!r}; expected v2.x")
+    features = info.get("features")
+    if not isinstance(features, dict) or not all(isinstance(f, dict) for f in features.values()):
+        raise InputError(f"{info_path}: field 'features' must map each feature name to an object")
+    try:
+        float(info["fps"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{info_path}: field 'fps' must be a number, got {info.get('fps')!r}") from None
     episodes, torn = read_jsonl(src / v21.EPISODES)
     if torn:
-        raise ValueError(f"{src / v21.EPISODES} ends in a torn line; open it with DatasetWriter to repair it first")
+        raise InputError(f"{src / v21.EPISODES} ends in a torn line; open it with DatasetWriter to repair it first")
     if not episodes:
-        raise ValueError(f"{src / v21.EPISODES}: the dataset has no episodes")
+        raise InputError(f"{src / v21.EPISODES}: the dataset has no episodes")
     episodes.sort(key=lambda e: e["episode_index"])
     stats_path = src / v21.EPISODES_STATS
     stats_by_episode = (
@@ -102,17 +115,21 @@ def _v2_path(src: Path, info: dict, template_key: str, episode_index: int, **ext
 
 def _v30_data(src: Path, info: dict, episodes: list[dict], work: Path) -> tuple[list[dict], list[pa.Table]]:
     tables, rows, start = [], [], 0
+    columns = [name for name, feature in info["features"].items() if feature.get("dtype") != "video"]
     for episode in episodes:
         k, n = episode["episode_index"], int(episode["length"])
         path = _v2_path(src, info, "data_path", k)
         if not path.is_file():
-            raise ValueError(f"{src}: episode {k} lacks {path.relative_to(src)}")
+            raise InputError(f"{src}: episode {k} lacks {path.relative_to(src)}")
         try:
             table = pq.read_table(path)
         except (pa.ArrowInvalid, OSError) as exc:
-            raise ValueError(f"{path}: cannot read parquet ({exc})") from exc
+            raise InputError(f"{path}: cannot read parquet ({exc})") from exc
         if table.num_rows != n:
-            raise ValueError(f"{path} has {table.num_rows} rows but {v21.EPISODES} says length {n}")
+            raise InputError(f"{path} has {table.num_rows} rows but {v21.EPISODES} says length {n}")
+        absent = [name for name in columns if name not in table.column_names]
+        if absent:  # the copy's info.json would declare a feature its data lacks
+            raise InputError(f"{path} lacks the column {absent[0]!r}, a feature of {src / v21.INFO}")
         tables.append(table)
         rows.append({
             "episode_index": k,
@@ -127,7 +144,7 @@ def _v30_data(src: Path, info: dict, episodes: list[dict], work: Path) -> tuple[
     try:
         data = pa.concat_tables(tables)
     except pa.ArrowInvalid as exc:
-        raise ValueError(f"{src}: episode parquet files have different columns ({exc})") from exc
+        raise InputError(f"{src}: episode parquet files have different columns ({exc})") from exc
     fileio.atomic_write(out, lambda f: pq.write_table(data, f))
     return rows, tables
 
@@ -138,10 +155,10 @@ def _v30_video(src: Path, info: dict, episodes: list[dict], key: str, fps: float
         k, n = episode["episode_index"], int(episode["length"])
         path = _v2_path(src, info, "video_path", k, video_key=key)
         if not path.is_file():
-            raise ValueError(f"{src}: episode {k} lacks {path.relative_to(src)}")
+            raise InputError(f"{src}: episode {k} lacks {path.relative_to(src)}")
         frames = video.count_frames(path)
         if frames != n:
-            raise ValueError(f"{path} has {frames} frames but {v21.EPISODES} says length {n}")
+            raise InputError(f"{path} has {frames} frames but {v21.EPISODES} says length {n}")
         paths.append(path)
         lengths.append(n)
     out = work / VIDEO_PATH.format(video_key=key, chunk_index=0, file_index=0)

@@ -20,6 +20,7 @@ from typing import Iterable, Iterator
 import av
 import numpy as np
 
+from handprior.errors import InputError
 from handprior import fileio
 
 CODEC = "h264"
@@ -120,7 +121,7 @@ def _open_video(path: Path) -> Iterator[tuple[av.container.InputContainer, av.vi
         raise FileNotFoundError(f"video file {path} does not exist")
     with av.open(str(path)) as container:
         if not container.streams.video:
-            raise ValueError(f"{path}: no video stream")
+            raise InputError(f"{path}: no video stream")
         yield container, container.streams.video[0]
 
 
@@ -156,7 +157,7 @@ def decode_frames(path: str | Path, start_s: float | None = None, end_s: float |
                 return np.stack(frames)
             return np.zeros((0, stream.height, stream.width, 3), dtype=np.uint8)
     except av.FFmpegError as exc:
-        raise ValueError(f"{path}: cannot decode video ({exc})") from exc
+        raise InputError(f"{path}: cannot decode video ({exc})") from exc
 
 
 def count_frames(path: str | Path) -> int:
@@ -168,7 +169,7 @@ def count_frames(path: str | Path) -> int:
                 return int(stream.frames)
             return sum(1 for packet in container.demux(stream) if packet.size)
     except av.FFmpegError as exc:
-        raise ValueError(f"{path}: cannot read video ({exc})") from exc
+        raise InputError(f"{path}: cannot read video ({exc})") from exc
 
 
 def probe_codec(path: str | Path) -> str:
@@ -197,7 +198,7 @@ def _remuxable(paths: list[Path]) -> bool:
     for p in paths:
         with av.open(str(p)) as container:
             if not container.streams.video:
-                raise ValueError(f"{p}: no video stream")
+                raise InputError(f"{p}: no video stream")
             cc = container.streams.video[0].codec_context
             if cc.has_b_frames or cc.max_b_frames:
                 return False

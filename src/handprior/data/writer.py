@@ -25,10 +25,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from handprior import fileio
+from handprior import IMAGE_SIZE, fileio
+from handprior.errors import InputError
 from handprior.data.staging import FRAMES_FILE, StagedEpisode, stage_episode
-from handprior.data.stats import aggregate_stats, vector_stats
+from handprior.data.stats import v21_dataset_stats, vector_stats
 from handprior.data.v21 import (
+    ALL_CAMERAS,
+    STATE,
     DEFAULT_TASK,
     EPISODES,
     EPISODES_STATS,
@@ -71,8 +74,8 @@ class DatasetWriter:
         self,
         root: str | Path,
         fps: float,
-        cameras: str | tuple[str, ...] = "high,wrist",
-        image_size: tuple[int, int] = (128, 128),
+        cameras: str | tuple[str, ...] = ALL_CAMERAS,
+        image_size: tuple[int, int] = IMAGE_SIZE,
         task: str = DEFAULT_TASK,
     ) -> None:
         self.root = Path(root)
@@ -222,7 +225,7 @@ class DatasetWriter:
         """``info.json`` with the totals, then ``stats.json`` over the committed episodes (none: no file)."""
         fileio.write_json(self.root / INFO, self.spec.info(self.num_episodes, self._total_frames), indent=4)
         if self._episode_stats:
-            fileio.write_json(self.root / STATS, aggregate_stats(self._episode_stats), indent=4)
+            fileio.write_json(self.root / STATS, v21_dataset_stats(self._episode_stats), indent=4)
         else:
             (self.root / STATS).unlink(missing_ok=True)
 
@@ -232,11 +235,11 @@ class DatasetWriter:
         expected = ("meta", "data", "videos", STAGING, fileio.LOCK_FILE)
         unexpected = sorted(p.name for p in self.root.iterdir() if p.name not in expected)
         if unexpected:
-            raise ValueError(
+            raise InputError(
                 f"{self.root} is neither empty nor a dataset (it holds {unexpected[:5]}); choose a new directory"
             )
         if (self.root / EPISODES).exists():
-            raise ValueError(
+            raise InputError(
                 f"{self.root}: {EPISODES} exists but {INFO} does not; not a dataset this writer can continue"
             )
         (self.root / META).mkdir(parents=True, exist_ok=True)
@@ -252,21 +255,21 @@ class DatasetWriter:
         try:
             info = json.loads(info_path.read_text())
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{info_path} is not valid JSON ({exc})") from exc
+            raise InputError(f"{info_path} is not valid JSON ({exc})") from exc
         expected = self.spec.info(0, 0)
         for key in ("codebase_version", "robot_type", "fps"):
             if info.get(key) != expected[key]:
-                raise ValueError(
+                raise InputError(
                     f"{info_path}: field {key!r} is {info.get(key)!r}; the writer was asked for {expected[key]!r}"
                 )
         if info.get("features") != expected["features"]:
-            raise ValueError(
+            raise InputError(
                 f"{info_path}: field 'features' describes {_describe_features(info.get('features') or {})}; "
                 f"the writer was asked for {_describe_features(expected['features'])}"
             )
         tasks = [row.get("task") for row in read_jsonl(self.root / TASKS)[0]]
         if tasks != [self.spec.task]:
-            raise ValueError(
+            raise InputError(
                 f"{self.root / TASKS} holds the tasks {tasks}; the writer was asked for [{self.spec.task!r}]"
             )
 
@@ -277,7 +280,7 @@ class DatasetWriter:
             _truncate_to_last_line(episodes_path)
         indices = [r.get("episode_index") for r in rows]
         if indices != list(range(len(rows))):
-            raise ValueError(
+            raise InputError(
                 f"{episodes_path}: episode_index values must be 0, 1, 2, … in order to continue writing; got "
                 f"{indices[:10]}{' …' if len(indices) > 10 else ''}"
             )
@@ -296,7 +299,7 @@ class DatasetWriter:
         for k in indices:
             for path in [data_file(self.root, k), *(video_file(self.root, k, key) for key in self.spec.video_keys)]:
                 if not path.is_file():
-                    raise ValueError(f"{self.root}: committed episode {k} lacks {path.relative_to(self.root)}")
+                    raise InputError(f"{self.root}: committed episode {k} lacks {path.relative_to(self.root)}")
         self._write_info()
 
     def _remove_uncommitted_files(self, committed: set[int] = frozenset()) -> None:
@@ -316,7 +319,7 @@ class DatasetWriter:
         try:
             self._directory_lock.acquire()
         except fileio.LockHeldError as exc:
-            raise ValueError(f"{self.root}: another process is writing this dataset ({exc})") from None
+            raise InputError(f"{self.root}: another process is writing this dataset ({exc})") from None
 
     def _unlock(self) -> None:
         self._directory_lock.release()
@@ -333,10 +336,10 @@ def _episode_of(path: Path) -> int | None:
 def _describe_features(features: Mapping[str, dict]) -> str:
     cameras = [k for k, f in features.items() if f.get("dtype") == "video"]
     shapes = sorted({tuple(features[k].get("shape", ())) for k in cameras})
-    state = features.get("observation.state", {})
+    state = features.get(STATE, {})
     return (
         f"cameras {cameras} of shape {shapes or 'none'}, "
-        f"observation.state {state.get('shape')} {'with' if state.get('names') else 'without'} names"
+        f"{STATE} {state.get('shape')} {'with' if state.get('names') else 'without'} names"
     )
 
 

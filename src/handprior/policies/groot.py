@@ -1,9 +1,12 @@
 """A client of a GR00T inference server: the policy runs remotely, this adapter speaks its wire protocol.
 
 Transport: ZMQ REQ/REP over TCP; each request is a msgpack map ``{"endpoint": ..., "data": ..., "api_token"?:
-...}`` (encoding, decoding and the refusal of pickled payloads: :mod:`handprior.policies.groot_wire`).
+...}`` (encoding, decoding and the refusal of pickled payloads: :mod:`handprior.policies.groot_wire`). The N1.5
+release server (June 2025) reads only ``torch.save`` bytes and answers ``b"ERROR"`` to anything else: that
+answer switches the connection to its format, spoken without unpickling (:mod:`handprior.policies.groot_torch`).
 
-Three request layouts (state in radians, DESIGN order, split by :func:`~handprior.embodiment.group_slice`):
+Four request layouts (state in radians, DESIGN order, split by :func:`~handprior.embodiment.group_slice`; built
+and read in :mod:`handprior.policies.groot_layouts`):
 
 ``n1.5``, the original N1.5 server: ``get_action`` data is the flat observation itself::
 
@@ -11,9 +14,10 @@ Three request layouts (state in radians, DESIGN order, split by :func:`~handprio
      "annotation.human.task_description": [task]}
     reply: {"action.left_arm": (k, 7), ..., "action.right_hand": (k, 7)}
 
-``n1.5-obs``, later N1.5 servers (``get_action`` registered with the arguments ``observations`` and ``config``):
-data is ``{"observations": <the flat observation>, "config": None}``, the reply as for ``n1.5``. Their server
-decodes video frames sent as JPEG bytes (option ``jpeg``): each ``video.<cam>`` is then a list of one JPEG.
+``n1.5-obs``, a ``gr00t/eval/robot.py`` variant (``get_action`` registered with the arguments ``observations``
+and ``config``; docs/groot.md says where it is found): data is ``{"observations": <the flat observation>,
+"config": None}``, the reply as for ``n1.5``. Built with ``encode_video=True``, its server decodes video frames
+sent as JPEG bytes (option ``jpeg``): each ``video.<cam>`` is then a list of one JPEG.
 
 ``n1.6`` (N1.6 and later), nested modalities with a batch axis B = 1, ``get_action`` data is
 ``{"observation": ..., "options": None}``, and each episode starts with a ``reset``::
@@ -22,8 +26,12 @@ decodes video frames sent as JPEG bytes (option ``jpeg``): each ``video.<cam>`` 
      "language": {"annotation.human.task_description": [[task]]}}
     reply: [action, info] with action {"left_arm": (1, k, 7), ...}
 
+``n1.6-sim``, an N1.6 server started with ``--use-sim-policy-wrapper`` (``Gr00tSimPolicyWrapper``): as ``n1.6``,
+but the observation has flat keys — ``{"video.<cam>": (1, 1, H, W, 3), "state.<group>": (1, 1, 7),
+"annotation.human.task_description": [task]}`` — and the action ``{"action.<group>": (1, k, 7)}``.
+
 ``auto`` (the default) detects the layout once per connection: the modality config tells N1.6 (JSON sent as
-an object, bare keys) from N1.5 (a JSON string, ``video.`` keys); between the two N1.5 layouts, and whenever
+an object, bare keys) from N1.5 (a JSON string, ``video.`` keys); between the two layouts of each, and whenever
 the config is missing, the server's own complaint about a request of the wrong layout (``Missing required
 argument: observations``, an unexpected keyword argument, a missing key) selects the next candidate. An error
 that does not name the request's layout is the server's real answer and is raised as it is.
@@ -43,21 +51,29 @@ import hashlib
 import json
 import re
 import time
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 import zmq
 
-from handprior.embodiment import DOF, group_slice
+from handprior.embodiment import DOF
 from handprior.policies.base import Observation
 from handprior.policies.errors import PolicyConnectionLost, PolicyProtocolError, PolicyTimeout
 from handprior.policies.groot_wire import (
     ModalityConfig,
-    jpeg_frame,
     pack,
     unpack,
 )
+from handprior.policies.groot_layouts import (
+    GROOT_GROUPS,
+    RESET_LAYOUTS,
+    MalformedReply,
+    RequestKeys,
+    action_blocks,
+    join_groups,
+    request_data,
+)
+from handprior.policies.groot_torch import ERROR_REPLY, RELEASE, pack_torch, unpack_torch
 from handprior.policies.groot_config import (
     AUTO,
     DEFAULT_LANGUAGE_KEY,
@@ -71,46 +87,35 @@ if TYPE_CHECKING:
 
 _WRONG_LAYOUT = re.compile(
     r"missing required argument|unexpected keyword argument|required positional argument|unknown endpoint: reset|"
+    r"must contain a '(?:video|state|language)' key|key '(?:video|state)\.[^']+' must be in observation|"
     r"^(?:KeyError: )?'[^']+'$",
     re.IGNORECASE,
 )
 """How GR00T servers (and Python beneath them) reject a request whose ``data`` has another layout's shape; a
-bare key error is one too (``str(KeyError)`` is the quoted key): which key is missing is the server's business."""
+bare key error is one too (``str(KeyError)`` is the quoted key): which key is missing is the server's business.
+N1.6's ``Gr00tPolicy`` asserts "Observation must contain a 'video' key" when sent flat keys; its
+``Gr00tSimPolicyWrapper`` "Video key 'video.<cam>' must be in observation" when sent nested ones."""
 
-
-GROOT_GROUPS: dict[str, slice] = {
-    "left_arm": group_slice("left", "arm"),
-    "right_arm": group_slice("right", "arm"),
-    "left_hand": group_slice("left", "hand"),
-    "right_hand": group_slice("right", "hand"),
-}
-"""GR00T's G1 state/action group names and their slices of the 28-D vector (7 joints each)."""
-
-_GROUP_WIDTH = 7
-
+_RESOLUTION = re.compile(r"has invalid shape \((\d+), (\d+)\), expected \((\d+), (\d+)\)")
+"""GR00T N1.5's ``VideoCrop`` refusing a frame whose (height, width) is not that of the fine-tuning data: the only
+place a GR00T server states the frame size it needs (no modality config carries it)."""
 
 
 # --- the policy -----------------------------------------------------------------------------------------
 
 
 class GrootServerError(PolicyProtocolError):
-    """The server answered ``{"error": ...}``; ``server_message`` is that text."""
+    """The server answered ``{"error": ...}``; ``server_message`` is that text (plus the fix, when the server
+    refused the frame size)."""
 
     def __init__(self, where: str, server_message: str) -> None:
-        super().__init__(f"{where}: server error: {server_message}")
+        size = _RESOLUTION.search(server_message)
+        fix = f"; the model needs {size[3]}x{size[4]} frames: evaluate with --image-size {size[3]}x{size[4]}" if size else ""
+        super().__init__(f"{where}: server error: {server_message}{fix}")
         self.server_message = server_message
 
     def __reduce__(self):
-        return type(self), (str(self).rsplit(": server error: ", 1)[0], self.server_message)
-
-
-@dataclass(frozen=True)
-class _Keys:
-    """What one ``get_action`` request carries, settled once per server (bare names, no prefixes)."""
-
-    cameras: Mapping[str, str]
-    state_groups: tuple[str, ...]
-    language_key: str
+        return type(self), (str(self).split(": server error: ", 1)[0], self.server_message)
 
 
 class GrootPolicy:
@@ -131,9 +136,10 @@ class GrootPolicy:
         self._modality: dict[str, ModalityConfig] | None = None
         self._modality_fetched = False
         self._modality_endpoint = True
-        self._keys: _Keys | None = None
+        self._keys: RequestKeys | None = None
         self._layout: Layout | None = None if config.layout == AUTO else config.layout
         self._reset_sent = False
+        self._serializer = "msgpack"  # "torch" once the server answered as the N1.5 release does (groot_torch)
 
     @classmethod
     def from_spec(cls, spec: PolicySpec, **context: Any) -> GrootPolicy:
@@ -161,7 +167,8 @@ class GrootPolicy:
             request["data"] = data
         if self.config.api_token is not None:
             request["api_token"] = self.config.api_token
-        payload = pack(request, self._array_encoding())
+        torch_wire = self._serializer == "torch"
+        payload = pack_torch(request) if torch_wire else pack(request, self._array_encoding())
         try:
             self._socket.send(payload)
             message = self._socket.recv()
@@ -178,10 +185,15 @@ class GrootPolicy:
             self._replace_socket()
             raise
         where = f"GR00T server {self.config.address}, {endpoint!r}"
-        if message == b"ERROR":
-            raise PolicyProtocolError(f"{where}: the server reported an internal error")
+        if message == ERROR_REPLY:
+            if not torch_wire:  # only the N1.5 release answers so, to a request it cannot read: say it its way
+                self._serializer = "torch"
+                return self._call(endpoint, data, with_data=with_data)
+            raise PolicyProtocolError(
+                f"{where}: the {RELEASE} failed and, as that release does, sent no message; its console shows the "
+                "exception")
         try:
-            reply = unpack(message)
+            reply = unpack_torch(message) if torch_wire else unpack(message)
         except PolicyProtocolError as exc:
             raise PolicyProtocolError(f"{where}: {exc}") from None
         if isinstance(reply, dict) and "error" in reply:
@@ -206,6 +218,12 @@ class GrootPolicy:
     def __exit__(self, *exc_info: object) -> None:
         self.close()
 
+    @property
+    def cameras(self) -> tuple[str, ...]:
+        """The handprior cameras this client sends, so an episode renders only these: the mapping's sources, once
+        the server's modality config has been read those of them the server lists. Never touches the network."""
+        return tuple(self._keys.cameras if self._keys is not None else self.config.cameras)
+
     # -- server introspection --
 
     def ping(self) -> float:
@@ -221,8 +239,9 @@ class GrootPolicy:
             try:
                 reply = self._call("get_modality_config", with_data=False)
             except PolicyProtocolError as exc:
-                # Servers predating the endpoint answer "Unknown endpoint: get_modality_config".
-                if "unknown endpoint" not in str(exc).lower():
+                # Servers predating the endpoint answer "Unknown endpoint: get_modality_config"; the N1.5 release
+                # sends gr00t's pickled ModalityConfig objects, which are not loaded (groot_torch).
+                if "unknown endpoint" not in str(exc).lower() and self._serializer != "torch":
                     raise
                 reply = {}
                 self._modality_endpoint = False
@@ -255,6 +274,7 @@ class GrootPolicy:
             "layout_requested": self.config.layout,
             "jpeg_quality": self.config.jpeg_quality,
             "array_encoding": self._array_encoding(),
+            "serializer": self._serializer,
             "cameras": dict(self.config.cameras),
             "timeout_s": self.config.timeout_s,
             "api_token": self.config.api_token is not None,
@@ -262,17 +282,17 @@ class GrootPolicy:
             "modality_config": described,
         }
 
-    def _request_keys(self) -> _Keys:
+    def _request_keys(self) -> RequestKeys:
         if self._keys is None:
             self._keys = self._settle_keys(self.modality_config())
         return self._keys
 
-    def _settle_keys(self, modality: dict[str, ModalityConfig] | None) -> _Keys:
+    def _settle_keys(self, modality: dict[str, ModalityConfig] | None) -> RequestKeys:
         cameras = dict(self.config.cameras)
         state_groups = tuple(GROOT_GROUPS)
         language_key = DEFAULT_LANGUAGE_KEY
         if modality is None:
-            return _Keys(cameras, state_groups, language_key)
+            return RequestKeys(cameras, state_groups, language_key)
 
         where = f"GR00T server {self.config.address}"
         for name in ("video", "state"):
@@ -306,7 +326,7 @@ class GrootPolicy:
                 )
         if "language" in modality:
             language_key = modality["language"].modality_keys[0]
-        return _Keys(cameras, state_groups, language_key)
+        return RequestKeys(cameras, state_groups, language_key)
 
     # -- layouts --
 
@@ -321,6 +341,12 @@ class GrootPolicy:
         if self._layout is not None:
             return (self._layout,)
         modality = self.modality_config()
+        if self._serializer == "torch":  # the N1.5 release takes the flat observation and decodes no JPEG
+            if self.config.jpeg_quality is not None:
+                raise PolicyProtocolError(
+                    f"GR00T server {self.config.address} is a {RELEASE}, which does not decode JPEG frames; drop the "
+                    "jpeg option")
+            return ("n1.5",)
         if modality is not None:
             nested = any(m.json_object for m in modality.values()) or not any(
                 key.startswith(f"{name}.") for name in ("video", "state") if name in modality
@@ -333,36 +359,21 @@ class GrootPolicy:
                     f"GR00T server {self.config.address} speaks N1.6, which does not decode JPEG frames; "
                     "drop the jpeg option")
             return ("n1.5-obs",)
-        return ("n1.6", "n1.5", "n1.5-obs") if nested else LAYOUTS
+        return ("n1.6", "n1.6-sim", "n1.5", "n1.5-obs") if nested else LAYOUTS
 
-    def _get_action(self, layout: Layout, keys: _Keys, state: np.ndarray, images: dict[str, np.ndarray],
+    def _get_action(self, layout: Layout, keys: RequestKeys, state: np.ndarray, images: dict[str, np.ndarray],
                     task: str | list[str]) -> dict[str, np.ndarray]:
         """One ``get_action`` in ``layout``; the reply's action groups, ``(k, 7)`` each. A batch — ``state``
         ``(B, 28)``, images ``(B, H, W, 3)``, ``task`` a list of B instructions — gets ``(B, k, 7)`` groups."""
-        batch = len(task) if isinstance(task, list) else None
-        if layout == "n1.6":
-            if not self._reset_sent:  # the episode began before the layout was known to be N1.6
-                self._call("reset", {"options": None})
-                self._reset_sent = True
-            lead = (lambda a: a[:, None]) if batch else (lambda a: a[None, None])
-            nested = {
-                "video": {target: lead(images[source]) for source, target in keys.cameras.items()},
-                "state": {group: lead(state[..., GROOT_GROUPS[group]]) for group in keys.state_groups},
-                "language": {keys.language_key: [[t] for t in task] if batch else [[task]]},
-            }
-            reply = self._call("get_action", {"observation": nested, "options": None})
-            blocks = self._nested_action(reply, batch or 1)
-            return blocks if batch else {group: block[0] for group, block in blocks.items()}
-        quality = self.config.jpeg_quality
-        lead = (lambda a: a[:, None]) if batch else (lambda a: a[None])  # N1.5 batches have a rank-3 state
-        flat: dict[str, Any] = {
-            f"video.{target}": [jpeg_frame(images[source], quality)] if quality else lead(images[source])
-            for source, target in keys.cameras.items()
-        }
-        flat.update({f"state.{group}": lead(state[..., GROOT_GROUPS[group]]) for group in keys.state_groups})
-        flat[keys.language_key] = list(task) if batch else [task]
-        data = flat if layout == "n1.5" else {"observations": flat, "config": None}
-        return self._flat_action(self._call("get_action", data), batch)
+        if layout in RESET_LAYOUTS and not self._reset_sent:  # the episode began before the layout was known
+            self._call("reset", {"options": None})
+            self._reset_sent = True
+        data = request_data(layout, keys, state, images, task, self.config.jpeg_quality)
+        reply = self._call("get_action", data)
+        try:
+            return action_blocks(layout, reply, len(task) if isinstance(task, list) else None)
+        except MalformedReply as exc:
+            raise self._bad_reply(str(exc)) from None
 
     # -- the Policy protocol --
 
@@ -373,7 +384,7 @@ class GrootPolicy:
         not detected the layout, nothing is sent: the first :meth:`act` sends the reset if the server is N1.6.
         """
         self._reset_sent = False
-        if self._layout == "n1.6":
+        if self._layout in RESET_LAYOUTS:
             self._call("reset", {"options": None})
             self._reset_sent = True
 
@@ -404,8 +415,8 @@ class GrootPolicy:
         images = {camera: np.stack([p[1][camera] for p in parsed]) for camera in first._request_keys().cameras}
         tasks = [p[2] for p in parsed]
 
-        def send(layout: Layout, keys: _Keys) -> dict[str, np.ndarray]:
-            if layout == "n1.6":
+        def send(layout: Layout, keys: RequestKeys) -> dict[str, np.ndarray]:
+            if layout in RESET_LAYOUTS:
                 for policy in policies:
                     if not policy._reset_sent:
                         first._call("reset", {"options": None})
@@ -429,7 +440,7 @@ class GrootPolicy:
             )
         return state, images, task
 
-    def _in_layout(self, send: Callable[[Layout, _Keys], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    def _in_layout(self, send: Callable[[Layout, RequestKeys], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
         """``send(layout, keys)`` in the layout in use; with ``auto`` not yet decided, in each candidate until
         the server accepts one (which is kept)."""
         keys = self._request_keys()
@@ -453,45 +464,11 @@ class GrootPolicy:
 
     # -- replies --
 
-    def _flat_action(self, reply: Any, batch: int | None) -> dict[str, np.ndarray]:
-        if not isinstance(reply, dict):
-            raise self._bad_reply(f"expected a map of action.* arrays, got {type(reply).__name__}")
-        missing = [f"action.{group}" for group in GROOT_GROUPS if f"action.{group}" not in reply]
-        if missing:
-            raise self._bad_reply(f"missing {missing} (reply keys: {sorted(map(str, reply))})")
-        return {group: self._block(reply[f"action.{group}"], f"action.{group}", batch) for group in GROOT_GROUPS}
-
-    def _nested_action(self, reply: Any, batch: int) -> dict[str, np.ndarray]:
-        if not (isinstance(reply, list) and len(reply) == 2 and isinstance(reply[0], dict)):
-            raise self._bad_reply("expected [action, info] with action a map of arrays (layout n1.6)")
-        action = reply[0]
-        missing = [group for group in GROOT_GROUPS if group not in action]
-        if missing:
-            raise self._bad_reply(f"action lacks {missing} (action keys: {sorted(map(str, action))})")
-        return {group: self._block(action[group], group, batch) for group in GROOT_GROUPS}
-
-    def _block(self, value: Any, key: str, batch: int | None) -> np.ndarray:
-        """An action group: ``(k, 7)``, or ``(batch, k, 7)`` when the request had a batch axis."""
-        if not isinstance(value, np.ndarray):
-            raise self._bad_reply(f"{key} is a {type(value).__name__}, expected an ndarray")
-        if value.dtype.kind != "f":
-            raise self._bad_reply(f"{key} has dtype {value.dtype}, expected floating point")
-        expected = "(k, 7)" if batch is None else f"({batch}, k, 7)"
-        lead = () if batch is None else (batch,)
-        if value.ndim != len(lead) + 2 or value.shape[: len(lead)] != lead:
-            raise self._bad_reply(f"{key} has shape {value.shape}, expected {expected}")
-        if value.shape[-1] != _GROUP_WIDTH or value.shape[-2] == 0:
-            raise self._bad_reply(f"{key} has shape {value.shape}, expected {expected} with 7 joints")
-        return value
-
     def _join(self, blocks: dict[str, np.ndarray]) -> np.ndarray:
-        lengths = {group: block.shape[0] for group, block in blocks.items()}
-        if len(set(lengths.values())) != 1:
-            raise self._bad_reply(f"action groups have different chunk lengths {lengths}")
-        chunk = np.empty((next(iter(lengths.values())), DOF), dtype=np.float64)
-        for group, block in blocks.items():
-            chunk[:, GROOT_GROUPS[group]] = block
-        return chunk
+        try:
+            return join_groups(blocks)
+        except MalformedReply as exc:
+            raise self._bad_reply(str(exc)) from None
 
     def _bad_reply(self, problem: str) -> PolicyProtocolError:
         return PolicyProtocolError(f"GR00T server {self.config.address}, 'get_action': malformed reply: {problem}")

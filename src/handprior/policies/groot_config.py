@@ -8,17 +8,18 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, Mapping
 
+from handprior.errors import InputError
 from handprior.policies.groot_wire import ARRAY_ENCODINGS, JPEG_QUALITY_RANGE
 from handprior.vocabulary import CAMERAS
 
 if TYPE_CHECKING:
     from handprior.policies.registry import PolicySpec
 
-Layout = Literal["n1.5", "n1.5-obs", "n1.6"]
-LAYOUTS: tuple[Layout, ...] = ("n1.5", "n1.5-obs", "n1.6")
+Layout = Literal["n1.5", "n1.5-obs", "n1.6", "n1.6-sim"]
+LAYOUTS: tuple[Layout, ...] = ("n1.5", "n1.5-obs", "n1.6", "n1.6-sim")
 """The request layouts, in the order ``auto`` tries them when nothing else tells."""
 AUTO = "auto"
-LAYOUT_SPELLINGS: Mapping[str, Layout] = {"n15": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6"}
+LAYOUT_SPELLINGS: Mapping[str, Layout] = {"n15": "n1.5", "n15-obs": "n1.5-obs", "n16": "n1.6", "n16-sim": "n1.6-sim"}
 """Short spellings of the ``layout`` option, for the layouts of the same meaning."""
 
 DEFAULT_CAMERAS: Mapping[str, str] = {camera: camera for camera in CAMERAS}
@@ -58,32 +59,32 @@ class GrootConfig:
 
     def __post_init__(self) -> None:
         if self.array_encoding not in (None, *ARRAY_ENCODINGS):
-            raise ValueError(f"arrays must be one of {', '.join(ARRAY_ENCODINGS)}, got {self.array_encoding!r}")
+            raise InputError(f"arrays must be one of {', '.join(ARRAY_ENCODINGS)}, got {self.array_encoding!r}")
         object.__setattr__(self, "layout", LAYOUT_SPELLINGS.get(self.layout, self.layout))
         if self.layout not in (AUTO, *LAYOUTS):
             spellings = ", ".join((AUTO, *LAYOUTS, *LAYOUT_SPELLINGS))
-            raise ValueError(f"layout must be one of {spellings}, got {self.layout!r}")
+            raise InputError(f"layout must be one of {spellings}, got {self.layout!r}")
         if not 0 < self.timeout_s < float("inf"):  # nan and inf too: zmq needs finite milliseconds
-            raise ValueError(f"timeout must be a positive number of seconds, got {self.timeout_s!r}")
+            raise InputError(f"timeout must be a positive number of seconds, got {self.timeout_s!r}")
         if self.jpeg_quality is not None:
             low, high = JPEG_QUALITY_RANGE
             if not low <= self.jpeg_quality <= high:
-                raise ValueError(f"jpeg quality must be {low}..{high}, got {self.jpeg_quality}")
+                raise InputError(f"jpeg quality must be {low}..{high}, got {self.jpeg_quality}")
             if self.layout not in (AUTO, "n1.5-obs"):
-                raise ValueError(f"jpeg frames are decoded only by n1.5-obs servers, not by layout {self.layout}")
+                raise InputError(f"jpeg frames are decoded only by n1.5-obs servers, not by layout {self.layout}")
         if not self.cameras:
-            raise ValueError("the camera mapping is empty")
+            raise InputError("the camera mapping is empty")
         for source, target in self.cameras.items():
             if source not in CAMERAS:
                 known = ", ".join(CAMERAS)
-                raise ValueError(f"unknown camera {source!r} in the camera mapping (cameras: {known})")
+                raise InputError(f"unknown camera {source!r} in the camera mapping (cameras: {known})")
             if not target or any(c.isspace() or c in ",=" for c in target):
-                raise ValueError(f"bad server camera name {target!r} for {source}")
+                raise InputError(f"bad server camera name {target!r} for {source}")
         targets = list(self.cameras.values())
         if len(set(targets)) != len(targets):
-            raise ValueError(f"two cameras map to the same server camera: {dict(self.cameras)}")
+            raise InputError(f"two cameras map to the same server camera: {dict(self.cameras)}")
         if self.api_token == "":
-            raise ValueError("the API token is empty")
+            raise InputError("the API token is empty")
 
     @classmethod
     def from_spec(cls, spec: PolicySpec) -> GrootConfig:
@@ -101,22 +102,22 @@ class GrootConfig:
             try:
                 kwargs["jpeg_quality"] = int(options["jpeg"])
             except ValueError:
-                raise ValueError(f"jpeg must be a quality 1..100, got {options['jpeg']!r}") from None
+                raise InputError(f"jpeg must be a quality 1..100, got {options['jpeg']!r}") from None
         if "arrays" in options:
             kwargs["array_encoding"] = options["arrays"]
         if "timeout" in options:
             try:
                 kwargs["timeout_s"] = float(options["timeout"])
             except ValueError:
-                raise ValueError(f"timeout must be seconds, got {options['timeout']!r}") from None
+                raise InputError(f"timeout must be seconds, got {options['timeout']!r}") from None
         if "token" in options and "token_env" in options:
-            raise ValueError("give token or token_env, not both")
+            raise InputError("give token or token_env, not both")
         if "token" in options:
             kwargs["api_token"] = options["token"]
         if "token_env" in options:
             variable = options["token_env"]
             if variable not in os.environ:
-                raise ValueError(f"token_env: environment variable {variable!r} is not set")
+                raise InputError(f"token_env: environment variable {variable!r} is not set")
             kwargs["api_token"] = os.environ[variable]
         return cls(**kwargs)
 
@@ -127,8 +128,8 @@ def parse_camera_mapping(text: str) -> dict[str, str]:
     for pair in text.split(","):
         source, sep, target = (part.strip() for part in pair.partition("="))
         if not sep or not source or not target:
-            raise ValueError(f"camera mapping {pair!r} is not HANDPRIOR_CAMERA=SERVER_CAMERA")
+            raise InputError(f"camera mapping {pair!r} is not HANDPRIOR_CAMERA=SERVER_CAMERA")
         if source in mapping:
-            raise ValueError(f"camera {source!r} mapped twice")
+            raise InputError(f"camera {source!r} mapped twice")
         mapping[source] = target.removeprefix("video.")
     return mapping

@@ -10,7 +10,11 @@ def env_id(task: str) -> str:
 
 
 def register() -> None:
-    """Register :data:`ENV_ID` (entry point :class:`handprior.sim.env.PickAppleEnv`) once per process."""
+    """Register :data:`ENV_ID` (entry point :class:`handprior.sim.env.PickAppleEnv`) once per process.
+
+    gymnasium's passive env checker stays off: it asserts that every observation has every key of the space, and a
+    step that does not render (``render_every`` > 1, ``options["cameras"]``) carries no images, so the documented
+    ``render_every=8`` would fail at its first step. ``check_env`` passes on the env (``tests/test_env.py``)."""
     import gymnasium as gym
 
     from handprior.sim.tasks import TASKS
