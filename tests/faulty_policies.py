@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -127,3 +128,40 @@ class BatchRaisingPolicy(RaisingPolicy):
         if any(policy.seed % 2 == 1 and policy.queries + 1 >= 3 for policy in policies):
             raise RuntimeError("the model crashed on one episode of the batch")
         return [policy.act(observation) for policy, observation in zip(policies, observations)]
+
+
+class NodeHoldingPolicy:
+    """The scripted expert, holding one episode on its Ray node for as long as the test needs, with no clock.
+
+    The first episode to start after the file ``arm`` appears in ``hold_dir`` claims the hold (creating ``held``,
+    which names its Ray node) and waits in ``reset`` — outside any query deadline — until ``release`` appears. A
+    test arms it, waits for ``held``, removes that node and releases: the node is removed while it runs an episode
+    for certain. Unarmed (``arm`` absent), it is the scripted expert.
+    """
+
+    def __init__(self, hold_dir="", **options):
+        self.expert = ScriptedExpert()
+        self.dir = Path(hold_dir)
+
+    def reset(self, seed=None):
+        if (self.dir / "arm").exists() and self._claim():
+            while not (self.dir / "release").exists():
+                time.sleep(0.05)
+        self.expert.reset(seed)
+
+    def _claim(self) -> bool:
+        """Whether this episode is the one that holds: ``held`` appears whole, with the node id, or not at all."""
+        import ray
+
+        draft = self.dir / f"held.{os.getpid()}"
+        draft.write_text(ray.get_runtime_context().get_node_id())
+        try:
+            os.link(draft, self.dir / "held")  # atomic: exactly one episode claims the hold
+            return True
+        except FileExistsError:
+            return False
+        finally:
+            draft.unlink()
+
+    def act(self, observation):
+        return self.expert.act(observation)

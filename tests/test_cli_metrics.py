@@ -60,7 +60,8 @@ def test_v21_and_v30_with_identical_content_give_identical_json(tmp_path, conten
     assert b.exit_code == 0, b.stderr
     assert a.stdout == b.stdout
     doc = json.loads(a.stdout)
-    assert doc["schema"] == "handprior.metrics/1" and set(doc) == {"schema", "params", "sigma", "cells", "summary"}
+    assert doc["schema"] == "handprior.metrics/1" and set(doc) == {"schema", "params", "sigma", "sigma_pool", "cells",
+                                                                   "summary"}
     assert doc["params"] == {"window": 20, "t0": 0, "lam": 1.0, "eps": 1e-8, "control_hz": 10.0}
     assert [(c["policy"], c["pose"], c["condition"]) for c in doc["cells"]] == [
         ("A1", "pose01", "none"), ("A1", "teleop_default", "none")]
@@ -251,14 +252,14 @@ def test_python_dash_m_prints_only_json_on_stdout(tmp_path, content):
 
 
 def test_a_window_in_seconds_is_the_same_window_in_steps_and_the_default_is_the_sim_window(run_dir):
-    from handprior.metrics.window import SIM_DEFAULT_WINDOW, parse_window
+    from handprior.metrics.cells import MetricParams
 
     in_seconds = json.loads(run(run_dir, "--json", "--window", "1.25s").stdout)
     in_steps = json.loads(run(run_dir, "--json", "--window", 25).stdout)
     assert in_seconds["params"]["window"] == 25
     assert in_seconds["cells"] == in_steps["cells"]
     default = json.loads(run(run_dir, "--json").stdout)
-    assert default["params"]["window"] == parse_window(SIM_DEFAULT_WINDOW).in_steps(20.0)
+    assert default["params"]["window"] == MetricParams.at_rate(20.0).window == MetricParams().window == 30
     assert json.loads(run(run_dir, "--json", "--window", 120).stdout)["params"]["window"] == 120
 
 
@@ -267,3 +268,45 @@ def test_a_malformed_window_is_a_usage_error(run_dir, bad, monkeypatch):
     result = run(run_dir, "--window", bad, monkeypatch=monkeypatch)
     assert result.exit_code == 2
     assert "window" in result.output and "2.0s" in result.output
+
+
+def test_the_learned_policies_h_does_not_move_when_the_expert_swaps_and_composition_runs_are_added(tmp_path):
+    """One σ pool per study (docs/metrics.md "The σ pool"): the scripted expert (its manifest's kind), an
+    intervention's episodes and a composition run (named in --study) stay out of σ, so the learned policies'
+    numbers are those of their store alone."""
+    from synthetic_store import CellPlan, StorePlan, write_store
+
+    poses = ("pose01", "teleop_default")
+
+    def plan(*policies, conditions=None):
+        return StorePlan({(p, s): CellPlan() for p in policies for s in poses}, episodes=4,
+                         conditions=conditions or {})
+
+    learned = write_store(tmp_path / "learned", plan("A1", "A2"))
+    with_swap = write_store(tmp_path / "with_swap", plan("A1", "A2", conditions={
+        ("A1", "pose01", "pose01+swap"): CellPlan()}))
+    expert = write_store(tmp_path / "expert", plan("expert"))
+    manifest = json.loads((expert / "manifest.json").read_text())
+    manifest["policies"]["expert"]["kind"] = "scripted"
+    (expert / "manifest.json").write_text(json.dumps(manifest))
+    composition = write_store(tmp_path / "composition", StorePlan(
+        {("C1", s): CellPlan() for s in poses}, episodes=4, seed=3))
+    study = tmp_path / "study.json"
+    study.write_text(json.dumps({"composition": {"configurations": {"C1": "C1"}}}))
+
+    def metrics_of(*args):
+        result = run(*args, "--json", "--window", 20)
+        assert result.exit_code == 0, result.output
+        return json.loads(result.stdout)
+
+    alone = metrics_of(learned)
+    together = metrics_of(with_swap, expert, composition, "--study", study)
+    assert together["sigma_pool"] == {"outside": ["C1", "expert"], "episodes": None, "n_episodes": 48}
+    assert together["sigma"] == pytest.approx(alone["sigma"], rel=1e-9)
+    h = {(c["policy"], c["pose"], c["condition"]): c["h_prior"] for c in together["cells"]}
+    for cell in alone["cells"]:
+        assert h[(cell["policy"], cell["pose"], cell["condition"])] == pytest.approx(cell["h_prior"], abs=1e-9)
+    # Without the study, the composition run is a learned policy like the others: it enters σ.
+    unstudied = metrics_of(with_swap, expert, composition)
+    assert unstudied["sigma_pool"]["n_episodes"] == 72
+    assert unstudied["sigma"] != pytest.approx(alone["sigma"], rel=1e-6)

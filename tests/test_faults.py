@@ -245,7 +245,7 @@ def test_damaged_and_missing_files_are_moved_aside_and_exactly_those_episodes_re
     (run / "steps" / "orphan.parquet").write_bytes(b"left by a killed run")
 
     report = cli("runs", "check", run, "--dry-run", "--json")
-    assert report.exit_code == 0
+    assert report.exit_code == 1  # a dry run on a damaged store says so by its exit code
     found = json.loads(report.stdout)
     assert set(found["damaged"]) == {truncated, missing} and found["moved_to"] is None
     assert len(found["orphaned"]) == 1 and found["episodes"] == 2
@@ -321,9 +321,9 @@ def test_a_store_written_before_attempts_were_recorded_still_reads(tmp_path):
 def test_statuses_have_one_definition():
     from handprior import vocabulary
     from handprior.evaluation import rollout
-    from handprior.report import build
+    from handprior.report.sections import stages
 
-    assert build.STATUSES is store.STATUSES is vocabulary.STATUSES and not hasattr(rollout, "STATUSES")
+    assert stages.STATUSES is store.STATUSES is vocabulary.STATUSES and not hasattr(rollout, "STATUSES")
     assert set(vocabulary.RETRIED_BY_DEFAULT) <= set(vocabulary.INFRASTRUCTURE_FAULTS)
     assert not set(vocabulary.POLICY_FAULTS) & set(vocabulary.INFRASTRUCTURE_FAULTS)
 
@@ -389,8 +389,10 @@ def test_eval_episode_start_runs_those_indices_and_adds_to_the_run(pose_file, tm
 
 
 def test_a_pose_file_that_is_a_directory(tmp_path):
-    result = cli("eval", "--policy", "scripted", "--poses", tmp_path, "--out", tmp_path / "run")
-    assert result.exit_code == 1 and "is a directory" in result.output and str(tmp_path) in result.output
+    poses = tmp_path / "poses"
+    poses.mkdir()
+    result = cli("eval", "--policy", "scripted", "--poses", poses, "--out", tmp_path / "run")
+    assert result.exit_code == 1 and "is a directory" in result.output and str(poses) in result.output
 
 
 def test_eval_out_that_is_a_file_or_cannot_be_written(pose_file, tmp_path):
@@ -453,7 +455,7 @@ def test_report_out_json_does_not_overwrite_the_html(tmp_path):
 def test_flags_that_name_nothing_are_refused(pose_file, tmp_path, flag, value):
     result = cli("eval", "--policy", "scripted", "--poses", pose_file, "--episodes", "1", flag, value,
                  "--out", tmp_path / "run", *FAST)
-    assert result.exit_code == 1 and flag in result.output
+    assert result.exit_code in (1, 2) and flag in result.output  # 2: typer's own range check, a usage error
     assert not (tmp_path / "run").exists()
 
 

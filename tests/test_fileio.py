@@ -60,20 +60,22 @@ def test_append_line_adds_complete_lines(tmp_path):
 
 
 HOLD = (
-    "import sys, time\nfrom handprior.fileio import DirectoryLock\n"
-    "DirectoryLock(sys.argv[1]).acquire()\nprint('held', flush=True)\ntime.sleep(60)\n"
+    "import sys\nfrom handprior.fileio import DirectoryLock\n"
+    "DirectoryLock(sys.argv[1]).acquire()\nprint('held', flush=True)\nsys.stdin.read()\n"
 )
+"""Holds the lock until the test kills it (its stdin never closes before): no clock decides how long."""
 
 
 def test_the_lock_excludes_a_second_process_and_dies_with_its_holder(tmp_path):
-    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(tmp_path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True)
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(fileio.LockHeldError, match=f"pid {holder.pid} on {socket.gethostname()}"):
             fileio.DirectoryLock(tmp_path).acquire()
     finally:
         holder.send_signal(signal.SIGKILL)
-        holder.wait()
+        holder.communicate()  # waits, and closes its pipes
     assert (tmp_path / fileio.LOCK_FILE).exists(), "a killed holder leaves its lock file"
     lock = fileio.DirectoryLock(tmp_path)
     with lock:

@@ -31,6 +31,8 @@ import socket
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from handprior.errors import HandpriorError
+
 PARTIAL_SUFFIX = ".partial"
 """Every temporary file ends in this suffix until it is complete and renamed into place."""
 LOCK_FILE = ".lock"
@@ -123,7 +125,7 @@ def append_line(path: str | Path, line: str) -> None:
         fsync_path(path.parent)
 
 
-class LockHeldError(RuntimeError):
+class LockHeldError(HandpriorError, RuntimeError):
     """Another live process holds the directory's lock; the message names the directory, pid and host."""
 
 

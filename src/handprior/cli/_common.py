@@ -9,41 +9,54 @@ from typing import TYPE_CHECKING, Iterator, Mapping, NoReturn
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.text import Text
+
+from handprior.errors import HandpriorError, InputError
 
 if TYPE_CHECKING:
     from handprior.sources import Sources
 
-err = Console(stderr=True)
-"""Messages and progress go to stderr, so stdout carries only results (e.g. ``--json``)."""
+__all__ = ["InputError", "err", "fail", "input_errors", "labelled", "progress", "read_sources"]
+
+err = Console(stderr=True, markup=False, highlight=False)
+"""Messages and progress go to stderr, so stdout carries only results (e.g. ``--json``). No markup: paths and
+messages hold ``[...]`` (``run[v2]``) that must print as they are; styles come from :func:`labelled`."""
 
 
-class InputError(Exception):
-    """Bad input: the message names the file, field, episode or joint. Exit code 1."""
+def labelled(label: str, style: str, message: str) -> Text:
+    """``label`` in ``style``, then ``message`` printed literally (never read as markup)."""
+    return Text.assemble((label, style), " ", message)
 
 
 def fail(message: str) -> NoReturn:
-    """Print ``message`` to stderr and exit 1, without a traceback."""
-    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)  # unwrapped: paths stay whole
+    """Print ``message`` to stderr as one line and exit 1, without a traceback."""
+    err.print(labelled("error:", "bold red", " ".join(message.split())), soft_wrap=True)  # paths stay whole
     raise typer.Exit(1)
 
 
 @contextlib.contextmanager
 def input_errors() -> Iterator[None]:
-    """Turn :class:`InputError` (and ``ValueError``/``KeyError``/``FileNotFoundError``) into exit 1."""
+    """Turn an expected failure (:class:`~handprior.errors.HandpriorError`) into its one line and exit 1.
+
+    Anything else is a bug and keeps its traceback. ``OSError`` of a user's file (missing, a directory, no
+    permission) is expected too: its message names the file."""
     try:
         yield
-    except (InputError, ValueError, KeyError, FileNotFoundError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        fail(str(msg))
+    except HandpriorError as exc:
+        fail(str(exc))
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        fail(f"{exc.filename}: {exc.strerror or exc}")
 
 
 def progress(transient: bool = False) -> Progress:
     """A rich progress bar with ETA on stderr."""
     return Progress(
-        TextColumn("[bold]{task.description}"),
+        TextColumn("{task.description}", style="bold", markup=False),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("{task.fields[status]}"),
+        TextColumn("{task.fields[status]}", markup=False),
         TimeElapsedColumn(),
         TextColumn("eta"),
         TimeRemainingColumn(),
@@ -67,6 +80,6 @@ def read_sources(
             bar.update(task, status=str(path))
 
         sources = load_sources(paths, field_map, episodes_meta, on_source=on_source,
-                               warn=lambda message: err.print(f"[yellow]warning:[/] {message}"))
+                               warn=lambda message: err.print(labelled("warning:", "yellow", message)))
         bar.update(task, completed=len(paths))
     return sources

@@ -13,14 +13,15 @@ from typing import Annotated, Optional
 import typer
 from rich.console import Console
 
+from handprior import MAX_IMAGE_SIDE
 from handprior.cli import app
 from handprior.cli._common import InputError, err, input_errors, progress
+from handprior.cli._outputs import Input, Output, check_outputs
 from handprior.evaluation.collect import CollectConfig, CollectedEpisode, CollectSummary, collect_dataset
 from handprior.evaluation.demonstration import HAND_JITTER_SCALE
 from handprior.poses.posefile import load_pose_set
-from handprior.sim.tasks import TARGET_TASK
 
-out_console = Console()
+out_console = Console(markup=False)
 
 
 def _names(text: str) -> list[str]:
@@ -79,23 +80,24 @@ def collect(
     out: Path = typer.Option(
         ..., "--out", help="Dataset directory: created, or resumed if it holds a dataset (re-run to resume)."
     ),
-    cameras: _Cameras = "high,wrist",
+    cameras: _Cameras = CollectConfig.cameras,
     workers: _Workers = os.cpu_count() or 1,
-    backend: _Backend = "local",
+    backend: _Backend = CollectConfig.backend,
     ray_address: _RayAddress = None,
-    hand: _Hand = "auto",
-    pose_jitter: _PoseJitter = 0.0,
-    variation: _Variation = 0.0,
-    seed: int = typer.Option(0, "--seed", help="Collection seed; each demonstration's seed derives from it."),
+    hand: _Hand = CollectConfig.hand,
+    pose_jitter: _PoseJitter = CollectConfig.pose_jitter,
+    variation: _Variation = CollectConfig.variation,
+    seed: int = typer.Option(CollectConfig.seed, "--seed", min=0, help="Collection seed; each demonstration's seed derives from it."),
     apple_jitter: float = typer.Option(
-        0.015, "--apple-jitter", min=0.0, help="Standard deviation of the apple's placement around its location, metres."
+        CollectConfig.apple_jitter, "--apple-jitter", min=0.0, help="Standard deviation of the apple's placement around its location, metres."
     ),
-    image_size: int = typer.Option(128, "--image-size", min=2, help="Camera image height and width, pixels (even)."),
+    image_size: int = typer.Option(CollectConfig.image_size[0], "--image-size", min=2, max=MAX_IMAGE_SIDE,
+                                    help="Camera image height and width, pixels (even)."),
     max_retries: int = typer.Option(
-        5, "--max-retries", min=0, help="Failed demonstrations redrawn per (pose, location, episode) before giving up."
+        CollectConfig.max_retries, "--max-retries", min=0, help="Failed demonstrations redrawn per (pose, location, episode) before giving up."
     ),
     task: str = typer.Option(
-        TARGET_TASK, "--task",
+        CollectConfig.task, "--task",
         help="Simulator task (handprior sim tasks lists them; docs/tasks.md): its scene, expert and instruction.",
     ),
 ) -> None:
@@ -105,8 +107,11 @@ def collect(
     LeRobot v2.1 dataset (docs/datasets.md); a crash or kill leaves it resumable by running the same command again.
     """
     with input_errors():
+        check_outputs([Output("--out", out, "dataset")], [Input("--poses", poses)])
         pose_set = load_pose_set(poses)
         try:
+            if select is not None and not _names(select):
+                raise InputError(f"--select {select!r} names nothing; give one or more comma-separated pose names")
             chosen = pose_set.select(_names(select)) if select else pose_set
         except KeyError as exc:
             raise InputError(f"{poses}: {exc.args[0]}") from None
@@ -147,11 +152,7 @@ def _collect_with_progress(config: CollectConfig) -> CollectSummary:
                 status=f"{summary.frames_per_second:.0f} frames/s · {summary.retries} retries",
             )
 
-        try:
-            return collect_dataset(config, on_episode=committed, on_start=started)
-        except KeyboardInterrupt:
-            err.print("interrupted; run the same command again to resume", highlight=False)
-            raise typer.Exit(130) from None
+        return collect_dataset(config, on_episode=committed, on_start=started)  # Ctrl-C: cli.run says resume
 
 
 def _print_summary(summary: CollectSummary, config: CollectConfig) -> None:

@@ -1,5 +1,6 @@
-"""``handprior dataset``: convert a LeRobot v2.1 dataset to v3.0, and check a dataset against what lerobot and
-GR00T need. The work is :func:`handprior.data.v30.write_v30_copy` and :func:`handprior.data.check.check_dataset`.
+"""``handprior dataset``: convert a LeRobot v2.1 dataset to v3.0, and check a dataset (or a GR00T mixture file)
+against what lerobot and GR00T need. The work is :func:`handprior.data.v30.write_v30_copy` and
+:mod:`handprior.data.check`.
 """
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ from pathlib import Path
 import typer
 
 from handprior.cli import app
-from handprior.cli._common import err, fail, input_errors
+from handprior.cli._common import err, fail, input_errors, labelled
+from handprior.cli._outputs import Input, Output, check_outputs
 
 dataset_app = typer.Typer(help="LeRobot datasets: convert to v3.0, check what lerobot and GR00T need.",
                           no_args_is_help=True)
@@ -33,35 +35,49 @@ def convert(
     from handprior.data.v30 import write_v30_copy
 
     if to not in FORMATS:
-        err.print(f"[bold red]error:[/] --to {to!r}: use one of {', '.join(FORMATS)}")
+        err.print(labelled("error:", "bold red", f"--to {to!r}: use one of {', '.join(FORMATS)}"))
         raise typer.Exit(2)
     with input_errors():
+        check_outputs([Output("DST", dst, "directory")], [Input("SRC", src)])
         out = write_v30_copy(src, dst)
     err.print(f"wrote {out} (LeRobot {to})")
 
 
 @dataset_app.command("check")
 def check(
-    path: Path = typer.Argument(..., metavar="DIR", help="A LeRobot v2.1 or v3.0 dataset."),
-    as_json: bool = typer.Option(False, "--json", help="Print {dataset, ok, problems} as JSON only."),
+    path: Path = typer.Argument(..., metavar="DIR", help="A LeRobot v2.1 or v3.0 dataset, or a groot_mixture.json."),
+    as_json: bool = typer.Option(False, "--json", help="Print {dataset, ok, loaders, problems} as JSON only."),
 ) -> None:
-    """Does DIR hold what lerobot (0.3 for v2.1, 0.4 for v3.0) and Isaac-GR00T N1.5 need to load it unchanged?
+    """Does DIR hold what its real loaders need to load it unchanged? v2.1: lerobot 0.3 and Isaac-GR00T N1.5's
+    LeRobotSingleDataset with its own unitree_g1 config; v3.0: lerobot 0.4 only (GR00T N1.5 reads no v3.0); a
+    groot_mixture.json: GR00T N1.5's LeRobotMixtureDataset and each of its datasets.
 
     Lists every problem with its file and the loader that needs it; exit 1 if there is any.
     """
-    from handprior.data.check import check_dataset
+    from handprior.data.check import (
+        GROOT_MIXTURE,
+        GROOT_READS_NO_V30,
+        LEROBOT_V30,
+        check_dataset,
+        check_groot_mixture,
+        loaders,
+    )
 
-    if not (path / "meta" / "info.json").is_file():
-        fail(f"{path}: not a LeRobot dataset (no meta/info.json)")
-    problems = check_dataset(path)
+    if path.is_file():
+        problems, checked_for = check_groot_mixture(path), f"{GROOT_MIXTURE} (and each dataset's loaders)"
+    elif (path / "meta" / "info.json").is_file():
+        problems, checked_for = check_dataset(path), loaders(path)
+    else:
+        fail(f"{path}: not a LeRobot dataset (no meta/info.json) nor a groot_mixture.json")
     if as_json:
-        typer.echo(json.dumps({"dataset": str(path), "ok": not problems,
+        typer.echo(json.dumps({"dataset": str(path), "ok": not problems, "loaders": checked_for,
                                "problems": [{"path": p.path, "message": p.message, "needed_by": p.needed_by}
                                             for p in problems]}))
     else:
         for problem in problems:
-            err.print(f"[red]✗[/] {problem}", highlight=False, soft_wrap=True)
+            err.print(labelled("✗", "red", str(problem)), soft_wrap=True)
         if not problems:
-            err.print(f"[green]✓[/] {path}: lerobot and GR00T can load it as it is", highlight=False, soft_wrap=True)
+            note = f" ({GROOT_READS_NO_V30})" if checked_for == LEROBOT_V30 else ""
+            err.print(labelled("✓", "green", f"{path}: {checked_for} can load it as it is{note}"), soft_wrap=True)
     if problems:
         raise typer.Exit(1)

@@ -9,14 +9,15 @@ from pathlib import Path
 import typer
 
 from handprior.cli import app
-from handprior.cli._common import err, fail
+from handprior.cli._common import err, fail, input_errors
+from handprior.cli._outputs import Input, Output, check_outputs
 
 
 @app.command("demo")
 def demo(
     quick: bool = typer.Option(False, "--quick", help="Small sizes that finish in about 20 minutes on 2 cores (weak policies)."),
     out: Path = typer.Option(Path("handprior-demo"), "--out", help="Demo directory; re-running resumes it."),
-    workers: int = typer.Option(0, "--workers", help="Worker processes for collection and evaluation (default: CPU count)."),
+    workers: int = typer.Option(0, "--workers", min=0, help="Worker processes for collection and evaluation (default: CPU count)."),
     sizes: Path = typer.Option(
         None, "--sizes", help="JSON object overriding fields of the demo's sizes (handprior.demo.DemoSizes), "
         "e.g. {\"train_steps\": 200}; for experiments and tests.",
@@ -40,6 +41,8 @@ def demo(
     from handprior.demo import FULL, QUICK, Demo, DemoStepFailed, parse_configs
     from handprior.evaluation.backends import default_workers
 
+    with input_errors():
+        check_outputs([Output("--out", out, "directory")], [Input("--sizes", sizes) if sizes else None])
     chosen = QUICK if quick else FULL
     if sizes is not None:
         try:

@@ -7,16 +7,39 @@ from typing import Annotated, List, Optional
 
 import typer
 
+from handprior import MAX_IMAGE_SIDE
 from handprior.cli import app
-from handprior.cli._common import err, fail, input_errors, progress
+from handprior.cli._common import InputError, err, fail, input_errors, labelled, progress
+from handprior.cli._outputs import Input, Output, check_outputs
+from handprior.evaluation.rollout import RolloutSettings
+from handprior.vocabulary import OK
 
 
 def _split(text: str, flag: str) -> list[str]:
     """The comma-separated items of ``flag``'s value; an empty list (``--select ,``) is refused."""
     parts = [part.strip() for part in text.split(",") if part.strip()]
     if not parts:
-        raise ValueError(f"{flag}: {text!r} names nothing; give one or more comma-separated names")
+        raise InputError(f"{flag}: {text!r} names nothing; give one or more comma-separated names")
     return parts
+
+
+def _image_size(text: str) -> tuple[int, int]:
+    """``--image-size``: ``S`` (S × S) or ``HxW`` (height × width, e.g. a GR00T model fine-tuned on 480x640 frames),
+    each side at least 16 pixels."""
+    height, sep, width = text.lower().partition("x")
+    try:
+        size = (int(height), int(width if sep else height))
+    except ValueError:
+        raise InputError(f"--image-size: {text!r} is not S or HxW (e.g. 128 or 480x640)") from None
+    if min(size) < 16 or max(size) > MAX_IMAGE_SIDE:
+        raise InputError(f"--image-size: {text!r}: each side must be 16 to {MAX_IMAGE_SIDE} pixels")
+    return size
+
+
+def _size_text(size: tuple[int, int]) -> str:
+    """An image size as ``--image-size`` spells it: ``S`` when square, else ``HxW``."""
+    height, width = size
+    return str(height) if height == width else f"{height}x{width}"
 
 
 _EpisodeStart = Annotated[
@@ -56,7 +79,7 @@ _RecordVideo = Annotated[
 def eval_command(
     policy: List[str] = typer.Option(
         ..., "--policy", help="[NAME=]SPEC, repeatable. SPEC: scripted[?hand=left] | builtin:CKPT_DIR | "
-        "groot:tcp://HOST:PORT[?layout=auto|n1.5|n1.5-obs|n1.6&jpeg=90&cameras=cam_high=rs_view&timeout=15]."
+        "groot:tcp://HOST:PORT[?layout=auto|n1.5|n1.5-obs|n1.6|n1.6-sim&jpeg=90&cameras=cam_high=rs_view&timeout=15]."
     ),
     poses: Path = typer.Option(..., "--poses", help="Pose-set file (handprior.poses/1), e.g. from `handprior poses build`."),
     select: Optional[str] = typer.Option(None, "--select", help="Comma-separated pose names to evaluate (default: all)."),
@@ -65,7 +88,7 @@ def eval_command(
     episode_start: _EpisodeStart = 0,
     mask: str = typer.Option("none", "--mask", help="Conditions: none and/or wrist masks left,right,both (comma-separated)."),
     interventions: _Interventions = None,
-    workers: int = typer.Option(0, "--workers", help="Worker processes (default 0: one per CPU core)."),
+    workers: int = typer.Option(0, "--workers", min=0, help="Worker processes (default 0: one per CPU core)."),
     envs_per_worker: int = typer.Option(
         1, "--envs-per-worker", help="Episodes each worker steps side by side, with one batched policy query per "
         "control round (a GR00T server gets one request for all of them). Episodes are identical for every value; "
@@ -75,15 +98,18 @@ def eval_command(
     ray_address: Optional[str] = typer.Option(
         None, "--ray-address", "--address", help="Ray cluster address (default: start Ray locally; docs/running.md)."
     ),
-    seed: int = typer.Option(0, "--seed", help="Base seed of episode seeds and execution order."),
-    steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Control steps executed per policy query."),
-    max_steps: int = typer.Option(300, "--max-steps", min=1, help="Episode length limit in control steps (20 Hz)."),
-    image_size: int = typer.Option(128, "--image-size", min=16, help="Camera image height and width, pixels."),
-    cameras: str = typer.Option("cam_high,cam_left_wrist,cam_right_wrist", "--cameras", help="Cameras rendered for the policy."),
-    query_timeout: _QueryTimeout = 60.0,
+    seed: int = typer.Option(0, "--seed", min=0, help="Base seed of episode seeds and execution order."),
+    steps_per_query: int = typer.Option(RolloutSettings.steps_per_query, "--steps-per-query", min=1,
+                                         help="Control steps executed per policy query."),
+    max_steps: int = typer.Option(RolloutSettings.max_steps, "--max-steps", min=1, help="Episode length limit in control steps (20 Hz)."),
+    image_size: str = typer.Option(_size_text(RolloutSettings.image_size), "--image-size",
+                                   help="Camera images, pixels: S (S×S) or HxW, e.g. 480x640 for a GR00T model "
+                                   "fine-tuned on such frames (docs/groot.md)."),
+    cameras: str = typer.Option(",".join(RolloutSettings.cameras), "--cameras", help="Cameras rendered for the policy."),
+    query_timeout: _QueryTimeout = RolloutSettings.query_timeout_s,
     retry_failed: _RetryFailed = False,
     no_retry: bool = typer.Option(False, "--no-retry", help="On resume, keep every committed episode, faults included."),
-    representations: _Representations = True,
+    representations: _Representations = RolloutSettings.representations,
     record_video: _RecordVideo = 0,
     out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it (checking the "
                              "committed files and re-running damaged and transiently failed episodes)."),
@@ -102,25 +128,26 @@ def eval_command(
     from handprior.rollout_video import RolloutVideo
 
     with input_errors():
+        check_outputs([Output("--out", out, "run_dir")],
+                      [Input("--poses", poses), Input("--interventions", interventions) if interventions else None])
         specs = parse_policy_specs(policy)
         check_run_options(out, backend, workers, retry_failed, no_retry, envs_per_worker)
         settings = RolloutSettings(
             steps_per_query=steps_per_query,
             max_steps=max_steps,
             cameras=tuple(_split(cameras, "--cameras")),
-            image_size=(image_size, image_size),
+            image_size=_image_size(image_size),
             query_timeout_s=query_timeout,
             representations=representations,
         )
         conditions = (tuple(_split(locations, "--locations")), tuple(_split(mask, "--mask")))
+        plan = _plan(specs, poses, select, interventions, conditions, episodes, episode_start, seed, settings)
     n_workers = workers or default_workers()
     recording = RolloutVideo(record_video) if record_video else None
-    # The workers start (imports, scene) while this process reads the pose file, which can be large.
+    # Workers start only once every input is checked: a bad pose file or name costs no process.
     context = worker_context(settings, specs, recording, envs_per_worker)
     pool = WorkerPool(context, n_workers) if backend == "local" else None
     try:
-        with input_errors():
-            plan = _plan(specs, poses, select, interventions, conditions, episodes, episode_start, seed, settings)
         _run(plan, out, backend, n_workers, ray_address, retry_failed, no_retry, pool, recording)
     except BaseException:
         if pool is not None:
@@ -135,7 +162,7 @@ def _plan(specs, poses: Path, select: str | None, interventions: Path | None, co
     """The evaluation plan of the parsed flags: the pose files read, the plan checking the rest."""
     from handprior.embodiment import load_embodiment
     from handprior.evaluation.engine import EvaluationPlan
-    from handprior.evaluation.grid import pose_interventions
+    from handprior.interventions.pose_conditions import pose_interventions
     from handprior.poses.posefile import load_pose_set, poses_from_names
 
     embodiment = load_embodiment()
@@ -176,7 +203,7 @@ def _run(plan, out: Path, backend: str, n_workers: int, ray_address, retry_faile
 
     def on_result(task, result, summary) -> None:
         tallies = " ".join(f"{name} {ok}/{n}" for name, (ok, n) in sorted(summary.success.items()))
-        faults = sum(v for k, v in summary.status.items() if k != "ok")
+        faults = sum(v for k, v in summary.status.items() if k != OK)
         bar.update(task_ids["eval"], advance=1, status=f"success {tallies}" + (f" faults {faults}" if faults else ""))
 
     retry = "failed" if retry_failed else "none" if no_retry else "transient"
@@ -195,7 +222,7 @@ def _run(plan, out: Path, backend: str, n_workers: int, ray_address, retry_faile
     for name, (ok, n) in sorted(summary.success.items()):
         table.add_row(name, f"{ok}/{n}")
     err.print(table)
-    faults = {k: v for k, v in summary.status.items() if k != "ok"}
+    faults = {k: v for k, v in summary.status.items() if k != OK}
     if faults:
         err.print("episodes that failed with a fault: " + ", ".join(f"{k} {v}" for k, v in sorted(faults.items())))
     err.print(f"wrote {out}  (read it with: handprior metrics {out})")
@@ -204,11 +231,12 @@ def _run(plan, out: Path, backend: str, n_workers: int, ray_address, retry_faile
 def _report_repairs(summary, out: Path) -> None:
     """Say which committed files did not read back and where they were moved."""
     if summary.damaged:
-        err.print(f"[yellow]repaired:[/] {len(summary.damaged)} committed episode(s) of {out} did not read back "
-                  "and will run again:", highlight=False, soft_wrap=True)
+        err.print(labelled("repaired:", "yellow", f"{len(summary.damaged)} committed episode(s) of {out} did not "
+                           "read back and will run again:"), soft_wrap=True)
         for problem in list(summary.damaged.values())[:10]:
             err.print(f"  {problem}", highlight=False, soft_wrap=True)
     if summary.orphaned:
-        err.print(f"[yellow]repaired:[/] {summary.orphaned} step/reps file(s) without an episode row", highlight=False, soft_wrap=True)
+        err.print(labelled("repaired:", "yellow", f"{summary.orphaned} step/reps file(s) without an episode row"),
+                  soft_wrap=True)
     if summary.moved_to is not None:
         err.print(f"  moved aside to {summary.moved_to}", highlight=False, soft_wrap=True)

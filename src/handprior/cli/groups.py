@@ -1,6 +1,6 @@
 """``handprior collect-groups``: the paper's stand-in dataset groups (P_sim, P_real, 7-task, 13-common, 13-all).
 
-The work is :func:`handprior.poses.builtin_groups.build_groups`; this module parses the flags, shows progress on stderr and
+The work is :func:`handprior.designs.groups.build_groups`; this module parses the flags, shows progress on stderr and
 prints where it wrote, each group's size and its ``handprior train --dataset`` arguments.
 """
 
@@ -13,10 +13,12 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from handprior import IMAGE_SIZE, MAX_IMAGE_SIDE
 from handprior.cli import app
-from handprior.cli._common import err, input_errors, progress
+from handprior.cli._common import InputError, err, input_errors, progress
+from handprior.cli._outputs import Input, Output, check_outputs
 
-out_console = Console()
+out_console = Console(markup=False)
 
 
 @app.command("collect-groups")
@@ -28,7 +30,8 @@ def collect_groups(
     workers: int = typer.Option(
         os.cpu_count() or 1, "--workers", min=1, help="Worker processes per dataset (default: the CPU count)."
     ),
-    image_size: int = typer.Option(128, "--image-size", min=2, help="Camera image height and width, pixels (even)."),
+    image_size: int = typer.Option(IMAGE_SIZE[0], "--image-size", min=2, max=MAX_IMAGE_SIDE,
+                                    help="Camera image height and width, pixels (even)."),
     as_json: bool = typer.Option(False, "--json", help="Print the manifest (groups.json) on stdout."),
     reuse: list[str] = typer.Option(
         [], "--reuse", metavar="NAME=DIR",
@@ -44,10 +47,11 @@ def collect_groups(
     (the same with the non-pick tasks' wrist streams). Every dataset is a LeRobot v2.1 dataset that
     ``handprior train --dataset`` reads; groups.json lists each group's --dataset arguments.
     """
-    from handprior.poses.builtin_groups import build_groups, planned_episodes
+    from handprior.designs.groups import build_groups, planned_episodes
 
     with input_errors():
         reused = _reuse_pairs(reuse)
+        check_outputs([Output("--out", out, "directory")], [Input(f"--reuse {n}", p) for n, p in reused.items()])
         planned = planned_episodes(quick, tuple(reused))
         with progress() as bar:
             total = bar.add_task("collecting", total=sum(planned.values()), status="")
@@ -85,8 +89,8 @@ def _reuse_pairs(values: list[str]) -> dict[str, Path]:
     for value in values:
         name, sep, path = value.partition("=")
         if not sep or not name.strip() or not path.strip():
-            raise ValueError(f"--reuse {value!r}: expected NAME=DIR, e.g. P_sim=data/diversified")
+            raise InputError(f"--reuse {value!r}: expected NAME=DIR, e.g. P_sim=data/diversified")
         if name.strip() in pairs:
-            raise ValueError(f"--reuse {name.strip()}: given twice")
+            raise InputError(f"--reuse {name.strip()}: given twice")
         pairs[name.strip()] = Path(path.strip())
     return pairs

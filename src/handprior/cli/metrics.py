@@ -1,14 +1,15 @@
 """``handprior metrics``: HandPriorScore, rates and intervals for rollout stores and LeRobot datasets.
 
-Each PATH is a RUN_DIR (``manifest.json`` / ``episodes/``) or a LeRobot dataset (``meta/info.json``). Everything
-given to one call forms one σ pool. The PATHs are read by :func:`handprior.sources.load_sources`, as ``report``
-reads them.
+Each PATH is a RUN_DIR (``manifest.json`` / ``episodes/``) or a LeRobot dataset (``meta/info.json``). σ is pooled
+over the study's reference pool (:func:`study_params`), as ``report`` pools it. The PATHs are read by
+:func:`handprior.sources.load_sources`, as ``report`` reads them.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
@@ -18,8 +19,8 @@ from rich.console import Console
 from rich.table import Table
 
 from handprior.cli import app
-from handprior.cli._common import InputError, err, input_errors, read_sources
-from handprior.data.lerobot import parse_field_map
+from handprior.cli._common import InputError, err, input_errors, labelled, read_sources
+from handprior.data.lerobot import parse_field_map, read_episodes_meta
 from handprior.embodiment import DOF
 from handprior.metrics.cells import (
     CellStats,
@@ -29,15 +30,26 @@ from handprior.metrics.cells import (
     metrics_document,
     pooled_sigma,
 )
-from handprior.metrics.handprior_score import DEFAULT_LAM, DEFAULT_T0
-from handprior.metrics.window import SIM_DEFAULT_WINDOW, WindowError, parse_window
+from handprior.metrics.window import WindowError, parse_window
 from handprior.metrics.rates import Rate
+from handprior.report.study import Study, load_study
+from handprior.sources import Sources, reference_policies
 
-def metric_params(window: int, t0: int, lam: float) -> MetricParams:
-    """The HandPriorScore parameters of ``--window``, ``--t0`` and ``--lam``; ``ValueError`` naming a bad flag."""
+def metric_params(window: str, control_hz: float | None, t0: int, lam: float) -> MetricParams:
+    """The HandPriorScore parameters of ``--window`` (in steps at the sources' ``control_hz``), ``--t0`` and
+    ``--lam``; ``InputError`` naming a bad flag."""
     if not (math.isfinite(lam) and lam >= 0):
-        raise ValueError(f"--lam must be a finite number ≥ 0, got {lam:g}")
-    return MetricParams(window=window, t0=t0, lam=lam)
+        raise InputError(f"--lam must be a finite number ≥ 0, got {lam:g}")
+    return MetricParams.at_rate(control_hz, window, t0=t0, lam=lam)
+
+
+def study_params(params: MetricParams, sources: Sources, study: Study) -> MetricParams:
+    """``params`` with the σ pool of ``study``, the sources' scripted-kind policies left out
+    (:func:`handprior.report.evidence.study_sigma_pool`): ``metrics`` and ``report`` pool the same episodes."""
+    from handprior.report.evidence import study_sigma_pool
+
+    outside = reference_policies(run.manifest for run in sources.runs)
+    return replace(params, sigma_pool=study_sigma_pool(study, outside))
 
 
 def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], episodes_meta: Path | None) -> np.ndarray:
@@ -52,7 +64,7 @@ def _sigma_from(path: Path, params: MetricParams, field_map: dict[str, str], epi
             raise InputError(f"{path}: 'sigma' must be {DOF} finite numbers")
         return sigma
     sources = read_sources([path], field_map, episodes_meta)
-    return pooled_sigma(sources.labels, sources.steps, params)
+    return pooled_sigma(sources.labels, sources.steps, replace(params, sigma_pool=sources.sigma_pool()))
 
 
 WINDOW_HELP = (
@@ -74,11 +86,14 @@ def check_window(value: str) -> str:
 @app.command()
 def metrics(
     paths: list[Path] = typer.Argument(..., metavar="PATH", help="RUN_DIRs and/or LeRobot dataset directories."),
-    window: str = typer.Option(SIM_DEFAULT_WINDOW, "--window", help=WINDOW_HELP, callback=check_window),
-    t0: int = typer.Option(DEFAULT_T0, "--t0", min=0, help="First step of the window."),
-    lam: float = typer.Option(DEFAULT_LAM, "--lam", help="λ: weight of hand magnitude in the side activity."),
+    window: str = typer.Option(MetricParams.DEFAULT_WINDOW, "--window", help=WINDOW_HELP, callback=check_window),
+    t0: int = typer.Option(MetricParams.t0, "--t0", min=0, help="First step of the window."),
+    lam: float = typer.Option(MetricParams.lam, "--lam", help="λ: weight of hand magnitude in the side activity."),
     sigma_from: Optional[Path] = typer.Option(
         None, "--sigma-from", help="Take σ from a metrics --json file, or pool it over this RUN_DIR/dataset."
+    ),
+    study: Optional[Path] = typer.Option(
+        None, "--study", help="study.json: σ is pooled over its main episodes and learned policies, as in `report`."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the handprior.metrics/1 JSON document only."),
     field_map: Optional[list[str]] = typer.Option(
@@ -90,13 +105,16 @@ def metrics(
 ) -> None:
     """HandPriorScore (H_prior, H_target, μ per apple side), success and hand rates with 95 % intervals.
 
-    σ is pooled over every full-observation episode of every PATH (or taken from --sigma-from).
+    σ is pooled over the learned policies' full-observation, no-intervention episodes of the PATHs (--study: its
+    main episodes, no composition run; docs/metrics.md "The σ pool"), or taken from --sigma-from.
     """
     with input_errors():
-        length = parse_window(window)
         mapping = parse_field_map(field_map)
+        if episodes_meta is not None:
+            read_episodes_meta(episodes_meta)  # refused now, even when only RUN_DIRs (which never read it) are given
         sources = read_sources(paths, mapping, episodes_meta)
-        params = metric_params(length.in_steps(sources.control_hz), t0, lam)
+        the_study = load_study(study) if study is not None else Study()
+        params = study_params(metric_params(window, sources.control_hz, t0, lam), sources, the_study)
         if sigma_from is None and not (sources.labels.ok & sources.labels.full_observation).any():
             raise InputError(
                 f"none of the {len(sources.labels.ok)} episodes of {', '.join(map(str, paths))} is an ok "
@@ -109,32 +127,32 @@ def metrics(
     if as_json:
         typer.echo(json.dumps(metrics_document(result, sources.control_hz), allow_nan=False))
     else:
-        pool = int((result.labels.full_observation & result.labels.ok).sum())
-        sigma_source = f"σ from {sigma_from}" if sigma_from else f"σ pooled over {pool} full-observation episodes"
+        pool = int(result.params.sigma_pool.mask(result.labels).sum())
+        sigma_source = f"σ from {sigma_from}" if sigma_from else f"σ pooled over {pool} episodes (docs/metrics.md)"
         _print_tables(result, sources.control_hz, sigma_source)
 
 
 def _warn_short(result: MetricsResult) -> None:
     n_short = sum(c.stats.n_short for c in result.cells)
     if n_short:
-        err.print(
-            f"[yellow]note:[/] {n_short} episode(s) have fewer than T = {result.params.window} steps after "
+        err.print(labelled(
+            "note:", "yellow", f"{n_short} episode(s) have fewer than T = {result.params.window} steps after "
             f"t0 = {result.params.t0}; they are scored on the steps they have (listed under summary.short_episodes)"
-        )
+        ))
 
 
 # --- the readable tables ---------------------------------------------------------------------------------------
 
 
 def _print_tables(result: MetricsResult, control_hz: float | None, sigma_source: str) -> None:
-    out = Console()
+    out = Console(markup=False)  # pose and policy names print as they are
     if not out.is_terminal:  # a file or a pipe: do not squeeze the tables into 80 columns
-        out = Console(width=200)
+        out = Console(width=200, markup=False)
     p = result.params
     seconds = f" = {p.window / control_hz:g} s at {control_hz:g} Hz" if control_hz else ""
     out.print(
-        f"[bold]HandPriorScore[/] window T = {p.window} steps{seconds}, t0 = {p.t0}, λ = {p.lam:g}, ε = {p.eps:g}; "
-        f"{sigma_source}; 95 % intervals: Wilson for rates, bootstrap for μ and H",
+        labelled("HandPriorScore", "bold", f"window T = {p.window} steps{seconds}, t0 = {p.t0}, λ = {p.lam:g}, "
+                 f"ε = {p.eps:g}; {sigma_source}; 95 % intervals: Wilson for rates, bootstrap for μ and H"),
         highlight=False,
     )
     cells = _table("policy × pose", ["policy", "pose", "condition"])

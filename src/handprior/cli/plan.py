@@ -10,6 +10,7 @@ import typer
 
 from handprior.cli import app
 from handprior.cli._common import err, input_errors
+from handprior.vocabulary import APPLE_LOCATIONS
 from handprior.metrics.power import (
     DEFAULT_ALPHA,
     DEFAULT_H_SD,
@@ -30,7 +31,8 @@ def plan(
     unpaired: bool = typer.Option(False, "--unpaired", help="Independent groups instead of pairs (episode k of both "
                                   "conditions shares seed and placement: paired is the default)."),
     poses: int = typer.Option(1, "--poses", min=1, help="Poses the compared episodes spread over."),
-    sides: int = typer.Option(2, "--sides", min=1, help="Apple sides per pose (left, right)."),
+    sides: int = typer.Option(2, "--sides", min=1, max=len(APPLE_LOCATIONS), help="Apple sides per pose (left, "
+                              "right)."),
     h_sd: float = typer.Option(DEFAULT_H_SD, "--h-sd", min=1e-6, help="Per-episode H sd within a cell × apple side "
                                "(with --h-difference; measure it from a pilot run)."),
     against_zero: bool = typer.Option(False, "--against-zero", help="One cell's H_prior against 0 instead of two "

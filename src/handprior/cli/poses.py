@@ -15,11 +15,18 @@ import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
+from handprior import fileio
+from handprior import MAX_IMAGE_SIDE
 from handprior.cli import app
 from handprior.cli._common import InputError, err, fail, input_errors, progress
+from handprior.cli._outputs import Input, Output, check_outputs, derived
+from handprior.cli.metrics import WINDOW_HELP, check_window
 from handprior.embodiment import JOINT_NAMES, group_indices, joint_index, short_name
+from handprior.metrics.cells import MetricParams
 from handprior.poses.posefile import Pose, PoseSet, load_pose_set, save_pose_set
+from handprior.vocabulary import NO_CONDITION
 
 poses_app = typer.Typer(
     help="Initial-pose sets: the default 17 poses, feasibility, PCA map, joint swaps, augmentation, mirror.",
@@ -27,7 +34,7 @@ poses_app = typer.Typer(
 )
 app.add_typer(poses_app, name="poses")
 
-out = Console()
+out = Console(markup=False)
 """Results (tables, "wrote …") go to stdout; progress and errors to stderr."""
 
 
@@ -71,6 +78,22 @@ def _write_default_set(poses: PoseSet, path: Path) -> None:
     _write(poses, path)
     contrast = ", ".join(f"{joint} {value:.3f}" for joint, value in teleop_contrast(poses).items())
     _say(f"|teleop_default − right_sim| per right-arm joint (rad): {contrast}")
+
+
+def _design_collector(bar, task, workers: int):
+    """Collects a built-in design's parts at their derivation size (no cameras), advancing ``bar``'s ``task``."""
+    try:
+        from handprior.designs.collect import collect_configs
+        from handprior.evaluation.collect import collect_dataset
+    except ImportError as exc:
+        raise InputError(f"--regenerate needs handprior collect, which is not available here ({exc})") from None
+
+    def collect(design, root):
+        for config in collect_configs(design, root, size="derivation", cameras="none", workers=workers):
+            bar.update(task, status=Path(config.out).name)
+            collect_dataset(config, on_episode=lambda episode, summary: bar.advance(task))
+
+    return collect
 
 
 def _parse_joints(spec: str) -> list[int] | None:
@@ -145,27 +168,16 @@ def build(
     from handprior.poses import defaults
 
     with input_errors():
+        _check_build_flags(out_path, inputs_out, collect_dir, from_dataset or [], regenerate)
         if not regenerate and not from_dataset:
-            if inputs_out is not None:
-                raise InputError("--inputs-out needs --regenerate or --from-dataset")
             _write_default_set(defaults.shipped_default_set(), out_path)
             return
         simulator = _simulator()
         if regenerate:
-            try:
-                from handprior.evaluation.collect import collect_dataset
-            except ImportError as exc:
-                raise InputError(f"--regenerate needs handprior collect, which is not available here ({exc})") from None
             total = sum(d.num_episodes("derivation") for d in defaults.BUILTIN_ROLE_DESIGNS.values())
             with progress() as bar:
                 task = bar.add_task("collecting", total=total, status="")
-
-                def collect(config):
-                    return collect_dataset(config, on_episode=lambda episode, summary: bar.advance(task))
-
-                inputs = defaults.collect_builtin_inputs(
-                    collect, collect_dir, workers, on_part=lambda d: bar.update(task, status=Path(d).name)
-                )
+                inputs = defaults.collect_builtin_inputs(_design_collector(bar, task, workers), collect_dir)
         else:
             roles = _parse_roles(from_dataset or [])
             inputs = defaults.inputs_from_datasets(roles, defaults.shipped_inputs())
@@ -180,8 +192,19 @@ def build(
             save_initial_states(inputs.as_roles(), inputs_out)
             _say(f"wrote the first frames the set was derived from to {inputs_out}")
         if regenerate:
-            same = poses.as_json() == defaults.shipped_default_set().as_json()
-            _say("identical to the shipped default set" if same else "differs from the shipped default set")
+            _say(defaults.compare_with_shipped(poses))
+
+
+def _check_build_flags(out_path: Path, inputs_out: Path | None, collect_dir: Path | None, roles: list[str],
+                      regenerate: bool) -> None:
+    if inputs_out is not None and not regenerate and not roles:
+        raise InputError("--inputs-out needs --regenerate or --from-dataset")
+    outputs = [Output("--out", out_path)]
+    if inputs_out is not None:
+        outputs.append(Output("--inputs-out", inputs_out))
+    if collect_dir is not None:
+        outputs.append(Output("--collect-dir", collect_dir, "directory"))
+    check_outputs(outputs, [Input("--from-dataset", Path(spec.partition("=")[2])) for spec in roles])
 
 
 # -- check ------------------------------------------------------------------------------------------------------
@@ -214,7 +237,7 @@ def check(
             for name, pose in poses.items():
                 status.update(f"checking {name}")
                 report = simulator.report(name, pose.values, range(episodes) if expert else ())
-                row = [name, "ok" if not report.problems else "[red]" + "; ".join(report.problems)]
+                row = [name, "ok" if not report.problems else Text("; ".join(report.problems), style="red")]
                 if expert:
                     for location in APPLE_LOCATIONS:
                         row.append(_expert_cell([r for r in report.runs if r.location == location]))
@@ -230,15 +253,15 @@ def check(
                                         if expert else ""))
 
 
-def _expert_cell(runs) -> str:
+def _expert_cell(runs) -> Text | str:
     """``✓ 3/3 L/R`` (hands used) or ``✗ 2/3 lift`` (stages failed at); ``—`` when nothing ran."""
     if not runs:
         return "—"
     ok = [r for r in runs if r.success]
     counts = f"{len(ok)}/{len(runs)}"
     if len(ok) == len(runs):
-        return f"[green]✓ {counts} {'/'.join(sorted({r.hand[0].upper() for r in ok}))}[/]"
-    return f"[red]✗ {counts} {'/'.join(sorted({r.stage for r in runs if not r.success}))}[/]"
+        return Text(f"✓ {counts} {'/'.join(sorted({r.hand[0].upper() for r in ok}))}", style="green")
+    return Text(f"✗ {counts} {'/'.join(sorted({r.stage for r in runs if not r.success}))}", style="red")
 
 
 # -- pca --------------------------------------------------------------------------------------------------------
@@ -278,6 +301,8 @@ def pca(
     from handprior.poses.pca_map import pose_map, save_pose_map
 
     with input_errors():
+        check_outputs([Output("--out", out_path), derived("--out", out_path, ".json")],
+                      [*(Input("POSES", p) for p in poses_files), *(Input("--dataset", d) for d in dataset or [])])
         files = [_load(path) for path in poses_files]
         poses = PoseSet()
         for path, pose_set in zip(poses_files, files):
@@ -290,6 +315,8 @@ def pca(
         # further files (e.g. augmentation poses) are projected into the same space they were made in.
         fit, fit_on = _fit(files[0], poses_files[0], datasets, arms_only)
         names = None if training_poses is None else [n.strip() for n in training_poses.split(",") if n.strip()]
+        if names == []:
+            raise InputError(f"--training-poses {training_poses!r} names nothing; give comma-separated pose names")
         for name in names or []:
             _pose(poses, name, poses_files[0])
         starts = dataset_first_frames(datasets)
@@ -310,19 +337,21 @@ def pca(
 def render(
     poses_file: Path = typer.Argument(..., metavar="POSES", help="Pose file."),
     select: Optional[str] = typer.Option(None, help="Comma-separated pose names (default: all)."),
-    size: int = typer.Option(256, min=32, help="Picture height and width per pose, pixels."),
+    size: int = typer.Option(256, min=32, max=MAX_IMAGE_SIDE, help="Picture height and width per pose, pixels."),
     out_path: Path = typer.Option(Path("poses.png"), "--out", help="PNG to write (the paper's Fig. 1 grid)."),
 ) -> None:
     """A labelled grid of the poses rendered from one fixed viewpoint (the paper's Fig. 1), as a PNG."""
     from handprior.sim.pose_grid import pose_grid_png
 
     with input_errors():
+        check_outputs([Output("--out", out_path)], [Input("POSES", poses_file)])
         poses = _load(poses_file)
-        names = [n.strip() for n in select.split(",") if n.strip()] if select else list(poses)
+        names = [n.strip() for n in select.split(",") if n.strip()] if select is not None else list(poses)
+        if not names:
+            raise InputError(f"--select {select!r} names nothing; give comma-separated pose names")
         chosen = {name: _pose(poses, name, poses_file).values for name in names}
         png = pose_grid_png(chosen, size, f"{len(chosen)} start poses of {poses_file.name}")
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        out_path.write_bytes(png)
+        fileio.write_bytes(out_path, png)
     _say(f"wrote {out_path}")
 
 
@@ -344,9 +373,11 @@ def swap(
     out_path: Path = typer.Option(Path("swaps.json"), "--out", help="Pose file to write: A, B and the swap poses."),
 ) -> None:
     """Joint-swap counterfactuals: copy the most divergent joints of B into A (extended if infeasible)."""
-    from handprior.poses.swap import divergence, most_divergent_arm, swap_poses
+    from handprior.interventions.pose_swap import swap_poses
+    from handprior.poses.divergence import divergence, most_divergent_arm
 
     with input_errors():
+        check_outputs([Output("--out", out_path)], [Input("--poses", poses_file)])
         poses = _load(poses_file)
         a, b = _pose(poses, base, poses_file), _pose(poses, source, poses_file)
         chosen = _parse_joints(joints)
@@ -391,8 +422,12 @@ def augment(
     from handprior.poses.augment import augmentation_poses
 
     with input_errors():
+        check_outputs([Output("--out", out_path)],
+                      [Input("--poses", poses_file), *(Input("--dataset", d) for d in dataset or [])])
         poses = _load(poses_file)
         center = _pose(poses, around, poses_file)
+        if delta is not None and not delta > 0:
+            raise InputError(f"--delta {delta:g}: the step along the component must be positive, radians")
         fit, fit_on = _fit(poses, poses_file, list(dataset or []), arms_only)
         results = augmentation_poses(center, fit, fit_on, pc, delta, n, _simulator().problems)
         for pose in results:
@@ -415,6 +450,7 @@ def mirror(
     from handprior.embodiment import load_embodiment
 
     with input_errors():
+        check_outputs([Output("--out", out_path)], [Input("--poses", poses_file)])
         poses = _load(poses_file)
         pose = _pose(poses, name, poses_file)
         mirrored = Pose(f"{name}+mirror", load_embodiment().mirror(pose.values), {"method": "mirror", "base": name})
@@ -440,6 +476,7 @@ def risk(
     out_path: Path = typer.Option(Path("risk.json"), "--out", help="Result (handprior.risk/1); the plot goes beside "
                                   "it (.png)."),
     as_json: bool = typer.Option(False, "--json", help="Print only the result document on stdout."),
+    window: str = typer.Option(MetricParams.DEFAULT_WINDOW, "--window", help=WINDOW_HELP, callback=check_window),
 ) -> None:
     """Distance of start poses to the training initial states, and a logistic risk of failure fitted on runs.
 
@@ -449,12 +486,16 @@ def risk(
     """
     import json
 
-    from handprior.evaluation.store import is_run_dir, read_episodes
+    from handprior.evaluation.store import is_run_dir
     from handprior.poses.initial_states import load_initial_states, read_initial_states
-    from handprior.poses.support import StartOutcomes, TrainingSupport, risk_document
+    from handprior.poses.support import TrainingSupport, risk_document
     from handprior.poses.support_plot import save_risk_plot
 
     with input_errors():
+        check_outputs([Output("--out", out_path), derived("--out", out_path, ".png")],
+                      [*(Input("POSES", p) for p in poses_files or []), *(Input("--dataset", d) for d in dataset or []),
+                       Input("--initial-states", initial_states) if initial_states else None,
+                       *(Input("--run", r) for r in run), *(Input("--held-out", r) for r in held_out or [])])
         for path in [*run, *(held_out or [])]:
             if not is_run_dir(path):
                 raise InputError(f"{path}: not a RUN_DIR (no manifest.json or episodes/)")
@@ -468,23 +509,18 @@ def risk(
                 raise InputError(f"{initial_states}: no 'training' role (it has {', '.join(roles)})")
             states = roles["training"].states
         support = TrainingSupport.fit(states, k)
-        names = list(policy) if policy else None
-        outcomes = StartOutcomes.concatenate([StartOutcomes.from_episodes(read_episodes(p).to_pydict(), names)
-                                              for p in run])
-        held = None
-        if held_out:
-            held = StartOutcomes.concatenate([StartOutcomes.from_episodes(read_episodes(p).to_pydict(), names)
-                                              for p in held_out])
+        outcomes, held = _outcomes(run, held_out or [], list(policy) if policy else None)
         predict = {}
         for path in poses_files or []:
             for name, values in _load(path).values_by_name().items():
                 predict[name] = values
-        doc = risk_document(support, outcomes, _h_priors(run), distance, predict, held)
+        h_priors, window_steps = _h_priors(run, window)
+        doc = risk_document(support, outcomes, h_priors, distance, predict, held)
+        doc["window"] = window_steps
         doc["support"]["source"] = [str(d) for d in dataset] if dataset else f"{initial_states}: training"
         doc["runs"] = [str(r) for r in run]
         doc["held_out_runs"] = [str(r) for r in held_out or []]
-        out_path.parent.mkdir(parents=True, exist_ok=True)
-        out_path.write_text(json.dumps(doc, indent=1) + "\n")
+        fileio.write_json(out_path, doc, indent=1)
         png = save_risk_plot(doc, out_path.with_suffix(".png"))
     if as_json:
         print(json.dumps(doc))
@@ -503,11 +539,30 @@ def risk(
     _say(f"wrote {out_path} and {png}")
 
 
-def _h_priors(runs: list[Path]) -> dict[tuple[str, str], float]:
-    """H_prior per (policy, start pose) of the runs' cells (a pose intervention is its own start pose)."""
-    from handprior.sources import load_sources
-    from handprior.metrics import compute_metrics
+def _outcomes(runs: list[Path], held_out: list[Path], names: list[str] | None):
+    """The start outcomes of ``runs`` and of ``held_out`` (``None`` without), of the ``names`` policies only (all
+    when ``None``); a name the runs do not have is refused, naming those they have."""
+    from handprior.evaluation.store import read_episodes
+    from handprior.poses.support import StartOutcomes
 
-    sources = load_sources(list(runs))
-    result = compute_metrics(sources.labels, sources.steps)
-    return {(c.policy, c.pose if c.condition == "none" else c.condition): c.stats.h_prior for c in result.cells}
+    episodes = {p: read_episodes(p).to_pydict() for p in [*runs, *held_out]}
+    present = sorted({name for table in episodes.values() for name in table["policy"]})
+    unknown = [name for name in names or [] if name not in present]
+    if unknown:
+        raise InputError(f"--policy {', '.join(unknown)}: no episodes of it in the runs (they have "
+                         f"{', '.join(present) or 'no episodes'})")
+    outcomes = StartOutcomes.concatenate([StartOutcomes.from_episodes(episodes[p], names) for p in runs])
+    if not held_out:
+        return outcomes, None
+    return outcomes, StartOutcomes.concatenate([StartOutcomes.from_episodes(episodes[p], names) for p in held_out])
+
+
+def _h_priors(runs: list[Path], window: str) -> tuple[dict[tuple[str, str], float], int]:
+    """H_prior over ``window`` per (policy, start pose) of the runs' cells (a pose intervention is its own start
+    pose), σ pooled over the runs as ``handprior report RUN...`` pools it; and the window in steps."""
+    from handprior.sources import load_sources
+
+    result = load_sources(list(runs)).metrics(window)
+    h_priors = {(c.policy, c.pose if c.condition == NO_CONDITION else c.condition): c.stats.h_prior
+                for c in result.cells}
+    return h_priors, result.params.window

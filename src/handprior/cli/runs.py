@@ -23,7 +23,8 @@ def check(
 ) -> None:
     """Check that every committed episode's files read back with the schema; move damaged episodes and
     orphaned step/reps files to RUN_DIR/damaged/<time>/ (nothing is deleted), so the next `handprior eval`
-    with the same arguments runs those episodes again. Exit 0 when the store is (now) sound.
+    with the same arguments runs those episodes again. Exit 0 when the store is (now) sound, 1 when --dry-run
+    found damage.
     """
     from handprior.evaluation.integrity import check_store
     from handprior.evaluation.store import (
@@ -57,6 +58,8 @@ def check(
     }
     if as_json:
         typer.echo(json.dumps(document))
+        if not found.healthy and found.moved_to is None:
+            raise typer.Exit(1)
         return
     err.print(f"{run}: {len(found.valid)} sound episodes ("
               + ", ".join(f"{k} {v}" for k, v in sorted(statuses.items())) + ")", highlight=False, soft_wrap=True)
@@ -69,6 +72,8 @@ def check(
                   highlight=False, soft_wrap=True)
     elif not found.healthy:
         err.print("nothing moved (--dry-run)")
+    if not found.healthy and found.moved_to is None:
+        raise typer.Exit(1)  # --dry-run on a damaged store: exit 1, as --help says
     transient = sum(v for k, v in statuses.items() if k in INFRASTRUCTURE_FAULTS)
     if transient:
         err.print(f"{transient} episode(s) ended in an infrastructure fault; `handprior eval` re-runs timeout and "

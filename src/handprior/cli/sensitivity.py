@@ -9,8 +9,11 @@ from typing import Optional
 
 import typer
 
+from handprior import IMAGE_SIZE, MAX_IMAGE_SIDE, fileio
 from handprior.cli import app
 from handprior.cli._common import InputError, err, input_errors, progress
+from handprior.cli._outputs import Input, Output, check_outputs, derived
+from handprior.sensitivity.openloop import DEFAULT_DELTA_DEG, SensitivitySettings
 
 
 def _split(text: str) -> list[str]:
@@ -24,23 +27,27 @@ def sensitivity_command(
     pose: str = typer.Option(..., "--pose", help="The base pose (a name in --poses)."),
     poses: Optional[Path] = typer.Option(None, "--poses", help="Pose file (default: the shipped 17-pose set)."),
     joints: str = typer.Option("arms", "--joints", help="arms (14), all (28), or names: R3,R5 / right_elbow_joint."),
-    delta: str = typer.Option(f"{3.0:g}", "--delta", help="δ in degrees; several (1,3,6) sweep δ, the first ranks."),
-    seeds: int = typer.Option(4, "--seeds", min=1, help="Seeds (apple jitter, policy seed) per apple location."),
-    seed: int = typer.Option(0, "--seed", help="First seed; seeds are SEED..SEED+N-1."),
-    locations: str = typer.Option("left,right", "--locations", help="Apple locations of every probe pose."),
-    queries: int = typer.Option(1, "--queries", min=1, help="Queries per sample: 1 open loop; k runs k-1 chunks "
+    delta: str = typer.Option(f"{DEFAULT_DELTA_DEG:g}", "--delta", help="δ in degrees; several (1,3,6) sweep δ, the first ranks."),
+    seeds: int = typer.Option(len(SensitivitySettings.seeds), "--seeds", min=1,
+                              help="Seeds (apple jitter, policy seed) per apple location."),
+    seed: int = typer.Option(0, "--seed", min=0, help="First seed; seeds are SEED..SEED+N-1."),
+    locations: str = typer.Option(",".join(SensitivitySettings.locations), "--locations",
+                                   help="Apple locations of every probe pose."),
+    queries: int = typer.Option(SensitivitySettings.queries, "--queries", min=1,
+                                help="Queries per sample: 1 open loop; k runs k-1 chunks "
                                 "closed loop first (a short closed-loop prefix)."),
-    steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Rows executed per prefix query."),
+    steps_per_query: int = typer.Option(SensitivitySettings.steps_per_query, "--steps-per-query", min=1,
+                                         help="Rows executed per prefix query."),
     cameras: Optional[str] = typer.Option(None, "--cameras", help="Cameras to render (default: the policy's own, "
                                           "else all three)."),
-    image_size: Optional[int] = typer.Option(None, "--image-size", min=16, help="Image side, pixels (default: the "
+    image_size: Optional[int] = typer.Option(None, "--image-size", min=16, max=MAX_IMAGE_SIDE, help="Image side, pixels (default: the "
                                              "policy's own, else 128)."),
     source: Optional[str] = typer.Option(None, "--source", help="Source pose for the suggested `poses swap` and for "
                                          "--validation-swaps."),
     validation_swaps: Optional[Path] = typer.Option(
         None, "--validation-swaps", help="Also write the single-joint swaps (base ← --source) of the top-3 and "
         "bottom-3 joints as a pose file for `handprior eval --interventions`; the result file records them."),
-    n_boot: int = typer.Option(1000, "--n-boot", min=100, help="Bootstrap replicates."),
+    n_boot: int = typer.Option(SensitivitySettings.n_boot, "--n-boot", min=100, help="Bootstrap replicates."),
     out: Path = typer.Option(Path("sensitivity.json"), "--out", help="Result file (handprior.sensitivity/1); the "
                              "bar chart goes beside it (.png)."),
     as_json: bool = typer.Option(False, "--json", help="Print only {pose, policy, joints ranked by |dH|} on stdout."),
@@ -55,11 +62,17 @@ def sensitivity_command(
 
     make_single_threaded()
     from handprior.policies.registry import parse_policy_spec
-    from handprior.sensitivity.openloop import SensitivitySettings, parse_joint_set, swap_suggestion
+    from handprior.sensitivity.openloop import parse_joint_set, swap_suggestion
     from handprior.sensitivity.chart import save_sensitivity_chart
+    from handprior.evaluation.engine import check_conditions
 
     with input_errors():
+        check_outputs([Output("--out", out), derived("--out", out, ".png"),
+                       *([Output("--validation-swaps", validation_swaps)] if validation_swaps else [])],
+                      [Input("--poses", poses) if poses else None])
         spec = parse_policy_spec(policy)
+        if cameras is not None:
+            check_conditions(("left",), ("none",), tuple(_split(cameras)))
         pose_set = _pose_set(poses)
         base = _pose(pose_set, pose, poses).values
         if validation_swaps is not None and source is None:
@@ -77,8 +90,7 @@ def sensitivity_command(
         if validation_swaps is not None:
             doc["validation"] = _validation(result, _pose(pose_set, pose, poses), source_pose, checks, validation_swaps)
         checks.env.close()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(doc, indent=1) + "\n")
+    fileio.write_json(out, doc, indent=1)
     png = save_sensitivity_chart(result, out.with_suffix(".png"))
     _print_table(result)
     err.print(f"{result.n_queries} queries in {result.seconds:.1f} s", highlight=False)
@@ -100,7 +112,7 @@ def _measure(spec, pose: str, base, settings, cameras: str | None, image_size: i
 
     built = make_policy(spec, chunk=settings.steps_per_query)
     cams = tuple(_split(cameras)) if cameras is not None else tuple(getattr(built, "cameras", CAMERAS))
-    size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", (128, 128)))
+    size = (image_size, image_size) if image_size else tuple(getattr(built, "image_size", IMAGE_SIZE))
     env = PickAppleEnv(cameras=cams, image_size=size, render_every=settings.steps_per_query,
                        apple_jitter=settings.apple_jitter)
     checks = SimulatorChecks(env=env)
@@ -155,5 +167,6 @@ def _print_table(result) -> None:
             lo, hi = js.ci95.get(q, (math.nan, math.nan))
             cells.append("—" if d is None or not math.isfinite(d) else f"{d:+.3f} [{lo:+.3f}, {hi:+.3f}]")
         table.add_row(str(rank), f"{short_name(js.joint)} {js.name}", js.method + (" *" if js.reason else ""), *cells)
-    table.caption = "* a side was refused as infeasible (see the result file)"
+    if any(js.reason for js in result.ranked()):
+        table.caption = "* a side was refused as infeasible (see the result file)"
     err.print(table)

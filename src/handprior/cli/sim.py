@@ -8,8 +8,10 @@ from pathlib import Path
 
 import typer
 
+from handprior import IMAGE_SIZE, MAX_IMAGE_SIDE
 from handprior.cli import app
 from handprior.cli._common import err, input_errors
+from handprior.cli._outputs import Output, check_outputs
 from handprior.sim.tasks import TARGET_TASK, TASKS, get_task
 
 sim_app = typer.Typer(help="The built-in MuJoCo simulator: PickApple and the auxiliary tasks.", no_args_is_help=True)
@@ -31,14 +33,15 @@ def tasks(as_json: bool = typer.Option(False, "--json", help="Print [{name, kind
         table.add_column(column)
     for row, task in zip(rows, TASKS.values()):
         table.add_row(row["name"], row["kind"], ",".join(task.locations), row["instruction"])
-    Console().print(table)
+    Console(markup=False).print(table)
 
 
 @sim_app.command("check")
 def check(
     out: Path = typer.Option(Path("handprior-sim-check"), "--out", help="Directory for the camera PNGs."),
-    image_size: int = typer.Option(128, "--image-size", min=16, help="Camera image height and width, pixels."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the episodes."),
+    image_size: int = typer.Option(IMAGE_SIZE[0], "--image-size", min=16, max=MAX_IMAGE_SIDE,
+                                    help="Camera image height and width, pixels."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the episodes."),
     task: str = typer.Option(TARGET_TASK, "--task", help="The task to check (handprior sim tasks lists them)."),
 ) -> None:
     """Check that the simulator works here: scene build time, camera images, and one expert episode per
@@ -48,14 +51,17 @@ def check(
     from rich.table import Table
 
     from handprior import fileio
+    from handprior.policies.base import STEPS_PER_QUERY
     from handprior.sim.env import PickAppleEnv
+    from handprior.sim.tasks.expert import task_expert
     from handprior.vocabulary import CAMERAS
 
     with input_errors():
+        check_outputs([Output("--out", out, "directory")])
         definition = get_task(task)
     started = time.perf_counter()
     env = PickAppleEnv(image_size=(image_size, image_size), render_every=8, task=definition.name)
-    expert = definition.expert()
+    expert = task_expert(definition, STEPS_PER_QUERY)
     err.print(f"scene built in {time.perf_counter() - started:.2f} s ({env.model.nq} qpos, {env.model.nu} actuators)")
     err.print(f"task {definition.name} ({definition.kind}): {definition.instruction!r}", highlight=False)
     out.mkdir(parents=True, exist_ok=True)
