@@ -116,6 +116,16 @@ class DevToolsPage:
             raise RuntimeError(f"{expression}: {result['exceptionDetails']}")
         return result["result"].get("value")
 
+    def wait_for(self, expression: str, timeout_s: float = 10) -> bool:
+        """Evaluate until the expression is truthy or the time is up: what a click sets off through an event the
+        page handles later (a navigation's ``hashchange``) is not there when the click returns."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while not (value := self.evaluate(expression)) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return bool(value)
+
     def click(self, selector: str) -> None:
         """Scroll the element into view and click the middle of it with the mouse."""
         import json

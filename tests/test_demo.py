@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from browser import CHROMIUM, chromium
+from cli_helpers import all_commands
 from handprior.demo import POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W, choose_probes
+from handprior.metrics.cells import EpisodeLabels
 
 TINY = {
     "coupled_episodes": 1, "diversified_episodes": 1, "real_episodes": 1, "augment_episodes": 1, "train_steps": 20,
@@ -24,18 +26,35 @@ def _cell(policy, pose, h_prior, success):
     return {"policy": policy, "pose": pose, "condition": "none", "h_prior": h_prior, "success_rate": success}
 
 
-def test_probes_follow_the_measurements():
-    poses = {"a": np.zeros(28), "b": np.full(28, 0.1), "c": np.full(28, 0.5), "d": np.full(28, 0.05)}
-    metrics = {"cells": [
+def _labels(right_on_left: dict[str, int], n: int = 10) -> EpisodeLabels:
+    """The W policy's main episodes: per pose, ``n`` left-target episodes of which the first
+    ``right_on_left[pose]`` take the right hand, and ``n`` right-target episodes with the right hand."""
+    rows = [(pose, place, k, "right" if place == "right" or k < wrong else "left")
+            for pose, wrong in right_on_left.items() for place in ("left", "right") for k in range(n)]
+    pose, place, k, hand = (np.array(column) for column in zip(*rows))
+    ones = np.ones(len(rows))
+    return EpisodeLabels(policy=np.full(len(rows), POLICY_DIVERSIFIED_W), pose=pose, condition=np.full(len(rows), "none"),
+                         apple_location=place, episode_index=k, full_observation=ones.astype(bool),
+                         ok=ones.astype(bool), success=ones, hand=hand, wrong_hand=(hand != place).astype(float),
+                         bimanual_indecision=0 * ones)
+
+
+def test_probes_follow_the_behaviour_not_h_prior():
+    poses = {"a": np.zeros(28), "b": np.full(28, 0.1), "c": np.full(28, 0.5), "d": np.full(28, 0.45)}
+    metrics = {"cells": [  # pose a has the largest |H_prior|: the old rule's pick
         _cell(POLICY_DIVERSIFIED_W, "a", 0.6, 0.5), _cell(POLICY_DIVERSIFIED_W, "b", -0.2, 0.9),
-        _cell(POLICY_DIVERSIFIED_W, "c", -0.1, 0.9), _cell(POLICY_DIVERSIFIED_W, "d", 0.5, 0.9),
+        _cell(POLICY_DIVERSIFIED_W, "c", 0.1, 0.9), _cell(POLICY_DIVERSIFIED_W, "d", 0.05, 0.9),
         _cell(POLICY_DIVERSIFIED_H, "a", 0.1, 1.0), _cell(POLICY_DIVERSIFIED_H, "b", 0.0, 0.2),
         _cell(POLICY_DIVERSIFIED_H, "c", 0.3, 0.2), _cell(POLICY_DIVERSIFIED_H, "d", 0.0, 0.8),
     ]}
-    picks = choose_probes(metrics, poses)
-    assert picks["biased_pose"] == "a"  # largest |H_prior| of the W policy
-    assert picks["source_pose"] == "b"  # nearest among opposite-signed or at most half as biased (d is too biased)
+    labels = _labels({"a": 0, "b": 1, "c": 9, "d": 6})
+    picks = choose_probes(metrics, poses, labels)
+    assert picks["biased_pose"] == "c"  # the right hand takes 9/10 left targets there; at a, 0/10
+    assert picks["bias_measure"] == "right_hand_left_target"
+    assert picks["source_pose"] == "b"  # d is nearer but its 6/10 is more than half of 9/10; b's 1/10 is not
     assert picks["weakest_pose"] == "c"  # lowest success of the H policy; the tie goes to the larger |H_prior|
+    nearest = choose_probes(metrics, poses, _labels({"a": 8, "b": 8, "c": 9, "d": 8}))
+    assert nearest["source_pose"] == "d"  # no pose at half the rate: the nearest
 
 
 @pytest.mark.slow  # every step of the study (five trainings, the paper's swaps, sweeps): ~8 min on 2 cores
@@ -139,3 +158,32 @@ def test_trainings_side_by_side_split_the_workers_and_keep_the_split_on_resume(t
     assert seen["lanes"] == workers
     given = [[str(a) for a in args] for _, args in seen["steps"]]
     assert [a[a.index("--threads") + 1] if "--threads" in a else None for a in given] == threads
+
+
+def test_every_flag_the_demo_spells_is_an_option_of_its_command():
+    """The demo drives the CLI through argument lists: each list in its source that starts with a command is
+    checked against that command's options (a renamed flag fails here, not hours into a demo), and a flag in a
+    list without its command (appended to one built elsewhere) must be an option of some command."""
+    import ast
+
+    from handprior import demo
+    from handprior.demo_steps import check_args, command_options
+
+    every_option = set()
+    for path, _ in all_commands():
+        every_option |= command_options(path)[1]
+    commands = {path[0] for path, _ in all_commands()}
+    checked, loose = 0, []
+    for node in ast.walk(ast.parse(Path(demo.__file__).read_text())):
+        if not isinstance(node, ast.List):
+            continue
+        words = [e.value if isinstance(e, ast.Constant) and isinstance(e.value, str) else "<value>" for e in node.elts]
+        if words and words[0] in commands:
+            check_args(words)
+            checked += 1
+        else:
+            loose += [w for w in words if w.startswith("--") and w not in every_option]
+    assert checked >= 15 and not loose, loose
+    with pytest.raises(ValueError, match="--episodez"):
+        check_args(["eval", "--policy", "scripted", "--episodez", "3"])
+

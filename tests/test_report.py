@@ -20,6 +20,7 @@ from typer.testing import CliRunner
 from handprior.cli import _register, app
 from handprior.embodiment import DEFAULT_POSE
 from handprior.evaluation import store
+from handprior.numerics import parse_numerics
 from handprior.poses.diversified import diversified_poses
 from handprior.poses.posefile import Pose, PoseSet, save_pose_set
 from handprior.report.verdicts import FINDINGS, VERDICTS
@@ -87,7 +88,7 @@ def runs(tmp_path_factory, pytestconfig):
     control, and a wrist-mask run of :class:`ImageFeaturePolicy`; plus a PCA map and one recorded video."""
     from handprior.poses.pca import fit_pca
     from handprior.poses.pca_map import pose_map, save_pose_map
-    from handprior.poses.swap import swap_poses
+    from handprior.interventions.pose_swap import swap_poses
 
     root = tmp_path_factory.mktemp("report")
     diversified = diversified_poses()
@@ -186,6 +187,18 @@ def test_report_json_has_the_numbers_of_metrics_json(runs, report):
     assert at[("scripted", 60)]["h_prior"] == pytest.approx(diagnostic["h_prior"])
 
 
+def test_the_window_curve_at_another_t_equals_the_metrics_at_that_t(runs, report):
+    """The curve recomputes the metrics at each T from the sources' steps; its labels must be paired with those
+    steps in the sources' order (the report's own labels are in canonical order)."""
+    metrics = cli("metrics", runs.main, runs.masks, "--json", "--window", "120")
+    assert metrics.exit_code == 0
+    groups = {(g["policy"], g["group"], g["condition"]): g for g in json.loads(metrics.stdout)["summary"]["groups"]}
+    points = [p for p in report.json["sections"]["window_curve"]["points"] if p["window_steps"] == 120]
+    assert points
+    for point in points:
+        assert point["h_prior"] == pytest.approx(groups[(point["policy"], "diagnostic", "none")]["h_prior"])
+
+
 def test_interventions_use_the_paper_format_and_the_bias_side(runs, report):
     rows = report.json["sections"]["interventions"]["rows"]
     intervention, control = (s.name for s in runs.swaps)
@@ -193,7 +206,12 @@ def test_interventions_use_the_paper_format_and_the_bias_side(runs, report):
     assert set(by_key) == {(p, c) for p in ("lefty", "scripted") for c in ("none", intervention, control)}
     # the left-hand expert has a left-handed residual bias, so its table uses the left-hand rate on right targets
     assert {r["measure"] for r in rows if r["policy"] == "lefty"} == {"left_hand_right_target"}
-    assert {r["measure"] for r in rows if r["policy"] == "scripted"} == {"right_hand_left_target"}
+    # the auto-hand expert takes the apple's side: its H_prior at the base pose is ~0 and its sign (σ pooled over
+    # the learned policy's episodes, not its own) picks the measure, as for any policy
+    base = next(c for c in report.json["metrics"]["cells"]
+                if (c["policy"], c["pose"], c["condition"]) == ("scripted", "default", "none"))
+    side = "left_hand_right_target" if base["h_prior"] < 0 else "right_hand_left_target"
+    assert {r["measure"] for r in rows if r["policy"] == "scripted"} == {side}
     lefty = by_key[("lefty", "none")]
     assert lefty["k"] == lefty["n"] == 2 and by_key[("lefty", control)]["control"]
     assert by_key[("lefty", intervention)]["test"]["n_pairs"] == 2
@@ -240,12 +258,21 @@ def test_study_sections_and_findings(report):
     sample = next(f for f in findings if f["id"] == "sample_size")
     assert sample["verdict"] == "measured" and "quick" in sample["text"]
     swap = next(f for f in findings if f["id"] == "swap_intervention")
-    assert swap["n"] > 0 and swap["ci95"] is not None and swap["p_adjusted"] >= swap["p_value"]
+    assert swap["n"] > 0 and swap["ci95"] is not None
+    # Not testable where the bias the swap is to remove is not there: then it is out of the family (no adjusted p).
+    assert (swap["verdict"] == "not_testable") == (swap["p_adjusted"] is None)
+    assert swap["p_adjusted"] is None or swap["p_adjusted"] >= swap["p_value"]
     assert "How to read the verdicts" in report.html
     assert sections["stages"]["stages"]["scripted"]
     manifests = sections["manifests"]["runs"]
     assert len(manifests) == 2 and all(m["manifest"]["pose_set_hash"] for m in manifests)
     assert "pose_set_hash" in section(report.html, "manifests")
+    for run in manifests:  # scripted experts run no model: no precision, but the eval process's CPU and BLAS
+        numerics = parse_numerics(run["manifest"]["numerics"])
+        assert numerics.precision is None and numerics.cpu_model and numerics.numpy_blas
+    assert parse_numerics(sections["manifests"]["numerics"]).cpu_model == numerics.cpu_model
+    assert sections["manifests"]["trainings"] == {}
+    assert f"no model precision · {numerics.cpu_model}" in section(report.html, "manifests")
 
 
 def test_sections_without_their_inputs_say_so(runs, tmp_path):

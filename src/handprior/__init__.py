@@ -11,3 +11,9 @@ CONTROL_HZ = 20.0
 
 MAX_EPISODE_STEPS = 300
 """An episode lasts at most 15 s at :data:`CONTROL_HZ`."""
+
+IMAGE_SIZE = (128, 128)
+"""(height, width) of the simulator's camera images, pixels, unless a run or a dataset asks for another size."""
+MAX_IMAGE_SIDE = 2048
+"""Largest camera or picture side, pixels, a command renders: beyond it the offscreen framebuffer fails (MuJoCo's
+FatalError) or the frames exhaust memory."""

@@ -16,7 +16,7 @@ augment) are read from the measurements, never fixed in advance:
 5. the paper's interventions whatever the data say: teleop_default ↔ right_sim swapping R3,R5 and its
    control (R0,R6), both directions, for the W policies (R3 alone is infeasible in this scene); the
    pose08 ↔ teleop_default swap of the four most divergent arm joints for all four policies; then, at the pose
-   with the strongest residual bias |H_prior| of the W policy (chosen on the main run, tested on fresh episodes):
+   where the W policy uses a wrong hand most (chosen on the main run by behaviour, tested on fresh episodes):
    the data-driven joint swap with its control (both directions) for the W and H policies, and the wrist masks
    for the W policy;
 6. targeted augmentation: two poses at ±δ along PC1 around the H policy's weakest pose, collected, the H policy
@@ -34,7 +34,6 @@ the main run); the report reads both stores and its composition section compares
 from __future__ import annotations
 
 import json
-import shlex
 import subprocess
 import sys
 import time
@@ -44,7 +43,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior import fileio
+from handprior.data.v21 import ALL_CAMERAS
+from handprior.demo_steps import DemoStepFailed, StepRunner
+from handprior.poses.posefile import load_pose_set
+from handprior.sources import load_sources
 from handprior.vocabulary import TABLE2_CONFIGURATIONS
 
 POLICY_COUPLED_H = "coupled_H"
@@ -52,10 +56,6 @@ POLICY_COUPLED_W = "coupled_W"
 POLICY_DIVERSIFIED_H = "diversified_H"
 POLICY_DIVERSIFIED_W = "diversified_W"
 POLICY_AUGMENTED_H = "augmented_H"
-SIDE_BY_SIDE_POLL_S = 1.0
-"""How often the demo looks whether a step running side by side has ended, seconds."""
-SIDE_BY_SIDE_STATUS_S = 60.0
-"""How often it prints the last progress line of each step running side by side, seconds."""
 SENSITIVITY_FILES = {"open_loop": "open_loop.json", "risk": "risk.json", "sweep": "sweep/sweep.json"}
 """The pose-sensitivity results under ``DEMO_DIR/sensitivity`` that the report reads (study.json: sensitivity)."""
 
@@ -135,86 +135,19 @@ class Demo:
         self.composition_run = self.out / "runs" / "composition"
         self.augment_poses = self.out / "poses" / "augment.json"  # the augmentation poses collected (δ may shrink)
         self.groups = self.out / "groups"
-
-    # -- plumbing -----------------------------------------------------------------------------------------
+        self.runner = StepRunner(self.out, self.log)
 
     def _step(self, name: str, args: Sequence[str]) -> None:
         """Run ``handprior ARGS`` unless step ``name`` already finished; record the command."""
-        begun = self._begin(name, args)
-        if begun is None:
-            return
-        command, shown = begun
-        self.log(f"[run]  {name}: {shown}")
-        started = time.perf_counter()
-        result = subprocess.run(command)
-        if result.returncode != 0:
-            raise DemoStepFailed(f"step {name!r} failed (exit {result.returncode}): {shown}")
-        self._finish(name, shown, started)
+        self.runner.step(name, args)
 
     def _steps_side_by_side(self, steps: Sequence[tuple[str, Sequence[str]]], lanes: int) -> None:
-        """Run independent steps ``(name, args)`` in order, ``lanes`` at a time (one: :meth:`_step` each).
-
-        Side by side, each step's output goes to ``DEMO_DIR/logs/NAME.log`` (two progress displays would garble
-        the terminal); the demo prints when each starts and ends, and every minute the last progress line of
-        each. A failed step starts no further one; the running ones finish, then the demo stops with the failed
-        step's command and the end of its log."""
+        """Independent steps ``(name, args)``: one by one (:meth:`_step`), or ``lanes`` at a time side by side."""
         if lanes <= 1:
             for name, args in steps:
                 self._step(name, args)
             return
-        waiting = list(steps)
-        running: dict[str, tuple[subprocess.Popen, str, float, Path]] = {}
-        failed: list[str] = []
-        last_status = time.perf_counter()
-        while waiting or running:
-            while waiting and len(running) < lanes and not failed:
-                name, args = waiting.pop(0)
-                begun = self._begin(name, args)
-                if begun is None:
-                    continue
-                command, shown = begun
-                log = self.out / "logs" / f"{name}.log"
-                log.parent.mkdir(parents=True, exist_ok=True)
-                self.log(f"[run]  {name} (side by side; output in {log}): {shown}")
-                with open(log, "wb") as sink:
-                    process = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT)
-                running[name] = (process, shown, time.perf_counter(), log)
-            if not running:
-                break
-            time.sleep(SIDE_BY_SIDE_POLL_S)
-            for name, (process, shown, started, log) in list(running.items()):
-                code = process.poll()
-                if code is None:
-                    continue
-                del running[name]
-                if code == 0:
-                    self._finish(name, shown, started)
-                    self.log(f"[done] {name} in {time.perf_counter() - started:.0f} s; it ended with:\n"
-                             f"{_last_lines(log, 2)}")
-                else:
-                    failed.append(f"step {name!r} failed (exit {code}): {shown}\nend of {log}:\n{_last_lines(log, 15)}")
-            if running and time.perf_counter() - last_status >= SIDE_BY_SIDE_STATUS_S:
-                last_status = time.perf_counter()
-                self.log("       " + "; ".join(f"{name}: {_last_lines(log, 1, 'step ') or 'starting'}"
-                                               for name, (_, _, _, log) in running.items()))
-        if failed:
-            raise DemoStepFailed("\n".join(failed))
-
-    def _begin(self, name: str, args: Sequence[str]) -> tuple[list[str], str] | None:
-        """Step ``name``'s command and how it is shown, appended to ``commands.sh``; ``None`` (and a ``[done]``
-        line) when its marker says it finished."""
-        if self._marker(name).exists():
-            self.log(f"[done] {name}")
-            return None
-        shown = "handprior " + " ".join(shlex.quote(str(a)) for a in args)
-        fileio.append_line(self.out / "commands.sh", shown)
-        return [sys.executable, "-m", "handprior", *map(str, args)], shown
-
-    def _finish(self, name: str, shown: str, started: float) -> None:
-        fileio.write_json(self._marker(name), {"seconds": time.perf_counter() - started, "command": shown}, indent=None)
-
-    def _marker(self, name: str) -> Path:
-        return self.out / ".steps" / f"{name}.done"
+        self.runner.side_by_side(steps, lanes)
 
     def _metrics(self, run: Path) -> dict:
         result = subprocess.run(
@@ -258,7 +191,7 @@ class Demo:
         path = self.out / "picks.json"
         if path.exists():
             return json.loads(path.read_text())
-        picks = choose_probes(self._metrics(main_run), self._pose_values())
+        picks = choose_probes(self._metrics(main_run), self._pose_values(), load_sources([main_run]).labels)
         self._save_json(path.name, picks)
         return picks
 
@@ -394,7 +327,7 @@ class Demo:
     def _most_divergent_arm_joints(self, a: str, b: str, k: int) -> list[str]:
         from handprior.embodiment import short_name
         from handprior.embodiment import ARM_INDICES
-        from handprior.poses.swap import ranked
+        from handprior.poses.divergence import ranked
 
         values = self._pose_values()
         return [short_name(j) for j in ranked(values[a], values[b], ARM_INDICES)[:k]]
@@ -447,7 +380,7 @@ class Demo:
                 try:
                     self._step(f"collect_augment{tag}", [
                         "collect", "--poses", poses, "--locations", "left,right",
-                        "--episodes", self.sizes.augment_episodes, "--cameras", "high,wrist", "--seed", 6500,
+                        "--episodes", self.sizes.augment_episodes, "--cameras", ALL_CAMERAS, "--seed", 6500,
                         "--image-size", self.sizes.image_size, "--workers", self.workers, "--out", data,
                     ])
                     self.augment_poses = poses
@@ -539,14 +472,10 @@ class Demo:
     # -- helpers ------------------------------------------------------------------------------------------
 
     def _pose_values(self) -> dict[str, np.ndarray]:
-        from handprior.poses.posefile import load_pose_set
-
         return load_pose_set(self.poses).values_by_name()
 
     def _swap_conditions(self, base: str) -> dict:
         """The names of the swap intervention on ``base`` and of its control, from ``poses swap``'s output."""
-        from handprior.poses.posefile import load_pose_set
-
         names = {}
         for pose in load_pose_set(self.out / "poses" / "swaps.json").values():
             if pose.provenance.get("method") == "swap" and pose.provenance.get("base") == base:
@@ -598,8 +527,7 @@ evaluated only when ``poses swap`` did not have to extend the joints)."""
 
 def _extended(swap_file: Path) -> bool:
     """Did ``poses swap`` add joints to make the swaps of ``swap_file`` feasible (its provenance says)?"""
-    poses = json.loads(swap_file.read_text())["poses"]
-    return any(pose.get("provenance", {}).get("extended") for pose in poses)
+    return any(pose.provenance.get("extended") for pose in load_pose_set(swap_file).values())
 
 
 CONFIGURATION_LETTERS = {letter: tuple(c for c in TABLE2_CONFIGURATIONS if c[0].lower() == letter)
@@ -616,7 +544,7 @@ def parse_configs(text: str) -> tuple[str, ...]:
     ids = {c.lower(): c for c in TABLE2_CONFIGURATIONS}
     unknown = [t for t in tokens if t.lower() not in CONFIGURATION_LETTERS and t.lower() not in ids]
     if unknown or not tokens:
-        raise ValueError(f"--configs {text!r}: {', '.join(map(repr, unknown)) or 'nothing'} is not a configuration "
+        raise InputError(f"--configs {text!r}: {', '.join(map(repr, unknown)) or 'nothing'} is not a configuration "
                          f"group or ID; give letters among {','.join(CONFIGURATION_LETTERS)}, IDs among "
                          f"{','.join(TABLE2_CONFIGURATIONS)} (comma-separated) or all")
     chosen = {c for t in tokens for c in CONFIGURATION_LETTERS.get(t.lower(), (ids.get(t.lower()),)) if c}
@@ -626,64 +554,41 @@ def parse_configs(text: str) -> tuple[str, ...]:
 def table2_groups(root: Path) -> dict[str, list[str]]:
     """The ``train --groups`` file of the groups ``collect-groups`` wrote under ``root``: each group's dataset
     paths (``groups.json`` lists them as ``--dataset PATH:FORMAT``; a configuration decides the formats)."""
-    from handprior.poses.builtin_groups import load_manifest
+    from handprior.designs.groups import load_manifest
 
     manifest = load_manifest(root)
     return {group: [arg.rpartition(":")[0] for arg in row["dataset_args"]] for group, row in manifest["groups"].items()}
 
 
-def _last_lines(log: Path, n: int, containing: str | None = None) -> str:
-    """The last ``n`` non-empty lines of ``log`` (of those containing ``containing``, if given), joined."""
-    try:
-        lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]
-    except OSError:
-        return ""
-    if containing is not None:
-        lines = [line for line in lines if containing in line]
-    return "\n".join(lines[-n:])
+def choose_probes(metrics: dict, poses: dict[str, np.ndarray], labels) -> dict:
+    """The probes' poses, by behaviour on the main run's ``labels`` (``sources.load_sources([run]).labels``),
+    except the augmentation's, read from ``metrics`` (its ``handprior.metrics/1`` document).
 
-
-class DemoStepFailed(RuntimeError):
-    """A step's command exited non-zero; its own message was printed above (for a step run side by side, the end
-    of its log is in this error's message)."""
-
-
-def choose_probes(metrics: dict, poses: dict[str, np.ndarray]) -> dict:
-    """The poses the probes use, read from ``metrics`` (a ``handprior.metrics/1`` document of the main run).
-
-    * ``biased_pose``: the pose with the largest |H_prior| for the W policy (the paper's diagnostic pose).
-    * ``source_pose``: the pose nearest to it in the 14 arm joints among those whose H_prior has the opposite
-      sign or at most half its magnitude (the paper swapped teleop_default with the nearby, unbiased right_sim).
+    * ``biased_pose``: the W policy's pose whose wrong-hand rate has the largest lower 95 % bound
+      (:func:`~handprior.report.preconditions.choose_bias_pose`), not the largest |H_prior| (joint activity).
+    * ``source_pose``: the pose nearest to it in the 14 arm joints among those where the same hand's rate is at
+      most half the biased pose's (the paper swapped teleop_default with the nearby, unbiased right_sim), else
+      the nearest.
     * ``weakest_pose``: the pose with the lowest success of the diversified H policy (the paper's right_real
       for A1); ties go to the larger |H_prior|, then to the name.
     """
-    cells = [c for c in metrics["cells"] if c["condition"] == "none"]
+    from handprior.report.analyses import select
+    from handprior.report.preconditions import bias_rate, choose_bias_pose
 
-    def of(policy: str) -> dict[str, dict]:
-        return {c["pose"]: c for c in cells if c["policy"] == policy}
-
-    w_cells = of(POLICY_DIVERSIFIED_W)
-    scored = {p: c["h_prior"] for p, c in w_cells.items() if c["h_prior"] is not None}
-    if not scored:
-        raise DemoStepFailed("the main run has no H_prior for the W policy")
-    biased = max(sorted(scored), key=lambda p: abs(scored[p]))
-    bias = scored[biased]
-    arms = slice(0, 14)
-    candidates = [p for p in scored if p != biased and (np.sign(scored[p]) != np.sign(bias) or abs(scored[p]) <= abs(bias) / 2)]
-    candidates = candidates or [p for p in scored if p != biased]
-    source = min(sorted(candidates), key=lambda p: float(np.linalg.norm(poses[p][arms] - poses[biased][arms])))
-
-    h_cells = of(POLICY_DIVERSIFIED_H)
+    try:
+        biased, bias = choose_bias_pose(labels, POLICY_DIVERSIFIED_W)
+    except ValueError as exc:
+        raise DemoStepFailed(f"the main run cannot choose a probe pose: {exc}") from exc
+    rates = {p: bias_rate(labels, select(labels, POLICY_DIVERSIFIED_W, p, "none"), bias.measure)
+             for p in sorted(set(labels.pose.tolist())) if p != biased and p in poses}
+    candidates = [p for p, r in rates.items() if r.n and r.rate <= bias.rate / 2] or list(rates)
+    source = min(candidates, key=lambda p: float(np.linalg.norm(poses[p][:14] - poses[biased][:14])))
+    h_cells = {c["pose"]: c for c in metrics["cells"] if c["condition"] == "none" and c["policy"] == POLICY_DIVERSIFIED_H}
     weakest = min(
         sorted(h_cells),
         key=lambda p: (h_cells[p]["success_rate"] if h_cells[p]["success_rate"] is not None else 1.0,
                        -abs(h_cells[p]["h_prior"] or 0.0)),
     )
-    return {
-        "biased_pose": biased,
-        "biased_h_prior": bias,
-        "source_pose": source,
-        "source_h_prior": scored[source],
-        "weakest_pose": weakest,
-        "weakest_success": h_cells[weakest]["success_rate"],
-    }
+    return {"biased_pose": biased, "bias_measure": bias.measure, "biased_rate": bias.text(), "source_pose": source,
+            "source_rate": rates[source].text(), "weakest_pose": weakest,
+            "weakest_success": h_cells[weakest]["success_rate"]}

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handprior.errors import InputError
 from handprior.metrics.cells import CellStats, EpisodeLabels, MetricsResult, common_indices
 from handprior.metrics.paired import McNemarResult, PairedDifference, match_pairs, mcnemar_exact, paired_difference
 from handprior.metrics.rates import Rate
@@ -23,6 +24,7 @@ from handprior.vocabulary import (
     APPLE_LOCATIONS,
     HAND_ATTEMPTS,
     NO_CONDITION,
+    OK,
     REPRESENTATION_NAMES,
     WRIST_MASK_CONDITIONS,
     WRIST_MASKS,
@@ -35,7 +37,7 @@ MEASURES = {
 """Hand-attempt measure → (hand, apple side), as in the paper's intervention tables."""
 MASK_CONDITIONS = (NO_CONDITION, *WRIST_MASK_CONDITIONS)
 SWAP_SOURCE_MARK = "<-"
-"""Swap poses are named ``<base>+swap[R3,R5]<-<source>`` (``handprior.poses.swap``)."""
+"""Swap poses are named ``<base>+swap[R3,R5]<-<source>`` (``handprior.interventions.pose_swap``)."""
 
 
 def pooled(rates: list[Rate]) -> Rate:
@@ -103,7 +105,7 @@ def matched(labels: EpisodeLabels, baseline: np.ndarray, treatment: np.ndarray) 
         ib, it = match_pairs(_pair_keys(labels, b), _pair_keys(labels, t))
     except ValueError:
         i = (b if _repeats(labels, b) else t)[0]
-        raise ValueError(f"episodes of policy {str(labels.policy[i])!r}, pose {str(labels.pose[i])!r}, condition "
+        raise InputError(f"episodes of policy {str(labels.policy[i])!r}, pose {str(labels.pose[i])!r}, condition "
                          f"{str(labels.condition[i])!r} repeat an (apple location, episode index): is a run given "
                          "twice, or do two runs use the same policy name?") from None
     return b[ib], t[it]
@@ -401,8 +403,8 @@ def stage_counts(runs: list[RunRecords]) -> dict[str, Counter]:
     counts: dict[str, Counter] = {}
     for run in runs:
         for e in run.episodes:
-            if e["status"] == "ok" and e["condition"] == NO_CONDITION and e["stage"]:
-                counts.setdefault(e["policy"], Counter())[e["stage"]] += 1
+            if e.status == OK and e.condition == NO_CONDITION and e.stage:
+                counts.setdefault(e.policy, Counter())[e.stage] += 1
     return dict(sorted(counts.items()))
 
 
@@ -411,5 +413,5 @@ def status_counts(runs: list[RunRecords]) -> dict[str, Counter]:
     counts: dict[str, Counter] = {}
     for run in runs:
         for e in run.episodes:
-            counts.setdefault(e["policy"], Counter())[e["status"]] += 1
+            counts.setdefault(e.policy, Counter())[e.status] += 1
     return dict(sorted(counts.items()))

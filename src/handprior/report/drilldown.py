@@ -24,13 +24,14 @@ from urllib.parse import quote
 
 import numpy as np
 
-from handprior.evaluation.store import read_steps
-from handprior.evaluation.store import video_path
+from handprior.evaluation.episode_record import EpisodeRecord
+from handprior.evaluation.store import read_steps, video_path
 from handprior.metrics.handprior_score import relative_action, rms_magnitude
 from handprior.report import html
+from handprior.vocabulary import OK
 
 if TYPE_CHECKING:
-    from handprior.report.build import Context
+    from handprior.report.context import Context
 
 EMBED_LIMIT_BYTES = 25_000_000
 """Videos up to this total size (bytes) are embedded; larger sets go to a folder beside the page."""
@@ -46,9 +47,9 @@ COLUMNS = ("condition", "apple", "#", "seed", "status", "stage", "hand", "wrong 
 
 @dataclass(frozen=True)
 class DrillEpisode:
-    """One episode of a panel: its episodes-table fields, H, per-step side activity and video file."""
+    """One episode of a panel: its episode record, H, per-step side activity and video file."""
 
-    row: dict
+    record: EpisodeRecord
     h: float
     activity: np.ndarray | None
     video: Path | None
@@ -81,7 +82,7 @@ def section(c: Context) -> html.Section:
         "videos": {"count": len(videos), "bytes": total, "embedded": embed,
                    "folder": None if folder is None else str(folder)},
         "cells": [{"policy": policy, "pose": pose, "anchor": html.cell_anchor(policy, pose),
-                   "episodes": [{**{k: e.row[k] for k in ("episode_id", "condition", "apple_location",
+                   "episodes": [{**{k: getattr(e.record, k) for k in ("episode_id", "condition", "apple_location",
                                                           "episode_index", "seed", "status", "stage", "hand",
                                                           "wrong_hand", "success")},
                                  "h": e.h, "video": None if e.video is None else e.video.name} for e in episodes]}
@@ -97,12 +98,12 @@ def _episodes(c: Context) -> dict[tuple[str, str], list[DrillEpisode]]:
                                                  labels.episode_index.tolist()), scores.h)}
     cells: dict[tuple[str, str], list[DrillEpisode]] = defaultdict(list)
     for run in c.runs:
-        activity = _window_activity(c, run.path, [e["episode_id"] for e in run.episodes if e["status"] == "ok"])
-        for e in sorted(run.episodes, key=lambda e: (e["condition"], e["apple_location"], e["episode_index"])):
-            key = (e["policy"], e["pose"], e["condition"], e["apple_location"], e["episode_index"])
-            path = video_path(run.path, e["episode_id"])
-            cells[(e["policy"], e["pose"])].append(DrillEpisode(
-                e, h_of.get(key, float("nan")), activity.get(e["episode_id"]), path if path.is_file() else None))
+        activity = _window_activity(c, run.path, [e.episode_id for e in run.episodes if e.status == OK])
+        for e in sorted(run.episodes, key=lambda e: (e.condition, e.apple_location, e.episode_index)):
+            key = (e.policy, e.pose, e.condition, e.apple_location, e.episode_index)
+            path = video_path(run.path, e.episode_id)
+            cells[(e.policy, e.pose)].append(DrillEpisode(
+                e, h_of.get(key, float("nan")), activity.get(e.episode_id), path if path.is_file() else None))
     return dict(sorted(cells.items()))
 
 
@@ -124,9 +125,9 @@ def _panel(policy: str, pose: str, episodes: list[DrillEpisode], folder: Path | 
                 default=1.0)
     rows = []
     for e in episodes:
-        r = e.row
-        cells = [r["condition"], r["apple_location"], str(r["episode_index"]), str(r["seed"]), r["status"],
-                 r["stage"] or "—", r["hand"] or "—", _yes_no(r["wrong_hand"]), _yes_no(r["success"]),
+        r = e.record
+        cells = [r.condition, r.apple_location, str(r.episode_index), str(r.seed), r.status,
+                 r.stage or "—", r.hand or "—", _yes_no(r.wrong_hand), _yes_no(r.success),
                  "—" if not np.isfinite(e.h) else f"{e.h:+.2f}"]
         row = "".join(f"<td>{html.escape(text)}</td>" for text in cells)
         row += f"<td>{_activity_svg(e.activity, scale)}</td><td>{_video(e, folder)}</td>"
@@ -159,7 +160,7 @@ def _activity_svg(activity: np.ndarray | None, scale: float) -> str:
 def _video(e: DrillEpisode, folder: Path | None) -> str:
     if e.video is None:
         return "—"
-    caption = f"apple {e.row['apple_location']} · #{e.row['episode_index']} · {e.row['stage'] or e.row['status']}"
+    caption = f"apple {e.record.apple_location} · #{e.record.episode_index} · {e.record.stage or e.record.status}"
     if folder is None:
         return html.video(e.video.read_bytes(), caption, preload="none")
     shutil.copy2(e.video, folder / e.video.name)

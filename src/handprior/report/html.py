@@ -5,7 +5,10 @@ An inline script marks every ``<img>`` with ``data-decoded="yes"`` (or ``"no"``)
 the ``<html>`` element with ``data-images-checked`` = the number of images, so a headless browser can tell
 that every figure decoded. Heatmap cells are links to ``#cell-…`` (:func:`cell_anchor`); the script opens the
 drill-down panel of that id (on a click and on a page opened at such an address), starts loading its videos,
-and marks every ``<video>`` with ``data-ready-state`` once it has data.
+and marks every ``<video>`` with ``data-ready-state`` once it has data. The findings-at-a-glance table
+(``#glance-table``) is filtered by its two selects (``#glance-verdict``, ``#glance-policy``); a click on a
+``tr.finding`` row, or an address ``#finding-…``, unfolds the ``tr.prose`` row after it. ``@media print`` lays the
+page out for A4.
 """
 
 from __future__ import annotations
@@ -52,6 +55,7 @@ span.verdict { display: inline-block; min-width: 108px; font-size: 12px; font-we
 span.supported { background: #d9f2dd; color: #1e6b2c; }
 span.contradicted { background: #fbdcdc; color: #9b1c1c; }
 span.absent { background: #ece3f7; color: #4b2a73; }
+span.not_testable { background: #eeeeee; color: #444444; }
 span.inconclusive { background: #fff0cc; color: #7a5200; }
 span.measured { background: #e3ecf7; color: #1f3b5c; }
 video { width: 320px; margin: 4px 8px 4px 0; image-rendering: pixelated; background: #000; }
@@ -63,6 +67,37 @@ div.drill { display: none; border: 2px solid #1f3b5c; border-radius: 6px; paddin
 div.drill.open, div.drill:target { display: block; }
 div.drill video { width: 400px; }
 svg.activity { vertical-align: middle; background: #f6f8fa; }
+div.filters { font-size: 13px; margin: 6px 0; }
+p.headline { font-size: 15px; background: #f1f6fb; border-left: 3px solid #1f3b5c; padding: 6px 10px; }
+div.filters select { margin: 0 12px 0 4px; }
+table.glance tr.question th { background: #e9eef4; text-align: left; font-size: 13px; }
+table.glance tr.finding { cursor: pointer; }
+table.glance tr.finding:hover, table.glance tr.finding.open { background: #f1f6fb; }
+table.glance tr.prose td { white-space: normal; max-width: 1100px; background: #fbfcfd; font-size: 13px; }
+table.glance span.verdict { min-width: 90px; margin: 0; }
+ul.diagnosis li { margin: 5px 0; }
+ul.diagnosis code, pre.commands { white-space: pre-wrap; }
+td.significant { background: #fde8c8; font-weight: 600; }
+@page { size: A4; margin: 12mm 10mm; }
+@media print {
+  body { background: #fff; font-size: 10pt; line-height: 1.3; }
+  header { background: none; color: #000; padding: 0 0 6px 0; border-bottom: 2px solid #1f3b5c; }
+  nav, div.filters, a.cell-link, video, p.note { display: none; }
+  main { max-width: none; padding: 0; }
+  section { border: none; border-radius: 0; padding: 0; margin: 0 0 10px 0; }
+  h2 { font-size: 13pt; break-after: avoid; }
+  h3 { break-after: avoid; }
+  figure, table, tr, pre { break-inside: avoid; }
+  figure img { max-width: 100% !important; max-height: 240mm; }
+  div.scroll { overflow: visible; }
+  table { font-size: 7.5pt; width: 100%; }
+  th, td { padding: 1px 4px; white-space: normal; }
+  caption { white-space: normal; }
+  table.glance tr.prose { display: table-row; }
+  table.glance tr.prose td { font-size: 7.5pt; color: #333; }
+  details > *:not(summary) { display: none; }
+  span.verdict, td.significant, th, tr.question th { print-color-adjust: exact; -webkit-print-color-adjust: exact; }
+}
 """
 
 SCRIPT = """
@@ -72,10 +107,40 @@ window.addEventListener("load", function () {
     images[i].setAttribute("data-decoded", images[i].complete && images[i].naturalWidth > 0 ? "yes" : "no");
   }
   document.documentElement.setAttribute("data-images-checked", String(images.length));
+  var filters = document.querySelectorAll("#glance-verdict, #glance-policy");
+  for (var k = 0; k < filters.length; k++) filters[k].addEventListener("change", filterGlance);
+  var rows = document.querySelectorAll("tr.finding");
+  for (var r = 0; r < rows.length; r++) rows[r].addEventListener("click", function () { toggleProse(this); });
   openCell();
 });
+function toggleProse(row, open) {
+  var prose = row.nextElementSibling;
+  if (!prose || !prose.classList.contains("prose")) return;
+  var show = open === undefined ? prose.hidden : open;
+  prose.hidden = !show;
+  row.classList.toggle("open", show);
+}
+function filterGlance() {
+  var verdict = document.getElementById("glance-verdict").value;
+  var policy = document.getElementById("glance-policy").value;
+  var shown = 0, groups = document.querySelectorAll("table.glance tbody");
+  for (var g = 0; g < groups.length; g++) {
+    var rows = groups[g].querySelectorAll("tr.finding"), any = false;
+    for (var i = 0; i < rows.length; i++) {
+      var ok = (!verdict || rows[i].getAttribute("data-verdict") === verdict) &&
+               (!policy || rows[i].getAttribute("data-policies").indexOf("|" + policy + "|") >= 0);
+      rows[i].hidden = !ok;
+      if (!ok) toggleProse(rows[i], false);
+      if (ok) { shown++; any = true; }
+    }
+    groups[g].hidden = !any;
+  }
+  document.getElementById("glance-count").textContent = shown + " of " +
+    document.querySelectorAll("tr.finding").length + " findings";
+}
 function openCell() {
   var panel = location.hash.length > 1 ? document.getElementById(location.hash.slice(1)) : null;
+  if (panel && panel.classList.contains("finding")) { panel.hidden = false; toggleProse(panel, true); return; }
   if (!panel || !panel.classList.contains("drill")) return;
   var open = document.querySelectorAll("div.drill.open");
   for (var i = 0; i < open.length; i++) open[i].classList.remove("open");

@@ -10,73 +10,13 @@ file and is listed as such.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
 from handprior.report import html
-from handprior.vocabulary import MIXTURE_FILE
+from handprior.sources import DatasetFacts, dataset_facts, policy_mixtures
 
-BUILTIN_PREFIX = "builtin:"
 TABLE1_TITLE = "Training datasets and observation configurations (Table I)"
 TABLE2_TITLE = "Training configurations (Table II)"
-
-
-@dataclass(frozen=True)
-class DatasetFacts:
-    """One training dataset as its metadata describes it."""
-
-    path: str
-    episodes: int | None
-    frames: int | None
-    fps: float | None
-    cameras: tuple[str, ...]
-    poses: tuple[str, ...]
-    tasks: tuple[str, ...]
-    note: str = ""
-
-
-def policy_mixtures(runs) -> dict[str, dict | None]:
-    """Policy name → its checkpoint's mixture (``None`` for a policy without one), over every run's manifest."""
-    out: dict[str, dict | None] = {}
-    for run in runs:
-        for name, info in run.manifest.get("policies", {}).items():
-            # The manifest records a built-in policy's checkpoint; its spec reads [NAME=]builtin:DIR[?options].
-            spec = str(info.get("spec", "")).partition("=")[2] or str(info.get("spec", ""))
-            checkpoint = info.get("checkpoint") or (spec[len(BUILTIN_PREFIX):].split("?")[0]
-                                                     if spec.startswith(BUILTIN_PREFIX) else "")
-            mixture_file = Path(checkpoint) / MIXTURE_FILE
-            if not checkpoint or not mixture_file.is_file():
-                out.setdefault(name, None)
-                continue
-            try:
-                out[name] = json.loads(mixture_file.read_text())
-            except ValueError:
-                out.setdefault(name, None)
-    return out
-
-
-def dataset_facts(path: str) -> DatasetFacts:
-    """Episodes, frames, fps and cameras from ``meta/info.json``; start poses and tasks from the episode list."""
-    meta = Path(path) / "meta"
-    try:
-        info = json.loads((meta / "info.json").read_text())
-    except (OSError, ValueError) as exc:
-        return DatasetFacts(path, None, None, None, (), (), (), f"metadata unreadable: {type(exc).__name__}")
-    cameras = tuple(key.removeprefix("observation.images.") for key, feature in info.get("features", {}).items()
-                    if feature.get("dtype") == "video")
-    poses: dict[str, None] = {}
-    tasks: dict[str, None] = {}
-    episodes_file = meta / "episodes.jsonl"
-    if episodes_file.is_file():
-        for line in episodes_file.read_text().splitlines():
-            if line.strip():
-                row = json.loads(line)
-                poses.setdefault(str(row.get("pose", "?")), None)
-                for task in row.get("tasks", []):
-                    tasks.setdefault(task, None)
-    return DatasetFacts(path, info.get("total_episodes"), info.get("total_frames"), info.get("fps"), cameras,
-                        tuple(poses), tuple(tasks))
 
 
 def _datasets_table(facts: list[DatasetFacts]) -> str:

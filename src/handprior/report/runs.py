@@ -14,8 +14,7 @@ import numpy as np
 
 from handprior.evaluation.store import read_reps
 from handprior.sources import RunRecords
-from handprior.vocabulary import NO_CONDITION
-
+from handprior.vocabulary import NO_CONDITION, OK
 
 
 @dataclass(frozen=True)
@@ -37,7 +36,7 @@ def baseline_episodes(runs: list[RunRecords]):
     """``(run, episode)`` for every ok full-observation episode (the ones that may carry representations)."""
     for run in runs:
         for episode in run.episodes:
-            if episode["status"] == "ok" and episode["condition"] == NO_CONDITION:
+            if episode.status == OK and episode.condition == NO_CONDITION:
                 yield run, episode
 
 
@@ -45,14 +44,14 @@ def read_representations(runs: list[RunRecords]) -> list[EpisodeRepresentations]
     """The representation rows of every baseline episode that stored some."""
     out = []
     for run, episode in baseline_episodes(runs):
-        table = read_reps(run.path, episode["episode_id"])
+        table = read_reps(run.path, episode.episode_id)
         if table is None or not table.num_rows:
             continue
         out.append(
             EpisodeRepresentations(
-                policy=episode["policy"],
-                pose=episode["pose"],
-                apple_location=episode["apple_location"],
+                policy=episode.policy,
+                pose=episode.pose,
+                apple_location=episode.apple_location,
                 t=table.column("t").to_numpy(),
                 mask=np.asarray(table.column("mask").to_pylist()),
                 name=np.asarray(table.column("name").to_pylist()),

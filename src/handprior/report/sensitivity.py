@@ -22,7 +22,6 @@ below 1/20 = α, so it is not tested), the logistic fit, the in-sample rank corr
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 from pathlib import Path
@@ -30,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from handprior.report import html, tables
-from handprior.metrics.significance import holm
+from handprior.metrics.significance import holm, spearman_exact_test, spearman_permutation_test
 from handprior.report.analyses import Cells
 from handprior.report.study import PNG_SIGNATURE, Study, StudyError
 from handprior.report.verdicts import ALPHA, INCONCLUSIVE, MEASURED, SUPPORTED
@@ -48,7 +47,7 @@ TESTS = {"rank_agreement": "rank agreement: Spearman ρ(predicted ΔH_prior, mea
 
 
 def build_section(context) -> html.Section:
-    """The section of a :class:`handprior.report.build.Context` (its study and cells)."""
+    """The section of a :class:`handprior.report.context.Context` (its study and cells)."""
     return section(context.study, context.cells)
 
 
@@ -233,23 +232,16 @@ def _sweep(doc: dict, path: Path) -> tuple[str, dict]:
 
 
 def _spearman_exact(x: np.ndarray, y: np.ndarray) -> dict:
-    from scipy.stats import rankdata
-
     n = len(x)
     if n < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
         return _untestable(n, f"{n} validated joints with a prediction and a measurement"
                            + (", without spread" if n >= 3 else ""))
-    rx, ry = rankdata(x), rankdata(y)
-    observed = float(np.corrcoef(rx, ry)[0, 1])
-    null = np.array([np.corrcoef(rx, ry[list(p)])[0, 1] for p in itertools.permutations(range(n))])
-    return {"statistic": observed, "p": float(np.mean(null >= observed - 1e-12)), "p_min": 1 / math.factorial(n),
-            "n": n}
+    test = spearman_exact_test(x, y)
+    return {"statistic": test.rho, "p": test.p, "p_min": test.p_min, "n": test.n}
 
 
 def _distance_test(risk: dict | None) -> dict:
     """One-sided permutation test of Spearman ρ(distance, success rate) < 0 over the held-out start poses."""
-    from scipy.stats import rankdata
-
     if risk is None:
         return _untestable(0, "no risk result (handprior poses risk)")
     points = (risk.get("held_out") or {}).get("points") or []
@@ -261,16 +253,8 @@ def _distance_test(risk: dict | None) -> dict:
     if len(points) < 3 or np.ptp(d) == 0 or np.ptp(success) == 0:
         return _untestable(len(points), f"{len(points)} held-out start poses, "
                            + ("every one with the same success rate" if np.ptp(success) == 0 else "too few"))
-    zd, zs = (_standardized(rankdata(v)) for v in (d, success))
-    observed = float(np.mean(zd * zs))  # Pearson's r of the ranks: Spearman's ρ with ties averaged
-    order = np.argsort(np.random.default_rng(PERMUTATION_SEED).random((PERMUTATIONS, len(zs))), axis=1)
-    null = (zs[order] * zd).mean(axis=1)
-    p = (1 + int(np.sum(null <= observed + 1e-12))) / (1 + PERMUTATIONS)
-    return {"statistic": observed, "p": p, "p_min": 1 / (1 + PERMUTATIONS), "n": len(points), "distance": kind}
-
-
-def _standardized(x: np.ndarray) -> np.ndarray:
-    return (x - x.mean()) / x.std()
+    test = spearman_permutation_test(d, success, PERMUTATIONS, PERMUTATION_SEED)
+    return {"statistic": test.rho, "p": test.p, "p_min": test.p_min, "n": test.n, "distance": kind}
 
 
 def _untestable(n: int, reason: str) -> dict:

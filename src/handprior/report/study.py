@@ -44,12 +44,13 @@ from typing import Any
 
 import numpy as np
 
+from handprior.errors import HandpriorError
 from handprior.vocabulary import TABLE2_CONFIGURATIONS
 
 DEFAULT_TITLE = "handprior report"
 
 
-class StudyError(ValueError):
+class StudyError(HandpriorError, ValueError):
     """A study file that cannot be read or violates the format; the message names the file and the field."""
 
 

@@ -16,11 +16,12 @@ from matplotlib.figure import Figure
 
 from handprior.evaluation.grid import NO_CONDITION
 from handprior.metrics.cells import POSE_GROUPS, MetricsResult, compute_metrics
-from handprior.metrics.handprior_score import DEFAULT_WINDOW, RaggedSteps
+from handprior.metrics.handprior_score import RaggedSteps
+from handprior.metrics.window import PAPER_WINDOW
 from handprior.report import html
 from handprior.report.figures import SERIES_COLOURS, png_bytes
 
-SWEEP_STEPS = (5, 10, 15, 20, 30, 40, 60, 80, 100, DEFAULT_WINDOW)
+SWEEP_STEPS = (5, 10, 15, 20, 30, 40, 60, 80, 100, PAPER_WINDOW)
 """Window lengths T (control steps) of the sweep, up to the paper's T; the report's own T is added."""
 SWEEP_BOOTSTRAP = 400
 """Bootstrap replicates per T (the curve's bands; the report's main tables use the full count)."""
@@ -45,7 +46,9 @@ def window_sweep(result: MetricsResult, steps: RaggedSteps, windows: tuple[int, 
     points = []
     for window in sorted(set(windows)):
         params = replace(result.params, window=window, n_boot=SWEEP_BOOTSTRAP)
-        swept = compute_metrics(result.labels, steps, params) if window != result.params.window else result
+        # result.labels are in canonical order, the steps in the sources' order: pair them as they came in.
+        swept = compute_metrics(result.labels_in_source_order(), steps, params) if window != result.params.window \
+            else result
         for g in swept.groups:
             if g.group == DIAGNOSTIC_GROUP and g.condition == NO_CONDITION:
                 s = g.stats
@@ -79,7 +82,7 @@ def curve_figure(points: list[CurvePoint], chosen: int, control_hz: float | None
 
 
 def window_curve_section(c) -> html.Section:
-    """The sweep for the report's :class:`~handprior.report.build.Context` (needs its steps)."""
+    """The sweep for the report's :class:`~handprior.report.context.Context` (needs its steps)."""
     scored = bool((c.result.labels.ok & c.result.labels.full_observation).any())
     if c.steps is None or not scored or not any(g.group == DIAGNOSTIC_GROUP for g in c.result.groups):
         reason = ("The report was built without steps." if c.steps is None else
@@ -90,7 +93,7 @@ def window_curve_section(c) -> html.Section:
     points = window_sweep(c.result, c.steps, (*SWEEP_STEPS, chosen))
     hz = f" at {c.control_hz:g} Hz" if c.control_hz else ""
     body = html.paragraph(
-        f"The report uses T = {chosen} steps{hz}; the paper's T is {DEFAULT_WINDOW} steps. Each point recomputes σ and "
+        f"The report uses T = {chosen} steps{hz}; the paper's T is {PAPER_WINDOW} steps. Each point recomputes σ and "
         "the scores over W_T = {t0, …, t0+T−1} for that T; bands are bootstrap 95 % intervals "
         f"({SWEEP_BOOTSTRAP} replicates). A window that reaches past the grasp measures whole-episode imbalance rather "
         "than the initial hand preference (docs/metrics.md: how the default window was chosen).")

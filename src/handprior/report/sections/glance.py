@@ -1,0 +1,99 @@
+"""Findings at a glance: one table at the top of the page, a row per finding grouped by the paper's question,
+filterable by verdict and policy (inline script, no server); a click on a row opens the finding's text below it.
+"""
+
+from __future__ import annotations
+
+from handprior.report import html
+from handprior.report.context import Context
+from handprior.report.finding_index import (
+    OTHER,
+    QUESTIONS,
+    anchor,
+    effect_text,
+    finding_unit,
+    interval_text,
+    paper_effect,
+    policies_named,
+    question,
+)
+from handprior.report.findings import Finding
+from handprior.report.verdicts import FINDINGS, VERDICTS
+
+TITLE = "Findings at a glance"
+HEADER = ("finding", "policy or configuration", "unit", "verdict", "effect [95 %]", "the paper", "n", "MDE")
+
+
+def section(c: Context) -> html.Section:
+    findings = c.findings
+    policies = c.cells.policies()
+    body = html.paragraph("One row per finding, grouped by the paper's question; click a row for its text (test, "
+                          "p, adjusted p, what n would decide it). Effects of rates are in points; MDE: the smallest "
+                          "effect the test detects with 80 % power at its n.", "note")
+    headline = _headline(c.built.get("diagnosis"))
+    body = (f'<p class="headline">{headline}</p>' if headline else "") + body
+    body += _filters(findings, policies)
+    body += _table(findings, policies)
+    rows = [{"anchor": anchor(f), "id": f.id, "question": question(f.id)[0], "subject": f.subject,
+             "policies": policies_named(f, policies), "unit_of_inference": finding_unit(f.id), "verdict": f.verdict,
+             "effect": f.effect, "ci95": None if f.ci95 is None else list(f.ci95), "paper_effect": paper_effect(f.id),
+             "n": f.n, "mde": f.mde, "unit": f.unit} for f in findings]
+    return html.Section("glance", TITLE, body, {"rows": rows})
+
+
+def _headline(diagnosis: html.Section | None) -> str:
+    """One line from the diagnosis: where each policy fails and why, its hand priors (or that nothing is)."""
+    if diagnosis is None or not diagnosis.available:
+        return ""
+    parts = []
+    for d in diagnosis.data["policies"]:
+        for w in d["weak_poses"]:
+            parts.append(f"{d['policy']} fails at {w['pose']} ({100 * w['success']['rate']:.0f} %; {w['cause']}"
+                         + (f", failures stop at {w['failure_stage']}" if w.get("failure_stage") else "") + ")")
+        parts += [f"{d['policy']}: {b['cause']} at {b['pose']}" for b in d["biases"]]
+    text = "; ".join(parts) + "." if parts else "Nothing is supported: no pose-dependent failure, no hand bias."
+    return f'<b>Diagnosis</b>: {html.escape(text)} <a href="#diagnosis">Why, and what to do next</a>.'
+
+
+def _filters(findings: list[Finding], policies: list[str]) -> str:
+    seen = [v for v in VERDICTS if any(f.verdict == v for f in findings)]
+    verdicts = "".join(f'<option value="{v}">{v}</option>' for v in seen)
+    names = "".join(f'<option value="{html.escape(p)}">{html.escape(p)}</option>' for p in policies)
+    return (f'<div class="filters">verdict <select id="glance-verdict"><option value="">every verdict</option>'
+            f'{verdicts}</select> policy <select id="glance-policy"><option value="">every policy</option>{names}'
+            f'</select> <span id="glance-count">{len(findings)} findings</span></div>')
+
+
+def _table(findings: list[Finding], policies: list[str]) -> str:
+    head = "".join(f'<th class="key">{h}</th>' if i < 2 else f"<th>{h}</th>" for i, h in enumerate(HEADER))
+    groups = []
+    for key, label in [(k, lab) for k, lab, _ in QUESTIONS] + [OTHER]:
+        members = [f for f in findings if question(f.id)[0] == key]
+        if not members:
+            continue
+        rows = "".join(_row(f, policies) for f in members)
+        groups.append(f'<tbody data-question="{key}"><tr class="question"><th class="key" colspan="{len(HEADER)}">'
+                      f"{html.escape(label)}</th></tr>{rows}</tbody>")
+    return (f'<div class="scroll"><table id="glance-table" class="glance"><thead><tr>{head}</tr></thead>'
+            f"{''.join(groups)}</table></div>")
+
+
+def _paper(f: Finding) -> str:
+    """The paper's effect; unsigned (±) for a claim either sign supports."""
+    text = effect_text(paper_effect(f.id), f.unit)
+    spec = FINDINGS.get(f.id)
+    return "±" + text[1:] if spec is not None and spec.direction == 0 and text != "—" else text
+
+
+def _row(f: Finding, policies: list[str]) -> str:
+    named = policies_named(f, policies)
+    effect = f"{effect_text(f.effect, f.unit)} {interval_text(f.ci95, f.unit)}".strip()
+    cells = [f"<code>{html.escape(f.id)}</code>", html.escape(f.subject or "—"), finding_unit(f.id),
+             f'<span class="verdict {f.verdict}">{f.verdict}</span>', html.escape(effect),
+             html.escape(_paper(f)), "—" if f.n is None else str(f.n),
+             html.escape(effect_text(f.mde, f.unit).lstrip("+"))]
+    tds = "".join(f'<td class="key">{x}</td>' if i < 2 else f"<td>{x}</td>" for i, x in enumerate(cells))
+    data = f'data-verdict="{f.verdict}" data-policies="{html.escape("|" + "|".join(named) + "|")}"'
+    return (f'<tr class="finding" id="{anchor(f)}" {data} tabindex="0" title="click: the finding\'s text">{tds}</tr>'
+            f'<tr class="prose" data-for="{anchor(f)}" hidden><td class="key" colspan="{len(HEADER)}">'
+            f"{html.escape(f.text)}</td></tr>")
