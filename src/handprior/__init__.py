@@ -12,6 +12,15 @@ CONTROL_HZ = 20.0
 MAX_EPISODE_STEPS = 300
 """An episode lasts at most 15 s at :data:`CONTROL_HZ`."""
 
+STEPS_PER_QUERY = 8
+"""Control steps executed per policy query unless a run says otherwise (the built-in recipe: 8 of 16 predicted
+rows, docs/builtin_policy.md); the rollout settings, the built-in policy's config and training default to it, and
+the early hand mode counts two hands setting off within one query as bimanual."""
+
+PAPER_WINDOW = 120
+"""The paper's decision window T, in its robot's control steps (``--window 120``; the report's window curve runs
+up to it, and the run-time indecision label is judged over it)."""
+
 IMAGE_SIZE = (128, 128)
 """(height, width) of the simulator's camera images, pixels, unless a run or a dataset asks for another size."""
 MAX_IMAGE_SIDE = 2048

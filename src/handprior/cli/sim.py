@@ -51,7 +51,7 @@ def check(
     from rich.table import Table
 
     from handprior import fileio
-    from handprior.policies.base import STEPS_PER_QUERY
+    from handprior import STEPS_PER_QUERY
     from handprior.sim.env import PickAppleEnv
     from handprior.sim.tasks.expert import task_expert
     from handprior.vocabulary import CAMERAS

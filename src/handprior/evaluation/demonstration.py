@@ -41,7 +41,7 @@ from handprior.evaluation.backends import WorkerProgram
 from handprior.evaluation.grid import DemonstrationTask, demonstration_seed
 from handprior.sim.tasks import TARGET_TASK
 from handprior.memory import configure_process_memory
-from handprior.policies.base import STEPS_PER_QUERY
+from handprior import STEPS_PER_QUERY
 from handprior.threads import make_single_threaded
 from handprior.vocabulary import SIDES
 

@@ -39,7 +39,7 @@ from handprior.errors import InputError
 from handprior.embodiment import DOF
 from handprior.evaluation.grid import EpisodeTask
 from handprior.interventions.wrist_mask import WristMask, mask_observation
-from handprior.policies.base import STEPS_PER_QUERY
+from handprior import STEPS_PER_QUERY
 from handprior.policies.errors import PolicyTimeout
 from handprior.sim.layout import APPLE_JITTER
 from handprior.vocabulary import CAMERAS, INFEASIBLE_POSE, NO_CONDITION, NO_MASK, OK, WRIST_CAMERAS, WRIST_MASKS

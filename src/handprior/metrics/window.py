@@ -1,6 +1,6 @@
 """The length T of the initial decision window, given in control steps (``120``) or seconds (``2.0s``).
 
-The paper computes HandPriorScore over W_T with T = 120 steps of its robot's control loop (:data:`PAPER_WINDOW`).
+The paper computes HandPriorScore over W_T with T = 120 steps of its robot's control loop (:data:`handprior.PAPER_WINDOW`).
 What matters is that the window covers the *initial*
 hand preference — the motion before either hand reaches the apple — so a window is better stated in seconds and
 converted with the rate of the episodes it scores. The built-in simulator runs at 20 Hz, where 120 steps (6 s)
@@ -17,8 +17,6 @@ from dataclasses import dataclass
 
 from handprior.errors import HandpriorError
 
-PAPER_WINDOW = 120
-"""The paper's T, in its robot's control steps (``--window 120``; the report's window curve runs up to it)."""
 SECONDS_SUFFIX = "s"
 
 

@@ -21,10 +21,6 @@ import numpy as np
 
 Observation = Mapping[str, Any]
 
-STEPS_PER_QUERY = 8
-"""Control steps executed per policy query unless a run says otherwise (the built-in recipe: 8 of 16 predicted
-rows, docs/builtin_policy.md); the rollout settings, the built-in policy's config and training default to it."""
-
 SCRIPTED_EXPERT_MODULE = "handprior.sim.expert"
 """The module of the scripted expert, named once. ``policies`` may not import ``sim`` (docs/architecture.md), not
 even inside a function, so the expert is reached the way every registry factory is: by this import path, resolved

@@ -36,7 +36,7 @@ from torch import nn
 from handprior.errors import InputError
 from handprior import fileio
 from handprior.embodiment import DOF
-from handprior.policies.base import STEPS_PER_QUERY
+from handprior import STEPS_PER_QUERY
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA, MIXTURE_FILE
 
 CONFIG_FILE = "config.json"

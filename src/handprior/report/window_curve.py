@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from handprior.evaluation.grid import NO_CONDITION
 from handprior.metrics.cells import POSE_GROUPS, MetricsResult, compute_metrics
 from handprior.metrics.handprior_score import RaggedSteps
-from handprior.metrics.window import PAPER_WINDOW
+from handprior import PAPER_WINDOW
 from handprior.report import html
 from handprior.report.figures import SERIES_COLOURS, png_bytes
 

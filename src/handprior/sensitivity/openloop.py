@@ -41,7 +41,8 @@ from handprior.metrics.handprior_score import (
     pooled_scale,
     score_episodes,
 )
-from handprior.policies.base import STEPS_PER_QUERY, Policy, reset_policy
+from handprior import STEPS_PER_QUERY
+from handprior.policies.base import Policy, reset_policy
 from handprior.sim.layout import APPLE_JITTER
 from handprior.vocabulary import APPLE_LOCATIONS
 

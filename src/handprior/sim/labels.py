@@ -36,6 +36,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from handprior import PAPER_WINDOW, STEPS_PER_QUERY
 from handprior.vocabulary import HAND_MODE_BIMANUAL, HAND_MODE_UNDECIDED, SIDES, STAGES
 
 APPROACH_RADIUS = 0.06
@@ -48,7 +49,7 @@ ARM_LIFT_HEIGHT = 0.10
 """Height of the releasing hand's grasp site above the apple centre, metres, that counts as the arm lifted."""
 REST_SPEED = 0.05
 """Apple speed, m/s, below which an apple touching the plate counts as resting on it."""
-INDECISION_WINDOW = 120
+INDECISION_WINDOW = PAPER_WINDOW
 """Control steps within which bimanual indecision is judged (the paper's T, 6 s at 20 Hz). Not HandPriorScore's
 window (``MetricParams``, 1.5 s by default): both hands approaching the apple and neither grasping cannot be
 judged before the hands arrive, and the label is recorded at run time, before any window is chosen."""
@@ -57,7 +58,7 @@ HAND_MODE_MARGIN = 0.03
 hand mode). Half of :data:`APPROACH_RADIUS`. The scripted expert's idle hand comes < 2 mm closer before the
 other hand has set off, and its reaching hand covers 3 cm 4–23 steps after the start (70 when it first rises over
 the apple) — each before it arrives (docs/metrics.md, "Early hand mode")."""
-HAND_MODE_TIE_STEPS = 8
+HAND_MODE_TIE_STEPS = STEPS_PER_QUERY
 """Control steps within which the second hand's approach still makes the mode ``bimanual``: one policy query at
 the default ``--steps-per-query``, so both arms set off towards the apple in the same action chunk."""
 
