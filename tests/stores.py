@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -94,6 +94,11 @@ class StoreWorld:
     swap_policies: tuple[str, ...] = ("C",)
     base: str = "pose02"
     source: str = "right_sim"
+    seeds: int = 1
+    """Independently trained checkpoints per policy (recipe): ``<policy>@seed<s>``, named in study.json ``seeds``
+    (1: each policy is one checkpoint, and no ``seeds`` key); the swaps and masks run on each policy's first."""
+    checkpoint_sd: float = 0.0
+    """SD of each checkpoint's success offset (a training draw's random effect, drawn once per checkpoint)."""
 
 
 def write_world(root: Path, world: StoreWorld, rng: np.random.Generator) -> tuple[Path, Path]:
@@ -104,16 +109,28 @@ def write_world(root: Path, world: StoreWorld, rng: np.random.Generator) -> tupl
     def run(policy: str, pose: str, condition: str, locations, indices) -> None:
         for location in locations:
             for k in indices:
-                hand = "right" if rng.random() < world.right(policy, pose, condition, location) else "left"
+                hand = "right" if rng.random() < world.right(policy.split("@")[0], pose, condition, location) else "left"
                 success = bool(rng.random() < world.success(policy, pose, condition))
                 store.episode(policy, pose, condition, location, k, success, hand)
 
+    checkpoints = {p: [f"{p}@seed{s}" for s in range(world.seeds)] if world.seeds > 1 else [p]
+                   for p in world.policies}
+    offset = {c: rng.normal(0, world.checkpoint_sd) if world.checkpoint_sd else 0.0
+              for members in checkpoints.values() for c in members}
+    truth = world.success
+
+    def success(policy: str, pose: str, condition: str) -> float:
+        recipe = policy.split("@")[0]
+        return float(np.clip(truth(recipe, pose, condition) + offset.get(policy, 0.0), 0.0, 1.0))
+
+    world = replace(world, success=success)
     main, confirmation = range(world.main), range(world.main, world.main + world.confirmation)
     for policy in world.policies:
-        for pose in world.poses:
-            run(policy, pose, "none", ("left", "center", "right"), main)
+        for checkpoint in checkpoints[policy]:
+            for pose in world.poses:
+                run(checkpoint, pose, "none", ("left", "center", "right"), main)
     swap, control, reverse = f"{world.base}+swap", f"{world.base}+control", f"{world.source}+swap"
-    for policy in world.swap_policies:
+    for policy in (checkpoints[p][0] for p in world.swap_policies):
         for condition in ("none", swap, control, "wrist_mask_both", "wrist_mask_left", "wrist_mask_right"):
             run(policy, world.base, condition, ("left", "right"), confirmation)
         for condition in ("none", reverse):
@@ -124,7 +141,7 @@ def write_world(root: Path, world: StoreWorld, rng: np.random.Generator) -> tupl
              "diversification": {"before": [a], "after": [b]}, "wrist": {"before": [b], "after": [c]},
              "swap": {"base": world.base, "source": world.source, "intervention": swap, "control": control,
                       "reverse": reverse, **ranges},
-             "wrist_masks": ranges}
+             "wrist_masks": ranges, **({"seeds": checkpoints} if world.seeds > 1 else {})}
     path = root / "study.json"
     path.write_text(json.dumps(study))
     return root / "run", path

@@ -71,7 +71,10 @@ def test_the_glance_table_comes_first_with_a_row_per_finding(planted):
     assert by[("diversification", "A1 → A2")]["policies"] == ["A1", "A2"]
     assert by[("swap_intervention", "A2 at teleop_default")]["question"] == "interventions"
     assert by[("auxiliary_natural_ratio", "A1 → B1 → B2")]["unit_of_inference"] == "recipe"
-    assert by[("diversification", "A1 → A2")]["unit_of_inference"] == "checkpoint"
+    # One checkpoint per recipe: a recipe finding whose test's unit is the episode pair.
+    assert by[("diversification", "A1 → A2")]["unit_of_inference"] == "recipe"
+    assert by[("diversification", "A1 → A2")]["test_unit"] == "episode"
+    assert by[("swap_intervention", "A2 at teleop_default")]["unit_of_inference"] == "checkpoint"
     assert by[("augmentation", "B1 → B2")]["paper_effect"] == FINDINGS["augmentation"].paper_effect
 
 

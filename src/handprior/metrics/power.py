@@ -216,3 +216,66 @@ def interaction_mde(total_weight: float, df: int, pooled: float, alpha: float = 
     critical = stats.chi2.ppf(1 - alpha, df)
     lam = optimize.brentq(lambda x: stats.ncx2.sf(critical, df, x) - power, 1e-6, 1e5)
     return 2 * math.sqrt(pooled * (1 - pooled)) * math.sqrt(lam / total_weight)
+
+
+DEFAULT_BETWEEN_CHECKPOINT_SD = 0.05
+"""Between-checkpoint SD of a success rate (5 points) assumed until a study measures one (the report's recipe
+findings print the measured one): issue 27 saw checkpoint differences of this size between two trainings that
+differed only in float rounding."""
+
+
+def recipe_power(k: int, episodes: int, difference: float, baseline: float,
+                 between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD, alpha: float = DEFAULT_ALPHA) -> float:
+    """Power of the recipe test (t on K checkpoint means per recipe, df 2K − 2: Student's, which Welch's
+    approximates at equal K) for a success difference between two recipes, each checkpoint evaluated on
+    ``episodes`` episodes: a checkpoint mean varies by between_sd² + p̄(1 − p̄)/episodes."""
+    from scipy import stats
+    if k < 2 or episodes < 1:
+        return 0.0
+    mean = min(max(baseline + difference / 2, 0.0), 1.0)
+    variance = between_sd**2 + mean * (1 - mean) / episodes
+    df = 2 * k - 2
+    ncp = abs(difference) / math.sqrt(2 * variance / k)
+    critical = stats.t.ppf(1 - alpha / 2, df)
+    result = float(stats.nct.sf(critical, df, ncp) + stats.nct.cdf(-critical, df, ncp))
+    # scipy's noncentral t returns NaN far in the tail (ncp ≫ critical): the power there is 1.
+    return result if math.isfinite(result) else float(ncp > critical)
+
+
+@dataclass(frozen=True)
+class SeedPlan:
+    """Per number of checkpoints K per recipe: the episodes per checkpoint that reach the power (``None``: no
+    number of episodes does, since the between-checkpoint SD alone is too large at that K)."""
+
+    k: int
+    episodes: int | None
+    power: float
+
+
+def plan_seeds(difference: float, baseline: float, max_k: int, between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD,
+               alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER, limit: int = 100_000) -> list[SeedPlan]:
+    """For K = 1 … ``max_k``: the episodes per checkpoint the recipe test needs for ``power`` (bisection on the
+    episodes: the power rises with them)."""
+    _treatment_rate(baseline, difference)
+    if not (math.isfinite(between_sd) and between_sd >= 0):
+        raise InputError(f"--between-sd {between_sd:g}: the between-checkpoint SD must be a number ≥ 0")
+    out = [SeedPlan(1, None, 0.0)]
+    for k in range(2, max_k + 1):
+        if recipe_power(k, limit, difference, baseline, between_sd, alpha) < power:
+            out.append(SeedPlan(k, None, recipe_power(k, limit, difference, baseline, between_sd, alpha)))
+            continue
+        lo, hi = 0, limit
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if recipe_power(k, mid, difference, baseline, between_sd, alpha) >= power else (mid, hi)
+        out.append(SeedPlan(k, hi, recipe_power(k, hi, difference, baseline, between_sd, alpha)))
+    return out
+
+
+def seeds_needed(episodes: int, difference: float, baseline: float, between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD,
+                 alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER, max_k: int = 50) -> int | None:
+    """The fewest checkpoints per recipe at which ``episodes`` per checkpoint reach ``power`` (``None``: above
+    ``max_k``)."""
+    difference = math.copysign(min(abs(difference), 1.0), difference) if difference else difference
+    return next((k for k in range(2, max_k + 1)
+                 if recipe_power(k, episodes, difference, baseline, between_sd, alpha) >= power), None)

@@ -85,18 +85,25 @@ def check_study(study: Study, cells: Cells) -> None:
             raise StudyError(f"{study.path}: {field} names {kind} {value!r}, which the runs do not have "
                              f"(they have: {', '.join(sorted(known)) or 'none'})")
 
+    def recipe(name: str | None, field: str) -> None:
+        """A recipe's checkpoints (a name that is no key of ``seeds``: the policy itself)."""
+        for checkpoint in study.checkpoints(name) if name is not None else ():
+            need(checkpoint, policies, field if checkpoint == name else f"{field} (seeds.{name})", "policy")
+
     for key, comparison in (("diversification", study.diversification), ("wrist", study.wrist)):
         if comparison is None:
             continue
         for side in ("before", "after"):
             for i, name in enumerate(getattr(comparison, side)):
-                need(name, policies, f"{key}.{side}[{i}]", "policy")
+                recipe(name, f"{key}.{side}[{i}]")
         for i, name in enumerate(comparison.poses or ()):
             need(name, poses, f"{key}.poses[{i}]", "pose")
     if study.augmentation:
         need(study.augmentation.pose, poses, "augmentation.pose", "pose")
-        need(study.augmentation.before, policies, "augmentation.before", "policy")
-        need(study.augmentation.after, policies, "augmentation.after", "policy")
+        for side in ("before", "after", "sham"):
+            recipe(getattr(study.augmentation, side), f"augmentation.{side}")
+        for i, name in enumerate(study.augmentation.selection_policies):
+            need(name, policies, f"augmentation.selection_policies[{i}]", "policy")
     if study.swap:
         need(study.swap.intervention, conditions, "swap.intervention", "intervention")
         need(study.swap.control, conditions, "swap.control", "intervention")
@@ -107,7 +114,7 @@ def check_study(study: Study, cells: Cells) -> None:
         recorded = {s for _, s, c in cells.stats if c == study.swap.intervention}
         need(study.swap.base, recorded, "swap.base", "the base pose of the intervention")
     for configuration, policy in (study.composition.configurations.items() if study.composition else ()):
-        need(policy, policies, f"composition.configurations.{configuration}", "policy")
+        recipe(policy, f"composition.configurations.{configuration}")
 
 
 def check_report_path(out: Path) -> None:

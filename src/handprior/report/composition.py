@@ -45,7 +45,9 @@ def composition_section(c) -> html.Section:
         return _unavailable("The study names no Table II configurations (study.json: composition.configurations, "
                             "which `handprior demo --configs …` writes).")
     present = set(c.cells.policies())
-    chosen = [(cfg, policy) for cfg, policy in composition.configurations.items() if policy in present]
+    # A recipe of several checkpoints (study.json seeds) shows its first; its findings use all of them.
+    chosen = [(cfg, c.study.checkpoints(policy)[0]) for cfg, policy in composition.configurations.items()
+              if c.study.checkpoints(policy)[0] in present]
     if not chosen:
         return _unavailable("None of the study's configurations has full-observation episodes in the runs.")
     policies = [policy for _, policy in chosen]

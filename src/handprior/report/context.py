@@ -17,6 +17,7 @@ from handprior.report import analyses, html
 from handprior.report.analyses import Cells, Comparison, InterventionRow
 from handprior.report.findings import Finding, study_findings
 from handprior.report.hand_modes import run_episodes
+from handprior.report.recipes import seed_pairs
 from handprior.report.runs import read_representations
 from handprior.report.study import Study
 from handprior.sources import reference_policies, RunRecords
@@ -78,21 +79,26 @@ class Context:
 
     @cached_property
     def diversification(self) -> list[Comparison]:
+        """Per before/after pair of recipes, each seed's checkpoints (:func:`handprior.report.recipes.seed_pairs`)."""
         d = self.study.diversification
         if d is None:
             return []
-        policies = (*d.before, *d.after)
+        pairs = [pair for b, a in zip(d.before, d.after)
+                 for pair in seed_pairs(self.study.checkpoints(b), self.study.checkpoints(a))]
+        policies = [p for pair in pairs for p in pair]
         poses = list(d.poses or (s for s in self.cells.poses() if all(self.cells.get(p, s) for p in policies)))
-        return [analyses.compare_policies(self.cells, self.labels, b, a, poses) for b, a in zip(d.before, d.after)]
+        return [analyses.compare_policies(self.cells, self.labels, b, a, poses) for b, a in pairs]
 
     @cached_property
     def augmentation(self) -> tuple[Comparison, Comparison] | None:
-        """At the augmented pose, and over every pose both policies ran."""
+        """At the augmented pose, and over every pose both policies ran: the first seed's checkpoints of the
+        verdict (the seeds section shows every seed)."""
         a = self.study.augmentation
         if a is None:
             return None
-        return (analyses.compare_policies(self.cells, self.labels, a.before, a.after, [a.pose]),
-                analyses.compare_policies(self.cells, self.labels, a.before, a.after))
+        before, after = self.study.verdict_checkpoints(a.before)[0], self.study.checkpoints(a.after)[0]
+        return (analyses.compare_policies(self.cells, self.labels, before, after, [a.pose]),
+                analyses.compare_policies(self.cells, self.labels, before, after))
 
 
 def unavailable(section_id: str, title: str, reason: str) -> html.Section:

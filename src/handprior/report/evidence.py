@@ -29,6 +29,7 @@ from handprior.metrics.significance import (
 )
 from handprior.report.analyses import MEASURES, hand_outcome, matched, select
 from handprior.report.preconditions import BiasRate, base_reason, bias_rate, source_reason, strongest_bias
+from handprior.report.seed_records import CHECKPOINT, RecipeDetail
 from handprior.report.study import EpisodeRange, Study, in_range
 from handprior.vocabulary import NO_CONDITION, WRIST_MASK_CONDITIONS
 
@@ -58,6 +59,10 @@ class Evidence:
     """Why the design could not have shown the effect (:mod:`.preconditions`); "" when it could."""
     caveats: list[str] = field(default_factory=list)
     """Per test ("" for none): what a claim from that test would not mean (:func:`activity_caveat`)."""
+    scope: str = CHECKPOINT
+    """What the finding is about: one trained checkpoint, or a training recipe (:mod:`.recipes`)."""
+    recipe: RecipeDetail | None = None
+    """A recipe finding's checkpoints and seeds."""
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,8 @@ def study_sigma_pool(study: Study, outside: frozenset[str] = frozenset()) -> Sig
     probe selection and runs at the weak pose), full observation, no intervention, main episodes. The same
     episodes whatever else the report holds, so one episode's H does not change between the probe selection and
     the report, nor with ``--configs``."""
-    retrained = {study.augmentation.after} if study.augmentation is not None else set()
+    a = study.augmentation
+    retrained = set(_expand(study, (a.after, a.sham))) if a is not None else set()
     not_main = (composition_policies(study) - named_policies(study)) | (retrained - named_policies(study, True))
     return SigmaPool(outside=frozenset(outside) | not_main, episodes=study.main_episodes)
 
@@ -114,8 +120,13 @@ def reference_pool(labels: EpisodeLabels, study: Study, outside: frozenset[str] 
     return study_sigma_pool(study, outside).mask(labels)
 
 
+def _expand(study: Study, names) -> list[str]:
+    """Recipe names → the policies of their checkpoints (``None`` skipped)."""
+    return [checkpoint for name in names if name is not None for checkpoint in study.checkpoints(name)]
+
+
 def composition_policies(study: Study) -> set[str]:
-    return set(study.composition.configurations.values()) if study.composition else set()
+    return set(_expand(study, study.composition.configurations.values())) if study.composition else set()
 
 
 def named_policies(study: Study, main_only: bool = False) -> set[str]:
@@ -124,11 +135,12 @@ def named_policies(study: Study, main_only: bool = False) -> set[str]:
     names = set()
     for comparison in (study.diversification, study.wrist):
         if comparison is not None:
-            names |= set(comparison.before) | set(comparison.after)
+            names |= set(_expand(study, (*comparison.before, *comparison.after)))
     if main_only:
         return names
-    if study.augmentation is not None:
-        names |= {study.augmentation.before, study.augmentation.after}
+    a = study.augmentation
+    if a is not None:
+        names |= {*_expand(study, (a.before, a.after, a.sham)), *a.selection_policies}
     if study.swap is not None and study.swap.policy:
         names.add(study.swap.policy)
     return names
@@ -212,22 +224,10 @@ def residual_bias(e: Episodes) -> list[Evidence]:
             continue
         strongest = max(kept, key=lambda pt: abs(pt[1].estimate))
         detail = (f"{policy}: {len(kept)} poses tested; strongest |H_prior| at {strongest[0]}, "
-                  f"{_signed(strongest[1])}")
+                  f"{signed_text(strongest[1])}")
         out.append(Evidence("residual_bias", policy, [t for _, t in kept], detail, [p for p, _ in kept],
                             mde=_contrast_mde(max((t for _, t in kept), key=lambda t: t.se)),
                             caveats=[activity_caveat(e, policy, p, t) for p, t in kept]))
-    return out
-
-
-def teleop_default_bias(e: Episodes) -> list[Evidence]:
-    out = []
-    for policy in e.policies():
-        if PAPER_BIAS_POSE not in e.poses(policy):
-            continue
-        result = h_prior_test(e, policy, PAPER_BIAS_POSE, e.main)
-        out.append(Evidence("teleop_default_bias", policy, [result],
-                            f"{policy}: H_prior at {PAPER_BIAS_POSE} = {_signed(result)}", mde=_contrast_mde(result),
-                            caveats=[activity_caveat(e, policy, PAPER_BIAS_POSE, result)]))
     return out
 
 
@@ -264,7 +264,7 @@ def target_responsiveness(e: Episodes) -> list[Evidence]:
             continue
         result = contrast_test(groups, weights)
         out.append(Evidence("target_responsiveness", policy, [result],
-                            f"{policy}: H_target over {len(poses)} poses = {_signed(result)}",
+                            f"{policy}: H_target over {len(poses)} poses = {signed_text(result)}",
                             mde=_contrast_mde(result)))
     return out
 
@@ -272,7 +272,7 @@ def target_responsiveness(e: Episodes) -> list[Evidence]:
 # --- paired comparisons ----------------------------------------------------------------------------------------
 
 
-def _paired(e: Episodes, baseline: np.ndarray, treatment: np.ndarray, outcome: np.ndarray,
+def paired_outcomes(e: Episodes, baseline: np.ndarray, treatment: np.ndarray, outcome: np.ndarray,
             direction: int) -> tuple[TestResult, Callable[[float], float | None]]:
     b, t = matched(e.labels, baseline, treatment)
     result = paired_proportions(outcome[b], outcome[t])
@@ -280,42 +280,16 @@ def _paired(e: Episodes, baseline: np.ndarray, treatment: np.ndarray, outcome: n
     return result, (lambda alpha: paired_mde(result.n, rate, direction, alpha) if result.n else None)
 
 
-def _success_comparison(e: Episodes, finding: str, before: str, after: str, poses, episodes: EpisodeRange | None,
+def success_comparison(e: Episodes, finding: str, before: str, after: str, poses, episodes: EpisodeRange | None,
                         direction: int) -> Evidence:
     known = np.isfinite(e.labels.success)
     where = np.isin(e.labels.pose, list(poses))
-    result, mde = _paired(e, e.chosen(before, episodes=episodes) & known & where,
+    result, mde = paired_outcomes(e, e.chosen(before, episodes=episodes) & known & where,
                           e.chosen(after, episodes=episodes) & known & where, e.labels.success == 1, direction)
     place = f"at {poses[0]}" if len(poses) == 1 else f"over {len(poses)} poses"
     return Evidence(finding, f"{before} → {after}", [result],
-                    f"{before} → {after} {place}{_range_text(episodes)}: paired success difference "
-                    f"{_points(result)} over {result.n} pairs", mde=mde)
-
-
-def policy_comparisons(e: Episodes, finding: str, comparison, direction: int) -> list[Evidence]:
-    """``diversification`` / ``wrist``: ``before[i]`` against ``after[i]`` over the poses both ran."""
-    if comparison is None:
-        return []
-    out = []
-    for before, after in zip(comparison.before, comparison.after):
-        poses = list(comparison.poses or sorted(set(e.poses(before)) & set(e.poses(after))))
-        if poses:
-            out.append(_success_comparison(e, finding, before, after, poses, e.main, direction))
-    return out
-
-
-def augmentation(e: Episodes) -> list[Evidence]:
-    a = e.study.augmentation
-    if a is None:
-        return []
-    out = [_success_comparison(e, "augmentation", a.before, a.after, [a.pose], a.confirmation_episodes, 1)]
-    if a.selection_episodes:
-        chosen = e.chosen(a.before, a.pose, episodes=a.selection_episodes) & np.isfinite(e.labels.success)
-        k, n = int(e.labels.success[chosen].sum()), int(chosen.sum())
-        out.append(Evidence("selection_episodes", f"{a.before} at {a.pose}", [],
-                            f"{a.before} at {a.pose}, the episodes that chose this pose as the weakest"
-                            f"{_range_text(a.selection_episodes)}: success {k}/{n}"))
-    return out
+                    f"{before} → {after} {place}{range_text(episodes)}: paired success difference "
+                    f"{points_text(result)} over {result.n} pairs", mde=mde)
 
 
 def bias_rate_at(e: Episodes, policy: str, pose: str, episodes: EpisodeRange | None,
@@ -332,7 +306,7 @@ def precondition_rate(e: Episodes, policy: str, pose: str, selection: EpisodeRan
     """The precondition's rate: on the selection episodes, else over every arm of the test (see
     :mod:`.preconditions`); with the words that say which."""
     if selection is not None:
-        return bias_rate_at(e, policy, pose, selection, measure), f"{_range_text(selection)} (selection episodes)"
+        return bias_rate_at(e, policy, pose, selection, measure), f"{range_text(selection)} (selection episodes)"
     chosen = np.zeros(len(e.labels.policy), dtype=bool)
     for condition in conditions:
         chosen |= e.chosen(policy, pose, condition, conf)
@@ -343,12 +317,12 @@ def precondition_rate(e: Episodes, policy: str, pose: str, selection: EpisodeRan
 def hand_comparison(e: Episodes, finding: str, policy: str, pose: str, baseline: str, treatment: str,
                      measure: str, episodes: EpisodeRange | None, direction: int, untestable: str = "") -> Evidence:
     eligible, outcome = hand_outcome(e.labels, measure)
-    result, mde = _paired(e, e.chosen(policy, pose, baseline, episodes) & eligible,
+    result, mde = paired_outcomes(e, e.chosen(policy, pose, baseline, episodes) & eligible,
                           e.chosen(policy, pose, treatment, episodes) & eligible, outcome, direction)
     hand, side = MEASURES[measure]
     return Evidence(finding, f"{policy} at {pose}", [result],
-                    f"{policy} at {pose}{_range_text(episodes)}: {hand}-hand rate on {side}-target episodes, "
-                    f"{treatment} − {baseline} = {_points(result)} over {result.n} pairs", mde=mde,
+                    f"{policy} at {pose}{range_text(episodes)}: {hand}-hand rate on {side}-target episodes, "
+                    f"{treatment} − {baseline} = {points_text(result)} over {result.n} pairs", mde=mde,
                     untestable=untestable)
 
 
@@ -384,8 +358,8 @@ def swaps(e: Episodes) -> list[Evidence]:
 def _selection_rate(e: Episodes, policy: str, pose: str, measure: str, episodes: EpisodeRange) -> Evidence:
     rate = bias_rate_at(e, policy, pose, episodes, measure)
     return Evidence("selection_episodes", f"{policy} at {pose}", [],
-                    f"{policy} at {pose}, the episodes that chose this pose{_range_text(episodes)}: {rate.text()}, "
-                    f"H_prior {_signed(h_prior_test(e, policy, pose, episodes))}")
+                    f"{policy} at {pose}, the episodes that chose this pose{range_text(episodes)}: {rate.text()}, "
+                    f"H_prior {signed_text(h_prior_test(e, policy, pose, episodes))}")
 
 
 def masks(e: Episodes) -> list[Evidence]:
@@ -398,11 +372,11 @@ def masks(e: Episodes) -> list[Evidence]:
     units = sorted({(p, s) for p, s in zip(e.labels.policy[masked].tolist(), e.labels.pose[masked].tolist())})
     known = np.isfinite(e.labels.success)
     for policy, pose in units:
-        result, mde = _paired(e, e.chosen(policy, pose, NO_CONDITION, conf) & known,
+        result, mde = paired_outcomes(e, e.chosen(policy, pose, NO_CONDITION, conf) & known,
                               e.chosen(policy, pose, both, conf) & known, e.labels.success == 1, -1)
         out.append(Evidence("wrist_mask_both_success", f"{policy} at {pose}", [result],
-                            f"{policy} at {pose}{_range_text(conf)}: success, {both} − none = "
-                            f"{_points(result)} over {result.n} pairs", mde=mde))
+                            f"{policy} at {pose}{range_text(conf)}: success, {both} − none = "
+                            f"{points_text(result)} over {result.n} pairs", mde=mde))
         rate, where = precondition_rate(e, policy, pose, selection, None, (NO_CONDITION,), conf)
         same_side = MASK_CONDITION[MEASURES[rate.measure][0]]
         if np.any(e.chosen(policy, pose, same_side)):
@@ -414,10 +388,9 @@ def masks(e: Episodes) -> list[Evidence]:
 
 
 def collect(e: Episodes) -> list[Evidence]:
-    """Every tested finding's evidence, in report order."""
-    return [*pose_dependence(e), *pose_policy_interaction(e), *residual_bias(e), *teleop_default_bias(e),
-            *target_responsiveness(e), *policy_comparisons(e, "diversification", e.study.diversification, 1),
-            *augmentation(e), *policy_comparisons(e, "wrist_benefit", e.study.wrist, 1), *swaps(e), *masks(e)]
+    """The checkpoint findings' evidence (the recipe findings: :func:`handprior.report.recipes.recipe_evidence`)."""
+    return [*pose_dependence(e), *pose_policy_interaction(e), *residual_bias(e), *target_responsiveness(e),
+            *swaps(e), *masks(e)]
 
 
 # --- numbers in text -------------------------------------------------------------------------------------------
@@ -427,19 +400,19 @@ def _pct(x: float) -> str:
     return "—" if not math.isfinite(x) else f"{100 * x:.0f}%"
 
 
-def _signed(result: TestResult) -> str:
+def signed_text(result: TestResult) -> str:
     if not math.isfinite(result.estimate):
         return "— (too few episodes)"
     lo, hi = result.ci95
     return f"{result.estimate:+.3f} [{lo:+.2f}, {hi:+.2f}]"
 
 
-def _points(result: TestResult) -> str:
+def points_text(result: TestResult) -> str:
     if not math.isfinite(result.estimate):
         return "— (no pairs)"
     lo, hi = result.ci95
     return f"{100 * result.estimate:+.1f} pts [{100 * lo:+.1f}, {100 * hi:+.1f}]"
 
 
-def _range_text(episodes: EpisodeRange | None) -> str:
+def range_text(episodes: EpisodeRange | None) -> str:
     return "" if episodes is None else f" (episodes {episodes[0]}–{episodes[1] - 1})"

@@ -224,3 +224,35 @@ def distance_figure(curves: list[DistanceCurve], control_hz: float | None, title
     fig.legend(handles, labels, loc="outside right upper", fontsize=8, title="representation")
     fig.suptitle(title, fontsize=11)
     return png_bytes(fig)
+
+
+def forest_plot(seeds: list[tuple[str, float, tuple[float, float]]], pooled: tuple[float, tuple[float, float]],
+                prediction: tuple[float, float] | None, title: str, xlabel: str, paper: float | None = None) -> bytes:
+    """Per-seed effects with their 95 % intervals (squares), the pooled effect (diamond, its 95 % interval) and the
+    95 % prediction interval for a new training run (a dashed bar below it); 0 and the paper's effect marked."""
+    rows = len(seeds) + 1 + (prediction is not None)
+    fig = Figure(figsize=(7.5, 1.0 + 0.38 * rows), layout="constrained")
+    ax = fig.add_subplot()
+    labels = []
+    for i, (label, estimate, (lo, hi)) in enumerate(seeds):
+        ax.errorbar([estimate], [i], xerr=[[estimate - lo], [hi - estimate]], fmt="s", color="#1f4e9c",
+                    ecolor="#1f4e9c", capsize=3, markersize=6)
+        labels.append(label)
+    y = len(seeds)
+    estimate, (lo, hi) = pooled
+    ax.fill([lo, estimate, hi, estimate], [y, y - 0.25, y, y + 0.25], color="#c8541c")
+    labels.append("pooled (checkpoint unit)")
+    if prediction is not None:
+        ax.plot(prediction, [y + 1, y + 1], linestyle="--", color="#c8541c", linewidth=2)
+        ax.plot([estimate], [y + 1], "o", color="#c8541c")
+        labels.append("a new training run (95 % PI)")
+    ax.axvline(0, color="black", linewidth=0.8)
+    if paper is not None:
+        ax.axvline(paper, color="#2e7d32", linestyle=":", linewidth=1.2, label="the paper's effect")
+        ax.legend(fontsize=8, loc="lower right")
+    ax.set_yticks(range(len(labels)), labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel(xlabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="x", linewidth=0.4, alpha=0.6)
+    return png_bytes(fig)

@@ -11,6 +11,7 @@ import math
 import re
 
 from handprior.report.findings import Finding
+from handprior.report.seed_records import CHECKPOINT, RECIPE
 from handprior.report.verdicts import FINDINGS, INCONCLUSIVE
 
 QUESTIONS = (
@@ -30,9 +31,6 @@ QUESTIONS = (
 )
 """(key, label, finding ids) in the paper's order; an id in none of them is listed under "other"."""
 OTHER = ("other", "other findings")
-CONFIGURATION_FINDINGS = frozenset(QUESTIONS[-1][2])
-"""The findings that compare training configurations (Table II recipes) rather than checkpoints."""
-CHECKPOINT, RECIPE = "checkpoint", "recipe"
 
 
 def question(finding_id: str) -> tuple[str, str]:
@@ -40,12 +38,14 @@ def question(finding_id: str) -> tuple[str, str]:
     return next(((key, label) for key, label, ids in QUESTIONS if finding_id in ids), OTHER)
 
 
-def finding_unit(finding_id: str) -> str:
-    """What a finding generalises over: ``recipe`` when it compares training configurations, else ``checkpoint``.
-
-    Today every policy is one trained checkpoint, so a recipe finding's interval holds the episodes' variation
-    only, not that of retraining the recipe with another seed; replicated training would change that here."""
-    return RECIPE if finding_id in CONFIGURATION_FINDINGS else CHECKPOINT
+def finding_unit(f: Finding) -> str:
+    """What a finding is about and the unit of its test, in words: ``checkpoint`` (one trained policy's response),
+    ``recipe · K = 3 checkpoints`` (a recipe finding whose unit is the checkpoint) or ``recipe · 1 checkpoint`` (a
+    recipe finding from one checkpoint per recipe: its interval holds the episodes' variation only)."""
+    if f.scope != RECIPE:
+        return CHECKPOINT
+    k = f.recipe.k if f.recipe is not None else 1
+    return f"{RECIPE} · K = {k} checkpoints" if k >= 2 else f"{RECIPE} · 1 checkpoint"
 
 
 def anchor(f: Finding) -> str:

@@ -22,6 +22,8 @@ from handprior.report.analyses import DistanceCurve, mean_distance
 from handprior.report.composition_findings import composition_evidence
 from handprior.report.evidence import Episodes, Evidence, collect
 from handprior.report.paper_row_findings import paper_row_evidence
+from handprior.report.recipes import recipe_evidence
+from handprior.report.seed_records import CHECKPOINT, RecipeDetail
 from handprior.report.study import Study
 from handprior.report.verdicts import (
     ABSENT,
@@ -55,12 +57,23 @@ class Finding:
     mde: float | None = None
     margin: float | None = None
     unit: str = ""
+    scope: str = CHECKPOINT
+    """What the finding is about: one trained ``checkpoint``, or a training ``recipe``."""
+    recipe: RecipeDetail | None = None
+    """A recipe finding's checkpoints, its test's unit and its seeds (:mod:`.recipes`)."""
+
+    @property
+    def test_unit(self) -> str:
+        """The unit of the finding's test: ``checkpoint`` (a recipe finding over K ≥ 2 checkpoints per recipe) or
+        ``episode`` (pairs of episodes, or episodes)."""
+        return self.recipe.unit if self.recipe is not None else "episode"
 
     def json(self) -> dict:
         return {"id": self.id, "verdict": self.verdict, "topic": self.topic, "subject": self.subject,
                 "text": self.text, "effect": self.effect, "ci95": None if self.ci95 is None else list(self.ci95),
                 "p_value": self.p_value, "p_adjusted": self.p_adjusted, "n": self.n, "mde": self.mde,
-                "margin": self.margin, "unit": self.unit, "family": self.family}
+                "margin": self.margin, "unit": self.unit, "family": self.family, "scope": self.scope,
+                "test_unit": self.test_unit, "recipe": None if self.recipe is None else self.recipe.json()}
 
 
 def study_findings(labels: EpisodeLabels, h: np.ndarray, study: Study, curves: list[DistanceCurve] = (),
@@ -75,7 +88,10 @@ def study_findings(labels: EpisodeLabels, h: np.ndarray, study: Study, curves: l
     without a hand).
     """
     episodes = Episodes(labels, np.where(labels.ok, h, np.nan), study, frozenset(outside), hand_mode)
-    evidence = [*collect(episodes), *paper_row_evidence(episodes), *composition_evidence(episodes)]
+    evidence = [*collect(episodes), *recipe_evidence(episodes), *paper_row_evidence(episodes),
+                *composition_evidence(episodes)]
+    order = list(FINDINGS)
+    evidence.sort(key=lambda ev: order.index(ev.id))  # report order: the ids' (a stable sort keeps the subjects')
     return [sample_finding(labels, study.quick), *judge(evidence, with_mde), *distance_findings(curves)]
 
 
@@ -103,7 +119,7 @@ def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: boo
                        f"{ev.untestable}.", ev.subject, spec.family, margin=spec.margin, unit=spec.unit)
     if not ev.tests:
         return Finding(ev.id, spec.topic, MEASURED, ev.detail + " (shown apart: not a test).", ev.subject,
-                       unit=spec.unit)
+                       unit=spec.unit, scope=ev.scope)
     if ev.untestable:
         test = ev.tests[0]
         return Finding(ev.id, spec.topic, NOT_TESTABLE,
@@ -136,7 +152,7 @@ def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: boo
         id=ev.id, topic=spec.topic, verdict=verdict, text=text, subject=ev.subject, family=spec.family,
         effect=_number(test.estimate), ci95=None if test.ci95 is None else tuple(map(_number, test.ci95)),
         p_value=_number(test.p_value), p_adjusted=_number(p_adjusted), n=int(test.n), mde=mde,
-        margin=spec.margin, unit=spec.unit,
+        margin=spec.margin, unit=spec.unit, scope=ev.scope, recipe=ev.recipe,
     )
 
 

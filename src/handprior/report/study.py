@@ -5,16 +5,18 @@
     {"title": str, "quick": bool, "pca_png": path, "pca_json": path, "poses_png": path, "augment_png": path,
      "swap_files": [path, ...],
      "main_episodes": [lo, hi],
-     "diversification": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
-     "wrist": {"before": [policy, ...], "after": [policy, ...], "poses": [pose, ...]},
-     "augmentation": {"pose": pose, "before": policy, "after": policy,
+     "diversification": {"before": [recipe, ...], "after": [recipe, ...], "poses": [pose, ...]},
+     "wrist": {"before": [recipe, ...], "after": [recipe, ...], "poses": [pose, ...]},
+     "seeds": {recipe: [checkpoint, ...], ...},
+     "augmentation": {"pose": pose, "before": recipe, "after": recipe, "sham": recipe,
+                      "selection_policies": [checkpoint, ...],
                       "selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "swap": {"policy": policy, "base": pose, "source": pose, "intervention": condition, "control": condition,
               "reverse": condition, "reverse_control": condition,
               "selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "wrist_masks": {"selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "sensitivity": {"open_loop": path, "risk": path, "sweep": path},
-     "composition": {"configurations": {"A1": policy, "B2": policy, ...}},
+     "composition": {"configurations": {"A1": recipe, "B2": recipe, ...}},
      "notes": [str, ...]}
 
 ``augment_png``: the augmentation poses rendered by ``handprior poses render`` (Fig. 5b); ``swap_files``: the
@@ -23,6 +25,17 @@ requested and whether they had to be extended (Table III shows a requested swap 
 
 Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
 ``before[i]`` is compared with ``after[i]`` (``wrist``: ``before`` without, ``after`` with wrist cameras).
+
+Replicated training: ``seeds`` maps a recipe name to the policies (of the runs) of its independently trained
+checkpoints (the demo names them ``<recipe>@seed<s>``). Wherever the study names a policy for a *recipe*
+comparison — ``diversification``/``wrist`` ``before``/``after``, ``augmentation`` ``before``/``after``/``sham``,
+``composition.configurations`` values — the name may be a key of ``seeds``; a name that is no key is a recipe of
+one checkpoint (itself). The recipe findings then use the checkpoint as their unit
+(:mod:`handprior.report.recipes`). ``swap.policy`` names one checkpoint (never a recipe). A checkpoint belongs to
+one recipe at most. ``augmentation.sham``: the recipe retrained with as many added episodes at poses far from the
+weak one (the finding becomes augmented − sham); ``augmentation.selection_policies``: the checkpoints the weak pose
+was chosen on — left out of the verdict's checkpoints, which the report says (a recipe with no checkpoint left,
+or an ``after``/``sham`` checkpoint among them, is an error).
 
 Episode ranges are half-open ``[lo, hi)`` of episode indices. A pose chosen from the data (the weakest, the most
 biased) is chosen on its ``selection_episodes`` and tested on its ``confirmation_episodes`` only: the verdicts of
@@ -38,7 +51,7 @@ Relative paths are relative to the study file's folder. Loading checks types onl
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -86,6 +99,10 @@ class Augmentation:
     after: str
     selection_episodes: EpisodeRange | None = None
     confirmation_episodes: EpisodeRange | None = None
+    sham: str | None = None
+    """The recipe retrained with as many added episodes far from ``pose``: the finding is ``after`` − ``sham``."""
+    selection_policies: tuple[str, ...] = ()
+    """The checkpoints ``pose`` was chosen on (left out of the verdict's checkpoints)."""
 
 
 @dataclass(frozen=True)
@@ -136,6 +153,21 @@ class Study:
     sensitivity: SensitivityFiles | None = None
     composition: Composition | None = None
     notes: tuple[str, ...] = ()
+    seeds: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Recipe → the policies of its independently trained checkpoints (``{}``: every policy is its own recipe)."""
+
+    def checkpoints(self, name: str) -> tuple[str, ...]:
+        """The checkpoints of recipe ``name`` (itself when ``seeds`` does not name it)."""
+        return self.seeds.get(name, (name,))
+
+    def recipe_of(self, checkpoint: str) -> str:
+        """The recipe a checkpoint was trained by (itself when no ``seeds`` entry lists it)."""
+        return next((recipe for recipe, members in self.seeds.items() if checkpoint in members), checkpoint)
+
+    def verdict_checkpoints(self, name: str) -> tuple[str, ...]:
+        """The checkpoints of ``name`` a recipe verdict uses: without the augmentation's selection checkpoints."""
+        chosen = set(self.augmentation.selection_policies) if self.augmentation else set()
+        return tuple(c for c in self.checkpoints(name) if c not in chosen)
 
 
 @dataclass(frozen=True)
@@ -160,7 +192,8 @@ class Composition:
 
 
 _KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "augment_png", "swap_files", "main_episodes",
-         "diversification", "wrist", "augmentation", "swap", "wrist_masks", "sensitivity", "composition", "notes")
+         "diversification", "wrist", "augmentation", "swap", "wrist_masks", "sensitivity", "composition", "notes",
+         "seeds")
 
 
 def load_study(path: str | Path) -> Study:
@@ -173,7 +206,7 @@ def load_study(path: str | Path) -> Study:
     except (OSError, ValueError) as exc:
         raise StudyError(f"{path}: not valid JSON ({exc})") from None
     fields = _Fields(doc, f"{path}", _KEYS)
-    return Study(
+    study = Study(
         path=path,
         title=fields.text("title") or DEFAULT_TITLE,
         quick=fields.flag("quick"),
@@ -192,7 +225,54 @@ def load_study(path: str | Path) -> Study:
         wrist_masks=fields.nested("wrist_masks", _wrist_masks),
         composition=fields.nested("composition", _composition),
         notes=fields.texts("notes") or (),
+        seeds=_seeds(fields),
     )
+    check_recipes(study, f"{path}")
+    return study
+
+
+def _seeds(fields: _Fields) -> dict[str, tuple[str, ...]]:
+    mapping = fields._get("seeds", dict, "an object mapping recipe names to lists of checkpoint policies", False)
+    if mapping is None:
+        return {}
+    seeds, owner = {}, {}
+    for recipe, members in mapping.items():
+        where = f"{fields.where}: seeds.{recipe}"
+        if not recipe.strip() or not isinstance(members, list) or not members or not all(
+                isinstance(m, str) and m.strip() for m in members):
+            raise StudyError(f"{where}: must be a non-empty list of non-empty checkpoint policy names")
+        if len(set(members)) != len(members):
+            raise StudyError(f"{where}: lists a checkpoint twice")
+        for member in members:
+            if member in owner:
+                raise StudyError(f"{where}: checkpoint {member!r} is also listed under seeds.{owner[member]} (a "
+                                 "checkpoint is trained by one recipe)")
+            owner[member] = recipe
+        seeds[recipe] = tuple(members)
+    both = sorted(set(seeds) & set(owner))
+    if both:
+        raise StudyError(f"{fields.where}: seeds: {', '.join(both)} is both a recipe and a checkpoint")
+    return seeds
+
+
+def check_recipes(study: Study, where: str) -> None:
+    """The checkpoint-unit keys name checkpoints, and the augmentation's selection checkpoints leave each compared
+    recipe at least one checkpoint (``after``/``sham``, trained after the choice, must not be among them)."""
+    if study.swap is not None and study.swap.policy in study.seeds:
+        raise StudyError(f"{where}: swap.policy {study.swap.policy!r} is a recipe (a key of seeds); a swap tests one "
+                         f"checkpoint: name one of {', '.join(study.seeds[study.swap.policy])}")
+    a = study.augmentation
+    if a is None or not a.selection_policies:
+        return
+    chosen = set(a.selection_policies)
+    for key, name in (("after", a.after), ("sham", a.sham)):
+        overlap = sorted(chosen & set(study.checkpoints(name))) if name else []
+        if overlap:
+            raise StudyError(f"{where}: augmentation.selection_policies names {', '.join(overlap)}, a checkpoint of "
+                             f"augmentation.{key} ({name!r}): the weak pose must be chosen on other checkpoints")
+    if not study.verdict_checkpoints(a.before):
+        raise StudyError(f"{where}: augmentation.selection_policies holds every checkpoint of augmentation.before "
+                         f"({a.before!r}): the verdict needs independently trained ones (add seeds)")
 
 
 def _diversification(fields: _Fields) -> Diversification:
@@ -204,7 +284,8 @@ def _diversification(fields: _Fields) -> Diversification:
 
 def _augmentation(fields: _Fields) -> Augmentation:
     return Augmentation(*(fields.text(key, required=True) for key in ("pose", "before", "after")),
-                        **_ranges(fields))
+                        **_ranges(fields), sham=fields.text("sham"),
+                        selection_policies=fields.texts("selection_policies") or ())
 
 
 def _swap(fields: _Fields) -> Swap:
@@ -303,7 +384,7 @@ class _Fields:
 _NESTED_KEYS = {
     "diversification": ("before", "after", "poses"),
     "wrist": ("before", "after", "poses"),
-    "augmentation": ("pose", "before", "after", *RANGE_KEYS),
+    "augmentation": ("pose", "before", "after", "sham", "selection_policies", *RANGE_KEYS),
     "swap": ("intervention", "control", "policy", "base", "source", "reverse", "reverse_control", *RANGE_KEYS),
     "wrist_masks": RANGE_KEYS,
     "sensitivity": ("open_loop", "risk", "sweep"),

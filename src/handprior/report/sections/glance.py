@@ -35,7 +35,8 @@ def section(c: Context) -> html.Section:
     body += _filters(findings, policies)
     body += _table(findings, policies)
     rows = [{"anchor": anchor(f), "id": f.id, "question": question(f.id)[0], "subject": f.subject,
-             "policies": policies_named(f, policies), "unit_of_inference": finding_unit(f.id), "verdict": f.verdict,
+             "policies": policies_named(f, policies), "unit_of_inference": f.scope, "test_unit": f.test_unit,
+             "checkpoints": f.recipe.k if f.recipe is not None else 1, "verdict": f.verdict,
              "effect": f.effect, "ci95": None if f.ci95 is None else list(f.ci95), "paper_effect": paper_effect(f.id),
              "n": f.n, "mde": f.mde, "unit": f.unit} for f in findings]
     return html.Section("glance", TITLE, body, {"rows": rows})
@@ -88,7 +89,7 @@ def _paper(f: Finding) -> str:
 def _row(f: Finding, policies: list[str]) -> str:
     named = policies_named(f, policies)
     effect = f"{effect_text(f.effect, f.unit)} {interval_text(f.ci95, f.unit)}".strip()
-    cells = [f"<code>{html.escape(f.id)}</code>", html.escape(f.subject or "—"), finding_unit(f.id),
+    cells = [f"<code>{html.escape(f.id)}</code>", html.escape(f.subject or "—"), finding_unit(f),
              f'<span class="verdict {f.verdict}">{f.verdict}</span>', html.escape(effect),
              html.escape(_paper(f)), "—" if f.n is None else str(f.n),
              html.escape(effect_text(f.mde, f.unit).lstrip("+"))]

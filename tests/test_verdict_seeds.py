@@ -1,0 +1,90 @@
+"""Replicated training (issue 27): a hand-written store (tests/stores.py) with 3 checkpoints per configuration and a
+study.json naming them as seeds gives recipe verdicts whose unit is the checkpoint, through ``handprior report``;
+the study file's seeds / sham / selection keys are checked with errors that name the file and the field."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from stores import StoreWorld, findings_by_id, report, write_world
+
+from handprior.metrics.replicates import checkpoint_contrast, permutation_floor
+from handprior.report.study import StudyError, load_study
+from handprior.report.verdicts import SUPPORTED
+
+
+def _success(policy: str, pose: str, condition: str) -> float:
+    """A (before) 20 %, B 80 %, C 80 %: diversification A → B is large, the wrist benefit B → C is nil."""
+    return {"A": 0.2}.get(policy, 0.8)
+
+
+def test_seeds_make_the_checkpoint_the_unit_of_the_recipe_findings(tmp_path):
+    world = StoreWorld(success=_success, seeds=3, checkpoint_sd=0.04, main=6, confirmation=8)
+    run, study = write_world(tmp_path, world, np.random.default_rng(5))
+    doc = report(run, study, tmp_path / "report.html")
+    by_id = findings_by_id(doc)
+    diversification = by_id["diversification"][0]
+    assert diversification["subject"] == "A → B"
+    assert diversification["scope"] == "recipe" and diversification["test_unit"] == "checkpoint"
+    assert diversification["verdict"] == SUPPORTED, diversification["text"]
+    assert diversification["n"] == 6, "n counts the checkpoints"
+    recipe = diversification["recipe"]
+    assert [g["checkpoints"] for g in recipe["groups"]] == [[f"A@seed{s}" for s in range(3)],
+                                                             [f"B@seed{s}" for s in range(3)]]
+    assert len(recipe["seeds"]) == 3 and recipe["k"] == 3
+    assert recipe["prediction95"][0] < diversification["ci95"][0] <= diversification["ci95"][1] < \
+        recipe["prediction95"][1], "a new run varies more than the pooled mean"
+    assert "Unit: the checkpoint (3 + 3 checkpoints)" in diversification["text"]
+    wrist = by_id["wrist_benefit"][0]
+    assert wrist["test_unit"] == "checkpoint" and wrist["verdict"] != SUPPORTED
+    for f in by_id["teleop_default_bias"]:
+        assert f["scope"] == "recipe" and f["test_unit"] == "checkpoint" and f["subject"] in ("A", "B", "C")
+    for f in by_id["swap_intervention"]:
+        assert f["scope"] == "checkpoint" and f["subject"].startswith("C@seed0")
+    rows = {(r["id"], r["subject"]): r for r in doc["sections"]["glance"]["rows"]}
+    assert rows[("diversification", "A → B")]["test_unit"] == "checkpoint"
+    seeds = doc["sections"]["seeds"]
+    assert seeds["available"] and {r["id"] for r in seeds["findings"]} >= {"diversification", "wrist_benefit"}
+    page = (tmp_path / "report.html").read_text()
+    assert "recipe · K = 3 checkpoints" in page and 'alt="forest plot of diversification"' in page
+
+
+def test_the_checkpoint_contrast_agrees_with_its_interval_and_predicts_a_new_run():
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a, b = rng.normal(0.6, 0.05, 3), rng.normal(0.5, 0.05, 3)
+        result = checkpoint_contrast([a, b], [1.0, -1.0])
+        lo, hi = result.test.ci95
+        assert (lo > 0 or hi < 0) == (result.test.p_value < 0.05)
+        assert result.prediction[0] < lo and hi < result.prediction[1]
+    one_side = checkpoint_contrast([np.array([0.6]), np.array([0.5, 0.52, 0.48])], [1.0, -1.0])
+    assert one_side.test.df == 2 and "pooled variance" in one_side.method
+    assert permutation_floor(3, 3) == pytest.approx(0.1) and permutation_floor(2, 2) == pytest.approx(1 / 3)
+
+
+def _study(tmp_path, **doc) -> str:
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def test_the_study_file_checks_seeds_sham_and_selection(tmp_path):
+    seeds = {"H": ["H@seed0", "H@seed1", "H@seed2"], "aug": ["aug@seed0", "aug@seed1"], "sham": ["sham@seed0"]}
+    study = load_study(_study(tmp_path, seeds=seeds, augmentation={
+        "pose": "p", "before": "H", "after": "aug", "sham": "sham", "selection_policies": ["H@seed0"]}))
+    assert study.checkpoints("H") == ("H@seed0", "H@seed1", "H@seed2") and study.checkpoints("X") == ("X",)
+    assert study.verdict_checkpoints("H") == ("H@seed1", "H@seed2") and study.recipe_of("aug@seed1") == "aug"
+    bad = [({"seeds": {"H": []}}, "seeds.H"),
+           ({"seeds": {"H": ["a"], "G": ["a"]}}, "also listed under seeds.H"),
+           ({"seeds": {"H": ["a", "a"]}}, "twice"),
+           ({"seeds": seeds, "swap": {"intervention": "x", "policy": "H"}}, "swap.policy"),
+           ({"seeds": seeds, "augmentation": {"pose": "p", "before": "H", "after": "aug",
+                                              "selection_policies": ["aug@seed0"]}}, "augmentation.after"),
+           ({"seeds": seeds, "augmentation": {"pose": "p", "before": "H", "after": "aug",
+                                              "selection_policies": list(seeds["H"])}}, "augmentation.before")]
+    for doc, words in bad:
+        with pytest.raises(StudyError, match=words) as error:
+            load_study(_study(tmp_path, **doc))
+        assert "study.json" in str(error.value)
