@@ -88,3 +88,26 @@ def test_the_study_file_checks_seeds_sham_and_selection(tmp_path):
         with pytest.raises(StudyError, match=words) as error:
             load_study(_study(tmp_path, **doc))
         assert "study.json" in str(error.value)
+
+
+def test_plan_trades_seeds_against_episodes_and_simulation_agrees():
+    from typer.testing import CliRunner
+
+    from handprior.cli import _register, app
+
+    _register()
+    result = CliRunner().invoke(app, ["plan", "--success-difference", "0.153", "--baseline", "0.615", "--seeds", "5",
+                                      "--json"])
+    assert result.exit_code == 0, result.output
+    rows = {r["checkpoints"]: r for r in json.loads(result.stdout)["rows"]}
+    assert rows[1]["episodes_per_checkpoint"] is None and rows[3]["episodes_per_checkpoint"] is None
+    episodes = rows[4]["episodes_per_checkpoint"]
+    assert rows[5]["episodes_per_checkpoint"] < episodes
+    # The recipe test at the recommended size, simulated with between-checkpoint SD 5 points: ≈ 80 % power.
+    rng = np.random.default_rng(3)
+    hits = 0
+    for _ in range(1500):
+        after = rng.binomial(episodes, np.clip(0.768 + rng.normal(0, 0.05, 4), 0, 1)) / episodes
+        before = rng.binomial(episodes, np.clip(0.615 + rng.normal(0, 0.05, 4), 0, 1)) / episodes
+        hits += checkpoint_contrast([after, before], [1.0, -1.0]).test.p_value < 0.05
+    assert 0.75 <= hits / 1500 <= 0.86

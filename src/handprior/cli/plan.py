@@ -13,9 +13,11 @@ from handprior.cli._common import err, input_errors
 from handprior.vocabulary import APPLE_LOCATIONS
 from handprior.metrics.power import (
     DEFAULT_ALPHA,
+    DEFAULT_BETWEEN_CHECKPOINT_SD,
     DEFAULT_H_SD,
     DEFAULT_POWER,
     plan_h,
+    plan_seeds,
     plan_success,
 )
 
@@ -40,14 +42,29 @@ def plan(
     family: int = typer.Option(1, "--family", min=1, help="Tests corrected together (Holm): plans at α / family."),
     alpha: float = typer.Option(DEFAULT_ALPHA, "--alpha", min=1e-6, max=0.5, help="Two-sided level."),
     power: float = typer.Option(DEFAULT_POWER, "--power", min=0.5, max=0.999, help="Power."),
+    seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=50, help="A recipe difference (with "
+                                        "--success-difference): for K = 1 … SEEDS checkpoints per recipe, the "
+                                        "episodes per checkpoint the recipe test needs."),
+    between_sd: float = typer.Option(DEFAULT_BETWEEN_CHECKPOINT_SD, "--between-sd", min=0.0, max=1.0,
+                                     help="Between-checkpoint SD of a success rate (with --seeds; the report's "
+                                     "seeds section measures it)."),
     as_json: bool = typer.Option(False, "--json", help="Print only JSON on stdout."),
 ) -> None:
     """Episodes per pose × apple side needed to detect a success difference D (paired or not) or an H_prior
-    difference E with the report's own tests."""
+    difference E with the report's own tests; with --seeds, seeds traded against episodes for a recipe
+    difference."""
     if (success_difference is None) == (h_difference is None):
         err.print("give exactly one of --success-difference and --h-difference")
         raise typer.Exit(2)
     level = alpha / family
+    if seeds is not None:
+        if success_difference is None:
+            err.print("--seeds plans a recipe's success difference: give --success-difference")
+            raise typer.Exit(2)
+        with input_errors():
+            rows = plan_seeds(success_difference, baseline, seeds, between_sd, level, power)
+        _print_seeds(rows, success_difference, baseline, between_sd, alpha, family, power, as_json)
+        return
     with input_errors():
         if success_difference is not None:
             result = plan_success(success_difference, baseline, not unpaired, poses, sides, level, power)
@@ -65,3 +82,30 @@ def plan(
                   "side(s)" if success_difference is not None else "")
                + f" (power there {result.power:.3f}).")
     typer.echo(f"Assumes: {result.assumptions}.")
+
+
+def _print_seeds(rows, difference: float, baseline: float, between_sd: float, alpha: float, family: int,
+                 power: float, as_json: bool) -> None:
+    assumptions = (f"t on K checkpoint means per recipe (df 2K − 2), two-sided α = {alpha:g}"
+                   + (f"/{family}" if family > 1 else "") + f"; a checkpoint mean varies by the between-checkpoint "
+                   f"SD {between_sd:g} and by its episodes' binomial noise")
+    doc = {"schema": "handprior.plan_seeds/1", "difference": difference, "baseline": baseline,
+           "between_sd": between_sd, "alpha": alpha, "family": family, "target_power": power,
+           "assumptions": assumptions,
+           "rows": [{"checkpoints": r.k, "episodes_per_checkpoint": r.episodes,
+                     "episodes_per_recipe": None if r.episodes is None else r.k * r.episodes,
+                     "power": r.power} for r in rows]}
+    if as_json:
+        typer.echo(json.dumps(doc, allow_nan=False))
+        return
+    typer.echo(f"A recipe success difference of {difference:+.2f} from {baseline:.2f}, between-checkpoint SD "
+               f"{between_sd:g}, {power:.0%} power:")
+    for r in rows:
+        if r.k == 1:
+            typer.echo("  K = 1: no test of the recipe (one checkpoint cannot tell a recipe from a training draw)")
+        elif r.episodes is None:
+            typer.echo(f"  K = {r.k}: not reachable (power {r.power:.3f} even with unlimited episodes)")
+        else:
+            typer.echo(f"  K = {r.k}: {r.episodes} episodes per checkpoint, {r.k * r.episodes} per recipe "
+                       f"(power {r.power:.3f})")
+    typer.echo(f"Assumes: {assumptions}.")

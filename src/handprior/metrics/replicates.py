@@ -3,9 +3,12 @@ checkpoints per recipe.
 
 A recipe finding summarises each checkpoint by one number over the episodes every compared checkpoint shares
 (its success rate, its H_prior) and compares the recipes' checkpoint means. :func:`checkpoint_contrast` tests
-L = Σ c_g · mean_g over groups of checkpoint values — Welch's t (Welch–Satterthwaite df) when every group has at
-least two checkpoints; when some group has one, the pooled variance of the replicated groups stands in for all
-(Student's t, df = Σ (K_g − 1)). p and both intervals come from that one t, so they agree.
+L = Σ c_g · mean_g over groups of checkpoint values by a t test: Student's (pooled variance, df = Σ (K_g − 1)) when
+every group has the same K — with equal group sizes the t statistic is Welch's and Student's t keeps its level
+under unequal variances, while Welch's df, estimated from K = 3 values a side, is noisy and costs power (measured:
+0.65 against Student's 0.75 for a 15-point difference at K = 3, SD 5 points) —, Welch's (Welch–Satterthwaite df)
+when the K differ, and when some group has one checkpoint, Student's with the replicated groups' pooled variance
+standing in for all. p and both intervals come from that one t, so they agree.
 
 Why a t test and not a permutation of checkpoint labels: the permutation's p has a floor, 2 / C(K_a + K_b, K_a) for
 two recipes (:func:`permutation_floor`): 0.33 at K = 2 per recipe, 0.10 at K = 3, 0.029 at K = 4, 0.0079 at K = 5, so
@@ -70,7 +73,7 @@ def checkpoint_contrast(values: list, coefficients, sampling_variance: list | No
     pooled = float(sum((k[i] - 1) * groups[i].var(ddof=1) for i in replicated) / df_pooled)
     mean_noise = float(np.mean(np.concatenate([noise[i] for i in replicated])))
     between = math.sqrt(max(pooled - mean_noise, 0.0))
-    if len(replicated) == len(groups):
+    if len(replicated) == len(groups) and len(set(k.tolist())) > 1:
         test = contrast_test(groups, c)
         method = "Welch t on checkpoint means"
         variances = np.array([g.var(ddof=1) for g in groups])
@@ -78,7 +81,8 @@ def checkpoint_contrast(values: list, coefficients, sampling_variance: list | No
         estimate = float(c @ np.array([g.mean() for g in groups]))
         se = math.sqrt(pooled * float(np.sum(c**2 / k)))
         test = _t_result(estimate, se, df_pooled, int(k.sum()))
-        method = "Student t on checkpoint means, the replicated recipes' pooled variance standing in for all"
+        method = ("Student t on checkpoint means (pooled variance)" if len(replicated) == len(groups) else
+                  "Student t on checkpoint means, the replicated recipes' pooled variance standing in for all")
         variances = np.full(len(groups), pooled)
     test = TestResult(test.estimate, test.ci95, test.ci90, test.p_value, int(k.sum()), test.se, test.df)
     if not math.isfinite(test.se):

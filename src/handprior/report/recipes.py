@@ -4,8 +4,8 @@ whose unit is the trained checkpoint when the study names K ≥ 2 checkpoints pe
 
 Each checkpoint is summarised by one number over the episodes every compared checkpoint shares (same pose, apple
 location and episode index): its success rate, or its H_prior at teleop_default. The recipes' checkpoint means
-are compared by :func:`handprior.metrics.replicates.checkpoint_contrast` (Welch t on checkpoint means; p and the
-intervals from that one t), which also gives the between-seed SD and a 95 % prediction interval for the effect a
+are compared by :func:`handprior.metrics.replicates.checkpoint_contrast` (a t test on checkpoint means: Student's
+at equal K, Welch's otherwise; p and the intervals from that one t), which also gives the between-seed SD and a 95 % prediction interval for the effect a
 new training run would show. Per seed, the one-checkpoint test (exact McNemar on episode pairs, or the H_prior
 bootstrap-t) gives that seed's effect and the verdict it would get alone (level α, no family): the strip of the
 report's seeds section (:mod:`handprior.report.sections.seeds`). Seeds pair by position in the ``seeds`` lists
@@ -184,8 +184,8 @@ def teleop_default_bias(e: Episodes) -> list[Evidence]:
             continue
         rt = checkpoint_contrast([np.array(values[0])], [1.0], [np.array([t.se**2 for t in tests])])
         detail = (f"{recipe}: H_prior at {PAPER_BIAS_POSE} over {len(members)} checkpoints = {signed_text(rt.test)}. "
-                  + replicated_text(rt, (len(members),), 1, "", seeds).replace("Welch t on checkpoint means",
-                                                                             "t on checkpoint H_prior values"))
+                  + replicated_text(rt, (len(members),), 1, "", seeds).replace(
+                      rt.method, "one-sample t on the checkpoints' H_prior values"))
         record = RecipeDetail(((recipe, tuple(members)),), values, len(members), rt.method, tuple(seeds),
                               rt.between_sd, rt.prediction, (rt.test.estimate, rt.test.ci95))
         out.append(Evidence(finding, recipe, [rt.test], detail,
