@@ -25,7 +25,8 @@ def section(c: Context) -> html.Section:
     body = html.paragraph(
         "A recipe finding is about a training recipe, not one trained checkpoint. With K ≥ 2 independently trained "
         "checkpoints per recipe (study.json seeds) its unit is the checkpoint: each checkpoint's summary over the "
-        "episodes all of them share, compared by a t test on checkpoint means (Student's at equal K, Welch's otherwise). Below, per finding: each seed's own "
+        "episodes all of them share, compared by a t test on checkpoint means (Student's at equal K, Welch's "
+        "otherwise). Below, per finding: each seed's own "
         "one-checkpoint test (its verdict alone, level 0.05), the pooled effect, the between-seed SD and the 95 % "
         "prediction interval of the effect a new training run would show. Seed-fragile: one seed supports and "
         "another contradicts, or the pooled interval excludes 0 while the prediction interval holds it.", "note")
