@@ -7,8 +7,9 @@ location and episode index): its success rate, or its H_prior at teleop_default.
 are compared by :func:`handprior.metrics.replicates.checkpoint_contrast` (a t test on checkpoint means:
 Student's at equal K, Welch's otherwise; p and the intervals from that one t), which also gives the between-seed
 SD and a 95 % prediction interval for the effect a new training run would show. Per seed, the one-checkpoint
-test (exact McNemar on episode pairs, or the H_prior bootstrap-t) gives that seed's effect and the verdict it would get alone (level α, no family): the strip of the
-report's seeds section (:mod:`handprior.report.sections.seeds`). Seeds pair by position in the ``seeds`` lists
+test (exact McNemar on episode pairs, or the H_prior bootstrap-t) gives that seed's effect and the verdict it
+would get alone (level α, no family): the strip of the report's seeds section
+(:mod:`handprior.report.sections.seeds`). Seeds pair by position in the ``seeds`` lists
 (a recipe of one checkpoint pairs with each of the other's).
 
 At K = 1 (a name that is no key of ``seeds``) the test is the one-checkpoint test, and the finding says that it
