@@ -21,10 +21,14 @@ report's own paired test.
     python benchmarks/verdict_calibration.py --merge a.json b.json c.json --write
     python benchmarks/verdict_calibration.py --designs composition --null 300 --seed 1 --write   # merged in
     python benchmarks/verdict_calibration.py --designs composition --write   # only the composition findings
+    python benchmarks/verdict_calibration.py --designs recipe --null 300 --planted 200 --write   # K = 3 seeds
 
-Two designs: ``demo`` (the demo's main study and probes: every finding but the composition ones) and
+Three designs: ``demo`` (the demo's main study and probes: every finding but the composition ones),
 ``composition`` (the nine Table II configurations on the 17 poses, ``handprior.report.composition_calibration``:
-the composition findings). ``--write`` with one design keeps the other's rates from the existing file.
+the composition findings) and ``recipe`` (K = 3 checkpoints per recipe named as seeds, the weak pose chosen on one
+checkpoint, a sham retrain: the recipe findings with the checkpoint as their unit,
+``handprior.report.recipe_calibration``; stored under ``"recipe"``). ``--write`` with some designs keeps the
+others' rates from the existing file.
 """
 
 from __future__ import annotations
@@ -44,6 +48,7 @@ from handprior.metrics.significance import paired_proportions
 from handprior.report.calibration import MONTE_CARLO_LIMIT, SimulationSizes, calibrate, null_claim_rate
 from handprior.report.calibration_worlds import NULL_WORLDS
 from handprior.report.composition_calibration import COMPOSITION_IDS, calibrate_composition
+from handprior.report.recipe_calibration import calibrate_recipes
 from handprior.report.verdict_sections import CALIBRATION_FILE
 
 
@@ -69,7 +74,8 @@ def main() -> None:
                         help="augmentation confirmation episodes per location")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plan-runs", type=int, default=2000, help="simulated runs of the plan check")
-    parser.add_argument("--designs", default="demo,composition", help="demo, composition or both (comma-separated)")
+    parser.add_argument("--designs", default="demo,composition,recipe",
+                        help="demo, composition, recipe (comma-separated)")
     parser.add_argument("--worlds", default=",".join(NULL_WORLDS), help="null worlds of the demo design (comma-separated)")
     parser.add_argument("--merge", nargs="+", type=Path, default=(), metavar="JSON",
                         help="instead of simulating, merge the outputs of runs over disjoint worlds (e.g. run side by "
@@ -77,8 +83,8 @@ def main() -> None:
     parser.add_argument("--write", action="store_true", help=f"write the result to {CALIBRATION_FILE}")
     args = parser.parse_args()
     designs = {d.strip() for d in args.designs.split(",")}
-    if not designs or designs - {"demo", "composition"}:
-        parser.error(f"--designs {args.designs!r}: choose demo, composition or both")
+    if not designs or designs - {"demo", "composition", "recipe"}:
+        parser.error(f"--designs {args.designs!r}: choose from demo, composition, recipe")
     started = time.perf_counter()
     sizes = SimulationSizes(args.main, args.probe, args.augment)
     if args.merge:
@@ -94,12 +100,15 @@ def main() -> None:
         result = json.loads(CALIBRATION_FILE.read_text())  # the demo design's measured rates, kept
     if "composition" in designs:
         merge_composition(result, calibrate_composition(sizes, args.null, args.planted, args.seed))
+    if "recipe" in designs:
+        result["recipe"] = calibrate_recipes(sizes, args.null, args.planted, args.seed)
     measured = {"created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 "seconds": round(time.perf_counter() - started, 1)}
     # When and how long: for the demo design at the top level, for the composition design in its own entry.
     result.update(measured if "demo" in designs else {})
-    if "composition" in designs:
-        result["composition"].update(measured if designs == {"composition"} else {})
+    for design in ("composition", "recipe"):
+        if design in designs:
+            result[design].update(measured if designs == {design} else {})
     finish(result, args.write)
 
 
@@ -156,13 +165,14 @@ def merge_composition(result: dict, composition: dict) -> None:
 def calibration_failures(result: dict) -> list[str]:
     """Null claim rates above the Monte-Carlo limit, and intervals that disagree with their p."""
     out = []
-    for world, entry in result["worlds"].items():
-        for finding_id in entry["claim"]:
-            null = null_claim_rate(result, world, finding_id)
-            if world != "planted" and null is not None and null > MONTE_CARLO_LIMIT:
-                out.append(f"{world}: {finding_id} claims in {null:.1%} of null studies")
-        out += [f"{world}: {n} {finding_id} finding(s) whose interval disagrees with p"
-                for finding_id, n in entry["disagreements"].items() if n]
+    for design in (result, *([result["recipe"]] if result.get("recipe") else [])):
+        for world, entry in design["worlds"].items():
+            for finding_id in entry["claim"]:
+                null = null_claim_rate(design, world, finding_id)
+                if world != "planted" and null is not None and null > MONTE_CARLO_LIMIT:
+                    out.append(f"{world}: {finding_id} claims in {null:.1%} of null studies")
+            out += [f"{world}: {n} {finding_id} finding(s) whose interval disagrees with p"
+                    for finding_id, n in entry["disagreements"].items() if n]
     return out
 
 

@@ -183,12 +183,13 @@ def _disagrees(f) -> bool:
 
 def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, seed: int = 0,
               simulate=simulate_study, findings=study_findings, ids: tuple[str, ...] = TESTED,
-              worlds: tuple[str, ...] = tuple(NULL_WORLDS)) -> dict:
+              worlds: tuple[str, ...] = tuple(NULL_WORLDS), world_info: dict = NULL_WORLDS) -> dict:
     """Per world of ``worlds`` (``null_studies`` each) and id of ``ids``: the share of studies in which some
     instance claims an effect (``claim``; the ids in the world's ``effects`` do have one), is not testable, is
     absent, and the number of findings whose interval disagrees with its p; per id the share of planted instances supported
     (``planted``; ``by_subject`` by policy). ``simulate(sizes, world, rng)`` draws a study's (labels, H, study)
-    and ``findings(labels, H, study, with_mde=False)`` judges it."""
+    and ``findings(labels, H, study, with_mde=False)`` judges it; ``world_info``: each world's description and
+    effects (:class:`~handprior.report.calibration_worlds.NullWorld`)."""
     rng = np.random.default_rng(seed)
     tallies = {}
     for world in (*worlds, PLANTED):
@@ -220,8 +221,8 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
     planted = tallies[PLANTED]
     return {
         "sizes": asdict(sizes), "null_studies": null_studies, "planted_studies": planted_studies, "seed": seed,
-        "worlds": {w: {"description": NULL_WORLDS[w].description if w in NULL_WORLDS else "",
-                       "effects": list(NULL_WORLDS[w].effects) if w in NULL_WORLDS else [],
+        "worlds": {w: {"description": world_info[w].description if w in world_info else "",
+                       "effects": list(world_info[w].effects) if w in world_info else [],
                        "claim": share(tallies[w], tallies[w].claim),
                        "not_testable": share(tallies[w], tallies[w].not_testable),
                        "absent": share(tallies[w], tallies[w].absent),

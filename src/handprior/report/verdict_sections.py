@@ -132,8 +132,25 @@ def calibration_table(calibration: dict) -> str:
         design = calibration["composition"]
         caption += (f" Composition findings: {design['null_studies']} + {design['planted_studies']} studies of their "
                     f"own design, {design.get('design', '')} ({design.get('created', '')}).")
-    return html.table(["id", *(f"null: {w}" for w in worlds), "floor: not testable", "planted: supported"], rows,
-                      caption, keys=1)
+    table = html.table(["id", *(f"null: {w}" for w in worlds), "floor: not testable", "planted: supported"], rows,
+                       caption, keys=1)
+    return table + recipe_calibration_table(calibration.get("recipe"))
+
+
+def recipe_calibration_table(recipe: dict | None) -> str:
+    """The recipe findings with replicated training (K checkpoints per recipe, the checkpoint as their unit):
+    null claim rates and planted power."""
+    if not recipe:
+        return ""
+    worlds = [w for w in recipe["worlds"] if w != PLANTED]
+    rows = [[i, *(_pct(recipe["worlds"][w]["claim"].get(i)) for w in worlds), _pct(recipe["planted"].get(i))]
+            for i in recipe["planted"]]
+    caption = (f"Recipe findings with replicated training, measured: {recipe['null_studies']} null and "
+               f"{recipe['planted_studies']} planted studies, {recipe.get('design', '')}, sizes "
+               f"{json.dumps(recipe['sizes'])} ({recipe.get('created', '')}). Null: "
+               + "; ".join(recipe["worlds"][w].get("description", "") for w in worlds)
+               + "; planted: the paper's recipe effects with a between-checkpoint SD of 5 points.")
+    return html.table(["id", *(f"null: {w}" for w in worlds), "planted: supported"], rows, caption, keys=1)
 
 
 def _pct(x) -> str:
