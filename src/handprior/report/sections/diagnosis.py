@@ -76,7 +76,8 @@ def _diagnose(c: Context, policy: str) -> dict:
         items.append(_link(dependence, "pose dependence") + html.escape(
             f": no pose-dependent failure is supported ({undecided_text(dependence) or dependence.verdict})."))
     for finding_id in ("teleop_default_bias", "residual_bias"):
-        f = _find(c, finding_id, policy)
+        # teleop_default_bias is a recipe finding: its subject is the recipe the checkpoint was trained by.
+        f = _find(c, finding_id, c.study.recipe_of(policy) if finding_id == "teleop_default_bias" else policy)
         if f is None:
             continue
         if f.verdict != SUPPORTED:
