@@ -249,7 +249,7 @@ def forest_plot(seeds: list[tuple[str, float, tuple[float, float]]], pooled: tup
     ax.axvline(0, color="black", linewidth=0.8)
     if paper is not None:
         ax.axvline(paper, color="#2e7d32", linestyle=":", linewidth=1.2, label="the paper's effect")
-        ax.legend(fontsize=8, loc="lower right")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.set_yticks(range(len(labels)), labels, fontsize=8)
     ax.invert_yaxis()
     ax.set_xlabel(xlabel)
