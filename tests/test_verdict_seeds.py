@@ -111,3 +111,16 @@ def test_plan_trades_seeds_against_episodes_and_simulation_agrees():
         before = rng.binomial(episodes, np.clip(0.615 + rng.normal(0, 0.05, 4), 0, 1)) / episodes
         hits += checkpoint_contrast([after, before], [1.0, -1.0]).test.p_value < 0.05
     assert 0.75 <= hits / 1500 <= 0.86
+
+
+def test_the_recipe_calibration_design_runs_the_reports_code_and_its_intervals_agree():
+    """A small version of ``verdict_calibration.py --designs recipe`` (the full one: report/calibration.json)."""
+    from handprior.report.calibration import SimulationSizes
+    from handprior.report.recipe_calibration import RECIPE_IDS, calibrate_recipes
+
+    result = calibrate_recipes(SimulationSizes(main=6, probe=8, augment=10), 8, 8, seed=4)
+    for world in ("recipe_null", "planted"):
+        assert all(n == 0 for n in result["worlds"][world]["disagreements"].values()), world
+        assert set(result["worlds"][world]["claim"]) == set(RECIPE_IDS)
+    assert result["planted"]["diversification"] == 1.0  # 5.8 → 63 %: every planted study
+    assert result["worlds"]["recipe_null"]["claim"]["diversification"] <= 0.25

@@ -52,6 +52,9 @@ HAND_RATE_MARGIN = 0.15
 H_MARGIN = ACTIVITY_BIAS_MARGIN
 """Equivalence margin of H_prior (the paper's 0.25); the hand-mode check reads H as naming a hand from the same
 value on."""
+REPLICATED = ("; with K ≥ 2 checkpoints per recipe (study.json seeds) a t test on checkpoint means, the checkpoint "
+              "the unit (report/recipes.py)")
+"""How a recipe finding is tested with replicated training."""
 MAX_MARGIN_FRACTION = 0.5
 """Every margin is at most this fraction of the paper's effect: "absent" must rule out an effect half the paper's
 size, or a paper-sized effect is called absent too often (with the margin equal to the effect: about half the
@@ -108,7 +111,8 @@ _SPECS = (
     FindingSpec("teleop_default_bias", "right-hand bias at teleop_default",
                 "teleop_default shows a residual right-hand bias (H_prior > 0)",
                 "H_prior at teleop_default, the same bootstrap-t test of the mean and its inverted interval "
-                "(two-sided, so one-sided at 2.5 % in the paper's direction)", "all policies (Holm)",
+                "(two-sided, so one-sided at 2.5 % in the paper's direction); per recipe: with K ≥ 2 checkpoints, "
+                "a one-sample t of their H_prior values", "all policies (Holm)",
                 1, H_MARGIN, "H", 0.25),
     FindingSpec("target_responsiveness", "target responsiveness",
                 "the first hand follows the apple side (H_target > 0 over the poses)",
@@ -117,15 +121,18 @@ _SPECS = (
     FindingSpec("diversification", "pose diversification",
                 "pose diversification raises mean success (A1 5.8 % → 63.3 %, A2 14.2 % → 72.5 %)",
                 "paired success difference after − before (same pose, apple side, episode index), exact McNemar, "
-                "its exact interval (Clopper–Pearson of the discordant direction × share)",
+                "its exact interval (Clopper–Pearson of the discordant direction × share)" + REPLICATED,
                 "every before/after pair (Holm)", 1, SUCCESS_MARGIN, "rate", 0.575),
     FindingSpec("augmentation", "targeted augmentation",
                 "augmentation around a weak pose raises its success (30 % → 75 %)",
-                "paired success difference at the augmented pose on confirmation episodes only, exact McNemar",
+                "paired success difference at the augmented pose on confirmation episodes only, exact McNemar; "
+                "augmented − sham when the study names a sham retrain, on checkpoints the pose was not chosen on"
+                + REPLICATED,
                 "one test", 1, SUCCESS_MARGIN, "rate", 0.45),
     FindingSpec("wrist_benefit", "wrist cameras",
                 "wrist observations raise success (A1 61.5 % → A2 76.8 %)",
-                "paired success difference with − without wrist cameras over the shared poses, exact McNemar",
+                "paired success difference with − without wrist cameras over the shared poses, exact McNemar"
+                + REPLICATED,
                 "every policy pair (Holm)", 1, 0.075, "rate", 0.153),
     FindingSpec("swap_intervention", "joint swap at the biased pose",
                 "swapping the most divergent joints suppresses the bias hand (7/8 → 0/4)",
