@@ -81,7 +81,7 @@ def checkpoint_contrast(values: list, coefficients, sampling_variance: list | No
         estimate = float(c @ np.array([g.mean() for g in groups]))
         se = math.sqrt(pooled * float(np.sum(c**2 / k)))
         test = _t_result(estimate, se, df_pooled, int(k.sum()))
-        method = ("Student t on checkpoint means (pooled variance)" if len(replicated) == len(groups) else
+        method = ("Student t on checkpoint means, pooled variance" if len(replicated) == len(groups) else
                   "Student t on checkpoint means, the replicated recipes' pooled variance standing in for all")
         variances = np.full(len(groups), pooled)
     test = TestResult(test.estimate, test.ci95, test.ci90, test.p_value, int(k.sum()), test.se, test.df)

@@ -145,7 +145,8 @@ def _finding(ev: Evidence, adjusted: np.ndarray, family_size: int, with_mde: boo
     text = (f"The paper: {spec.claim}. " if spec.claim else "") + ev.detail + ". "
     text += _verdict_text(verdict, spec, test.p_value, p_adjusted, family_size, where)
     text += _size_text(verdict, spec, test.estimate)
-    text += _power_text(verdict, spec, mde, test.n, family_size)
+    checkpoints = ev.recipe is not None and ev.recipe.k >= 2
+    text += _power_text(verdict, spec, mde, test.n, family_size, " checkpoints" if checkpoints else "")
     if verdict in (SUPPORTED, CONTRADICTED) and ev.caveats and ev.caveats[lead]:
         text += " " + ev.caveats[lead]
     return Finding(
@@ -192,14 +193,17 @@ def _size_text(verdict: str, spec, estimate: float) -> str:
     return size + "."
 
 
-def _power_text(verdict: str, spec, mde: float | None, n: int, m: int) -> str:
+def _power_text(verdict: str, spec, mde: float | None, n: int, m: int, units: str = "") -> str:
+    """The MDE, and for an inconclusive finding the n that would detect the paper's effect (``units``: what n
+    counts when it is not episodes or pairs, e.g. " checkpoints")."""
     if mde is None:
         return ""
-    text = f" MDE at {POWER:.0%} power and level {ALPHA:g}/{m}: {_effect(mde, spec.unit)} at n = {n}."
+    text = f" MDE at {POWER:.0%} power and level {ALPHA:g}/{m}: {_effect(mde, spec.unit)} at n = {n}{units}."
     target = spec.paper_effect
     if verdict == INCONCLUSIVE and target and mde > target:
         needed = math.ceil(n * (mde / target) ** 2)
-        text += f" To detect the paper's effect ({_effect(target, spec.unit)}) you would need n ≈ {needed}."
+        text += f" To detect the paper's effect ({_effect(target, spec.unit)}) you would need n ≈ {needed}{units}"
+        text += " in all (`handprior plan --seeds` trades them against episodes)." if units else "."
     return text
 
 
