@@ -116,6 +116,8 @@ def recipe_success(e: Episodes, finding: str, before: str, after: str, poses, ep
                        recipe=RecipeDetail(groups, values, 1, "exact McNemar on the episode pairs of one checkpoint "
                                            "per recipe", tuple(seeds), needed_k=needed, excluded=excluded))
     rt = checkpoint_contrast([rates[len(kb):], rates[:len(kb)]], [1.0, -1.0], [noise[len(kb):], noise[:len(kb)]])
+    # A difference of two success rates lies in [−1, 1]: so does the effect of a new training run.
+    rt = replace(rt, prediction=(max(rt.prediction[0], -1.0), min(rt.prediction[1], 1.0)))
     place = f"at {poses[0]}" if len(poses) == 1 else f"over {len(poses)} poses"
     detail = (f"{subject} {place}{range_text(episodes)}{left_out}: success {100 * np.mean(values[0]):.1f} → "
               f"{100 * np.mean(values[1]):.1f} % (checkpoint means over {n} shared episodes each), difference "
@@ -149,7 +151,12 @@ def augmentation(e: Episodes) -> list[Evidence]:
         return []
     control = a.sham or a.before
     label = f"{control} (sham) → {a.after}" if a.sham else ""
-    out = [recipe_success(e, "augmentation", control, a.after, [a.pose], a.confirmation_episodes, 1, True, label)]
+    finding = recipe_success(e, "augmentation", control, a.after, [a.pose], a.confirmation_episodes, 1, True, label)
+    if a.selection_policies:
+        finding = replace(finding, detail=f"{finding.detail}. The weak pose was chosen on "
+                          f"{', '.join(a.selection_policies)}; the verdict's checkpoints are others, trained "
+                          "independently of that choice")
+    out = [finding]
     shown = a.selection_policies or e.study.checkpoints(a.before)
     if a.selection_episodes or a.selection_policies:
         for policy in shown:
