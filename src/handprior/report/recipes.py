@@ -194,7 +194,8 @@ def teleop_default_bias(e: Episodes) -> list[Evidence]:
         detail = (f"{recipe}: H_prior at {PAPER_BIAS_POSE} over {len(members)} checkpoints = {signed_text(rt.test)}. "
                   + replicated_text(rt, (len(members),), 1, "", seeds).replace(
                       rt.method, "one-sample t on the checkpoints' H_prior values"))
-        record = RecipeDetail(((recipe, tuple(members)),), values, len(members), rt.method, tuple(seeds),
+        record = RecipeDetail(((recipe, tuple(members)),), values, len(members),
+                              "one-sample t on the checkpoints' H_prior values", tuple(seeds),
                               rt.between_sd, rt.prediction, (rt.test.estimate, rt.test.ci95))
         out.append(Evidence(finding, recipe, [rt.test], detail,
                             mde=lambda alpha, t=rt.test: contrast_mde(t.se, t.df, alpha), scope=RECIPE,

@@ -46,6 +46,10 @@ def _finding(f: Finding) -> str:
     strip = " ".join(f'<span class="verdict {s.verdict}" title="{html.escape(s.label)}: '
                      f'{html.escape(effect_text(s.estimate, f.unit))} {html.escape(interval_text(s.ci95, f.unit))}">'
                      f"{html.escape(s.verdict)}</span>" for s in detail.seeds)
+    table = html.table(["seed", "effect [95 %]", "p", "n", "verdict alone"],
+                       [[s.label, f"{effect_text(s.estimate, f.unit)} {interval_text(s.ci95, f.unit)}",
+                         "—" if s.p_value != s.p_value else f"{s.p_value:.3g}", str(s.n), s.verdict]
+                        for s in detail.seeds], "Per seed: its one-checkpoint test", keys=1)
     head = (f'<h3><a href="#{anchor(f)}"><code>{html.escape(f.id)}</code></a> {html.escape(f.subject)}: '
             f'<span class="verdict {f.verdict}">{html.escape(f.verdict)}</span></h3>')
     fragile = detail.fragile
@@ -56,7 +60,7 @@ def _finding(f: Finding) -> str:
             words.append(f"95 % prediction interval for a new run {html.escape(interval_text(detail.prediction, f.unit))}")
     if fragile:
         words.append(f"<b>seed-fragile</b>: {html.escape(fragile)}")
-    text = f"<p>per seed: {strip}</p><p class=\"note\">{'; '.join(words)}.</p>"
+    text = f"<p>per seed: {strip}</p>{table}<p class=\"note\">{'; '.join(words)}.</p>"
     if detail.k < 2 or detail.pooled is None:
         return head + text
     scale = 100 if f.unit == "rate" else 1
