@@ -331,7 +331,9 @@ def _check_feasible(config: CollectConfig) -> None:
     from handprior.sim.scene import SceneConfig, build_model, scene_index
 
     task = get_task(config.task)
-    model = build_model(SceneConfig(task=None if task.name == TARGET_TASK else task.name))
+    # The workers' scene (their image size too): in this process it is then built once for both (``--workers 1``),
+    # and otherwise the workers load what this compile stored in the scene cache (handprior.sim.scene_cache).
+    model = build_model(SceneConfig(image_size=config.image_size, task=None if task.name == TARGET_TASK else task.name))
     index, embodiment = scene_index(model), embodiment_from_model(model)
     for pose, values in config.poses.items():
         for location in config.locations:

@@ -13,6 +13,7 @@ takes the next task into the freed slot.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 from handprior.errors import InputError
@@ -70,7 +71,10 @@ def initialize(context: WorkerContext, single_threaded: bool = True) -> None:
     global _context
     configure_process_memory()
     if single_threaded:
-        make_single_threaded()
+        # torch, if a policy imports it later, reads OMP_NUM_THREADS=1 then (one intra-op thread, as
+        # torch.set_num_threads(1) gives); importing it here would cost a torch-free policy such as the
+        # scripted expert ~1 s per worker (benchmarks/worker_startup.py).
+        make_single_threaded(torch_too="torch" in sys.modules)
     if _context != context:
         _close_all()
         _context = context

@@ -253,8 +253,11 @@ def _setup_rendering(spec, config: SceneConfig) -> None:
 
 @functools.lru_cache(maxsize=4)
 def build_model(config: SceneConfig = SceneConfig()):
-    """The compiled scene (cached per process; treat it as read-only)."""
-    model = build_spec(config).compile()
+    """The compiled scene (cached per process, and on disk by :mod:`handprior.sim.scene_cache`; treat it as
+    read-only)."""
+    from handprior.sim.scene_cache import load_or_compile
+
+    model = load_or_compile(config, lambda: build_spec(config).compile())
     assert model.nu == DOF, f"expected {DOF} actuators, got {model.nu}"
     return model
 

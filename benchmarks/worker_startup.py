@@ -1,0 +1,87 @@
+"""What an evaluation worker's start-up costs, before and after the scene cache and the lazy torch import.
+
+Each round starts one fresh Python process per variant (as the process pool spawns a worker) that imports the
+worker module, initialises it the way a pool worker does and builds its env (``_environment(0)``, which
+``serve`` does before its first task), and times each phase:
+
+* ``before``: the scene compiled (``HANDPRIOR_SCENE_CACHE=off``) and torch imported by the initialiser (what
+  ``worker.initialize`` did until the scripted expert no longer needed it);
+* ``after``: the scene loaded from the cache (a hit: the entry is written before the rounds) and torch not
+  imported (the scripted expert's worker; a built-in policy's worker imports torch when it builds the policy).
+
+Prints one JSON object: per variant and phase the median seconds over the rounds, and the saving per worker.
+The machine is shared: variants alternate within each round, so a busy spell hits both.
+
+    PYTHONPATH=src MENAGERIE_ROOT=... MUJOCO_GL=egl python benchmarks/worker_startup.py --rounds 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+CHILD = r"""
+import json, sys, time
+t0 = time.perf_counter()
+from handprior.evaluation import worker
+from handprior.evaluation.rollout import RolloutSettings
+t1 = time.perf_counter()
+if sys.argv[1] == "before":
+    import torch
+    torch.set_num_threads(1)
+t2 = time.perf_counter()
+worker.initialize(worker.WorkerContext(settings=RolloutSettings(image_size=(64, 64)), policies={}))
+t3 = time.perf_counter()
+worker._environment(0)
+t4 = time.perf_counter()
+print(json.dumps({"imports": t1 - t0, "torch": t2 - t1, "initialize": t3 - t2, "env": t4 - t3,
+                  "torch_loaded": "torch" in sys.modules}))
+"""
+
+
+def run_child(variant: str) -> dict:
+    env = dict(os.environ)
+    if variant == "before":
+        env["HANDPRIOR_SCENE_CACHE"] = "off"
+    else:
+        env.pop("HANDPRIOR_SCENE_CACHE", None)
+    tick = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", CHILD, variant], env=env, capture_output=True, text=True, check=True)
+    phases = json.loads(out.stdout.strip().splitlines()[-1])
+    phases["process"] = time.perf_counter() - tick
+    return phases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    args = parser.parse_args()
+    run_child("after")  # writes the cache entry (and the decimated meshes) the `after` rounds hit
+    samples: dict[str, list[dict]] = {"before": [], "after": []}
+    for _ in range(args.rounds):
+        for variant in samples:
+            samples[variant].append(run_child(variant))
+    summary = {}
+    for variant, runs in samples.items():
+        summary[variant] = {k: round(statistics.median(r[k] for r in runs), 3)
+                            for k in ("imports", "torch", "initialize", "env", "process")}
+        summary[variant]["torch_loaded"] = runs[0]["torch_loaded"]
+    before, after = summary["before"]["process"], summary["after"]["process"]
+    print(json.dumps({
+        "benchmark": "worker_startup",
+        "rounds": args.rounds,
+        "cpu_count": os.cpu_count(),
+        "loadavg_1min": os.getloadavg()[0],
+        "median_s": summary,
+        "saving_per_worker_s": round(before - after, 3),
+        "ratio": round(before / after, 2),
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()

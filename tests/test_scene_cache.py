@@ -1,0 +1,164 @@
+"""The on-disk cache of the compiled scene (handprior.sim.scene_cache): what its key covers, and that a hit is the
+same scene as a compile — the same physics step for step and the same pixels."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handprior.sim import scene_cache
+from handprior.sim.scene import SceneConfig, build_spec
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty scene cache in ``tmp_path`` that shares the real decimated meshes (they take seconds to make)."""
+    from handprior.sim.meshes import cache_dir
+
+    meshes = cache_dir() / "meshes"
+    monkeypatch.setenv("HANDPRIOR_CACHE", str(tmp_path))
+    monkeypatch.delenv(scene_cache.SCENE_CACHE_ENV, raising=False)
+    if meshes.is_dir():
+        (tmp_path / "meshes").symlink_to(meshes)
+    return tmp_path
+
+
+def _compile(config):
+    calls = []
+
+    def compile_scene():
+        calls.append(1)
+        return build_spec(config).compile()
+
+    return compile_scene, calls
+
+
+def _never():
+    raise AssertionError("a cache hit must not compile")
+
+
+def test_key_changes_with_every_option():
+    base = SceneConfig()
+    keys = {scene_cache.scene_key(c) for c in (
+        base, SceneConfig(image_size=(64, 64)), SceneConfig(visual_mesh_ratio=0.1), SceneConfig(timestep=0.001),
+        SceneConfig(task="PickOrangeBowl"),
+    )}
+    assert len(keys) == 5
+    assert scene_cache.scene_key(SceneConfig()) == scene_cache.scene_key(base)
+
+
+def test_a_changed_asset_file_misses(tmp_path, monkeypatch):
+    """A copy of Menagerie's G1 with one mesh file's bytes changed has another key; the unchanged copy the same."""
+    from handprior.menagerie import robot_xml
+
+    source = robot_xml().parent
+    copy = tmp_path / "menagerie" / source.name
+    for path in source.rglob("*"):
+        if path.is_file():
+            target = copy / path.relative_to(source)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.symlink_to(path)
+    before = scene_cache.scene_key(SceneConfig())
+    monkeypatch.setenv("MENAGERIE_ROOT", str(tmp_path / "menagerie"))
+    assert robot_xml().parent == copy
+    assert scene_cache.scene_key(SceneConfig()) == before
+    mesh = copy / "assets" / "left_wrist_yaw_link.STL"
+    data = mesh.read_bytes()
+    mesh.unlink()
+    mesh.write_bytes(data[:-1] + bytes([data[-1] ^ 1]))
+    assert scene_cache.scene_key(SceneConfig()) != before
+
+
+def test_a_hit_is_the_same_scene(cache):
+    """Physics (qpos after a fixed control sequence, exactly: one binary, one process) and pixels of a loaded
+    entry equal those of the compiled model."""
+    import mujoco
+
+    from handprior.embodiment import DEFAULT_POSE
+    from handprior.sim.camera_render import CameraRenderer
+    from handprior.sim.scene import scene_index
+    from handprior.vocabulary import CAMERAS
+
+    config = SceneConfig(image_size=(64, 64))
+    compile_scene, calls = _compile(config)
+    compiled = scene_cache.load_or_compile(config, compile_scene)
+    assert calls == [1]
+    assert scene_cache.entry_path(scene_cache.scene_key(config)).is_file()
+    loaded = scene_cache.load_or_compile(config, _never)
+
+    rng = np.random.default_rng(3)
+    controls = DEFAULT_POSE + rng.normal(0.0, 0.3, size=(60, len(DEFAULT_POSE)))
+    trajectories, images = [], []
+    for model in (compiled, loaded):
+        index = scene_index(model)
+        data = mujoco.MjData(model)
+        data.qpos[index.qpos] = DEFAULT_POSE
+        mujoco.mj_forward(model, data)
+        qpos = []
+        for ctrl in controls:
+            data.ctrl[:] = ctrl
+            mujoco.mj_step(model, data, nstep=25)
+            qpos.append(data.qpos.copy())
+        trajectories.append(np.array(qpos))
+        renderer = CameraRenderer(model, 64, 64)
+        images.append(renderer.render(data, CAMERAS))
+        renderer.close()
+    assert np.array_equal(trajectories[0], trajectories[1])
+    assert np.abs(trajectories[0][-1] - trajectories[0][0]).max() > 0.1  # the arms moved
+    for camera in CAMERAS:
+        assert np.array_equal(images[0][camera], images[1][camera]), camera
+        assert images[0][camera].std() > 0
+
+
+def test_off_compiles_and_writes_nothing(cache, monkeypatch):
+    monkeypatch.setenv(scene_cache.SCENE_CACHE_ENV, "off")
+    config = SceneConfig(image_size=(32, 32))
+    compile_scene, calls = _compile(config)
+    scene_cache.load_or_compile(config, compile_scene)
+    assert calls == [1]
+    assert not (cache / "scenes").exists()
+
+
+def test_a_damaged_entry_is_compiled_again(cache):
+    config = SceneConfig(image_size=(32, 32))
+    path = scene_cache.entry_path(scene_cache.scene_key(config))
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"not an MJB file")
+    compile_scene, calls = _compile(config)
+    model = scene_cache.load_or_compile(config, compile_scene)
+    assert calls == [1] and model.nu == 28
+    assert scene_cache.load_or_compile(config, _never).nq == model.nq
+
+
+def test_least_recently_used_entries_are_pruned(cache, monkeypatch):
+    monkeypatch.setattr(scene_cache, "MAX_ENTRIES", 2)
+    directory = cache / "scenes"
+    directory.mkdir()
+    for age, name in enumerate(("newest", "older", "oldest")):
+        path = directory / f"{name}.mjb"
+        path.write_bytes(b"")
+        os.utime(path, (1e9 - age * 100, 1e9 - age * 100))
+    scene_cache._prune(directory)
+    assert sorted(p.stem for p in directory.iterdir()) == ["newest", "older"]
+
+
+def test_the_key_covers_every_module_the_scene_build_loads():
+    """A module the construction runs but the key does not hash would let a code change hit a stale entry."""
+    script = (
+        "import json, sys\n"
+        "from handprior.sim.scene import SceneConfig, build_spec\n"
+        "from handprior.sim.tasks import TASKS, TARGET_TASK\n"
+        "for name in TASKS:\n"
+        "    build_spec(SceneConfig(task=None if name == TARGET_TASK else name))\n"
+        "print(json.dumps(sorted(m.__file__ for n, m in sys.modules.items() if n.startswith('handprior'))))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True, env=os.environ)
+    package = Path(scene_cache.__file__).resolve().parents[1]
+    loaded = {str(Path(f).resolve().relative_to(package)) for f in json.loads(out.stdout)}
+    assert loaded <= set(scene_cache.SCENE_SOURCES), sorted(loaded - set(scene_cache.SCENE_SOURCES))
