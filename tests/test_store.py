@@ -203,7 +203,7 @@ def test_the_schema_required_fields_and_report_columns_come_from_one_record(tmp_
     assert EPISODES_SCHEMA.names == names
     assert set(REQUIRED_EPISODE_FIELDS) | set(ADDED_EPISODE_FIELDS) <= set(names)
     assert "status" in REQUIRED_EPISODE_FIELDS
-    assert ADDED_EPISODE_FIELDS == ("attempt", "hand_mode")
+    assert ADDED_EPISODE_FIELDS == ("attempt", "hand_mode", "early_end", "steps_saved")
 
     from synthetic_store import several_policies_plan, write_store
 

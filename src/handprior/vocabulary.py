@@ -103,6 +103,11 @@ STATUSES = (OK, *POLICY_FAULTS, *INFRASTRUCTURE_FAULTS, INFEASIBLE_POSE)
 STAGES = ("reach", "transport", "release", "lift", "done")
 """Task stages in order; an episode's ``stage`` is the furthest reached (``done``: the apple rests on the
 plate and the arm is lifted)."""
+OUT_OF_REACH = "out_of_reach"
+"""Why an episode ended early (its ``early_end``): after the decision window the apple rests on the table beyond
+every arm's reach, so neither its success nor any label can change any more (``handprior.sim.labels``)."""
+EARLY_END_REASONS = (OUT_OF_REACH,)
+"""Every reason an episode may end before its last step although it neither succeeded nor dropped the apple."""
 
 # --- verdicts of the report's findings (rules: handprior.report.verdicts) -------------------------------
 

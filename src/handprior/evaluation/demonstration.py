@@ -141,6 +141,7 @@ class _Recorder:
             render_every=1 if cameras else 0,
             apple_jitter=context.collect["apple_jitter"],
             task=context.task,
+            end_impossible=True,  # a demonstration that can no longer succeed is redrawn: stop it at once
         )
         rule = context.collect["hand_rule"]
         self.expert = task_expert(self.env.task_definition, STEPS_PER_QUERY, hand=None if rule == "auto" else rule,

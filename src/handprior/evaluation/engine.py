@@ -374,10 +374,11 @@ def _describe(value) -> str:
 
 
 def _result_settings(settings: dict | None) -> dict | None:
-    """The settings that change episode results: all but ``representations``, which only adds what is stored."""
+    """The settings that change episode results: all but ``representations``, which only adds what is stored, and
+    ``end_impossible``, which ends episodes early with the labels they would have had at their last step."""
     if settings is None:
         return None
-    return {k: v for k, v in settings.items() if k != "representations"}
+    return {k: v for k, v in settings.items() if k not in ("representations", "end_impossible")}
 
 
 def _comparable(value: dict | list) -> str:

@@ -49,6 +49,8 @@ class EpisodeRecord:
     policy_time_s: float | None = _column(pa.float64())
     attempt: int | None = _column(pa.int64(), added=True)  # null: 1
     hand_mode: str | None = _column(pa.string(), added=True)  # null: unknown (run before the early hand mode)
+    early_end: str | None = _column(pa.string(), added=True)  # null: ran to its end (or run before early ends)
+    steps_saved: int | None = _column(pa.int64(), added=True)  # null: run before early ends
 
 
 EPISODES_SCHEMA = pa.schema([(f.name, f.metadata["arrow"]) for f in fields(EpisodeRecord)])
@@ -58,4 +60,5 @@ REQUIRED_EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeRecord) if f.metad
 ADDED_EPISODE_FIELDS = tuple(f.name for f in fields(EpisodeRecord) if f.metadata["added"])
 """Columns added after the first version of the schema, in the order they were added: an older store lacks them
 and reads them as null (``attempt`` null means 1; ``hand_mode`` null means unknown: the episode was run before the
-early hand mode was recorded)."""
+early hand mode was recorded; ``early_end`` null means the episode was not ended early, and ``steps_saved`` null
+that it was run before episodes could be)."""

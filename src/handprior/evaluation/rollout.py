@@ -58,6 +58,9 @@ class RolloutSettings:
         query_timeout_s: wall-clock limit of one policy query, seconds (a positive finite number).
         representations: run the open-loop wrist-masked pass on baseline episodes when the policy exposes
             ``representations()``.
+        end_impossible: end an episode once its success has become impossible and no label can change any more
+            (:attr:`~handprior.sim.labels.Labeller.settled`); its row records the reason (``early_end``) and the
+            ``steps_saved``. Its labels are those of the full-length episode, so a run may mix both.
     """
 
     steps_per_query: int = STEPS_PER_QUERY
@@ -67,6 +70,7 @@ class RolloutSettings:
     apple_jitter: float = APPLE_JITTER
     query_timeout_s: float = 60.0
     representations: bool = True
+    end_impossible: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.query_timeout_s, (int, float)) and 0 < self.query_timeout_s < float("inf")):
@@ -258,6 +262,7 @@ class Episode:
         self.reps: dict[str, list] | None = {"t": [], "mask": [], "name": [], "values": []} if wants_reps else None
         self.status, self.error = OK, ""
         self.apple_start: list[float] | None = None
+        self.early_end: str | None = None
         self.done = False
         # Imported here: the env has loaded mujoco already, and importing the runner (e.g. a collect
         # configuration for `poses build`) must not.
@@ -309,6 +314,7 @@ class Episode:
             self._obs, _, terminated, truncated, info = self.env.step(action)
             if self.recorder is not None:
                 self.recorder.step(info)
+            self.early_end = info.get("early_end")
             if terminated or truncated or self.base_env.elapsed_steps >= self.settings.max_steps:
                 self.done = True
                 return
@@ -329,6 +335,8 @@ class Episode:
                 wrong_hand=bool(label.wrong_hand),
                 bimanual_indecision=bool(label.bimanual_indecision),
                 hand_mode=label.hand_mode,
+                early_end=self.early_end,
+                steps_saved=self.settings.max_steps - len(self.q_log) if self.early_end else 0,
             )
         empty = np.zeros((0, DOF), dtype=np.float32)
         steps = {

@@ -43,7 +43,7 @@ from handprior.evaluation.episode_record import ADDED_EPISODE_FIELDS, EPISODES_S
 from handprior.numerics import Numerics
 from handprior.fileio import DirectoryLock, LockHeldError
 from handprior.vocabulary import (
-    APPLE_LOCATIONS, HAND_LABELS, HAND_MODES, REPRESENTATION_MASKS, REPRESENTATION_NAMES, STATUSES,
+    APPLE_LOCATIONS, EARLY_END_REASONS, HAND_LABELS, HAND_MODES, REPRESENTATION_MASKS, REPRESENTATION_NAMES, STATUSES,
 )
 
 
@@ -298,6 +298,7 @@ def _episode_row(episode: Mapping[str, Any], n_steps: int) -> dict:
     _check_choice(row, "status", STATUSES)
     _check_choice(row, "hand", HAND_LABELS)
     _check_choice(row, "hand_mode", HAND_MODES)
+    _check_choice(row, "early_end", EARLY_END_REASONS)
     for name, length in (("pose_values", DOF), ("apple_position", 3)):
         if row[name] is not None:
             row[name] = [float(x) for x in np.asarray(row[name], dtype=np.float64).reshape(-1)]

@@ -181,6 +181,7 @@ def _environment(slot: int):
             render_every=settings.steps_per_query,
             apple_jitter=settings.apple_jitter,
             max_episode_steps=settings.max_steps,
+            end_impossible=settings.end_impossible,
         )
     return _envs[slot]
 

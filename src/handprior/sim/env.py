@@ -23,7 +23,11 @@ those cameras until the next reset — a policy that reads one camera need not p
 ``info`` after each step: ``is_success``, ``stage``, ``apple_contact`` per hand; when the episode ends
 (terminated or truncated), ``info["episode_label"]`` holds the :class:`~handprior.sim.labels.EpisodeLabel`.
 The episode terminates on success or when the apple falls off the table; it is truncated after
-``max_episode_steps``. In an auxiliary task "the apple" is the task's object (its slot in the scene), the
+``max_episode_steps``. With ``end_impossible=True`` it also terminates once success has become impossible and
+no label can change any more (:attr:`~handprior.sim.labels.Labeller.settled`: after the decision window, the
+apple rests on the table beyond every arm's reach); ``info["early_end"]`` then names the reason
+(:data:`~handprior.vocabulary.OUT_OF_REACH`), and the episode's label is the one it would have had at its last
+step. In an auxiliary task "the apple" is the task's object (its slot in the scene), the
 plate its target, and ``env.task`` its instruction.
 """
 
@@ -40,20 +44,31 @@ from handprior.errors import InputError, UnknownNameError
 from handprior.embodiment import DEFAULT_POSE, DOF, embodiment_from_model
 from handprior.sim.camera_render import CameraRenderer
 from handprior.sim.feasibility import InfeasiblePoseError, pose_problems
-from handprior.sim.labels import INDECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
+from handprior.sim.labels import APPROACH_RADIUS, INDECISION_WINDOW, LIFT_HEIGHT, Labeller, StepFacts
+from handprior.sim.reach import arm_reach
 from handprior.sim.scene import (
+    TABLE_CENTER_XY,
+    TABLE_HALF_SIZE,
     TABLE_TOP,
     SceneConfig,
     build_model,
     scene_index,
 )
-from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, HIGH_CAMERA, SIDES
+from handprior.vocabulary import APPLE_LOCATIONS, CAMERAS, HIGH_CAMERA, OUT_OF_REACH, SIDES
 from handprior.sim.tasks import TARGET_TASK, TASKS, get_task
 
 TASK = TASKS[TARGET_TASK].instruction
 """PickApple's language instruction."""
 SETTLE_STEPS = 10
 """Physics steps after placing the robot and apple at reset, so contacts are established."""
+STILL_SPEED = 0.01
+"""m/s: an apple whose centre speed plus spin times radius is below this counts as still. Rolling friction
+(0.002 m on a 3.5 cm sphere) stops such an apple within a millimetre."""
+TRAVEL_MARGIN = 0.02
+"""Metres a still apple is assumed able to move, added to every reach bound of the isolation test (20 times the
+distance it could roll)."""
+REST_TOLERANCE = 0.005
+"""Metres the apple's centre may sit above or below its resting height and still rest on the table top."""
 
 
 class PickAppleEnv(gym.Env):
@@ -72,6 +87,7 @@ class PickAppleEnv(gym.Env):
         decision_window: int = INDECISION_WINDOW,
         render_mode: str | None = None,
         task: str = TARGET_TASK,
+        end_impossible: bool = False,
     ) -> None:
         unknown = [c for c in cameras if c not in CAMERAS]
         if unknown:
@@ -82,6 +98,7 @@ class PickAppleEnv(gym.Env):
         self.apple_jitter = float(apple_jitter)
         self.max_episode_steps = int(max_episode_steps)
         self.decision_window = int(decision_window)
+        self.end_impossible = bool(end_impossible)
         self.render_mode = render_mode
         self.poses = {"default": DEFAULT_POSE, **{k: np.asarray(v, float) for k, v in (poses or {}).items()}}
         self.task_definition = get_task(task)
@@ -99,6 +116,12 @@ class PickAppleEnv(gym.Env):
         self.index = scene_index(self.model)
         self.embodiment = embodiment_from_model(self.model)
         self.substeps = int(round(1.0 / (CONTROL_HZ * self.model.opt.timestep)))
+        self._reach = arm_reach(self.model)
+        body = self.model.body_geomadr[self.index.apple_body], self.model.body_geomnum[self.index.apple_body]
+        self._object_radius = max(
+            float(np.linalg.norm(self.model.geom_pos[g]) + self.model.geom_rbound[g] + self.model.geom_margin[g])
+            for g in range(body[0], body[0] + body[1])
+        )
         self._renderer: CameraRenderer | None = None
         self._rendered = self.cameras
 
@@ -179,9 +202,12 @@ class PickAppleEnv(gym.Env):
         self._t += 1
         facts = self._facts()
         label = self._labeller.update(facts)
-        terminated = self._labeller.terminal
+        early = self.end_impossible and self._labeller.settled and not self._labeller.terminal
+        terminated = self._labeller.terminal or early
         truncated = not terminated and self._t >= self.max_episode_steps
         info = self._step_info(facts)
+        if early:
+            info["early_end"] = OUT_OF_REACH
         if terminated or truncated:
             info["episode_label"] = self._labeller.finish()
         render = self.render_every > 0 and self._t % self.render_every == 0
@@ -259,7 +285,8 @@ class PickAppleEnv(gym.Env):
         # costs ~60 µs each, as much as two physics steps.
         geoms = data.contact.geom[: data.ncon]
         touching = geoms[(geoms == idx.apple_geom).any(axis=1)]
-        for other in (touching.sum(axis=1) - idx.apple_geom).tolist():
+        others = (touching.sum(axis=1) - idx.apple_geom).tolist()
+        for other in others:
             if other == idx.plate_geom:
                 on_plate = True
             elif other == idx.table_geom:
@@ -281,6 +308,26 @@ class PickAppleEnv(gym.Env):
             off_table=apple[2] < self._off_table_z,
             apple_speed=float(np.linalg.norm(data.qvel[idx.apple_dof][:3])),
             goal_reached=None if self._goal is None else self._goal.reached(data, idx, hand_contact),
+            apple_isolated=self.end_impossible and self._goal is None and self._isolated(apple, others),
+        )
+
+    def _isolated(self, apple: np.ndarray, others: list[int]) -> bool:
+        """The apple rests still on the table top, touching nothing else, and stays out of every arm's reach even
+        if it moves by :data:`TRAVEL_MARGIN` (:mod:`handprior.sim.labels`, "Settled episodes")."""
+        if not others or any(g != self.index.table_geom for g in others):
+            return False
+        velocity = self.data.qvel[self.index.apple_dof]
+        if float(np.linalg.norm(velocity[:3]) + np.linalg.norm(velocity[3:]) * self._object_radius) > STILL_SPEED:
+            return False
+        if abs(float(apple[2]) - self.task_definition.object_rest_z) > REST_TOLERANCE:
+            return False
+        inside = np.abs(apple[:2] - np.asarray(TABLE_CENTER_XY)) <= np.asarray(TABLE_HALF_SIZE) - TRAVEL_MARGIN
+        target = np.hypot(apple[0] - self._target_xy[0], apple[1] - self._target_xy[1])
+        if not inside.all() or target <= self._target_radius + TRAVEL_MARGIN:
+            return False
+        return all(
+            body > self._object_radius + TRAVEL_MARGIN and site > APPROACH_RADIUS + TRAVEL_MARGIN
+            for body, site in self._reach.clearance(apple).values()
         )
 
     def _step_info(self, facts: StepFacts) -> dict:

@@ -28,6 +28,21 @@ activity) — ``left`` or ``right``; ``bimanual`` when the other hand's site doe
 :data:`HAND_MODE_TIE_STEPS` steps of the first; ``undecided`` when no site does within the window
 (:class:`HandModeTracker`). ``hand`` stays beside it as the arrival label: a hand that starts towards the apple
 and is overtaken by the other has ``hand_mode`` of the first and ``hand`` of the second.
+
+**Settled episodes** (:attr:`Labeller.settled`; the env may end them early, reason ``out_of_reach``): once the
+decision window has passed and the apple is *isolated* (:attr:`StepFacts.apple_isolated`: it rests, still, on
+the table top, touching nothing else, beyond the reach of every part of both arms — a bound that holds for any
+joint angles, :mod:`handprior.sim.reach` — by more than it could still roll), no label can change any more:
+
+* nothing but gravity and the level table top acts on the apple, so it stays isolated: no hand touches it, and
+  no grasp site comes within :data:`APPROACH_RADIUS` of it (the isolation requires that margin too);
+* so it is never held again: ``grasp_step``, the ``reach`` → ``transport`` → ``release`` stages (they need a
+  hand holding it) and, as it never touches nor is over the plate, ``lift`` and ``done`` (success) stay as
+  they are; it never leaves the table (``apple_dropped``);
+* ``hand`` and ``wrong_hand`` (a hand's first contact or approach) stay as they are, ``none`` included;
+* ``bimanual_indecision`` was judged at the last step of the window and ``hand_mode`` watches only the window.
+
+So the label of the episode ended there equals that of the same episode run to its last step.
 """
 
 from __future__ import annotations
@@ -78,6 +93,8 @@ class StepFacts:
         apple_speed: linear speed of the apple centre, m/s.
         goal_reached: a non-pick task's own success rule (:mod:`handprior.sim.tasks.nonpick`) this step;
             ``None`` for pick-type tasks, which the stages below judge.
+        apple_isolated: the apple rests still on the table top, touching nothing else, beyond every arm's reach
+            (module docstring, "Settled episodes"); only pick-type tasks set it, and only when asked to.
     """
 
     apple_position: np.ndarray
@@ -90,6 +107,7 @@ class StepFacts:
     off_table: bool
     apple_speed: float = 0.0
     goal_reached: bool | None = None
+    apple_isolated: bool = False
 
 
 @dataclass
@@ -125,6 +143,9 @@ class Labeller:
     _holding: str = field(init=False, default="none")
     _competing: dict = field(init=False, default_factory=dict)
     _hand_mode: HandModeTracker = field(init=False)
+    settled: bool = field(init=False, default=False)
+    """No label can change any more although the episode has neither succeeded nor dropped the apple (module
+    docstring, "Settled episodes")."""
 
     def __post_init__(self) -> None:
         self.label = EpisodeLabel(apple_location=self.apple_location)
@@ -137,6 +158,13 @@ class Labeller:
         return self.label.success or self.label.apple_dropped
 
     def update(self, facts: StepFacts) -> EpisodeLabel:
+        label = self._update(facts)
+        self.settled = (
+            facts.apple_isolated and self._t >= self.decision_window and not label.success and not label.apple_dropped
+        )
+        return label
+
+    def _update(self, facts: StepFacts) -> EpisodeLabel:
         lab = self.label
         t = self._t
         self._t += 1
