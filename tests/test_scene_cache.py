@@ -75,9 +75,9 @@ def test_a_changed_asset_file_misses(tmp_path, monkeypatch):
     assert scene_cache.scene_key(SceneConfig()) != before
 
 
-def test_a_hit_is_the_same_scene(cache):
-    """Physics (qpos after a fixed control sequence, exactly: one binary, one process) and pixels of a loaded
-    entry equal those of the compiled model."""
+def _physics_and_pixels(model):
+    """qpos after each of 60 control steps of a fixed control sequence from the default pose, and every camera's
+    image at the end."""
     import mujoco
 
     from handprior.embodiment import DEFAULT_POSE
@@ -85,35 +85,54 @@ def test_a_hit_is_the_same_scene(cache):
     from handprior.sim.scene import scene_index
     from handprior.vocabulary import CAMERAS
 
+    rng = np.random.default_rng(3)
+    controls = DEFAULT_POSE + rng.normal(0.0, 0.3, size=(60, len(DEFAULT_POSE)))
+    index = scene_index(model)
+    data = mujoco.MjData(model)
+    data.qpos[index.qpos] = DEFAULT_POSE
+    mujoco.mj_forward(model, data)
+    qpos = []
+    for ctrl in controls:
+        data.ctrl[:] = ctrl
+        mujoco.mj_step(model, data, nstep=25)
+        qpos.append(data.qpos.copy())
+    renderer = CameraRenderer(model, 64, 64)
+    images = renderer.render(data, CAMERAS)
+    renderer.close()
+    return np.array(qpos), images
+
+
+def _assert_same(a, b):
+    (qpos_a, images_a), (qpos_b, images_b) = a, b
+    assert np.array_equal(qpos_a, qpos_b)
+    assert np.abs(qpos_a[-1] - qpos_a[0]).max() > 0.1  # the arms moved
+    assert images_a.keys() == images_b.keys()
+    for camera in images_a:
+        assert np.array_equal(images_a[camera], images_b[camera]), camera
+        assert images_a[camera].std() > 0
+
+
+def test_a_hit_is_the_same_scene(cache):
+    """Physics (qpos after a fixed control sequence, exactly: one binary, one process) and pixels of a loaded
+    entry equal those of the compiled model."""
     config = SceneConfig(image_size=(64, 64))
     compile_scene, calls = _compile(config)
     compiled = scene_cache.load_or_compile(config, compile_scene)
     assert calls == [1]
     assert scene_cache.entry_path(scene_cache.scene_key(config)).is_file()
     loaded = scene_cache.load_or_compile(config, _never)
+    _assert_same(_physics_and_pixels(compiled), _physics_and_pixels(loaded))
 
-    rng = np.random.default_rng(3)
-    controls = DEFAULT_POSE + rng.normal(0.0, 0.3, size=(60, len(DEFAULT_POSE)))
-    trajectories, images = [], []
-    for model in (compiled, loaded):
-        index = scene_index(model)
-        data = mujoco.MjData(model)
-        data.qpos[index.qpos] = DEFAULT_POSE
-        mujoco.mj_forward(model, data)
-        qpos = []
-        for ctrl in controls:
-            data.ctrl[:] = ctrl
-            mujoco.mj_step(model, data, nstep=25)
-            qpos.append(data.qpos.copy())
-        trajectories.append(np.array(qpos))
-        renderer = CameraRenderer(model, 64, 64)
-        images.append(renderer.render(data, CAMERAS))
-        renderer.close()
-    assert np.array_equal(trajectories[0], trajectories[1])
-    assert np.abs(trajectories[0][-1] - trajectories[0][0]).max() > 0.1  # the arms moved
-    for camera in CAMERAS:
-        assert np.array_equal(images[0][camera], images[1][camera]), camera
-        assert images[0][camera].std() > 0
+
+def test_leaving_out_unused_meshes_changes_neither_physics_nor_pixels(monkeypatch):
+    from handprior.sim import scene
+
+    config = SceneConfig(image_size=(64, 64))
+    pruned = build_spec(config).compile()
+    monkeypatch.setattr(scene, "_drop_unused_meshes", lambda spec: None)
+    full = build_spec(config).compile()
+    assert full.nmesh > pruned.nmesh
+    _assert_same(_physics_and_pixels(full), _physics_and_pixels(pruned))
 
 
 def test_off_compiles_and_writes_nothing(cache, monkeypatch):

@@ -13,7 +13,8 @@ World frame: origin on the floor below the pelvis, +x forward (the robot faces +
 * grasp sites ``left_grasp_site`` / ``right_grasp_site`` between palm and fingers, the point the expert
   steers to the apple and the labeller measures distances from;
 * visual meshes are decimated (:mod:`handprior.sim.meshes`), shadows, reflections and MSAA are off, so a
-  CPU rasteriser renders ~100 frames/s per 128 px camera. Collision meshes are untouched.
+  CPU rasteriser renders ~100 frames/s per 128 px camera. Collision meshes are untouched; meshes no geom uses
+  (the legs', the originals of decimated visual meshes) are left out of the model.
 """
 
 from __future__ import annotations
@@ -164,7 +165,18 @@ def build_spec(config: SceneConfig = SceneConfig()):
     _setup_rendering(spec, config)
     if config.visual_mesh_ratio < 1.0:
         _decimate_visual_meshes(spec, config.visual_mesh_ratio)
+    _drop_unused_meshes(spec)
     return spec
+
+
+def _drop_unused_meshes(spec) -> None:
+    """Delete the meshes no geom uses: those of the removed legs and the originals that only visual geoms used
+    before decimation. They made a quarter of the compiled model (its MJB in the scene cache: 98 MB instead of
+    129, loaded by every worker); physics and pixels are the same without them (tests/test_scene_cache.py)."""
+    used = {geom.meshname for geom in spec.geoms if geom.type == _mj().mjtGeom.mjGEOM_MESH}
+    for mesh in list(spec.meshes):
+        if mesh.name not in used:
+            spec.delete(mesh)
 
 
 def _add_world(spec) -> None:
