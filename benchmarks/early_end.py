@@ -10,8 +10,8 @@ Two modes, each printing one JSON object:
   their last step it also says where the apple ended: on the table within some arm's reach (success was still
   possible), beyond both arms' reach but not still, or elsewhere — why they did not end early.
 
-The policies: the scripted expert; the expert with Gaussian noise on its arm targets (``noisy``: it knocks the
-apple about); the expert forced to the hand contralateral to the apple (``wrong_hand``); and ``knocked``, the
+The policies: the scripted expert; the expert with Gaussian noise on its arm targets (``shaky`` and ``noisy``:
+it knocks the apple about); the expert forced to the hand contralateral to the apple (``wrong_hand``); and ``knocked``, the
 expert whose apple is moved at rest to the table's far edge at step 48 (the stand-in for a knock of
 ``tests/test_early_end.py``: the only policy here whose episodes can end early, as a check that the count
 works).
@@ -37,12 +37,15 @@ from handprior.sim.expert import ScriptedExpert
 from handprior.vocabulary import APPLE_LOCATIONS, OK, SIDES
 
 LABELS = ("status", "success", "stage", "hand", "wrong_hand", "bimanual_indecision", "hand_mode")
-NOISE = 0.3
-"""Radians: standard deviation of the noisy expert's arm-target noise, one draw per chunk."""
+NOISE = {"noisy": 0.3, "shaky": 0.12}
+"""Radians: standard deviation of the arm-target noise of the noisy expert (and of a milder one), one draw per
+chunk."""
 KNOCK_STEP, KNOCK_TO = 48, (0.67, 0.0)
 
 
 class Noisy:
+    sigma = NOISE["noisy"]
+
     def __init__(self, env):
         self.expert = ScriptedExpert(chunk=8)
         self.rng = np.random.default_rng(0)
@@ -55,8 +58,12 @@ class Noisy:
         chunk = self.expert.act(observation)
         for side in SIDES:
             arm = group_slice(side, "arm")
-            chunk[:, arm] += self.rng.normal(0.0, NOISE, arm.stop - arm.start)
+            chunk[:, arm] += self.rng.normal(0.0, self.sigma, arm.stop - arm.start)
         return chunk
+
+
+class Shaky(Noisy):
+    sigma = NOISE["shaky"]
 
 
 class Knocked:
@@ -88,7 +95,7 @@ class Expert(WrongHand):
     pass
 
 
-POLICIES = {"expert": Expert, "noisy": Noisy, "wrong_hand": WrongHand, "knocked": Knocked}
+POLICIES = {"expert": Expert, "shaky": Shaky, "noisy": Noisy, "wrong_hand": WrongHand, "knocked": Knocked}
 
 
 def _episode(name: str, location: str, seed: int, end_impossible: bool) -> tuple[dict, dict]:
@@ -146,18 +153,18 @@ def run(seeds: int) -> dict:
 
 
 def summarize_runs(paths: list[Path]) -> dict:
-    from handprior.evaluation.store import read_episodes
+    from handprior.evaluation.store import read_episodes, read_manifest
 
     out = {}
     for path in paths:
         rows = read_episodes(path).to_pylist()
+        max_steps = read_manifest(path).get("settings", {}).get("max_steps", RolloutSettings.max_steps)
         ok = [r for r in rows if r["status"] == OK]
         early = [r for r in ok if r.get("early_end")]
         out[str(path)] = {
             "ok_episodes": len(ok),
             "failures": sum(not r["success"] for r in ok),
-            "full_length_failures": sum(not r["success"] and r["n_steps"] == max((x["n_steps"] for x in ok), default=0)
-                                        for r in ok),
+            "full_length_failures": sum(not r["success"] and r["n_steps"] >= max_steps for r in ok),
             "ended_early": len(early),
             "steps": sum(r["n_steps"] for r in ok),
             "steps_saved": sum(r["steps_saved"] or 0 for r in early),

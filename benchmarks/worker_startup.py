@@ -1,15 +1,18 @@
 """What an evaluation worker's start-up costs, before and after the scene cache and the lazy torch import.
 
 Each round starts one fresh Python process per variant (as the process pool spawns a worker) that imports the
-worker module, initialises it the way a pool worker does and builds its env (``_environment(0)``, which
-``serve`` does before its first task), and times each phase:
+worker module, initialises it the way a pool worker does, builds its env (``_environment(0)``, which
+``serve`` does before its first task) and renders one head-camera frame (the GL context and the mesh upload a
+rendering policy's first query pays; the scripted expert renders nothing), and times each phase:
 
 * ``before``: the scene compiled (``HANDPRIOR_SCENE_CACHE=off``) and torch imported by the initialiser (what
   ``worker.initialize`` did until the scripted expert no longer needed it);
 * ``after``: the scene loaded from the cache (a hit: the entry is written before the rounds) and torch not
   imported (the scripted expert's worker; a built-in policy's worker imports torch when it builds the policy).
 
-Prints one JSON object: per variant and phase the median seconds over the rounds, and the saving per worker.
+Prints one JSON object: per variant and phase the median seconds over the rounds (``startup``: imports to env
+built; ``process``: the whole process, exit included, which with torch loaded takes longer), and the start-up
+saving per worker.
 The machine is shared: variants alternate within each round, so a busy spell hits both.
 
     PYTHONPATH=src MENAGERIE_ROOT=... MUJOCO_GL=egl python benchmarks/worker_startup.py --rounds 5
@@ -37,10 +40,13 @@ if sys.argv[1] == "before":
 t2 = time.perf_counter()
 worker.initialize(worker.WorkerContext(settings=RolloutSettings(image_size=(64, 64)), policies={}))
 t3 = time.perf_counter()
-worker._environment(0)
+env = worker._environment(0)
 t4 = time.perf_counter()
+env.reset(seed=0)
+env.render_camera("cam_high")
+t5 = time.perf_counter()
 print(json.dumps({"imports": t1 - t0, "torch": t2 - t1, "initialize": t3 - t2, "env": t4 - t3,
-                  "torch_loaded": "torch" in sys.modules}))
+                  "first_render": t5 - t4, "torch_loaded": "torch" in sys.modules}))
 """
 
 
@@ -63,21 +69,29 @@ def main() -> None:
     args = parser.parse_args()
     run_child("after")  # writes the cache entry (and the decimated meshes) the `after` rounds hit
     samples: dict[str, list[dict]] = {"before": [], "after": []}
+    bare = []
     for _ in range(args.rounds):
         for variant in samples:
             samples[variant].append(run_child(variant))
+        tick = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "pass"], check=True)
+        bare.append(time.perf_counter() - tick)
     summary = {}
     for variant, runs in samples.items():
         summary[variant] = {k: round(statistics.median(r[k] for r in runs), 3)
-                            for k in ("imports", "torch", "initialize", "env", "process")}
+                            for k in ("imports", "torch", "initialize", "env", "first_render", "process")}
         summary[variant]["torch_loaded"] = runs[0]["torch_loaded"]
-    before, after = summary["before"]["process"], summary["after"]["process"]
+    for variant, runs in samples.items():  # a pool worker's start-up: until its env is built
+        summary[variant]["startup"] = round(statistics.median(r["imports"] + r["torch"] + r["initialize"] + r["env"]
+                                                              for r in runs), 3)
+    before, after = summary["before"]["startup"], summary["after"]["startup"]
     print(json.dumps({
         "benchmark": "worker_startup",
         "rounds": args.rounds,
         "cpu_count": os.cpu_count(),
         "loadavg_1min": os.getloadavg()[0],
         "median_s": summary,
+        "bare_python_process_s": round(statistics.median(bare), 3),
         "saving_per_worker_s": round(before - after, 3),
         "ratio": round(before / after, 2),
     }, indent=2))
