@@ -5,8 +5,10 @@ worker module, initialises it the way a pool worker does, builds its env (``_env
 ``serve`` does before its first task) and renders one head-camera frame (the GL context and the mesh upload a
 rendering policy's first query pays; the scripted expert renders nothing), and times each phase:
 
-* ``before``: the scene compiled (``HANDPRIOR_SCENE_CACHE=off``) and torch imported by the initialiser (what
-  ``worker.initialize`` did until the scripted expert no longer needed it);
+* ``before``: the code before the scene cache (``--before-src DIR``: its ``src`` directory, e.g. extracted with
+  ``git archive df48fa2 src | tar -x -C DIR``), whose initialiser imports torch and whose worker compiles the
+  scene; without ``--before-src``, this code with ``HANDPRIOR_SCENE_CACHE=off`` and torch imported before the
+  initialiser (its imports are then today's, without pyarrow and PyAV);
 * ``after``: the scene loaded from the cache (a hit: the entry is written before the rounds) and torch not
   imported (the scripted expert's worker; a built-in policy's worker imports torch when it builds the policy).
 
@@ -27,6 +29,7 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 CHILD = r"""
 import json, sys, time
@@ -34,7 +37,7 @@ t0 = time.perf_counter()
 from handprior.evaluation import worker
 from handprior.evaluation.rollout import RolloutSettings
 t1 = time.perf_counter()
-if sys.argv[1] == "before":
+if sys.argv[1] == "emulated_before":
     import torch
     torch.set_num_threads(1)
 t2 = time.perf_counter()
@@ -50,14 +53,18 @@ print(json.dumps({"imports": t1 - t0, "torch": t2 - t1, "initialize": t3 - t2, "
 """
 
 
-def run_child(variant: str) -> dict:
+def run_child(variant: str, before_src: Path | None = None) -> dict:
     env = dict(os.environ)
+    env.pop("HANDPRIOR_SCENE_CACHE", None)
+    mode = variant
     if variant == "before":
         env["HANDPRIOR_SCENE_CACHE"] = "off"
-    else:
-        env.pop("HANDPRIOR_SCENE_CACHE", None)
+        if before_src is not None:
+            env["PYTHONPATH"] = str(before_src)
+        else:
+            mode = "emulated_before"
     tick = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", CHILD, variant], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", CHILD, mode], env=env, capture_output=True, text=True, check=True)
     phases = json.loads(out.stdout.strip().splitlines()[-1])
     phases["process"] = time.perf_counter() - tick
     return phases
@@ -66,13 +73,14 @@ def run_child(variant: str) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--before-src", type=Path, help="the src directory of the code before (module docstring)")
     args = parser.parse_args()
     run_child("after")  # writes the cache entry (and the decimated meshes) the `after` rounds hit
     samples: dict[str, list[dict]] = {"before": [], "after": []}
     bare = []
     for _ in range(args.rounds):
         for variant in samples:
-            samples[variant].append(run_child(variant))
+            samples[variant].append(run_child(variant, args.before_src))
         tick = time.perf_counter()
         subprocess.run([sys.executable, "-c", "pass"], check=True)
         bare.append(time.perf_counter() - tick)
@@ -88,6 +96,7 @@ def main() -> None:
     print(json.dumps({
         "benchmark": "worker_startup",
         "rounds": args.rounds,
+        "before": f"code in {args.before_src}" if args.before_src else "emulated (cache off, torch imported)",
         "cpu_count": os.cpu_count(),
         "loadavg_1min": os.getloadavg()[0],
         "median_s": summary,

@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any, Mapping, Protocol
 
 from handprior import fileio
-from handprior.evaluation.store import VIDEO_DIR, video_path
 from handprior.evaluation.rollout import RolloutSettings
 from handprior.vocabulary import INFEASIBLE_POSE, OK
 
@@ -78,6 +77,8 @@ def failure_kind(row: Mapping[str, Any]) -> str | None:
 def commit_video(run_dir: str | Path, episode_id: str, extra: Mapping[str, Any]) -> None:
     """Write the episode's video (``extra["video"]``, from :meth:`EpisodeRecorder.finish`), if any, atomically;
     call it before the store commits the episode row."""
+    from handprior.evaluation.store import video_path  # the driver's: workers import this module without pyarrow
+
     if extra.get("video"):
         path = video_path(run_dir, episode_id)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -104,6 +105,8 @@ def selected(rows: list[Mapping[str, Any]], per_cell: int) -> set[str]:
 
 def prune_videos(run_dir: str | Path, rows: list[Mapping[str, Any]], per_cell: int) -> dict[str, int]:
     """Delete the recorded videos that :func:`selected` does not keep; returns counts ``kept`` and ``deleted``."""
+    from handprior.evaluation.store import VIDEO_DIR  # the driver's: workers import this module without pyarrow
+
     directory = Path(run_dir) / VIDEO_DIR
     keep = selected(rows, per_cell)
     counts: dict[str, int] = defaultdict(int)
