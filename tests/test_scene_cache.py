@@ -155,6 +155,21 @@ def test_a_damaged_entry_is_compiled_again(cache):
     assert scene_cache.load_or_compile(config, _never).nq == model.nq
 
 
+def test_workers_that_miss_together_leave_one_good_entry(cache):
+    """Two processes that start with an empty cache both compile and write the same entry: both get the scene, the
+    entry is complete, and no temporary file is left."""
+    script = (
+        "from handprior.sim.scene import SceneConfig, build_model\n"
+        "print(build_model(SceneConfig(image_size=(24, 24))).nu)\n"
+    )
+    workers = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env=os.environ)
+               for _ in range(2)]
+    assert [w.communicate(timeout=300)[0].strip() for w in workers] == ["28", "28"]
+    config = SceneConfig(image_size=(24, 24))
+    assert [p.name for p in (cache / "scenes").iterdir()] == [f"{scene_cache.scene_key(config)}.mjb"]
+    assert scene_cache.load_or_compile(config, _never).nu == 28
+
+
 def test_least_recently_used_entries_are_pruned(cache, monkeypatch):
     monkeypatch.setattr(scene_cache, "MAX_ENTRIES", 2)
     directory = cache / "scenes"
