@@ -144,7 +144,8 @@ def test_off_compiles_and_writes_nothing(cache, monkeypatch):
     assert not (cache / "scenes").exists()
 
 
-def test_a_damaged_entry_is_compiled_again(cache):
+def test_a_damaged_entry_is_compiled_again(cache, monkeypatch):
+    monkeypatch.chdir(cache)  # MuJoCo's warning about the bad file goes to ./MUJOCO_LOG.TXT
     config = SceneConfig(image_size=(32, 32))
     path = scene_cache.entry_path(scene_cache.scene_key(config))
     path.parent.mkdir(parents=True)
