@@ -48,12 +48,14 @@ def test_probes_follow_the_behaviour_not_h_prior():
         _cell(POLICY_DIVERSIFIED_H, "c", 0.3, 0.2), _cell(POLICY_DIVERSIFIED_H, "d", 0.0, 0.8),
     ]}
     labels = _labels({"a": 0, "b": 1, "c": 9, "d": 6})
-    picks = choose_probes(metrics, poses, labels)
+    picks = choose_probes(metrics, poses, labels, POLICY_DIVERSIFIED_W, POLICY_DIVERSIFIED_H)
     assert picks["biased_pose"] == "c"  # the right hand takes 9/10 left targets there; at a, 0/10
     assert picks["bias_measure"] == "right_hand_left_target"
     assert picks["source_pose"] == "b"  # d is nearer but its 6/10 is more than half of 9/10; b's 1/10 is not
     assert picks["weakest_pose"] == "c"  # lowest success of the H policy; the tie goes to the larger |H_prior|
-    nearest = choose_probes(metrics, poses, _labels({"a": 8, "b": 8, "c": 9, "d": 8}))
+    assert picks["sham_pose"] == "a"  # the farthest from c in the arm joints
+    nearest = choose_probes(metrics, poses, _labels({"a": 8, "b": 8, "c": 9, "d": 8}), POLICY_DIVERSIFIED_W,
+                            POLICY_DIVERSIFIED_H)
     assert nearest["source_pose"] == "d"  # no pose at half the rate: the nearest
 
 
@@ -147,14 +149,14 @@ def test_a_failed_step_side_by_side_lets_the_running_one_finish_and_starts_no_ot
 
 @pytest.mark.parametrize("workers, threads", [(2, ["1", "1", "1"]), (1, [None, None, None])])
 def test_trainings_side_by_side_split_the_workers_and_keep_the_split_on_resume(tmp_path, monkeypatch, workers, threads):
-    from handprior.demo import QUICK, Demo
+    from handprior.demo import QUICK, Demo, Recipe
 
     seen = {}
     monkeypatch.setattr(Demo, "_steps_side_by_side", lambda self, steps, lanes: seen.update(steps=steps, lanes=lanes))
     demo = Demo(tmp_path, QUICK, quick=True, workers=workers, log=lambda line: None)
     (tmp_path / ".steps").mkdir()
     (tmp_path / ".steps" / "train_x.done").touch()  # finished: the others keep the lanes of the whole list
-    demo._train_side_by_side([demo._train_step(n, [f"d:{n}"]) for n in ("x", "y", "z")])
+    demo._train_side_by_side([t for n in ("x", "y", "z") for t in demo._recipe_trainings(Recipe(n, (0,)), [])])
     assert seen["lanes"] == workers
     given = [[str(a) for a in args] for _, args in seen["steps"]]
     assert [a[a.index("--threads") + 1] if "--threads" in a else None for a in given] == threads
@@ -174,7 +176,8 @@ def test_every_flag_the_demo_spells_is_an_option_of_its_command():
         every_option |= command_options(path)[1]
     commands = {path[0] for path, _ in all_commands()}
     checked, loose = 0, []
-    for node in ast.walk(ast.parse(Path(demo.__file__).read_text())):
+    sources = [path.read_text() for path in sorted(Path(demo.__file__).parent.glob("*.py"))]
+    for node in (node for source in sources for node in ast.walk(ast.parse(source))):
         if not isinstance(node, ast.List):
             continue
         words = [e.value if isinstance(e, ast.Constant) and isinstance(e.value, str) else "<value>" for e in node.elts]
@@ -187,3 +190,172 @@ def test_every_flag_the_demo_spells_is_an_option_of_its_command():
     with pytest.raises(ValueError, match="--episodez"):
         check_args(["eval", "--policy", "scripted", "--episodez", "3"])
 
+
+
+def _recorded_demo(tmp_path, monkeypatch, sizes, configs=()):
+    """A demo whose steps are recorded (name → arguments as strings), not run."""
+    from handprior.demo import Demo
+
+    steps = {}
+    monkeypatch.setattr(Demo, "_step", lambda self, name, args: steps.setdefault(name, [str(a) for a in args]))
+    return Demo(tmp_path, sizes, quick=False, workers=1, log=lambda _: None, configs=configs), steps
+
+
+def _values(args, flag):
+    return [args[i + 1] for i, a in enumerate(args) if a == flag]
+
+
+def test_each_recipe_trains_k_single_seed_checkpoints_and_every_one_is_evaluated(tmp_path, monkeypatch):
+    from handprior.demo import FULL
+    from handprior.demo.pipeline import A_GROUP_DATA
+
+    demo, steps = _recorded_demo(tmp_path, monkeypatch, FULL)
+    assert FULL.seeds == 3
+    for recipe in A_GROUP_DATA:
+        demo._train_side_by_side(demo._recipe_trainings(demo.recipes[recipe], demo._a_group_data(recipe)))
+    seeds = {"coupled_H": 3, "coupled_W": 3, "diversified_W": 3, "diversified_H": 4}
+    assert len([n for n in steps if n.startswith("train_")]) == sum(seeds.values())
+    for recipe, k in seeds.items():
+        for s in range(k):
+            train = steps[f"train_{recipe}@seed{s}"]
+            assert _values(train, "--seed") == [str(s)]
+            assert _values(train, "--out") == [str(tmp_path / "policies" / recipe / f"seed{s}")]
+    demo._evaluate_main()
+    evaluated = _values(steps["eval_main"], "--policy")
+    assert len(evaluated) == sum(seeds.values()) + 1 and "expert=scripted" in evaluated
+    assert f"diversified_W@seed2=builtin:{tmp_path / 'policies' / 'diversified_W' / 'seed2'}" in evaluated
+    assert _values(steps["eval_main"], "--episodes") == [str(FULL.eval_episodes)]
+
+
+def test_the_probes_run_on_seed_0_and_the_augmentation_is_compared_on_the_other_seeds(tmp_path, monkeypatch):
+    from handprior.demo import FULL
+
+    demo, steps = _recorded_demo(tmp_path, monkeypatch, FULL)
+    picks = {"biased_pose": "teleop_default", "source_pose": "right_sim", "weakest_pose": "right_real",
+             "sham_pose": "left_sim"}
+    demo._probe_swap(picks)
+    demo._probe_masks(picks)
+    assert [p.split("=")[0] for p in _values(steps["eval_swap"], "--policy")] == ["diversified_W@seed0",
+                                                                                   "diversified_H@seed0"]
+    assert [p.split("=")[0] for p in _values(steps["eval_masks"], "--policy")] == ["diversified_W@seed0"]
+    assert demo._augment(picks), "the sham ran"
+    for recipe, around in (("augment", "right_real"), ("sham", "left_sim")):
+        assert _values(steps[f"{recipe}_poses"], "--around") == [around]
+        assert _values(steps[f"collect_{recipe}"], "--episodes") == [str(FULL.augment_episodes)], "as many episodes"
+    for s in (1, 2, 3):
+        assert _values(steps[f"train_augmented_H@seed{s}"], "--dataset")[1] == f"{tmp_path / 'data' / 'augment'}:H"
+        assert _values(steps[f"train_sham_H@seed{s}"], "--dataset")[1] == f"{tmp_path / 'data' / 'sham'}:H"
+    assert "train_augmented_H@seed0" not in steps
+    compared = [p.split("=")[0] for p in _values(steps["eval_augment"], "--policy")]
+    assert compared == [f"{r}@seed{s}" for r in ("diversified_H", "augmented_H", "sham_H") for s in (1, 2, 3)], (
+        "diversified_H@seed0 chose the pose: it is not compared")
+
+
+def test_seeds_re_allocate_the_evaluation_episodes_across_checkpoints():
+    from handprior.demo import FULL, QUICK, study_recipes
+    from handprior.demo.design import augmentation_split
+
+    for k in (1, 2, 3, 5):
+        sizes = FULL.with_seeds(k)
+        assert sizes.seeds == k and sizes.probe_episodes == FULL.probe_episodes
+        assert 15 <= sizes.eval_episodes * k < 15 + k, "each recipe keeps ~15 episodes per cell"
+        assert 21 <= sizes.augment_eval_episodes * k < 21 + k
+        recipes = study_recipes(sizes)
+        assert len(recipes["diversified_W"].checkpoints) == k and len(recipes["diversified_H"].checkpoints) == k + 1
+        selected, compared = augmentation_split(recipes)
+        assert selected == ("diversified_H@seed0",) and len(compared) == k and not set(selected) & set(compared)
+    assert QUICK.with_seeds(3).eval_episodes == 1, "at least one episode per checkpoint"
+    plain = study_recipes(QUICK)
+    assert plain["coupled_W"].checkpoints == ("coupled_W",), "a recipe trained once with seed 0 keeps its name"
+    assert plain["augmented_H"].checkpoints == ("augmented_H@seed1",)
+    with pytest.raises(ValueError, match="--seeds 0"):
+        FULL.with_seeds(0)
+
+
+def _study(sizes, configs=(), sham=True):
+    from handprior.demo import study_recipes
+    from handprior.demo.composition import configuration_recipe, reused_configurations
+    from handprior.demo.study_file import StudyInputs, study_document
+
+    reused = reused_configurations(sizes, configs)
+    recipes = {**study_recipes(sizes), **{c: configuration_recipe(sizes, c) for c in configs if c not in reused}}
+    picks = {"biased_pose": "teleop_default", "source_pose": "right_sim", "weakest_pose": "right_real",
+             "sham_pose": "left_sim"}
+    return study_document(sizes, recipes, StudyInputs(
+        out=Path("/demo"), quick=False, picks=picks, swap={"intervention": "t+swap", "control": "t+ctrl"},
+        reverse={"intervention": "r+swap", "control": "r+ctrl"}, swap_files=(),
+        configurations={c: reused.get(c, c) for c in configs}, sham=sham))
+
+
+def test_the_study_file_names_recipes_their_seeds_and_checkpoint_level_probes():
+    from handprior.demo import FULL
+
+    doc = _study(FULL, ("A1", "A2", "B1"))
+    assert doc["seeds"] == {
+        **{r: [f"{r}@seed{s}" for s in range(3)] for r in ("coupled_H", "coupled_W", "diversified_W")},
+        "diversified_H": [f"diversified_H@seed{s}" for s in range(4)],
+        "augmented_H": [f"augmented_H@seed{s}" for s in (1, 2, 3)], "sham_H": [f"sham_H@seed{s}" for s in (1, 2, 3)],
+    }, "B1 is trained once: its name is its checkpoint"
+    assert doc["diversification"] == {"before": ["coupled_H", "coupled_W"], "after": ["diversified_H", "diversified_W"]}
+    assert doc["wrist"] == {"before": ["diversified_H"], "after": ["diversified_W"]}
+    augmentation = doc["augmentation"]
+    assert (augmentation["before"], augmentation["after"], augmentation["sham"]) == ("diversified_H", "augmented_H",
+                                                                                     "sham_H")
+    assert augmentation["selection_policies"] == ["diversified_H@seed0"]
+    assert doc["swap"]["policy"] == doc["wrist_masks"]["policy"] == "diversified_W@seed0"
+    assert doc["composition"]["configurations"] == {"A1": "diversified_H", "A2": "diversified_W", "B1": "B1"}
+    assert "sham" not in _study(FULL, sham=False)["augmentation"]
+
+
+def test_without_seeds_the_study_names_one_checkpoint_per_recipe_and_todays_report_reads_it(tmp_path):
+    from handprior.demo import FULL, without_seeds
+    from handprior.report.study import load_study
+
+    doc = without_seeds(_study(FULL, ("A1", "B1")))
+    assert "seeds" not in doc and "policy" not in doc["wrist_masks"]
+    assert doc["diversification"]["after"] == ["diversified_H@seed0", "diversified_W@seed0"]
+    assert (doc["augmentation"]["before"], doc["augmentation"]["after"]) == ("diversified_H@seed1",
+                                                                             "augmented_H@seed1")
+    assert not {"sham", "selection_policies"} & set(doc["augmentation"])
+    assert doc["composition"]["configurations"] == {"A1": "diversified_H@seed0", "B1": "B1"}
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps(doc))
+    study = load_study(path)
+    assert study.augmentation.before == "diversified_H@seed1" and study.swap.policy == "diversified_W@seed0"
+
+
+def test_a1_and_a2_come_from_the_a_group_when_trained_alike(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from handprior.demo import FULL, parse_configs
+
+    demo, steps = _recorded_demo(tmp_path, monkeypatch, FULL, parse_configs("a,b"))
+    (tmp_path / "groups").mkdir()
+    (tmp_path / "groups" / "groups.json").write_text(json.dumps({"schema": "handprior.groups/1", "groups": {
+        "P_sim": {"dataset_args": [f"{tmp_path}/groups/P_sim:W"]}}}))
+    demo._composition()
+    assert not [n for n in steps if "A1" in n or "A2" in n], "A1 and A2 are neither trained nor evaluated again"
+    assert [p.split("=")[0] for p in _values(steps["eval_composition_B1-B2-B3"], "--policy")] == ["B1", "B2", "B3"]
+    only_a, steps = _recorded_demo(tmp_path / "a", monkeypatch, FULL, parse_configs("a"))
+    only_a._composition()
+    assert steps == {}, "nothing to train: not even the groups are collected"
+    other, steps = _recorded_demo(tmp_path, monkeypatch, replace(FULL, config_train_steps=2000), parse_configs("a"))
+    other._composition()
+    assert _values(steps["train_config_A1"], "--steps") == ["2000"], "other steps: another recipe, trained"
+    assert _study(replace(FULL, config_train_steps=2000), ("A1",))["composition"]["configurations"] == {"A1": "A1"}
+
+
+def test_demo_seeds_option_re_allocates_the_sizes(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from handprior.cli import app
+    from handprior.demo import FULL, QUICK
+    from handprior.demo.pipeline import Demo
+
+    seen = []
+    monkeypatch.setattr(Demo, "run", lambda self: seen.append(self.sizes) or (tmp_path / "report.html"))
+    for args, expected in (([], FULL), (["--quick"], QUICK), (["--seeds", "5"], FULL.with_seeds(5))):
+        result = CliRunner().invoke(app, ["demo", *args, "--out", str(tmp_path / f"d{len(seen)}")])
+        assert result.exit_code == 0, result.output
+        assert seen[-1] == expected
+    assert seen[-1].seeds == 5 and seen[-1].eval_episodes == 3

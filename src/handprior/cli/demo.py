@@ -11,16 +11,22 @@ import typer
 from handprior.cli import app
 from handprior.cli._common import err, fail, input_errors
 from handprior.cli._outputs import Input, Output, check_outputs
+from handprior.demo.design import FULL, QUICK
 
 
 @app.command("demo")
 def demo(
-    quick: bool = typer.Option(False, "--quick", help="Small sizes that finish in about 20 minutes on 2 cores (weak policies)."),
+    quick: bool = typer.Option(False, "--quick", help="Small sizes that finish in about 25 minutes on 2 cores (weak policies)."),
     out: Path = typer.Option(Path("handprior-demo"), "--out", help="Demo directory; re-running resumes it."),
     workers: int = typer.Option(0, "--workers", min=0, help="Worker processes for collection and evaluation (default: CPU count)."),
     sizes: Path = typer.Option(
         None, "--sizes", help="JSON object overriding fields of the demo's sizes (handprior.demo.DemoSizes), "
         "e.g. {\"train_steps\": 200}; for experiments and tests.",
+    ),
+    seeds: int = typer.Option(
+        None, "--seeds", min=1, help=f"Training seeds K per A-group recipe (default {FULL.seeds}, {QUICK.seeds} with "
+        "--quick; diversified_H gets K + 1: seed 0 chooses the pose to augment, seeds 1..K are compared there); "
+        "each recipe keeps its evaluation episodes per cell, split over its K checkpoints.",
     ),
     configs: str = typer.Option(
         None, "--configs", help="Also the training-composition study: collect the stand-in groups, train the paper's "
@@ -29,16 +35,18 @@ def demo(
     ),
 ) -> None:
     """Build the pose sets, collect the coupled, diversified and stand-in real demonstrations, train the built-in
-    policy (coupled-H, coupled-W, diversified-H, diversified-W), evaluate them and the scripted expert on the 17
-    poses, run the paper's joint swaps, probe the most biased pose with joint swaps and wrist masks, augment the
-    weakest pose, retrain, re-evaluate, and write DIR/report.html (times: README).
+    policy (coupled-H, coupled-W, diversified-H, diversified-W, each with --seeds training seeds), evaluate every
+    checkpoint and the scripted expert on the 17 poses, run the paper's joint swaps, probe the most biased pose
+    with joint swaps and wrist masks (seed-0 checkpoints), augment the weakest pose, retrain with it and with a
+    sham (as many episodes elsewhere), re-evaluate, and write DIR/report.html (times: README).
 
-    With --configs, also collect the dataset groups, train the chosen Table II configurations (A1 … E) and evaluate
-    them on the 17 poses; the report's composition section compares them.
+    With --configs, also collect the dataset groups, train the chosen Table II configurations and evaluate them on
+    the 17 poses (A1 and A2 are the diversified-H and diversified-W recipes, not trained again); the report's
+    composition section compares them.
 
     Every step is a handprior command (listed in DIR/commands.sh); an interrupted demo resumes where it stopped.
     """
-    from handprior.demo import FULL, QUICK, Demo, DemoStepFailed, parse_configs
+    from handprior.demo import Demo, DemoStepFailed, parse_configs
     from handprior.evaluation.backends import default_workers
 
     with input_errors():
@@ -49,6 +57,8 @@ def demo(
             chosen = dataclasses.replace(chosen, **json.loads(sizes.read_text()))
         except (OSError, ValueError, TypeError) as exc:
             fail(f"--sizes {sizes}: {exc}")
+    if seeds is not None:
+        chosen = chosen.with_seeds(seeds)
     try:
         chosen_configs = parse_configs(configs) if configs is not None else ()
     except ValueError as exc:

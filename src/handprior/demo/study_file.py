@@ -1,0 +1,130 @@
+"""The demo's study file (``DEMO_DIR/study.json``, the format of :mod:`handprior.report.study`): which recipes and
+checkpoints play which part, built from the demo's design and its picks by :func:`study_document`.
+
+*Recipe* keys name a recipe (``diversification``, ``wrist``, ``augmentation``'s ``before``/``after``/``sham``,
+``composition.configurations``); ``seeds`` lists each replicated recipe's checkpoints (``diversified_W`` →
+``diversified_W@seed0``, ``…@seed1``, …), so the report can take the checkpoint as the unit of a recipe claim.
+*Checkpoint* keys name one checkpoint, the seed-0 one the probes ran on (``swap.policy``, ``wrist_masks.policy``).
+``augmentation.selection_policies``: the checkpoints the augmented pose was chosen on, which its comparison leaves
+out (:func:`~handprior.demo.design.augmentation_split`).
+
+A report that does not read these keys yet (:func:`without_seeds`) gets the same study on one checkpoint per
+recipe: each recipe key names the recipe's first checkpoint, and the augmentation compares the first
+diversified_H checkpoint trained apart from the choice with the first augmented_H checkpoint.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from handprior.demo.design import (
+    POLICY_AUGMENTED_H,
+    POLICY_COUPLED_H,
+    POLICY_COUPLED_W,
+    POLICY_DIVERSIFIED_H,
+    POLICY_DIVERSIFIED_W,
+    POLICY_SHAM_H,
+    SENSITIVITY_FILES,
+    DemoSizes,
+    Recipe,
+    augmentation_split,
+    probe_episode_ranges,
+)
+
+SEED_KEYS = {"": ("seeds",), "augmentation": ("selection_policies", "sham"), "wrist_masks": ("policy",)}
+"""The keys the replicated study adds to the study file (section → keys; ``""``: top level)."""
+
+
+@dataclass(frozen=True)
+class StudyInputs:
+    """What the study file is built from besides the design: the demo's files, its picks and what ran."""
+
+    out: Path
+    quick: bool
+    picks: dict
+    swap: dict
+    """``poses swap``'s intervention and control on the biased pose (``intervention``, ``control``)."""
+    reverse: dict
+    """The same on the source pose (the reverse direction)."""
+    swap_files: tuple[Path, ...]
+    configurations: dict[str, str]
+    """Each Table II configuration of the composition study → the recipe trained as it."""
+    sham: bool
+    """Whether the sham retrain ran (its poses could be demonstrated)."""
+
+
+def study_document(sizes: DemoSizes, recipes: dict[str, Recipe], inputs: StudyInputs) -> dict:
+    """The study file's content (see the module docstring); ``recipes``: every recipe trained, by name."""
+    out, picks = inputs.out, inputs.picks
+    ranges = probe_episode_ranges(sizes)
+    selected, compared = augmentation_split(recipes)
+    w_checkpoint = recipes[POLICY_DIVERSIFIED_W].first
+    named = [POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W, POLICY_AUGMENTED_H,
+             *([POLICY_SHAM_H] if inputs.sham else []), *inputs.configurations.values()]
+    return {
+        "title": "handprior demo" + (" (quick)" if inputs.quick else ""),
+        "quick": inputs.quick,
+        "pca_png": str(out / "pca.png"),
+        "pca_json": str(out / "pca.json"),
+        "poses_png": str(out / "poses.png"),
+        "augment_png": str(out / "augment_poses.png"),
+        "swap_files": [str(p) for p in inputs.swap_files],
+        "main_episodes": ranges["main"],
+        "seeds": {name: list(recipes[name].checkpoints) for name in dict.fromkeys(named) if recipes[name].replicated},
+        "diversification": {"before": [POLICY_COUPLED_H, POLICY_COUPLED_W],
+                            "after": [POLICY_DIVERSIFIED_H, POLICY_DIVERSIFIED_W]},
+        "wrist": {"before": [POLICY_DIVERSIFIED_H], "after": [POLICY_DIVERSIFIED_W]},
+        "augmentation": {"pose": picks["weakest_pose"], "before": POLICY_DIVERSIFIED_H, "after": POLICY_AUGMENTED_H,
+                         "selection_policies": list(selected), **({"sham": POLICY_SHAM_H} if inputs.sham else {}),
+                         **ranges["augmentation"]},
+        "swap": {"policy": w_checkpoint, "base": picks["biased_pose"], "source": picks["source_pose"], **inputs.swap,
+                 "reverse": inputs.reverse.get("intervention"), "reverse_control": inputs.reverse.get("control"),
+                 **ranges["probes"]},
+        "wrist_masks": {"policy": w_checkpoint, **ranges["probes"]},
+        "sensitivity": {name: str(out / "sensitivity" / file) for name, file in SENSITIVITY_FILES.items()},
+        **({"composition": {"configurations": dict(inputs.configurations)}} if inputs.configurations else {}),
+        "notes": [
+            f"sizes: {json.dumps(asdict(sizes))}",
+            "picks (read from the measurements): " + json.dumps(picks),
+            _seeds_note(sizes, selected, compared, inputs),
+        ] + (["quick mode: small samples and briefly trained policies; most verdicts are inconclusive "
+              "(each finding gives the n it would need)"] if inputs.quick else []),
+    }
+
+
+def _seeds_note(sizes: DemoSizes, selected: tuple[str, ...], compared: tuple[str, ...], inputs: StudyInputs) -> str:
+    sham = (f"; the sham retrain adds as many episodes around {inputs.picks.get('sham_pose')}, the pose farthest "
+            "from it" if inputs.sham else "; no sham retrain (its poses could not be demonstrated)")
+    return (f"training seeds: {sizes.seeds} per A-group recipe, {sizes.eval_episodes} main episodes per checkpoint "
+            f"× pose × location; the probes' poses were chosen on the seed-0 checkpoints and the probes ran on them; "
+            f"the augmented pose was chosen on {', '.join(selected)} and is compared on {', '.join(compared)}{sham}")
+
+
+def without_seeds(doc: dict) -> dict:
+    """``doc`` for a report that does not read the replicated study's keys (:data:`SEED_KEYS`): every recipe key
+    names the recipe's first checkpoint (the augmentation's ``before``: its first checkpoint outside
+    ``selection_policies``), and the added keys are left out."""
+    doc = copy.deepcopy(doc)
+    seeds = doc.pop("seeds", {})
+    augmentation = doc.get("augmentation", {})
+    left_out = set(augmentation.get("selection_policies", ()))
+
+    def first(recipe: str, skip: set[str] = frozenset()) -> str:
+        return next((c for c in seeds.get(recipe, [recipe]) if c not in skip), recipe)
+
+    for section in ("diversification", "wrist"):
+        if section in doc:
+            doc[section] = {key: [first(r) for r in value] if key in ("before", "after") else value
+                            for key, value in doc[section].items()}
+    if augmentation:
+        augmentation["before"] = first(augmentation["before"], left_out)
+        augmentation["after"] = first(augmentation["after"])
+    if "composition" in doc:
+        doc["composition"]["configurations"] = {c: first(r) for c, r in doc["composition"]["configurations"].items()}
+    for section, keys in SEED_KEYS.items():
+        for key in keys:
+            (doc.get(section, {}) if section else doc).pop(key, None)
+    return doc
