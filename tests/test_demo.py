@@ -18,7 +18,7 @@ from handprior.metrics.cells import EpisodeLabels
 
 TINY = {
     "coupled_episodes": 1, "diversified_episodes": 1, "real_episodes": 1, "augment_episodes": 1, "train_steps": 20,
-    "eval_episodes": 1, "probe_episodes": 1, "augment_eval_episodes": 1, "image_size": 32,
+    "eval_episodes": 1, "probe_episodes": 1, "augment_eval_episodes": 1, "image_size": 32, "seeds": 1,
 }
 
 
@@ -59,7 +59,7 @@ def test_probes_follow_the_behaviour_not_h_prior():
     assert nearest["source_pose"] == "d"  # no pose at half the rate: the nearest
 
 
-@pytest.mark.slow  # every step of the study (five trainings, the paper's swaps, sweeps): ~8 min on 2 cores
+@pytest.mark.slow  # every step of the study (seven trainings, the paper's swaps, sweeps): ~9 min on 2 cores
 def test_tiny_demo_runs_every_step_and_writes_a_report_that_opens(tmp_path):
     sizes = tmp_path / "sizes.json"
     sizes.write_text(json.dumps(TINY))
@@ -73,7 +73,9 @@ def test_tiny_demo_runs_every_step_and_writes_a_report_that_opens(tmp_path):
     picks = json.loads((out / "picks.json").read_text())
     assert picks["biased_pose"] in json.dumps(report["sections"]["interventions"])
     commands = (out / "commands.sh").read_text().splitlines()
-    assert sum(line.startswith("handprior train") for line in commands) == 5
+    sham = not (out / ".steps" / "sham.skipped").exists()
+    # One seed per recipe, diversified_H's second for the augmentation's comparison, augmented_H and the sham.
+    assert sum(line.startswith("handprior train") for line in commands) == 6 + sham
 
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "[run]" not in again.stderr, "a finished demo resumes to nothing"
@@ -268,8 +270,9 @@ def test_seeds_re_allocate_the_evaluation_episodes_across_checkpoints():
     plain = study_recipes(QUICK)
     assert plain["coupled_W"].checkpoints == ("coupled_W",), "a recipe trained once with seed 0 keeps its name"
     assert plain["augmented_H"].checkpoints == ("augmented_H@seed1",)
-    with pytest.raises(ValueError, match="--seeds 0"):
-        FULL.with_seeds(0)
+    for bad in (0, 101):
+        with pytest.raises(ValueError, match=f"--seeds {bad}: give 1 to 100"):
+            FULL.with_seeds(bad)
 
 
 def _study(sizes, configs=(), sham=True):
@@ -346,16 +349,14 @@ def test_a1_and_a2_come_from_the_a_group_when_trained_alike(tmp_path, monkeypatc
 
 
 def test_demo_seeds_option_re_allocates_the_sizes(tmp_path, monkeypatch):
-    from typer.testing import CliRunner
-
-    from handprior.cli import app
+    from cli_helpers import RUNNER, app
     from handprior.demo import FULL, QUICK
     from handprior.demo.pipeline import Demo
 
     seen = []
     monkeypatch.setattr(Demo, "run", lambda self: seen.append(self.sizes) or (tmp_path / "report.html"))
     for args, expected in (([], FULL), (["--quick"], QUICK), (["--seeds", "5"], FULL.with_seeds(5))):
-        result = CliRunner().invoke(app, ["demo", *args, "--out", str(tmp_path / f"d{len(seen)}")])
+        result = RUNNER.invoke(app, ["demo", *args, "--out", str(tmp_path / f"d{len(seen)}")])
         assert result.exit_code == 0, result.output
         assert seen[-1] == expected
     assert seen[-1].seeds == 5 and seen[-1].eval_episodes == 3

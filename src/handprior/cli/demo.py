@@ -11,7 +11,7 @@ import typer
 from handprior.cli import app
 from handprior.cli._common import err, fail, input_errors
 from handprior.cli._outputs import Input, Output, check_outputs
-from handprior.demo.design import FULL, QUICK
+from handprior.demo.design import FULL, MAX_SEEDS, QUICK
 
 
 @app.command("demo")
@@ -24,7 +24,7 @@ def demo(
         "e.g. {\"train_steps\": 200}; for experiments and tests.",
     ),
     seeds: int = typer.Option(
-        None, "--seeds", min=1, help=f"Training seeds K per A-group recipe (default {FULL.seeds}, {QUICK.seeds} with "
+        None, "--seeds", min=1, max=MAX_SEEDS, help=f"Training seeds K per A-group recipe (default {FULL.seeds}, {QUICK.seeds} with "
         "--quick; diversified_H gets K + 1: seed 0 chooses the pose to augment, seeds 1..K are compared there); "
         "each recipe keeps its evaluation episodes per cell, split over its K checkpoints.",
     ),

@@ -28,6 +28,8 @@ A_GROUP = (POLICY_COUPLED_H, POLICY_COUPLED_W, POLICY_DIVERSIFIED_H, POLICY_DIVE
 W_POLICIES = (POLICY_COUPLED_W, POLICY_DIVERSIFIED_W)
 SENSITIVITY_FILES = {"open_loop": "open_loop.json", "risk": "risk.json", "sweep": "sweep/sweep.json"}
 """The pose-sensitivity results under ``DEMO_DIR/sensitivity`` that the report reads (study.json: sensitivity)."""
+MAX_SEEDS = 100
+"""The most training seeds per recipe ``demo --seeds`` takes: each seed is a whole training (a bound against typos)."""
 SEED_MARK = "@seed"
 """A replicated recipe's checkpoint is ``<recipe>@seed<s>`` (``diversified_W@seed0``), stored in
 ``policies/<recipe>/seed<s>``."""
@@ -77,8 +79,8 @@ class DemoSizes:
         """These sizes with ``seeds`` training seeds per A-group recipe and the evaluation episodes re-allocated
         across the checkpoints: each recipe keeps (at least) its episodes per cell, ``eval_episodes × seeds`` in the
         main evaluation and ``augment_eval_episodes × seeds`` at the augmented pose, split evenly (rounded up)."""
-        if seeds < 1:
-            raise InputError(f"--seeds {seeds}: give at least 1 training seed per recipe")
+        if not 1 <= seeds <= MAX_SEEDS:
+            raise InputError(f"--seeds {seeds}: give 1 to {MAX_SEEDS} training seeds per recipe")
 
         def split(per_checkpoint: int) -> int:
             return max(1, math.ceil(per_checkpoint * self.seeds / seeds))
