@@ -305,26 +305,21 @@ def test_the_study_file_names_recipes_their_seeds_and_checkpoint_level_probes():
     assert (augmentation["before"], augmentation["after"], augmentation["sham"]) == ("diversified_H", "augmented_H",
                                                                                      "sham_H")
     assert augmentation["selection_policies"] == ["diversified_H@seed0"]
-    assert doc["swap"]["policy"] == doc["wrist_masks"]["policy"] == "diversified_W@seed0"
+    assert doc["swap"]["policy"] == "diversified_W@seed0"
     assert doc["composition"]["configurations"] == {"A1": "diversified_H", "A2": "diversified_W", "B1": "B1"}
     assert "sham" not in _study(FULL, sham=False)["augmentation"]
 
 
-def test_without_seeds_the_study_names_one_checkpoint_per_recipe_and_todays_report_reads_it(tmp_path):
-    from handprior.demo import FULL, without_seeds
+def test_the_study_file_with_seeds_loads_as_the_report_reads_it(tmp_path):
+    from handprior.demo import FULL
     from handprior.report.study import load_study
 
-    doc = without_seeds(_study(FULL, ("A1", "B1")))
-    assert "seeds" not in doc and "policy" not in doc["wrist_masks"]
-    assert doc["diversification"]["after"] == ["diversified_H@seed0", "diversified_W@seed0"]
-    assert (doc["augmentation"]["before"], doc["augmentation"]["after"]) == ("diversified_H@seed1",
-                                                                             "augmented_H@seed1")
-    assert not {"sham", "selection_policies"} & set(doc["augmentation"])
-    assert doc["composition"]["configurations"] == {"A1": "diversified_H@seed0", "B1": "B1"}
     path = tmp_path / "study.json"
-    path.write_text(json.dumps(doc))
+    path.write_text(json.dumps(_study(FULL, ("A1", "B1"))))
     study = load_study(path)
-    assert study.augmentation.before == "diversified_H@seed1" and study.swap.policy == "diversified_W@seed0"
+    assert study.seeds["diversified_W"] == tuple(f"diversified_W@seed{s}" for s in range(3))
+    assert study.augmentation.selection_policies == ("diversified_H@seed0",)
+    assert study.swap.policy == "diversified_W@seed0"
 
 
 def test_a1_and_a2_come_from_the_a_group_when_trained_alike(tmp_path, monkeypatch):

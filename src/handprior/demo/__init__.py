@@ -48,7 +48,7 @@ _HOMES = {
     "probes": ("choose_probes", "PAPER_SWAPS"),
     "augment": ("AUGMENT_STEP_SCALES",),
     "composition": ("parse_configs", "table2_groups", "CONFIGURATION_LETTERS", "reused_configurations"),
-    "study_file": ("study_document", "without_seeds"),
+    "study_file": ("study_document",),
 }
 _WHERE = {name: module for module, names in _HOMES.items() for name in names}
 __all__ = [*_WHERE, "DemoStepFailed"]

@@ -19,7 +19,7 @@ from handprior.demo.design import (
     POLICY_DIVERSIFIED_W,
 )
 from handprior.demo.probes import ProbeSteps, choose_probes
-from handprior.demo.study_file import StudyInputs, study_document, without_seeds
+from handprior.demo.study_file import StudyInputs, study_document
 from handprior.sources import load_sources
 
 A_GROUP_DATA = {POLICY_COUPLED_H: ("coupled", "H"), POLICY_COUPLED_W: ("coupled", "W"),
@@ -137,7 +137,7 @@ class Demo(ProbeSteps, AugmentSteps, CompositionSteps):
             reverse=self._swap_conditions(picks["source_pose"]),
             swap_files=tuple(sorted((self.out / "poses").glob("paper_*.json"))),
             configurations={c: reused.get(c, c) for c in self.configs}, sham=sham))
-        study_path = self._study_file(doc)
+        study_path = self._save_json("study.json", doc)
         report = self.out / "report.html"
         runs = [self.study_run, *([self.composition_run] if self._trained_configurations() else [])]
         # A report per set of configurations: adding configurations to a finished demo writes the report again.
@@ -145,16 +145,3 @@ class Demo(ProbeSteps, AugmentSteps, CompositionSteps):
         self._step(name, ["report", *runs, "--study", study_path, "--out", report])
         return report
 
-    def _study_file(self, doc: dict) -> Path:
-        """``study.json``: ``doc`` if the report reads it, else :func:`without_seeds` (one checkpoint per recipe),
-        so the demo works with a report that does not know the replicated study's keys yet."""
-        from handprior.report.study import StudyError, load_study
-
-        path = self._save_json("study.json", doc)
-        try:
-            load_study(path)
-        except StudyError as exc:
-            self.log(f"[note] this report does not read the study's seeds ({exc}); study.json names one "
-                     "checkpoint per recipe")
-            path = self._save_json("study.json", without_seeds(doc))
-        return path

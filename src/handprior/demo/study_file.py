@@ -4,18 +4,14 @@ checkpoints play which part, built from the demo's design and its picks by :func
 *Recipe* keys name a recipe (``diversification``, ``wrist``, ``augmentation``'s ``before``/``after``/``sham``,
 ``composition.configurations``); ``seeds`` lists each replicated recipe's checkpoints (``diversified_W`` →
 ``diversified_W@seed0``, ``…@seed1``, …), so the report can take the checkpoint as the unit of a recipe claim.
-*Checkpoint* keys name one checkpoint, the seed-0 one the probes ran on (``swap.policy``, ``wrist_masks.policy``).
+*Checkpoint* keys name one checkpoint, the seed-0 one the probes ran on (``swap.policy``; the wrist masks run on it alone).
 ``augmentation.selection_policies``: the checkpoints the augmented pose was chosen on, which its comparison leaves
 out (:func:`~handprior.demo.design.augmentation_split`).
 
-A report that does not read these keys yet (:func:`without_seeds`) gets the same study on one checkpoint per
-recipe: each recipe key names the recipe's first checkpoint, and the augmentation compares the first
-diversified_H checkpoint trained apart from the choice with the first augmented_H checkpoint.
 """
 
 from __future__ import annotations
 
-import copy
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -33,9 +29,6 @@ from handprior.demo.design import (
     augmentation_split,
     probe_episode_ranges,
 )
-
-SEED_KEYS = {"": ("seeds",), "augmentation": ("selection_policies", "sham"), "wrist_masks": ("policy",)}
-"""The keys the replicated study adds to the study file (section → keys; ``""``: top level)."""
 
 
 @dataclass(frozen=True)
@@ -83,7 +76,7 @@ def study_document(sizes: DemoSizes, recipes: dict[str, Recipe], inputs: StudyIn
         "swap": {"policy": w_checkpoint, "base": picks["biased_pose"], "source": picks["source_pose"], **inputs.swap,
                  "reverse": inputs.reverse.get("intervention"), "reverse_control": inputs.reverse.get("control"),
                  **ranges["probes"]},
-        "wrist_masks": {"policy": w_checkpoint, **ranges["probes"]},
+        "wrist_masks": ranges["probes"],
         "sensitivity": {name: str(out / "sensitivity" / file) for name, file in SENSITIVITY_FILES.items()},
         **({"composition": {"configurations": dict(inputs.configurations)}} if inputs.configurations else {}),
         "notes": [
@@ -102,29 +95,3 @@ def _seeds_note(sizes: DemoSizes, selected: tuple[str, ...], compared: tuple[str
             f"× pose × location; the probes' poses were chosen on the seed-0 checkpoints and the probes ran on them; "
             f"the augmented pose was chosen on {', '.join(selected)} and is compared on {', '.join(compared)}{sham}")
 
-
-def without_seeds(doc: dict) -> dict:
-    """``doc`` for a report that does not read the replicated study's keys (:data:`SEED_KEYS`): every recipe key
-    names the recipe's first checkpoint (the augmentation's ``before``: its first checkpoint outside
-    ``selection_policies``), and the added keys are left out."""
-    doc = copy.deepcopy(doc)
-    seeds = doc.pop("seeds", {})
-    augmentation = doc.get("augmentation", {})
-    left_out = set(augmentation.get("selection_policies", ()))
-
-    def first(recipe: str, skip: set[str] = frozenset()) -> str:
-        return next((c for c in seeds.get(recipe, [recipe]) if c not in skip), recipe)
-
-    for section in ("diversification", "wrist"):
-        if section in doc:
-            doc[section] = {key: [first(r) for r in value] if key in ("before", "after") else value
-                            for key, value in doc[section].items()}
-    if augmentation:
-        augmentation["before"] = first(augmentation["before"], left_out)
-        augmentation["after"] = first(augmentation["after"])
-    if "composition" in doc:
-        doc["composition"]["configurations"] = {c: first(r) for c, r in doc["composition"]["configurations"].items()}
-    for section, keys in SEED_KEYS.items():
-        for key in keys:
-            (doc.get(section, {}) if section else doc).pop(key, None)
-    return doc
