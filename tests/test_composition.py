@@ -178,7 +178,11 @@ def test_tiny_demo_with_every_configuration_reports_the_composition(tmp_path):
     result = subprocess.run(command, capture_output=True, text=True, timeout=3600)
     assert result.returncode == 0, result.stderr[-3000:]
     commands = (out / "commands.sh").read_text().splitlines()
-    assert sum(line.startswith("handprior train --config") for line in commands) == 9
+    study = json.loads((out / "study.json").read_text())
+    mapped = study["composition"]["configurations"]
+    reused = {c for c, policy in mapped.items() if policy != c}
+    assert reused == {"A1", "A2"}, "A1 and A2 are the A-group's diversified_H and diversified_W, not trained again"
+    assert sum(line.startswith("handprior train --config") for line in commands) == 9 - len(reused)
     assert sum(line.startswith("handprior collect-groups") for line in commands) == 1
     report = json.loads((out / "report.json").read_text())
     section = report["sections"]["composition"]
@@ -188,10 +192,14 @@ def test_tiny_demo_with_every_configuration_reports_the_composition(tmp_path):
     # may be infeasible (right_sim touched the table in one run): refused with its reason, not run, not counted.
     from handprior.evaluation.store import read_episodes
 
-    episodes = read_episodes(out / "runs" / "composition").to_pylist()
+    episodes = [*read_episodes(out / "runs" / "composition").to_pylist(),
+                *read_episodes(out / "runs" / "study").to_pylist()]
     for c in section["configurations"]:
-        mine = [r for r in episodes if r["policy"] == c["configuration"]]
-        assert len(mine) == 17 * 3 and {r["status"] for r in mine} <= {"ok", "infeasible_pose"}
+        recipe = mapped[c["configuration"]]
+        checkpoints = study.get("seeds", {}).get(recipe, [recipe])
+        mine = [r for r in episodes if r["policy"] in checkpoints and r["condition"] == "none"
+                and r["episode_index"] < study["main_episodes"][1]]
+        assert len(mine) == 17 * 3 * len(checkpoints) and {r["status"] for r in mine} <= {"ok", "infeasible_pose"}
         assert c["groups"]["all"]["success"]["n"] == sum(r["status"] == "ok" for r in mine)
     assert {f["id"] for f in section["findings"]} == set(COMPOSITION_IDS)
     groups = json.loads((out / "groups" / "groups.json").read_text())
