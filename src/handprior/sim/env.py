@@ -202,7 +202,7 @@ class PickAppleEnv(gym.Env):
         self._t += 1
         facts = self._facts()
         label = self._labeller.update(facts)
-        early = self.end_impossible and self._labeller.settled and not self._labeller.terminal
+        early = self._labeller.settled  # never without end_impossible: the facts' isolation is judged only then
         terminated = self._labeller.terminal or early
         truncated = not terminated and self._t >= self.max_episode_steps
         info = self._step_info(facts)
