@@ -2,8 +2,9 @@
 
 An entry is ``$HANDPRIOR_CACHE/scenes/<key>.mjb`` (default ``~/.cache/handprior``, beside the decimated meshes
 of :mod:`handprior.sim.meshes`), written by ``mujoco.mj_saveModel`` to a temporary file and renamed into place
-(:mod:`handprior.fileio`), so workers that start at once may all miss, compile and write the same entry; readers
-never see a partial file. ``HANDPRIOR_SCENE_CACHE=off`` (or ``0``) compiles every time and writes nothing.
+(:mod:`handprior.fileio`; a miss costs ≈ 0.4 s more than the compile), so workers that start at once may all
+miss, compile and write the same entry; readers never see a partial file. ``HANDPRIOR_SCENE_CACHE=off`` (or
+``0``) compiles every time and writes nothing.
 
 The key is a SHA-256 of everything that determines the compiled model:
 
@@ -119,7 +120,8 @@ def load_or_compile(config, compile_scene: Callable[[], object]):
             _touch(path)
             return model
     model = compile_scene()
-    with fileio.atomic_path(path) as tmp:
+    # All or nothing, but not fsynced: a crash may lose an entry (it is compiled again), never leave half of one.
+    with fileio.atomic_path(path, durable=False) as tmp:
         mujoco.mj_saveModel(model, str(tmp), None)
     _prune(path.parent)
     return model
