@@ -19,7 +19,7 @@ it would save. Hashing the inputs of the construction instead is as sound as lon
 every module the construction runs; ``tests/test_scene_cache.py`` builds the scene of every task in a fresh
 process and fails if it loads a handprior module that is not listed.
 
-At most :data:`MAX_ENTRIES` entries are kept (≈ 130 MB each, most of it the full-resolution collision meshes and
+At most :data:`MAX_ENTRIES` entries are kept (≈ 98 MB each, most of it the full-resolution collision meshes and
 their BVH): after a write, the least recently used beyond that are deleted.
 """
 
