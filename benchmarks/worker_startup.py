@@ -2,7 +2,8 @@
 
 Each round starts one fresh Python process per variant (as the process pool spawns a worker) that imports the
 worker module, initialises it the way a pool worker does, builds its env (``_environment(0)``, which
-``serve`` does before its first task) and renders one head-camera frame (the GL context and the mesh upload a
+``serve`` does before its first task) and a scripted expert (its first task's policy; the expert compiles its own
+planner model, cached like the scene since this change) and renders one head-camera frame (the GL context and the mesh upload a
 rendering policy's first query pays; the scripted expert renders nothing), and times each phase:
 
 * ``before``: the code before the scene cache (``--before-src DIR``: its ``src`` directory, e.g. extracted with
@@ -12,8 +13,8 @@ rendering policy's first query pays; the scripted expert renders nothing), and t
 * ``after``: the scene loaded from the cache (a hit: the entry is written before the rounds) and torch not
   imported (the scripted expert's worker; a built-in policy's worker imports torch when it builds the policy).
 
-Prints one JSON object: per variant and phase the median seconds over the rounds (``startup``: imports to env
-built; ``process``: the whole process, exit included, which with torch loaded takes longer), and the start-up
+Prints one JSON object: per variant and phase the median seconds over the rounds (``startup``: imports to env and
+expert built; ``process``: the whole process, exit included, which with torch loaded takes longer), and the start-up
 saving per worker.
 The machine is shared: variants alternate within each round, so a busy spell hits both.
 
@@ -40,16 +41,20 @@ t1 = time.perf_counter()
 if sys.argv[1] == "emulated_before":
     import torch
     torch.set_num_threads(1)
+from handprior.policies.registry import parse_policy_specs
+[spec] = parse_policy_specs(["scripted"])
 t2 = time.perf_counter()
-worker.initialize(worker.WorkerContext(settings=RolloutSettings(image_size=(64, 64)), policies={}))
+worker.initialize(worker.WorkerContext(settings=RolloutSettings(image_size=(64, 64)), policies={spec.name: spec}))
 t3 = time.perf_counter()
 env = worker._environment(0)
 t4 = time.perf_counter()
+worker._policy(spec.name, 0)
+t5 = time.perf_counter()
 env.reset(seed=0)
 env.render_camera("cam_high")
-t5 = time.perf_counter()
+t6 = time.perf_counter()
 print(json.dumps({"imports": t1 - t0, "torch": t2 - t1, "initialize": t3 - t2, "env": t4 - t3,
-                  "first_render": t5 - t4, "torch_loaded": "torch" in sys.modules}))
+                  "scripted_expert": t5 - t4, "first_render": t6 - t5, "torch_loaded": "torch" in sys.modules}))
 """
 
 
@@ -87,11 +92,11 @@ def main() -> None:
     summary = {}
     for variant, runs in samples.items():
         summary[variant] = {k: round(statistics.median(r[k] for r in runs), 3)
-                            for k in ("imports", "torch", "initialize", "env", "first_render", "process")}
+                            for k in ("imports", "torch", "initialize", "env", "scripted_expert", "first_render", "process")}
         summary[variant]["torch_loaded"] = runs[0]["torch_loaded"]
     for variant, runs in samples.items():  # a pool worker's start-up: until its env is built
-        summary[variant]["startup"] = round(statistics.median(r["imports"] + r["torch"] + r["initialize"] + r["env"]
-                                                              for r in runs), 3)
+        summary[variant]["startup"] = round(statistics.median(
+            r["imports"] + r["torch"] + r["initialize"] + r["env"] + r["scripted_expert"] for r in runs), 3)
     before, after = summary["before"]["startup"], summary["after"]["startup"]
     print(json.dumps({
         "benchmark": "worker_startup",

@@ -292,6 +292,21 @@ def test_a_failed_demonstration_is_retried_with_the_next_seed(tmp_path: Path, mo
     assert rows[1]["seed"] == demonstration_seed(0, "pose01", "right", 1, 1)
 
 
+def test_a_collection_compiles_its_scene_once(tmp_path: Path, monkeypatch) -> None:
+    """The feasibility check builds the workers' scene, at their image size: with the disk cache off, a one-worker
+    collection (run in this process) compiles it once; otherwise the workers load what it stored."""
+    from handprior.sim import scene
+
+    monkeypatch.setenv("HANDPRIOR_SCENE_CACHE", "off")
+    scene.build_model.cache_clear()
+    built, build_spec = [], scene.build_spec
+    monkeypatch.setattr(scene, "build_spec", lambda config: built.append(config) or build_spec(config))
+    config = CollectConfig(poses={"pose01": POSES["pose01"]}, locations=("right",), episodes=1, out=tmp_path / "d",
+                           cameras="none", image_size=(48, 48), workers=1)
+    assert collect_dataset(config).added == 1
+    assert built == [scene.SceneConfig(image_size=(48, 48))]
+
+
 def test_retries_are_bounded(tmp_path: Path, monkeypatch) -> None:
     doomed = {demonstration_seed(0, "pose02", "left", 0, attempt) for attempt in range(2)}
     monkeypatch.setattr(collect_module, "run_demonstration", failing(doomed))

@@ -51,6 +51,7 @@ def test_key_changes_with_every_option():
     )}
     assert len(keys) == 5
     assert scene_cache.scene_key(SceneConfig()) == scene_cache.scene_key(base)
+    assert scene_cache.scene_key(base, ("sim/expert.py",)) not in keys  # a variant has its own entry
 
 
 def test_a_changed_asset_file_misses(tmp_path, monkeypatch):
@@ -133,6 +134,31 @@ def test_leaving_out_unused_meshes_changes_neither_physics_nor_pixels(monkeypatc
     full = build_spec(config).compile()
     assert full.nmesh > pruned.nmesh
     _assert_same(_physics_and_pixels(full), _physics_and_pixels(pruned))
+
+
+def test_the_expert_plans_the_same_with_its_planner_model_from_the_cache(cache):
+    """The scripted expert's planner model (a variant of the scene) compiled, then loaded from its entry: the
+    same action chunks, exactly, over the first queries of an episode."""
+    from handprior.sim import expert
+    from handprior.sim.env import PickAppleEnv
+
+    experts = []
+    for _ in range(2):  # the first compiles and stores the entry, the second loads it
+        expert._planner_model.cache_clear()
+        experts.append(expert.ScriptedExpert(chunk=8))
+    expert._planner_model.cache_clear()
+    assert len(list((cache / "scenes").iterdir())) == 1
+    env = PickAppleEnv(render_every=0)
+    observation, _ = env.reset(seed=0, options={"apple_location": "left"})
+    for e in experts:
+        e.reset(seed=0)
+    for _ in range(6):
+        compiled, loaded = (e.act(observation) for e in experts)
+        assert np.array_equal(compiled, loaded)
+        for action in compiled:
+            observation, *_ = env.step(action)
+    assert np.abs(env.joint_positions - env.pose).max() > 0.05  # the arm set off
+    env.close()
 
 
 def test_off_compiles_and_writes_nothing(cache, monkeypatch):

@@ -34,6 +34,8 @@ noise on the targets.
 
 from __future__ import annotations
 
+import copy
+import functools
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -161,6 +163,28 @@ class _Plan:
     step: int = 0
 
 
+def planner_model():
+    """A fresh copy (the expert moves its apple body) of the planner's model: the scene in which the apple stays
+    as a fixed, non-colliding body moved to the observed apple centre at each query, so the planner can measure
+    the hand's clearance from it; without its free joint, q is the robot's alone. Compiled once per process, and
+    stored in the scene cache (:mod:`handprior.sim.scene_cache`) like the scene."""
+    return copy.deepcopy(_planner_model())
+
+
+@functools.lru_cache(maxsize=1)
+def _planner_model():
+    from handprior.sim.scene_cache import load_or_compile
+
+    def compile_planner():
+        spec = build_spec(SceneConfig())
+        spec.delete(spec.joint("apple_joint"))
+        apple_geom = spec.geom("apple")
+        apple_geom.contype = apple_geom.conaffinity = 0
+        return spec.compile()
+
+    return load_or_compile(SceneConfig(), compile_planner, variant=("sim/expert.py",))
+
+
 class ScriptedExpert:
     """See the module docstring.
 
@@ -201,13 +225,7 @@ class ScriptedExpert:
         self.variation = float(variation)
         self._seed = int(seed)
         self._rng = np.random.default_rng(seed)
-        spec = build_spec(SceneConfig())
-        # The apple stays as a fixed, non-colliding body moved to the observed apple centre at each query, so
-        # the planner can measure the hand's clearance from it; without its free joint, q is the robot's alone.
-        spec.delete(spec.joint("apple_joint"))
-        apple_geom = spec.geom("apple")
-        apple_geom.contype = apple_geom.conaffinity = 0
-        self.model = spec.compile()
+        self.model = planner_model()
         self._apple_body = self.model.body("apple").id
         self._apple_geom = self.model.geom("apple").id
         self._config = mink.Configuration(self.model)

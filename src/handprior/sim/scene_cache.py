@@ -12,7 +12,9 @@ The key is a SHA-256 of everything that determines the compiled model:
 * the Menagerie XML's text and the bytes of every asset file it references (meshes, textures, height fields);
 * the source files of every handprior module that builds the scene (:data:`SCENE_SOURCES`: the scene, the
   layout, the tasks, the embodiment, the vocabulary, the mesh decimator ...): a change to any of them misses;
-* the versions of mujoco (the MJB format and the compiler), numpy and fast_simplification (the decimator).
+* the versions of mujoco (the MJB format and the compiler), numpy and fast_simplification (the decimator);
+* for a *variant* of the scene — a model compiled from an edited spec, such as the scripted expert's planner
+  model (:func:`handprior.sim.expert.planner_model`) — the source files of the code that edits it.
 
 Not the XML the spec would generate: ``MjSpec.to_xml`` compiles the spec first, which costs as much as the compile
 it would save. Hashing the inputs of the construction instead is as sound as long as :data:`SCENE_SOURCES` names
@@ -76,8 +78,9 @@ def _asset_files(robot_xml: Path) -> list[Path]:
     return files
 
 
-def scene_key(config) -> str:
-    """The cache key of the scene built from ``config`` (a :class:`~handprior.sim.scene.SceneConfig`)."""
+def scene_key(config, variant: tuple[str, ...] = ()) -> str:
+    """The cache key of the scene built from ``config`` (a :class:`~handprior.sim.scene.SceneConfig`), or of its
+    variant compiled by the code in the ``variant`` source files (relative to the handprior package)."""
     import mujoco
 
     from handprior.menagerie import robot_xml
@@ -98,11 +101,14 @@ def scene_key(config) -> str:
         add(f"asset {path.relative_to(xml.parent)}", path.read_bytes())
     for name in SCENE_SOURCES:
         add(f"source {name}", (_PACKAGE / name).read_bytes())
+    for name in variant:
+        add(f"variant {name}", (_PACKAGE / name).read_bytes())
     return digest.hexdigest()[:32]
 
 
-def load_or_compile(config, compile_scene: Callable[[], object]):
-    """The compiled scene of ``config``: loaded from its cache entry, or ``compile_scene()`` then stored.
+def load_or_compile(config, compile_scene: Callable[[], object], variant: tuple[str, ...] = ()):
+    """The compiled scene of ``config`` (or its ``variant``, see :func:`scene_key`): loaded from its cache entry,
+    or ``compile_scene()`` then stored.
 
     An unreadable entry (e.g. written by another mujoco build) is compiled again and replaced.
     """
@@ -110,7 +116,7 @@ def load_or_compile(config, compile_scene: Callable[[], object]):
 
     if not enabled():
         return compile_scene()
-    path = entry_path(scene_key(config))
+    path = entry_path(scene_key(config, variant))
     if path.is_file():
         try:
             model = mujoco.MjModel.from_binary_path(str(path))
