@@ -163,7 +163,7 @@ def test_the_labeller_settles_only_after_the_decision_window():
 
 def test_episodes_end_only_after_every_metric_window_of_the_report():
     """Early ends keep every step up to the paper's window, the longest the report's window curve uses."""
-    from handprior.metrics.window import PAPER_WINDOW
+    from handprior import PAPER_WINDOW
 
     assert INDECISION_WINDOW >= PAPER_WINDOW
 
