@@ -2,8 +2,9 @@
 
 An entry is ``$HANDPRIOR_CACHE/scenes/<key>.mjb`` (default ``~/.cache/handprior``, beside the decimated meshes
 of :mod:`handprior.sim.meshes`), written by ``mujoco.mj_saveModel`` to a temporary file and renamed into place
-(:mod:`handprior.fileio`), so workers that start at once may all miss, compile and write the same entry; readers
-never see a partial file. ``HANDPRIOR_SCENE_CACHE=off`` (or ``0``) compiles every time and writes nothing.
+(:mod:`handprior.fileio`; a miss costs ≈ 0.4 s more than the compile), so workers that start at once may all
+miss, compile and write the same entry; readers never see a partial file. ``HANDPRIOR_SCENE_CACHE=off`` (or
+``0``) compiles every time and writes nothing.
 
 The key is a SHA-256 of everything that determines the compiled model:
 
@@ -11,14 +12,16 @@ The key is a SHA-256 of everything that determines the compiled model:
 * the Menagerie XML's text and the bytes of every asset file it references (meshes, textures, height fields);
 * the source files of every handprior module that builds the scene (:data:`SCENE_SOURCES`: the scene, the
   layout, the tasks, the embodiment, the vocabulary, the mesh decimator ...): a change to any of them misses;
-* the versions of mujoco (the MJB format and the compiler), numpy and fast_simplification (the decimator).
+* the versions of mujoco (the MJB format and the compiler), numpy and fast_simplification (the decimator);
+* for a *variant* of the scene — a model compiled from an edited spec, such as the scripted expert's planner
+  model (:func:`handprior.sim.expert.planner_model`) — the source files of the code that edits it.
 
 Not the XML the spec would generate: ``MjSpec.to_xml`` compiles the spec first, which costs as much as the compile
 it would save. Hashing the inputs of the construction instead is as sound as long as :data:`SCENE_SOURCES` names
 every module the construction runs; ``tests/test_scene_cache.py`` builds the scene of every task in a fresh
 process and fails if it loads a handprior module that is not listed.
 
-At most :data:`MAX_ENTRIES` entries are kept (≈ 130 MB each, most of it the full-resolution collision meshes and
+At most :data:`MAX_ENTRIES` entries are kept (≈ 98 MB each, most of it the full-resolution collision meshes and
 their BVH): after a write, the least recently used beyond that are deleted.
 """
 
@@ -75,8 +78,9 @@ def _asset_files(robot_xml: Path) -> list[Path]:
     return files
 
 
-def scene_key(config) -> str:
-    """The cache key of the scene built from ``config`` (a :class:`~handprior.sim.scene.SceneConfig`)."""
+def scene_key(config, variant: tuple[str, ...] = ()) -> str:
+    """The cache key of the scene built from ``config`` (a :class:`~handprior.sim.scene.SceneConfig`), or of its
+    variant compiled by the code in the ``variant`` source files (relative to the handprior package)."""
     import mujoco
 
     from handprior.menagerie import robot_xml
@@ -97,11 +101,14 @@ def scene_key(config) -> str:
         add(f"asset {path.relative_to(xml.parent)}", path.read_bytes())
     for name in SCENE_SOURCES:
         add(f"source {name}", (_PACKAGE / name).read_bytes())
+    for name in variant:
+        add(f"variant {name}", (_PACKAGE / name).read_bytes())
     return digest.hexdigest()[:32]
 
 
-def load_or_compile(config, compile_scene: Callable[[], object]):
-    """The compiled scene of ``config``: loaded from its cache entry, or ``compile_scene()`` then stored.
+def load_or_compile(config, compile_scene: Callable[[], object], variant: tuple[str, ...] = ()):
+    """The compiled scene of ``config`` (or its ``variant``, see :func:`scene_key`): loaded from its cache entry,
+    or ``compile_scene()`` then stored.
 
     An unreadable entry (e.g. written by another mujoco build) is compiled again and replaced.
     """
@@ -109,7 +116,7 @@ def load_or_compile(config, compile_scene: Callable[[], object]):
 
     if not enabled():
         return compile_scene()
-    path = entry_path(scene_key(config))
+    path = entry_path(scene_key(config, variant))
     if path.is_file():
         try:
             model = mujoco.MjModel.from_binary_path(str(path))
@@ -119,7 +126,8 @@ def load_or_compile(config, compile_scene: Callable[[], object]):
             _touch(path)
             return model
     model = compile_scene()
-    with fileio.atomic_path(path) as tmp:
+    # All or nothing, but not fsynced: a crash may lose an entry (it is compiled again), never leave half of one.
+    with fileio.atomic_path(path, durable=False) as tmp:
         mujoco.mj_saveModel(model, str(tmp), None)
     _prune(path.parent)
     return model
