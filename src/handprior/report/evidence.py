@@ -106,7 +106,7 @@ def study_sigma_pool(study: Study, outside: frozenset[str] = frozenset()) -> Sig
     the report, nor with ``--configs``."""
     retrained = {study.augmentation.after} if study.augmentation is not None else set()
     not_main = (composition_policies(study) - named_policies(study)) | (retrained - named_policies(study, True))
-    return SigmaPool(outside=frozenset(outside) | not_main, episodes=study.main_episodes)
+    return SigmaPool(outside=frozenset(outside) | not_main | study.control_policies, episodes=study.main_episodes)
 
 
 def reference_pool(labels: EpisodeLabels, study: Study, outside: frozenset[str] = frozenset()) -> np.ndarray:
@@ -360,7 +360,7 @@ def swaps(e: Episodes) -> list[Evidence]:
     recorded = e.labels.condition == s.intervention
     conf, selection = s.confirmation_episodes, s.selection_episodes
     for policy in sorted(set(e.labels.policy[recorded].tolist())):
-        if s.policy and policy != s.policy:
+        if policy != s.policy and (s.policy or policy in e.study.control_policies):  # controls: their own section
             continue
         base = s.base or str(e.labels.pose[recorded & (e.labels.policy == policy)][0])
         arms = tuple(c for c in (NO_CONDITION, s.intervention, s.control) if c)

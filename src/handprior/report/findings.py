@@ -70,11 +70,14 @@ def study_findings(labels: EpisodeLabels, h: np.ndarray, study: Study, curves: l
 
     ``h``: per-episode HandPriorScore aligned with ``labels`` (NaN where not scored). ``with_mde=False`` skips the
     power computations (they do not change a verdict; the calibration leaves them out for speed). ``outside``:
-    policies kept out of the A-group's families (:func:`handprior.sources.reference_policies`). ``hand_mode``: per
+    policies kept out of the A-group's families (:func:`handprior.sources.reference_policies`; the study's controls
+    are kept out too). ``hand_mode``: per
     episode, its early hand mode, aligned with ``labels`` (``None``: unknown; then no finding can say H leans
     without a hand).
     """
-    episodes = Episodes(labels, np.where(labels.ok, h, np.nan), study, frozenset(outside), hand_mode)
+    # The study's controls (policies with a known prior) are judged in the report's Controls section, never here.
+    episodes = Episodes(labels, np.where(labels.ok, h, np.nan), study, frozenset(outside) | study.control_policies,
+                        hand_mode)
     evidence = [*collect(episodes), *paper_row_evidence(episodes), *composition_evidence(episodes)]
     return [sample_finding(labels, study.quick), *judge(evidence, with_mde), *distance_findings(curves)]
 

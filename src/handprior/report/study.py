@@ -15,6 +15,10 @@
      "wrist_masks": {"selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]},
      "sensitivity": {"open_loop": path, "risk": path, "sweep": path},
      "composition": {"configurations": {"A1": policy, "B2": policy, ...}},
+     "controls": {"scripted": {policy: str, ...}, "learned_prior": {policy: share, ...},
+                  "swap": {"base": pose, "source": pose, "intervention": condition, "control": condition,
+                           "reverse": condition, "reverse_control": condition,
+                           "selection_episodes": [lo, hi], "confirmation_episodes": [lo, hi]}},
      "notes": [str, ...]}
 
 ``augment_png``: the augmentation poses rendered by ``handprior poses render`` (Fig. 5b); ``swap_files``: the
@@ -23,6 +27,12 @@ requested and whether they had to be extended (Table III shows a requested swap 
 
 Every key is optional, and so are ``diversification.poses`` and every ``swap`` key but ``intervention``.
 ``before[i]`` is compared with ``after[i]`` (``wrist``: ``before`` without, ``after`` with wrist cameras).
+
+``controls``: the policies whose hand prior is known (:mod:`handprior.demo_controls`): ``scripted`` maps each
+scripted control to what its rule must show, ``learned_prior`` each built-in policy trained with planted
+right-hand demonstrations to their share in [0, 1]; ``swap`` is the swap they all ran (the keys of ``swap`` above
+but ``policy``; ``intervention`` and ``base`` required). Controls are never in the A-group's families nor the σ pool; the report's
+"Controls" section judges each one's swap findings in a family of its own. A policy may not be both kinds.
 
 Episode ranges are half-open ``[lo, hi)`` of episode indices. A pose chosen from the data (the weakest, the most
 biased) is chosen on its ``selection_episodes`` and tested on its ``confirmation_episodes`` only: the verdicts of
@@ -135,7 +145,13 @@ class Study:
     wrist_masks: WristMasks | None = None
     sensitivity: SensitivityFiles | None = None
     composition: Composition | None = None
+    controls: Controls | None = None
     notes: tuple[str, ...] = ()
+
+    @property
+    def control_policies(self) -> frozenset[str]:
+        """Every policy the ``controls`` key names (empty without it)."""
+        return self.controls.policies if self.controls else frozenset()
 
 
 @dataclass(frozen=True)
@@ -159,8 +175,23 @@ class Composition:
         return self.configurations.get(configuration)
 
 
+@dataclass(frozen=True)
+class Controls:
+    """Policies with a known hand prior (``scripted``: policy → what it must show; ``learned_prior``: policy →
+    share of planted right-hand demonstrations) and the ``swap`` they ran (``Swap.policy`` unset)."""
+
+    scripted: dict[str, str]
+    learned_prior: dict[str, float]
+    swap: Swap
+
+    @property
+    def policies(self) -> frozenset[str]:
+        return frozenset(self.scripted) | frozenset(self.learned_prior)
+
+
 _KEYS = ("title", "quick", "pca_png", "pca_json", "poses_png", "augment_png", "swap_files", "main_episodes",
-         "diversification", "wrist", "augmentation", "swap", "wrist_masks", "sensitivity", "composition", "notes")
+         "diversification", "wrist", "augmentation", "swap", "wrist_masks", "sensitivity", "composition", "controls",
+         "notes")
 
 
 def load_study(path: str | Path) -> Study:
@@ -191,6 +222,7 @@ def load_study(path: str | Path) -> Study:
             *(f.path(key, path.parent) for key in _NESTED_KEYS["sensitivity"]))),
         wrist_masks=fields.nested("wrist_masks", _wrist_masks),
         composition=fields.nested("composition", _composition),
+        controls=fields.nested("controls", _controls),
         notes=fields.texts("notes") or (),
     )
 
@@ -228,6 +260,24 @@ def _composition(fields: _Fields) -> Composition:
     if not all(isinstance(v, str) and v.strip() for v in mapping.values()):
         raise StudyError(f"{fields.where}: configurations: every value must be a non-empty policy name")
     return Composition({c: mapping[c] for c in TABLE2_CONFIGURATIONS if c in mapping})
+
+
+def _controls(fields: _Fields) -> Controls:
+    scripted = fields._get("scripted", dict, "an object mapping policy names to what each must show", False) or {}
+    if not all(isinstance(v, str) for v in scripted.values()):
+        raise StudyError(f"{fields.where}: scripted: every value must be a string (what the control must show)")
+    learned = fields._get("learned_prior", dict, "an object mapping policy names to shares in [0, 1]", False) or {}
+    bad = sorted(k for k, v in learned.items() if isinstance(v, bool) or not isinstance(v, (int, float))
+                 or not 0 <= v <= 1)
+    if bad:
+        raise StudyError(f"{fields.where}: learned_prior: {', '.join(bad)}: a share must be a number in [0, 1]")
+    both = sorted(set(scripted) & set(learned))
+    if both:
+        raise StudyError(f"{fields.where}: {', '.join(both)} listed as both scripted and learned_prior")
+    swap = fields._get("swap", dict, "an object (the swap the controls ran)", True)
+    swap_fields = _Fields(swap, f"{fields.where}: swap", _CONTROLS_SWAP_KEYS)
+    swap_fields.text("base", required=True)  # the base rate of every control is read there
+    return Controls(dict(scripted), {k: float(v) for k, v in learned.items()}, _swap(swap_fields))
 
 
 RANGE_KEYS = ("selection_episodes", "confirmation_episodes")
@@ -308,7 +358,10 @@ _NESTED_KEYS = {
     "wrist_masks": RANGE_KEYS,
     "sensitivity": ("open_loop", "risk", "sweep"),
     "composition": ("configurations",),
+    "controls": ("scripted", "learned_prior", "swap"),
 }
+_CONTROLS_SWAP_KEYS = tuple(k for k in _NESTED_KEYS["swap"] if k != "policy")
+"""The controls' swap: the study's swap keys but ``policy`` (each control is its own policy)."""
 
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

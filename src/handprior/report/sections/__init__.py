@@ -17,6 +17,7 @@ from handprior.report.paper_tables import table1_section, table2_section
 from handprior.report.sections import (
     augmentation,
     behaviour,
+    controls,
     diagnosis,
     diversification,
     glance,
@@ -56,6 +57,7 @@ SECTIONS = (
     interventions.section,
     table3_section,
     fig7_section,
+    controls.section,
     transfer.section,
     wrist_masks.section,
     pca.section,

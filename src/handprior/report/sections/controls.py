@@ -1,0 +1,135 @@
+"""Controls: the swap findings of policies whose hand prior is known (the study's ``controls`` key), and the
+learned prior's dose–response.
+
+Each control's swap findings (``swap_intervention``, ``swap_contrast``, ``swap_reverse``) come from the same
+evidence and the same verdict rule as the study's (:func:`handprior.report.evidence.swaps`,
+:func:`handprior.report.findings.judge`), but each control is a family of its own — one experiment per control —
+and none of them enters the findings list or the A-group's families: they calibrate the test, they are not results
+about the policies under study.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from handprior.report import html
+from handprior.report.context import Context, unavailable
+from handprior.report.evidence import Episodes, bias_rate_at, swaps
+from handprior.report.findings import Finding, judge
+from handprior.report.preconditions import BIAS_FLOOR, PAPER_MEASURE, BiasRate
+from handprior.report.verdicts import SUPPORTED
+from handprior.vocabulary import NO_CONDITION
+
+TITLE = "Controls: policies with a known hand prior"
+SWAP_IDS = ("swap_intervention", "swap_reverse", "swap_contrast")
+"""The swap findings a control is judged on, in table order."""
+
+
+@dataclass(frozen=True)
+class ControlResult:
+    """One control: its swap findings by id and the paper's bias measure at the base pose (no intervention)."""
+
+    policy: str
+    kind: str
+    """``scripted`` or ``learned_prior``."""
+    label: str
+    """What a scripted control must show; for a learned prior, its share."""
+    share: float | None
+    base_rate: BiasRate
+    findings: dict[str, Finding]
+
+
+def control_results(c: Context) -> list[ControlResult]:
+    """Every control of the study that the runs hold, scripted ones first, learned priors by share."""
+    controls = c.study.controls
+    present = set(c.labels.policy.tolist())
+    h = np.where(c.labels.ok, c.result.scores.h, np.nan)
+    kinds = [(p, "scripted", text, None) for p, text in controls.scripted.items()]
+    kinds += [(p, "learned_prior", f"{100 * share:.0f} % right-hand demonstrations", share)
+              for p, share in sorted(controls.learned_prior.items(), key=lambda item: item[1])]
+    out = []
+    for policy, kind, label, share in kinds:
+        if policy not in present:
+            continue
+        study = replace(c.study, swap=replace(controls.swap, policy=policy))
+        episodes = Episodes(c.labels, h, study, frozenset(), c.hand_mode)
+        findings = {f.id: f for f in judge(swaps(episodes)) if f.id in SWAP_IDS}
+        rate = bias_rate_at(episodes, policy, controls.swap.base, controls.swap.confirmation_episodes, PAPER_MEASURE)
+        out.append(ControlResult(policy, kind, label, share, rate, findings))
+    return out
+
+
+def _verdict(f: Finding | None) -> html.Cell:
+    if f is None:
+        return html.Cell("—", "not run")
+    effect = "" if f.effect is None else f" ({100 * f.effect:+.0f} points, n = {f.n})"
+    return html.Cell(f"{f.verdict}{effect}", f.text)
+
+
+def _rate(r: BiasRate) -> str:
+    return f"{r.k}/{r.n}" + (f" = {100 * r.rate:.0f} %" if r.n else "")
+
+
+def dose_response_conclusion(rows: list[ControlResult]) -> str:
+    """What the dose–response says about the swap test's reach (``rows``: the learned priors by share)."""
+    if not rows:
+        return ""
+    top = rows[-1]
+    swap = top.findings.get("swap_intervention")
+    share = f"{100 * top.share:.0f} %"
+    if swap is not None and swap.verdict == SUPPORTED:
+        return f"The swap test sees the learned prior: at {share} right-hand demonstrations its swap is supported."
+    if top.base_rate.n and top.base_rate.lower >= BIAS_FLOOR:
+        return (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'} though its base rate is "
+                f"there ({top.base_rate.text()}): the swap test cannot see a learned prior here.")
+    return (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'}, and training did not plant the "
+            f"prior ({top.base_rate.text()} at the base pose): the swap test cannot see a learned prior here, "
+            "because there was none to see at these sizes.")
+
+
+def section(c: Context) -> html.Section:
+    controls = c.study.controls
+    if controls is None:
+        return unavailable("controls", TITLE, "The study names no controls (study.json key `controls`; "
+                           "`handprior.demo_controls` runs them).")
+    results = control_results(c)
+    if not results:
+        return unavailable("controls", TITLE, "None of the study's control policies is in the runs: "
+                           + ", ".join(sorted(controls.policies)) + ".")
+    s = controls.swap
+    body = html.paragraph(
+        f"Controls, not findings: each policy below has a hand prior known in advance and ran the swap "
+        f"{s.intervention} (control {s.control or '—'}, reverse {s.reverse or '—'}). Their verdicts show what the "
+        "swap test can see; each control is a Holm family of its own, and none is in the A-group's families or the "
+        "findings list. Base rate: the right hand on left-target episodes at the base pose, no intervention.")
+    header = ["control", "kind", "expected / share", "base rate", *SWAP_IDS]
+    rows = [[r.policy, r.kind, r.label, html.Cell(_rate(r.base_rate), r.base_rate.text()),
+             *(_verdict(r.findings.get(i)) for i in SWAP_IDS)] for r in results]
+    body += html.table(header, rows, "Swap findings per control (hover a verdict for its text)")
+    learned = [r for r in results if r.kind == "learned_prior"]
+    conclusion = dose_response_conclusion(learned)
+    if learned:
+        body += html.heading("Learned prior: dose–response")
+        body += html.table(["share", "policy", "base rate", "swap effect", "swap verdict"], [
+            [f"{100 * r.share:.0f} %", r.policy, html.Cell(_rate(r.base_rate), r.base_rate.text()),
+             _effect(r.findings.get("swap_intervention")),
+             _verdict(r.findings.get("swap_intervention")).text.split(" (")[0]] for r in learned])
+        body += html.paragraph(conclusion)
+    data = {"swap": {"base": s.base, "source": s.source, "intervention": s.intervention, "control": s.control,
+                     "reverse": s.reverse},
+            "controls": [_json(r) for r in results], "dose_response_conclusion": conclusion}
+    return html.Section("controls", TITLE, body, data)
+
+
+def _effect(f: Finding | None) -> str:
+    return "—" if f is None or f.effect is None else f"{100 * f.effect:+.0f} points over {f.n} pairs"
+
+
+def _json(r: ControlResult) -> dict:
+    rate = r.base_rate
+    return {"policy": r.policy, "kind": r.kind, "label": r.label, "share": r.share,
+            "base_rate": {"measure": rate.measure, "k": rate.k, "n": rate.n, "ci95": [rate.lower, rate.upper],
+                          "condition": NO_CONDITION},
+            "findings": {i: f.json() for i, f in r.findings.items()}}
