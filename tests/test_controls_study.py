@@ -122,7 +122,8 @@ def _write_controls_store(root: Path) -> Path:
     right_at = {"ctl_r35": {"teleop_default|none", f"teleop_default|{CONTROL}", f"right_sim|{REVERSE}"},
                 "ctl_apple": set(), "prior_000": set(),
                 "prior_100": {"teleop_default|none", f"teleop_default|{SWAP}", f"teleop_default|{CONTROL}"}}
-    cells = [("teleop_default", c) for c in ("none", SWAP, CONTROL)] + [("right_sim", c) for c in ("none", REVERSE)]
+    cells = [("teleop_default", c) for c in ("none", SWAP, CONTROL)]
+    cells += [("right_sim", c) for c in ("none", REVERSE, REVERSE_CONTROL)]
     for policy, right in right_at.items():
         for pose, condition in cells:
             for k in range(12):
@@ -165,3 +166,18 @@ def test_the_trainings_can_go_to_the_demos_side_by_side_runner(tmp_path):
     assert [[name for name, _ in batch] for batch in batches] == [[f"train_{prior_policy(p)}"
                                                                    for p in (0.0, 0.25, 0.5, 1.0)]]
     assert not [name for name in ran if name.startswith("train_")] and ran[-1] == "eval_controls_learned"
+
+
+def test_a_control_the_runs_lack_is_named(tmp_path):
+    from typer.testing import CliRunner
+
+    from handprior.cli import _register, app
+
+    _register()
+    run = _write_controls_store(tmp_path)
+    study = {"controls": {"learned_prior": {"prior_050": 0.5},
+                          "swap": {"base": "teleop_default", "intervention": SWAP}}}
+    (tmp_path / "study.json").write_text(json.dumps(study))
+    result = CliRunner().invoke(app, ["report", str(run), "--study", str(tmp_path / "study.json"), "--out",
+                                      str(tmp_path / "r.html")])
+    assert result.exit_code == 1 and "controls.learned_prior.prior_050 names policy 'prior_050'" in result.output

@@ -97,15 +97,20 @@ def check_study(study: Study, cells: Cells) -> None:
         need(study.augmentation.pose, poses, "augmentation.pose", "pose")
         need(study.augmentation.before, policies, "augmentation.before", "policy")
         need(study.augmentation.after, policies, "augmentation.after", "policy")
-    if study.swap:
-        need(study.swap.intervention, conditions, "swap.intervention", "intervention")
-        need(study.swap.control, conditions, "swap.control", "intervention")
-        need(study.swap.reverse, conditions, "swap.reverse", "intervention")
-        need(study.swap.reverse_control, conditions, "swap.reverse_control", "intervention")
-        need(study.swap.source, poses, "swap.source", "pose")
-        need(study.swap.policy, policies, "swap.policy", "policy")
-        recorded = {s for _, s, c in cells.stats if c == study.swap.intervention}
-        need(study.swap.base, recorded, "swap.base", "the base pose of the intervention")
+    for key, swap in (("swap", study.swap), ("controls.swap", study.controls and study.controls.swap)):
+        if not swap:
+            continue
+        need(swap.intervention, conditions, f"{key}.intervention", "intervention")
+        need(swap.control, conditions, f"{key}.control", "intervention")
+        need(swap.reverse, conditions, f"{key}.reverse", "intervention")
+        need(swap.reverse_control, conditions, f"{key}.reverse_control", "intervention")
+        need(swap.source, poses, f"{key}.source", "pose")
+        need(swap.policy, policies, f"{key}.policy", "policy")
+        recorded = {s for _, s, c in cells.stats if c == swap.intervention}
+        need(swap.base, recorded, f"{key}.base", "the base pose of the intervention")
+    for kind in ("scripted", "learned_prior"):
+        for policy in getattr(study.controls, kind, {}):
+            need(policy, policies, f"controls.{kind}.{policy}", "policy")
     for configuration, policy in (study.composition.configurations.items() if study.composition else ()):
         need(policy, policies, f"composition.configurations.{configuration}", "policy")
 
