@@ -15,6 +15,7 @@ from handprior.demo_steps import check_args
 from handprior.errors import InputError
 from handprior.report.study import StudyError, load_study
 
+SHIPPED = Path(__file__).resolve().parents[1] / "src" / "handprior" / "poses" / "default_poses.json"
 SWAP = "teleop_default+swap[R3,R5]<-right_sim"
 CONTROL = "teleop_default+swap[R0,R6]<-right_sim"
 REVERSE = "right_sim+swap[R3,R5]<-teleop_default"
@@ -59,7 +60,13 @@ def test_the_steps_plant_each_share_and_evaluate_into_the_controls_store(tmp_pat
         f"{prior_policy(p)}=builtin:{study.policies / prior_policy(p)}" for p in (0.0, 0.25, 0.5, 1.0)]
     scripted = steps["eval_controls_scripted"]
     specs = [scripted[i + 1] for i, a in enumerate(scripted) if a == "--policy"]
-    assert len(specs) == 4 and all(f"poses={study.poses}" in s for s in specs)  # the demo's own teleop_default
+    keyed = [s for s in specs if ":KeyedHandPrior" in s]
+    assert len(keyed) == 3 and all(f"poses={study.poses}" in s for s in keyed)  # the demo's own teleop_default
+    assert specs[3] == "ctl_apple=python:handprior.policies.controls:AppleOnly"  # it takes no pose file
+    from handprior.policies.registry import make_policy, parse_policy_spec
+
+    for spec in specs:  # each builds as written (the pose file here is the shipped one)
+        make_policy(parse_policy_spec(spec.replace(f"poses={study.poses}", f"poses={SHIPPED}")))
 
 
 def test_shares_round_half_up_and_bad_sizes_are_refused(tmp_path):
@@ -81,8 +88,7 @@ def test_the_study_entry_names_the_swap_poses_swap_wrote(tmp_path):
     _register()
     study = _study(tmp_path)
     name, args = study.steps()[0]
-    shipped = Path(__file__).resolve().parents[1] / "src" / "handprior" / "poses" / "default_poses.json"
-    args = [str(shipped) if a == study.poses else str(a) for a in args]
+    args = [str(SHIPPED) if a == study.poses else str(a) for a in args]
     result = CliRunner().invoke(app, args, catch_exceptions=False)
     assert result.exit_code == 0, result.output
     entry = study.study_entry()

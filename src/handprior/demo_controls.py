@@ -48,11 +48,13 @@ RIGHT_SEED = 7100
 APPLE_SIDE_SEED = 7200
 """``collect --seed`` of the apple-side demonstrations."""
 CONTROLS_MODULE = "handprior.policies.controls"
+KEYED_FACTORY = "KeyedHandPrior"
+"""The scripted controls' factory that reads a reference pose (``poses=``); ``AppleOnly`` takes no pose file."""
 SCRIPTED_CONTROLS = {
-    "ctl_r35": ("KeyedHandPrior", {}, "R3,R5 prior, hard: swap, reverse and contrast supported"),
-    "ctl_r35_soft": ("KeyedHandPrior", {"strength": "0.8"}, "R3,R5 prior at 0.8: swap, reverse and contrast "
+    "ctl_r35": (KEYED_FACTORY, {}, "R3,R5 prior, hard: swap, reverse and contrast supported"),
+    "ctl_r35_soft": (KEYED_FACTORY, {"strength": "0.8"}, "R3,R5 prior at 0.8: swap, reverse and contrast "
                                                              "supported"),
-    "ctl_r06": ("KeyedHandPrior", {"joints": "R0,R6"}, "R0,R6 prior, hard: contrast contradicted"),
+    "ctl_r06": (KEYED_FACTORY, {"joints": "R0,R6"}, "R0,R6 prior, hard: contrast contradicted"),
     "ctl_apple": ("AppleOnly", {}, "apple only: no swap finding supported"),
 }
 """Scripted control policy name → (factory in :data:`CONTROLS_MODULE`, options, what it must show)."""
@@ -185,9 +187,10 @@ class ControlsStudy:
         if self.sizes.scripted:
             policies = []
             for name, (factory, options, _) in SCRIPTED_CONTROLS.items():
-                # The reference pose is the demo's teleop_default (derived from its data), not the shipped one.
-                query = "&".join(f"{k}={v}" for k, v in {**options, "poses": self.poses}.items())
-                policies += ["--policy", f"{name}=python:{CONTROLS_MODULE}:{factory}?{query}"]
+                if factory == KEYED_FACTORY:  # its reference is the demo's teleop_default, not the shipped one
+                    options = {**options, "poses": self.poses}
+                query = "&".join(f"{k}={v}" for k, v in options.items())
+                policies += ["--policy", f"{name}=python:{CONTROLS_MODULE}:{factory}" + (f"?{query}" if query else "")]
             steps.append(("eval_controls_scripted", [*self._eval_args(), *policies]))
         learned = []
         for share in self.sizes.shares:

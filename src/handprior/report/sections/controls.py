@@ -115,12 +115,16 @@ def section(c: Context) -> html.Section:
         body += html.table(["share", "policy", "base rate", "swap effect", "swap verdict"], [
             [f"{100 * r.share:.0f} %", r.policy, html.Cell(_rate(r.base_rate), r.base_rate.text()),
              _effect(r.findings.get("swap_intervention")),
-             _verdict(r.findings.get("swap_intervention")).text.split(" (")[0]] for r in learned])
+             _verdict_only(r.findings.get("swap_intervention"))] for r in learned])
         body += html.paragraph(conclusion)
     data = {"swap": {"base": s.base, "source": s.source, "intervention": s.intervention, "control": s.control,
                      "reverse": s.reverse},
             "controls": [_json(r) for r in results], "dose_response_conclusion": conclusion}
     return html.Section("controls", TITLE, body, data)
+
+
+def _verdict_only(f: Finding | None) -> html.Cell:
+    return html.Cell("—", "not run") if f is None else html.Cell(f.verdict, f.text)
 
 
 def _effect(f: Finding | None) -> str:
