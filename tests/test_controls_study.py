@@ -134,10 +134,11 @@ def _write_controls_store(root: Path) -> Path:
         for pose, condition in cells:
             for k in range(12):
                 hand = "right" if f"{pose}|{condition}" in right else "left"
-                store.episode(policy, pose, condition, "left", k, True, hand)
+                store.episode(policy, pose, condition, "left", k, True, hand, hand_mode=hand)
     for location in ("left", "right"):
         for k in range(12):
-            store.episode("A", "teleop_default", "none", location, k, True, "right" if k % 2 else location)
+            hand = "right" if k % 2 else location
+            store.episode("A", "teleop_default", "none", location, k, True, hand, hand_mode=hand)
     return root / "run"
 
 
@@ -159,6 +160,11 @@ def test_the_controls_section_judges_each_control_apart_from_the_study(tmp_path)
     rates = {r["policy"]: (r["base_rate"]["k"], r["base_rate"]["n"]) for r in section["controls"]}
     assert rates == {"ctl_r35": (12, 12), "ctl_apple": (0, 12), "prior_000": (0, 12), "prior_100": (12, 12)}
     assert "cannot see a learned prior here" in section["dose_response_conclusion"]
+    early = {r["policy"]: {arm: (v["k"], v["n"]) for arm, v in r["early_right_mode"].items()}
+             for r in section["controls"]}
+    assert early["ctl_r35"] == {"base": (12, 12), "swap": (0, 12), "control": (12, 12), "source": (0, 12),
+                                "reverse": (12, 12)}
+    assert early["prior_100"]["swap"] == (12, 12)
     page = (tmp_path / "report.html").read_text()
     assert "Learned prior: dose–response" in page and "Controls, not findings" in page
     # Controls never enter the study's findings: every subject there is the A-group policy's.

@@ -15,14 +15,17 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from handprior.report import html
+from handprior.report.analyses import select
 from handprior.report.context import Context, unavailable
 from handprior.report.evidence import Episodes, bias_rate_at, swaps
 from handprior.report.findings import Finding, judge
 from handprior.report.preconditions import BIAS_FLOOR, PAPER_MEASURE, BiasRate
 from handprior.report.verdicts import SUPPORTED
-from handprior.vocabulary import NO_CONDITION
+from handprior.vocabulary import HAND_MODES, NO_CONDITION
 
 TITLE = "Controls: policies with a known hand prior"
+PRIOR_SIDE = "left"
+"""The apple side on which the planted prior shows: the right hand on left targets (the paper's measure)."""
 SWAP_IDS = ("swap_intervention", "swap_reverse", "swap_contrast")
 """The swap findings a control is judged on, in table order."""
 
@@ -39,6 +42,9 @@ class ControlResult:
     share: float | None
     base_rate: BiasRate
     findings: dict[str, Finding]
+    early: dict[str, tuple[int, int]]
+    """Per arm (``base``, ``swap``, ``control``, ``source``, ``reverse``): left-target episodes whose early hand mode
+    is the right hand, of those with a known mode (descriptive; the findings use the arrival label)."""
 
 
 def control_results(c: Context) -> list[ControlResult]:
@@ -57,8 +63,33 @@ def control_results(c: Context) -> list[ControlResult]:
         episodes = Episodes(c.labels, h, study, frozenset(), c.hand_mode)
         findings = {f.id: f for f in judge(swaps(episodes)) if f.id in SWAP_IDS}
         rate = bias_rate_at(episodes, policy, controls.swap.base, controls.swap.confirmation_episodes, PAPER_MEASURE)
-        out.append(ControlResult(policy, kind, label, share, rate, findings))
+        out.append(ControlResult(policy, kind, label, share, rate, findings, _early(c, policy)))
     return out
+
+
+def _early(c: Context, policy: str) -> dict[str, tuple[int, int]]:
+    s, modes = c.study.controls.swap, c.hand_mode
+    if modes is None:
+        return {}
+    arms = {"base": (s.base, NO_CONDITION), "swap": (s.base, s.intervention), "control": (s.base, s.control),
+            "source": (s.source, NO_CONDITION), "reverse": (s.source, s.reverse)}
+    out = {}
+    for arm, (pose, condition) in arms.items():
+        if pose is None or condition is None:
+            continue
+        at = (select(c.labels, policy, pose, condition) & (c.labels.apple_location == PRIOR_SIDE)
+              & np.isin(modes, HAND_MODES))
+        if at.any():
+            out[arm] = (int(np.sum(at & (modes == "right"))), int(np.sum(at)))
+    return out
+
+
+def _early_text(early: dict[str, tuple[int, int]]) -> str:
+    def arm(name: str) -> str:
+        return f"{early[name][0]}/{early[name][1]}" if name in early else "—"
+
+    return (f"{arm('base')} → swap {arm('swap')} (control {arm('control')}); source {arm('source')} → reverse "
+            f"{arm('reverse')}")
 
 
 def _verdict(f: Finding | None) -> html.Cell:
@@ -103,10 +134,13 @@ def section(c: Context) -> html.Section:
         f"Controls, not findings: each policy below has a hand prior known in advance and ran the swap "
         f"{s.intervention} (control {s.control or '—'}, reverse {s.reverse or '—'}). Their verdicts show what the "
         "swap test can see; each control is a Holm family of its own, and none is in the A-group's families or the "
-        "findings list. Base rate: the right hand on left-target episodes at the base pose, no intervention.")
-    header = ["control", "kind", "expected / share", "base rate", *SWAP_IDS]
+        "findings list. Base rate: the right hand on left-target episodes at the base pose, no intervention, by the "
+        "arrival label the findings use (a hand within 6 cm of the apple; episodes where no hand arrived are left "
+        "out). The last column is descriptive: left-target episodes whose early hand mode is the right hand, of "
+        "those with a known mode, per arm of the swap.")
+    header = ["control", "kind", "expected / share", "base rate", *SWAP_IDS, "early right-hand mode"]
     rows = [[r.policy, r.kind, r.label, html.Cell(_rate(r.base_rate), r.base_rate.text()),
-             *(_verdict(r.findings.get(i)) for i in SWAP_IDS)] for r in results]
+             *(_verdict(r.findings.get(i)) for i in SWAP_IDS), _early_text(r.early)] for r in results]
     body += html.table(header, rows, "Swap findings per control (hover a verdict for its text)")
     learned = [r for r in results if r.kind == "learned_prior"]
     conclusion = dose_response_conclusion(learned)
@@ -136,4 +170,5 @@ def _json(r: ControlResult) -> dict:
     return {"policy": r.policy, "kind": r.kind, "label": r.label, "share": r.share,
             "base_rate": {"measure": rate.measure, "k": rate.k, "n": rate.n, "ci95": [rate.lower, rate.upper],
                           "condition": NO_CONDITION},
-            "findings": {i: f.json() for i, f in r.findings.items()}}
+            "findings": {i: f.json() for i, f in r.findings.items()},
+            "early_right_mode": {arm: {"k": k, "n": n} for arm, (k, n) in r.early.items()}}
