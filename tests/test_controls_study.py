@@ -193,3 +193,19 @@ def test_a_control_the_runs_lack_is_named(tmp_path):
     result = CliRunner().invoke(app, ["report", str(run), "--study", str(tmp_path / "study.json"), "--out",
                                       str(tmp_path / "r.html")])
     assert result.exit_code == 1 and "controls.learned_prior.prior_050 names policy 'prior_050'" in result.output
+
+
+def test_the_early_modes_follow_the_labels_order_not_the_files(tmp_path):
+    """The report's labels are in compute_metrics' canonical order (policy first); episode files list ``ctl_a_…``
+    before ``ctl_teleop…``, the canonical order ``ctl`` before ``ctl_a``: each policy must keep its own modes."""
+    store = HandWrittenStore(tmp_path / "run", np.random.default_rng(2))
+    for policy, hand in (("ctl", "right"), ("ctl_a", "left")):
+        for condition in ("none", SWAP):
+            for k in range(6):
+                store.episode(policy, "teleop_default", condition, "left", k, True, hand, hand_mode=hand)
+    study = {"controls": {"scripted": {"ctl": "right", "ctl_a": "left"},
+                          "swap": {"base": "teleop_default", "intervention": SWAP}}}
+    (tmp_path / "study.json").write_text(json.dumps(study))
+    out = report(tmp_path / "run", tmp_path / "study.json", tmp_path / "report.html")
+    early = {r["policy"]: r["early_right_mode"]["base"]["k"] for r in out["sections"]["controls"]["controls"]}
+    assert early == {"ctl": 6, "ctl_a": 0}

@@ -56,8 +56,11 @@ class Context:
     def hand_mode(self) -> np.ndarray | None:
         """Per episode (aligned with :attr:`labels`), its early hand mode; ``None`` when a LeRobot dataset is among
         the sources (its episodes have none, and the runs' rows then do not line up with the labels)."""
-        modes = run_episodes(self.runs).hand_mode
-        return modes if len(modes) == len(self.labels) and all(run.is_run for run in self.runs) else None
+        episodes = run_episodes(self.runs)
+        if len(episodes.hand_mode) != len(self.labels) or not all(run.is_run for run in self.runs):
+            return None
+        # The runs list episodes in the sources' order; the labels are in compute_metrics' canonical order.
+        return episodes.hand_mode[episodes.canonical_order()]
 
     @cached_property
     def matrix(self) -> analyses.SuccessMatrix:

@@ -62,6 +62,12 @@ class RunEpisodes:
     ok: np.ndarray
     hand: np.ndarray
     hand_mode: np.ndarray
+    episode_index: np.ndarray
+
+    def canonical_order(self) -> np.ndarray:
+        """The permutation :func:`handprior.metrics.cells.compute_metrics` puts the episodes in (policy, pose,
+        condition, apple location, episode index; stable), which the report's labels are in."""
+        return np.lexsort((self.episode_index, self.location, self.condition, self.pose, self.policy))
 
 
 def run_episodes(runs) -> RunEpisodes:
@@ -79,7 +85,9 @@ def run_episodes(runs) -> RunEpisodes:
             columns["ok"].append(e.status == OK)
             columns["hand"].append(e.hand or "")
             columns["hand_mode"].append(modes.get(e.episode_id) or HAND_MODE_UNKNOWN)
-    return RunEpisodes(**{k: np.asarray(v, dtype=bool if k == "ok" else str) for k, v in columns.items()})
+            columns["episode_index"].append(int(e.episode_index))
+    dtypes = {"ok": bool, "episode_index": np.int64}
+    return RunEpisodes(**{k: np.asarray(v, dtype=dtypes.get(k, str)) for k, v in columns.items()})
 
 
 def _rate_text(k, n) -> str:
