@@ -160,6 +160,7 @@ def test_the_controls_section_judges_each_control_apart_from_the_study(tmp_path)
     rates = {r["policy"]: (r["base_rate"]["k"], r["base_rate"]["n"]) for r in section["controls"]}
     assert rates == {"ctl_r35": (12, 12), "ctl_apple": (0, 12), "prior_000": (0, 12), "prior_100": (12, 12)}
     assert "cannot see a learned prior here" in section["dose_response_conclusion"]
+    assert "Training did plant it" in section["dose_response_conclusion"]  # by the early mode, 12/12
     early = {r["policy"]: {arm: (v["k"], v["n"]) for arm, v in r["early_right_mode"].items()}
              for r in section["controls"]}
     assert early["ctl_r35"] == {"base": (12, 12), "swap": (0, 12), "control": (12, 12), "source": (0, 12),

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from handprior.metrics.rates import wilson_interval
 from handprior.report import html
 from handprior.report.analyses import select
 from handprior.report.context import Context, unavailable
@@ -104,7 +105,9 @@ def _rate(r: BiasRate) -> str:
 
 
 def dose_response_conclusion(rows: list[ControlResult]) -> str:
-    """What the dose–response says about the swap test's reach (``rows``: the learned priors by share)."""
+    """What the dose–response says about the swap test's reach (``rows``: the learned priors by share): whether
+    the top share's swap is supported, and if not, whether training planted the prior at all — by the early hand
+    mode (which hand moves first) and by the arrival label the test counts."""
     if not rows:
         return ""
     top = rows[-1]
@@ -112,12 +115,18 @@ def dose_response_conclusion(rows: list[ControlResult]) -> str:
     share = f"{100 * top.share:.0f} %"
     if swap is not None and swap.verdict == SUPPORTED:
         return f"The swap test sees the learned prior: at {share} right-hand demonstrations its swap is supported."
-    if top.base_rate.n and top.base_rate.lower >= BIAS_FLOOR:
-        return (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'} though its base rate is "
-                f"there ({top.base_rate.text()}): the swap test cannot see a learned prior here.")
-    return (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'}, and training did not plant the "
-            f"prior ({top.base_rate.text()} at the base pose): the swap test cannot see a learned prior here, "
-            "because there was none to see at these sizes.")
+    text = (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'}: the swap test cannot see a "
+            f"learned prior here.")
+    arrival = f"the arrival label the test counts gives {top.base_rate.text()} at the base pose"
+    k, n = top.early.get("base", (0, 0))
+    if n and wilson_interval(k, n)[0] >= BIAS_FLOOR:
+        after = top.early.get("swap")
+        moved = f", after the swap {after[0]}/{after[1]}" if after else ""
+        return (text + f" Training did plant it: the right hand moves first on {k}/{n} left-target episodes at the "
+                f"base pose{moved} (early hand mode); but {arrival}, too few arrivals for the test.")
+    planted = top.base_rate.n and top.base_rate.lower >= BIAS_FLOOR
+    return text + (f" The prior is there by arrival ({arrival})." if planted else
+                   f" Training did not plant it ({arrival}; early right-hand mode {k}/{n}).")
 
 
 def section(c: Context) -> html.Section:
