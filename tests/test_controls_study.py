@@ -210,3 +210,18 @@ def test_the_early_modes_follow_the_labels_order_not_the_files(tmp_path):
     out = report(tmp_path / "run", tmp_path / "study.json", tmp_path / "report.html")
     early = {r["policy"]: r["early_right_mode"]["base"]["k"] for r in out["sections"]["controls"]["controls"]}
     assert early == {"ctl": 6, "ctl_a": 0}
+
+
+def test_an_infeasible_swap_skips_the_controls_once(tmp_path):
+    from handprior.demo_steps import DemoStepFailed
+
+    study, ran = _study(tmp_path), []
+
+    def step(name, args):
+        ran.append(name)
+        if name == "controls_swap_poses":
+            raise DemoStepFailed("no feasible swap")
+
+    assert study.run(step) is None and ran == ["controls_swap_poses"]
+    assert study.run(step) is None and ran == ["controls_swap_poses"]  # a resume does not try again
+    assert study.study_entry() is None and study.report_runs() == []

@@ -31,7 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from handprior import fileio
 from handprior.data.v21 import ALL_CAMERAS
+from handprior.demo_steps import DemoStepFailed
 from handprior.errors import InputError
 
 BASE_POSE = "teleop_default"
@@ -119,6 +121,11 @@ class ControlsStudy:
         return Path(self.runs) / "controls"
 
     @property
+    def skipped(self) -> Path:
+        """Where a failed swap step is recorded (the demo's ``.steps`` folder)."""
+        return Path(self.out) / ".steps" / "controls_swap_poses.skipped"
+
+    @property
     def swaps(self) -> Path:
         return Path(self.out) / "poses" / "controls_swaps.json"
 
@@ -126,11 +133,21 @@ class ControlsStudy:
         return Path(self.out) / "data" / "controls" / f"teleop_{hand}_{n}"
 
     def run(self, step: Callable[[str, Sequence], None],
-            trainings: Callable[[list[tuple[str, list]]], None] | None = None) -> Path:
+            trainings: Callable[[list[tuple[str, list]]], None] | None = None) -> Path | None:
         """Run every step through ``step(name, args)``, the trainings through ``trainings(steps)`` when given (the
-        demo's ``_train_side_by_side``), else one by one through ``step``; returns the controls' store."""
+        demo's ``_train_side_by_side``), else one by one through ``step``; returns the controls' store, or ``None``
+        when ``poses swap`` found no feasible R3,R5 swap between the demo's poses (recorded in :attr:`skipped`;
+        then nothing else runs and :meth:`study_entry` is ``None``)."""
         train = self._train_steps()
-        for name, args in [self._swap_step(), *self._collect_steps()]:
+        if self.skipped.exists():  # decided once, like the demo's paper interventions: a resume does not retry
+            return None
+        try:
+            step(*self._swap_step())
+        except DemoStepFailed as exc:
+            # Poses derived from small datasets can admit no feasible swap; the shipped ones do.
+            fileio.write_text(self.skipped, f"{exc}\n")
+            return None
+        for name, args in self._collect_steps():
             step(name, args)
         if trainings is None:
             for name, args in train:
@@ -198,9 +215,15 @@ class ControlsStudy:
         steps.append(("eval_controls_learned", [*self._eval_args(), *learned]))
         return steps
 
-    def study_entry(self) -> dict:
-        """The study file's ``controls`` key (``report/study.py``)."""
+    def study_entry(self) -> dict | None:
+        """The study file's ``controls`` key (``report/study.py``); ``None`` when the controls did not run."""
+        if self.skipped.exists() or not self.swaps.exists():
+            return None
         return controls_study_entry(self.sizes, self.swaps)
+
+    def report_runs(self) -> list[Path]:
+        """The stores ``handprior report`` should read besides the study's: the controls' (if they ran)."""
+        return [self.store] if self.study_entry() is not None else []
 
 
 def controls_study_entry(sizes: ControlsSizes, swaps: Path) -> dict:
