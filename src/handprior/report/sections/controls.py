@@ -115,17 +115,21 @@ def dose_response_conclusion(rows: list[ControlResult]) -> str:
     share = f"{100 * top.share:.0f} %"
     if swap is not None and swap.verdict == SUPPORTED:
         return f"The swap test sees the learned prior: at {share} right-hand demonstrations its swap is supported."
-    text = (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'}: the swap test cannot see a "
-            f"learned prior here.")
-    arrival = f"the arrival label the test counts gives {top.base_rate.text()} at the base pose"
+    others = [i for i in SWAP_IDS[1:] if i in top.findings and top.findings[i].verdict == SUPPORTED]
+    text = (f"Even the {share} policy's swap is {swap.verdict if swap else 'not run'}"
+            + (f" ({', '.join(others)} supported)" if others else "")
+            + ": the swap test cannot see a learned prior here by its suppression.")
+    pairs = f"{swap.n} pair{'s' if swap.n != 1 else ''}" if swap is not None and swap.n is not None else "no pairs"
+    arrival = (f"the arrival label the test counts leaves {pairs} in which a hand reached the apple in both arms "
+               f"(at the base pose the {top.base_rate.text()})")
     k, n = top.early.get("base", (0, 0))
     if n and wilson_interval(k, n)[0] >= BIAS_FLOOR:
         after = top.early.get("swap")
         moved = f", after the swap {after[0]}/{after[1]}" if after else ""
         return (text + f" Training did plant it: the right hand moves first on {k}/{n} left-target episodes at the "
-                f"base pose{moved} (early hand mode); but {arrival}, too few arrivals for the test.")
+                f"base pose{moved} (early hand mode); but {arrival}.")
     planted = top.base_rate.n and top.base_rate.lower >= BIAS_FLOOR
-    return text + (f" The prior is there by arrival ({arrival})." if planted else
+    return text + (f" The prior is there by arrival; {arrival}." if planted else
                    f" Training did not plant it ({arrival}; early right-hand mode {k}/{n}).")
 
 
