@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from stores import HandWrittenStore, findings_by_id, report
 
-from handprior.demo_controls import ControlsSizes, ControlsStudy, prior_policy, right_count
+from handprior.demo.controls import ControlsSizes, ControlsStudy, prior_policy, right_count
 from handprior.demo_steps import check_args
 from handprior.errors import InputError
 from handprior.report.study import StudyError, load_study

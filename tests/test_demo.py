@@ -19,6 +19,7 @@ from handprior.metrics.cells import EpisodeLabels
 TINY = {
     "coupled_episodes": 1, "diversified_episodes": 1, "real_episodes": 1, "augment_episodes": 1, "train_steps": 20,
     "eval_episodes": 1, "probe_episodes": 1, "augment_eval_episodes": 1, "image_size": 32, "seeds": 1,
+    "controls": {"teleop_episodes": 1, "train_steps": 20, "episodes": 1, "shares": [0, 1], "scripted": True},
 }
 
 
@@ -355,3 +356,21 @@ def test_demo_seeds_option_re_allocates_the_sizes(tmp_path, monkeypatch):
         assert result.exit_code == 0, result.output
         assert seen[-1] == expected
     assert seen[-1].seeds == 5 and seen[-1].eval_episodes == 3
+
+
+def test_the_controls_run_in_the_demo_into_their_own_store_and_sizes_files_set_them(tmp_path, monkeypatch):
+    from handprior.demo import FULL, QUICK
+    from handprior.demo.controls import ControlsSizes
+
+    demo, steps = _recorded_demo(tmp_path, monkeypatch, FULL)
+    assert FULL.controls and QUICK.controls, "both sizes run the controls of the causal test"
+    demo.controls.run(demo._step, demo._train_side_by_side)
+    trainings = [n for n in steps if n.startswith("train_prior_")]
+    assert len(trainings) == len(FULL.controls.shares)
+    evaluated = [a for name, args in steps.items() if name.startswith("eval_") for a in args]
+    assert str(tmp_path / "runs" / "controls") in evaluated and str(demo.study_run) not in evaluated
+    tiny = FULL.with_overrides({"controls": {"teleop_episodes": 1, "train_steps": 5, "episodes": 1, "shares": [0, 1]}})
+    assert tiny.controls == ControlsSizes(teleop_episodes=1, train_steps=5, episodes=1, shares=(0, 1))
+    assert FULL.with_overrides({"controls": None}).controls is None
+    with pytest.raises(TypeError):
+        FULL.with_overrides({"controls": {"teleop_episodes": 1, "train_steps": 5, "episodes": 1, "steps": 3}})

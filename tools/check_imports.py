@@ -55,7 +55,6 @@ MAY_IMPORT: dict[str, tuple[str, ...]] = {
     "report": (*FOUNDATION, "sources", "evaluation", "metrics"),
     "demo": ("*",),
     "demo_steps": ("*",),
-    "demo_controls": ("*",),
     "cli": ("*",),
     "__main__": ("cli",),
 }
@@ -273,7 +272,7 @@ def runtime_violations(src: Path, parts: tuple[str, ...] | None = None) -> list[
     for path in sorted((src / PACKAGE).rglob("*.py")):
         module = module_name(path, src)
         part = part_of(module)
-        if part in ("cli", "demo", "demo_steps", "demo_controls", "__main__") or "*" in MAY_IMPORT.get(part, ("*",)):
+        if part in ("cli", "demo", "demo_steps", "__main__") or "*" in MAY_IMPORT.get(part, ("*",)):
             continue
         if parts is not None and part not in parts:
             continue

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -54,7 +53,7 @@ def demo(
     chosen = QUICK if quick else FULL
     if sizes is not None:
         try:
-            chosen = dataclasses.replace(chosen, **json.loads(sizes.read_text()))
+            chosen = chosen.with_overrides(json.loads(sizes.read_text()))
         except (OSError, ValueError, TypeError) as exc:
             fail(f"--sizes {sizes}: {exc}")
     if seeds is not None:

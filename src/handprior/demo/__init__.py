@@ -24,7 +24,11 @@ augment) are read from the measurements, never fixed in advance:
    collected, diversified-H retrained with them (augmented_H), and as a sham with as many episodes around the
    pose farthest from it (sham_H), each with seeds 1..K, all evaluated at the weak pose beside diversified-H's
    seeds 1..K, which did not take part in the choice;
-7. the PCA pose map and the HTML report.
+7. the PCA pose map, the pose sensitivity (open loop, sweep, risk);
+8. the controls of the causal test (:mod:`~handprior.demo.controls`, ``DemoSizes.controls``): scripted hand
+   priors and built-in policies trained with planted right-hand demonstrations at teleop_default (the learned
+   prior's dose–response), through the paper's R3,R5 swap into ``runs/controls``, never the A-group's store;
+9. the HTML report (its "Controls" section judges the controls apart).
 
 With ``configs`` (``demo --configs a,b,c,d,e`` or ``all``), the training-composition study runs right after the
 17 poses exist (:mod:`handprior.demo.composition`); A1 and A2 are the A-group's diversified recipes, not trained
@@ -32,7 +36,7 @@ again.
 
 Modules: :mod:`~handprior.demo.design` (sizes, seeds, episode ranges), :mod:`~handprior.demo.base` (steps, train
 and eval arguments), :mod:`~handprior.demo.probes`, :mod:`~handprior.demo.augment`,
-:mod:`~handprior.demo.composition`, :mod:`~handprior.demo.study_file` and :mod:`~handprior.demo.pipeline`
+:mod:`~handprior.demo.composition`, :mod:`~handprior.demo.controls`, :mod:`~handprior.demo.study_file` and :mod:`~handprior.demo.pipeline`
 (:class:`Demo`). Names are loaded on first use, so ``handprior demo --help`` reads the sizes without numpy.
 """
 

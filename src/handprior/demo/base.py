@@ -13,6 +13,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from handprior import fileio
+from handprior.demo.controls import ControlsStudy
 from handprior.demo.design import DemoSizes, Recipe, checkpoint_directory, study_recipes
 from handprior.demo_steps import DemoStepFailed, StepRunner
 from handprior.poses.posefile import load_pose_set
@@ -44,6 +45,9 @@ class DemoBase:
         self.extra_poses = {"augment": self.out / "poses" / "augment.json"}
         self.groups = self.out / "groups"
         self.recipes: dict[str, Recipe] = study_recipes(self.sizes)
+        self.controls = ControlsStudy(self.out, self.poses, self.data / "diversified", self.policies,
+                                      self.out / "runs", self.sizes.controls, self.sizes.image_size,
+                                      self.workers) if self.sizes.controls else None
         self.runner = StepRunner(self.out, self.log)
 
     @property

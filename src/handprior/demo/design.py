@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from handprior.demo.controls import ControlsSizes
 from handprior.errors import InputError
 
 POLICY_COUPLED_H = "coupled_H"
@@ -71,9 +72,22 @@ class DemoSizes:
     config_seeds: int = 1
     """Training seeds of each Table II configuration the composition study trains (A1 and A2, when they equal the
     A-group's diversified_H and diversified_W, come from the A-group with its seeds: :func:`reused_configurations`)."""
+    controls: ControlsSizes | None = None
+    """The controls of the causal test (:mod:`handprior.demo.controls`: scripted priors and the learned prior's
+    dose–response, into ``runs/controls``); ``None``: none."""
     quick_groups: bool = True
     """The composition study's auxiliary tasks at ``collect-groups --quick`` sizes instead of the full ones (13
     tasks × 48 episodes); P_sim and P_real are the demo's diversified and real datasets either way."""
+
+    def with_overrides(self, overrides: dict) -> DemoSizes:
+        """These sizes with the fields of ``overrides`` (``demo --sizes FILE``'s JSON object) replaced; ``controls``
+        is ``null`` (no controls) or an object of :class:`~handprior.demo.controls.ControlsSizes` fields.
+        ``TypeError`` names an unknown field."""
+        overrides = dict(overrides)
+        if isinstance(overrides.get("controls"), dict):
+            controls = overrides["controls"]
+            overrides["controls"] = ControlsSizes(**{k: tuple(v) if k == "shares" else v for k, v in controls.items()})
+        return dataclasses.replace(self, **overrides)
 
     def with_seeds(self, seeds: int) -> DemoSizes:
         """These sizes with ``seeds`` training seeds per A-group recipe and the evaluation episodes re-allocated
@@ -92,12 +106,14 @@ class DemoSizes:
 QUICK = DemoSizes(
     coupled_episodes=6, diversified_episodes=3, real_episodes=2, augment_episodes=3,
     train_steps=1000, eval_episodes=1, probe_episodes=3, augment_eval_episodes=4, seeds=1,
+    controls=ControlsSizes(teleop_episodes=8, train_steps=1000, episodes=4),
 )
 """``demo --quick``: the same pipeline at sizes that finish in about 25 minutes on 2 cores (policies are weak; one
 seed per recipe, but for diversified_H, which needs a second for the augmentation's selection split)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
     train_steps=4000, eval_episodes=5, probe_episodes=20, augment_eval_episodes=7, quick_groups=False, seeds=3,
+    controls=ControlsSizes(teleop_episodes=48, train_steps=4000, episodes=20),
 )
 """The paper's dataset sizes (306 coupled, 304 diversified episodes) with K = 3 training seeds per recipe
 (docs/running.md, "Training seeds"). A recipe's episodes per cell are re-allocated across its checkpoints: 5 per

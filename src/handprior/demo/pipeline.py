@@ -50,6 +50,8 @@ class Demo(ProbeSteps, AugmentSteps, CompositionSteps):
         sham = self._augment(picks)
         self._pca()
         self._pose_sensitivity(picks)
+        if self.controls:
+            self.controls.run(self._step, self._train_side_by_side)
         report = self._report(picks, sham)
         self.log(f"demo finished in {time.perf_counter() - started:.0f} s; report: {report}")
         return report
@@ -137,9 +139,13 @@ class Demo(ProbeSteps, AugmentSteps, CompositionSteps):
             reverse=self._swap_conditions(picks["source_pose"]),
             swap_files=tuple(sorted((self.out / "poses").glob("paper_*.json"))),
             configurations={c: reused.get(c, c) for c in self.configs}, sham=sham))
+        controls = self.controls.study_entry() if self.controls else None
+        if controls:
+            doc["controls"] = controls
         study_path = self._save_json("study.json", doc)
         report = self.out / "report.html"
-        runs = [self.study_run, *([self.composition_run] if self._trained_configurations() else [])]
+        runs = [self.study_run, *([self.composition_run] if self._trained_configurations() else []),
+                *(self.controls.report_runs() if self.controls else [])]
         # A report per set of configurations: adding configurations to a finished demo writes the report again.
         name = "report" + "".join(f"_{c}" for c in self.configs)
         self._step(name, ["report", *runs, "--study", study_path, "--out", report])

@@ -41,7 +41,7 @@ weak one (the finding becomes augmented − sham); ``augmentation.selection_poli
 was chosen on — left out of the verdict's checkpoints, which the report says (a recipe with no checkpoint left,
 or an ``after``/``sham`` checkpoint among them, is an error).
 
-``controls``: the policies whose hand prior is known (:mod:`handprior.demo_controls`): ``scripted`` maps each
+``controls``: the policies whose hand prior is known (:mod:`handprior.demo.controls`): ``scripted`` maps each
 scripted control to what its rule must show, ``learned_prior`` each built-in policy trained with planted
 right-hand demonstrations to their share in [0, 1]; ``swap`` is the swap they all ran (the keys of ``swap`` above
 but ``policy``; ``intervention`` and ``base`` required). Controls are never in the A-group's families nor the σ pool; the report's

@@ -137,7 +137,7 @@ def section(c: Context) -> html.Section:
     controls = c.study.controls
     if controls is None:
         return unavailable("controls", TITLE, "The study names no controls (study.json key `controls`; "
-                           "`handprior.demo_controls` runs them).")
+                           "`handprior.demo.controls` runs them).")
     results = control_results(c)
     if not results:
         return unavailable("controls", TITLE, "None of the study's control policies is in the runs: "
