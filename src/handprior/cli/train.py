@@ -1,6 +1,8 @@
 """``handprior train``: train the built-in policy on a dataset mixture into a checkpoint directory.
 
 Re-running the same command continues from the directory's last checkpoint; a finished run is left as it is.
+``--seeds K`` trains the seeds ``--seed`` … ``--seed`` + K − 1 together into ``OUT/seed<s>`` (one complete checkpoint
+directory each) for much less than K runs' time (``handprior.training.ensemble``).
 """
 
 from __future__ import annotations
@@ -46,6 +48,10 @@ def train(
     image_size: int = typer.Option(64, "--image-size", min=16, max=MAX_IMAGE_SIDE, help="Training image side, pixels (multiple of 16)."),
     shift: int = typer.Option(2, "--shift", min=0, help="Random-shift augmentation, ± pixels."),
     seed: int = typer.Option(0, "--seed", min=0),
+    seeds: int = typer.Option(
+        1, "--seeds", min=1, help="Train K seeds (--seed … --seed+K−1) together into OUT/seed<s>, one checkpoint "
+        "directory each (loadable as builtin:OUT/seed<s>); 1: one checkpoint in OUT.",
+    ),
     threads: Optional[int] = typer.Option(
         None, "--threads", min=1,
         help="Workers, each computing the gradient of a shard of the batch on one torch thread (default: one per "
@@ -64,7 +70,7 @@ def train(
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
 ) -> None:
     """Train the built-in vision policy (docs/builtin_policy.md) on expert demonstrations."""
-    from handprior.training.trainer import TrainConfig, check_resumable, read_training_state
+    from handprior.training.trainer import TrainConfig
 
     with input_errors():
         entries, sim_ratio = _mixture(dataset, config_name, groups, sim_ratio)
@@ -74,25 +80,49 @@ def train(
             datasets=entries, out=out, sim_ratio=sim_ratio, configuration=config_name and config_name.upper(),
             steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
             steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble, image_size=image_size, shift=shift,
-            seed=seed, checkpoint_every=checkpoint_every, threads=threads, device=device,
+            seed=seed, seeds=seeds, checkpoint_every=checkpoint_every, threads=threads, device=device,
             precision=precision, activation=activation,
         )
-        state = read_training_state(out)
+        state = _checked_state(config)
         if state is not None:
-            check_resumable(state, config)
             if state["step"] >= steps:
                 err.print(f"{out} is complete ({state['step']} steps); nothing to do")
-                print(f"checkpoint: {out}")
+                _print_checkpoints(config)
                 return
             err.print(f"resuming {out} at step {state['step']}")
         choice = config.precision_choice()
         err.print(f"precision {choice.precision}: {choice.reason}", highlight=False, soft_wrap=True)
         result = _train_with_progress(config, state)
+    _report(result, config)
+
+
+def _report(result, config) -> None:
     err.print(
         f"trained steps {result.start_step}→{result.steps} in {result.seconds:.0f} s "
         f"({result.samples_per_second:.0f} samples/s), final loss {result.final_loss:.4f}"
     )
-    print(f"checkpoint: {out}")
+    for member in result.members:
+        err.print(f"{member.out}: final loss {member.final_loss:.4f}")
+    _print_checkpoints(config)
+
+
+def _checked_state(config):
+    """The training state ``--out`` holds (``None``: a new run), checked to match ``config``: a run to resume, or
+    for a new ensemble, member directories that hold no run with other settings."""
+    from handprior.training.trainer import check_members, check_resumable, read_training_state
+
+    state = read_training_state(config.out)
+    if state is None:
+        check_members(config)
+    else:
+        check_resumable(state, config)
+    return state
+
+
+def _print_checkpoints(config) -> None:
+    """One ``checkpoint: DIR`` line per trained checkpoint (a member's directory for each seed of --seeds)."""
+    for member in config.members():
+        print(f"checkpoint: {member.out}")
 
 
 def _train_with_progress(config, state: dict | None):

@@ -138,6 +138,12 @@ class Batch:
     target: torch.Tensor
     task: torch.Tensor | None = None
 
+    @property
+    def members(self) -> int | None:
+        """Members of an ensemble's batch (a member axis after the sample axis, :mod:`~handprior.training.ensemble`);
+        ``None`` for a single model's."""
+        return None if self.target.dim() == 3 else self.target.shape[1]
+
     def to(self, device: str) -> Batch:
         return self.rows(slice(None), device)
 

@@ -16,6 +16,10 @@ of a 230 ms W step, during which the worker waited); after it, it adds the worke
 worker order, so a run is deterministic. Every op of the model is per sample except the weight gradients' sums,
 so sharding changes the result only by float rounding.
 
+An ensemble (:class:`~handprior.training.ensemble.Ensemble`, ``train --seeds K``) is sharded the same way: its batch
+has a member axis after the sample axis, so a worker computes its rows of every member, and the workers
+synchronise once per step for all K members.
+
 Precision: ``bf16`` runs the forward pass under CPU autocast (bfloat16 matmuls and convolutions, on oneDNN's
 AMX / AVX-512-BF16 kernels where the CPU has them; weights, optimizer state and the loss stay float32);
 ``fp32`` is the plain float32 model. Which one a run uses is :func:`handprior.numerics.choose_precision`'s call.
@@ -33,9 +37,10 @@ import torch.nn.functional as F
 from handprior.errors import InputError
 from handprior.memory import configure_process_memory
 from handprior.numerics import PRECISIONS, Precision
-from handprior.policies.builtin import BuiltinConfig, BuiltinModel
+from handprior.policies.builtin import BuiltinConfig
 from handprior.threads import make_single_threaded
 from handprior.training.data import Batch
+from handprior.training.ensemble import build_model, members_of
 
 WORKER_POLL_S = 1.0
 """How often the main process checks that a worker it waits for is still alive, seconds."""
@@ -47,15 +52,21 @@ def shard_bounds(batch_size: int, workers: int) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
-def shard_loss(model: BuiltinModel, batch: Batch, elements: int, precision: Precision) -> float:
-    """Back-propagate the shard's share of the batch loss (its L1 sum / the batch's ``elements``) into
-    ``model``'s gradients (replacing them); returns that share."""
+def shard_loss(model: torch.nn.Module, batch: Batch, elements: int, precision: Precision) -> list[float]:
+    """Back-propagate the shard's share of the batch loss (its L1 sum / ``elements``, a member's elements in the
+    whole batch) into ``model``'s gradients (replacing them); returns that share, one value per member (one for a
+    single model). An ensemble's loss is the sum of its members': member k's weights get member k's gradient."""
     model.zero_grad(set_to_none=True)
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-        prediction = model(batch.images, batch.state, batch.task).chunk
-    loss = F.l1_loss(prediction.float(), batch.target, reduction="sum") / elements
-    loss.backward()
-    return loss.item()
+        prediction = model(batch.images, batch.state, batch.task).chunk.float()
+    if batch.members is None:
+        losses = F.l1_loss(prediction, batch.target, reduction="sum")[None]
+    else:
+        losses = torch.stack([F.l1_loss(prediction[:, k], batch.target[:, k], reduction="sum")
+                              for k in range(batch.members)])
+    losses = losses / elements
+    losses.sum().backward()
+    return losses.tolist()
 
 
 def _flat_views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tensor]:
@@ -66,11 +77,15 @@ def _flat_views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tens
     return views
 
 
-def _serve(conn, config: BuiltinConfig, weights: torch.Tensor, gradient: torch.Tensor, precision: Precision) -> None:
-    """A worker process: build the replica on the shared ``weights``, then answer shards until ``None`` comes."""
+def _serve(
+    conn, config: BuiltinConfig, members: int | None, weights: torch.Tensor, gradient: torch.Tensor,
+    precision: Precision,
+) -> None:
+    """A worker process: build the replica (``members``: :func:`build_model`) on the shared ``weights``, then
+    answer shards until ``None`` comes."""
     make_single_threaded()
     configure_process_memory()
-    replica = BuiltinModel(config).train()
+    replica = build_model(config, members).train()
     params = list(replica.parameters())
     for param, view in zip(params, _flat_views(weights, params)):
         param.data = view
@@ -96,14 +111,15 @@ class _WorkerProcess:
     """One spawned gradient worker and its shared gradient buffer; it reads the weights from ``weights``, a
     shared buffer of every parameter of ``model`` back to back (filled by :class:`ShardedStep` before each step)."""
 
-    def __init__(self, model: BuiltinModel, weights: torch.Tensor, precision: Precision, index: int) -> None:
+    def __init__(self, model: torch.nn.Module, weights: torch.Tensor, precision: Precision, index: int) -> None:
         self.index = index
         self.gradient = torch.zeros_like(weights).share_memory_()
         self._inputs: dict[str, torch.Tensor] | None = None
         self._gradients = _flat_views(self.gradient, list(model.parameters()))
         context = mp.get_context("spawn")
         self._conn, child = context.Pipe()
-        self.process = context.Process(target=_serve, args=(child, model.config, weights, self.gradient, precision),
+        self.process = context.Process(target=_serve, args=(child, model.config, members_of(model), weights, self.gradient,
+                                                          precision),
                                        name=f"handprior-train-worker-{index}", daemon=True)
         self.process.start()
         child.close()
@@ -123,8 +139,8 @@ class _WorkerProcess:
         except (BrokenPipeError, ConnectionResetError):
             self._died()
 
-    def add_gradient_to(self, params: list[torch.Tensor]) -> float:
-        """Wait for the worker's shard; add its gradient to ``params``' and return its loss share."""
+    def add_gradient_to(self, params: list[torch.Tensor]) -> list[float]:
+        """Wait for the worker's shard; add its gradient to ``params``' and return its loss shares (per member)."""
         while not self._conn.poll(WORKER_POLL_S):
             if not self.process.is_alive():
                 self._died()
@@ -163,14 +179,15 @@ class ShardedStep:
     """Computes the L1 loss of a batch and leaves its gradient in ``model``'s ``.grad`` (ready for the optimizer).
 
     Args:
-        model: the trained model (worker 0, the calling process, computes on it directly; the others on replicas
-            that get its weights before every step).
+        model: the trained :class:`BuiltinModel` or :class:`~handprior.training.ensemble.Ensemble` (worker 0, the
+            calling process, computes on it directly; the others on replicas that get its weights before every
+            step).
         workers: number of shards (1: the whole batch in the calling process; more: ``workers − 1`` processes
             are started here and stopped by :meth:`close`).
         precision: ``fp32`` or ``bf16`` (see the module docstring).
     """
 
-    def __init__(self, model: BuiltinModel, workers: int = 1, precision: Precision = "fp32") -> None:
+    def __init__(self, model: torch.nn.Module, workers: int = 1, precision: Precision = "fp32") -> None:
         if workers < 1:
             raise InputError(f"workers {workers}: must be ≥ 1")
         if precision not in PRECISIONS:
@@ -202,16 +219,17 @@ class ShardedStep:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def __call__(self, batch: Batch) -> float:
-        """Loss of ``batch`` (the mean over every sample, joint and chunk row); gradients in ``model``."""
+    def __call__(self, batch: Batch) -> list[float]:
+        """Loss of ``batch`` (the mean over every sample, joint and chunk row), one per member (one for a single
+        model); gradients in ``model``."""
         own, *others = shard_bounds(len(batch.state), self.workers)
-        elements = batch.target.numel()
+        elements = batch.target.numel() // (batch.members or 1)
         used = self._processes[:len(others)]
         if used:
             torch.cat([p.detach().reshape(-1) for p in self._params], out=self._weights)
         for worker, (a, b) in zip(used, others):
             worker.submit(batch.rows(slice(a, b)), elements)
-        loss = shard_loss(self.model, batch.rows(slice(*own)), elements, self.precision)
+        losses = np.array(shard_loss(self.model, batch.rows(slice(*own)), elements, self.precision))
         for worker in used:
-            loss += worker.add_gradient_to(self._params)
-        return float(loss)
+            losses += worker.add_gradient_to(self._params)
+        return losses.tolist()

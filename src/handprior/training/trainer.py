@@ -2,7 +2,11 @@
 
 One run = one checkpoint directory. Every ``checkpoint_every`` steps (and at the end) the directory gets the
 policy files of :func:`~handprior.policies.builtin.save_checkpoint` plus ``training_state.pt`` (the step, the
-optimizer state and the run's settings). Running the same settings into the same directory again continues
+optimizer state and the run's settings). With ``seeds`` K > 1 the run trains K seeds together
+(:mod:`handprior.training.ensemble`): each member's directory ``OUT/seed<s>`` is exactly the checkpoint of the single
+run with that seed, and ``OUT/training_state.pt`` holds every member's state, the one the ensemble resumes from.
+
+Running the same settings into the same directory again continues
 from the last checkpoint; because the sampler stream depends only on the seed, the image shifts of step ``i``
 on ``(seed, i)`` and the learning rate on ``i``, an interrupted and resumed run ends with the same weights as
 an uninterrupted one.
@@ -17,7 +21,7 @@ import math
 import os
 import pickle
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -45,6 +49,7 @@ from handprior.training.data import (
     mixture_instructions,
     model_cameras,
 )
+from handprior.training.ensemble import Ensemble, member_optimizer_state, member_out, seeded_model, stack_batches
 from handprior.training.step import ShardedStep
 
 TRAINING_STATE_FILE = "training_state.pt"
@@ -54,7 +59,7 @@ RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device", "out")
 """Settings that may differ between an interrupted run and its resumption (all others must match). A larger
 ``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on.
 ``out`` is where the checkpoint is now: the same directory spelled otherwise, or moved, is the same run."""
-SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32", "activation": "gelu"}
+SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32", "activation": "gelu", "seeds": 1}
 """What a training state saved before a setting existed ran with (such runs resume only with that value)."""
 
 
@@ -75,6 +80,7 @@ class TrainConfig:
         image_size: training image side, pixels.
         shift: random-shift augmentation, ± pixels.
         seed: seeds weights, sampler and augmentation.
+        seeds: K, training seeds ``seed … seed + K − 1`` trained together (:meth:`members`); 1 is one run.
         checkpoint_every: steps between checkpoints.
         threads: workers, each computing the gradient of 1/threads of the batch with one torch thread
             (:class:`~handprior.training.step.ShardedStep`); ``None``: one per CPU core.
@@ -98,6 +104,7 @@ class TrainConfig:
     image_size: int = BuiltinConfig.image_size
     shift: int = 2
     seed: int = 0
+    seeds: int = 1
     checkpoint_every: int = 500
     threads: int | None = None
     device: str = "cpu"
@@ -115,6 +122,8 @@ class TrainConfig:
             raise InputError(f"--sim-ratio {self.sim_ratio}: must lie in [0, 1]")
         if not (math.isfinite(self.lr) and self.lr > 0):
             raise InputError(f"--lr {self.lr}: the learning rate must be a positive number")
+        if self.seeds < 1:
+            raise InputError(f"--seeds {self.seeds}: must be ≥ 1")
         if self.threads is not None and self.threads < 1:
             raise InputError(f"--threads {self.threads}: must be ≥ 1")
         self.model_config()  # validates image size, chunk and steps per query before any data is loaded
@@ -149,6 +158,14 @@ class TrainConfig:
         data["out"] = str(self.out)
         return data
 
+    def members(self) -> tuple[TrainConfig, ...]:
+        """The single runs this run trains: itself, or with ``seeds`` > 1 one per seed ``s`` into
+        ``out/seed<s>`` (:func:`~handprior.training.ensemble.member_out`), each the run ``--seed s`` would be."""
+        if self.seeds == 1:
+            return (self,)
+        return tuple(replace(self, seed=s, seeds=1, out=member_out(self.out, s))
+                     for s in range(self.seed, self.seed + self.seeds))
+
     @property
     def workers(self) -> int:
         """Gradient workers: ``threads``, else one per CPU core (one on CUDA)."""
@@ -160,8 +177,9 @@ class TrainConfig:
 @dataclass
 class TrainResult:
     """What a run did: ``start_step`` (0, or where it resumed), ``steps`` (the final step), ``seconds`` of
-    optimization in this call, ``samples_per_second``, ``final_loss`` (mean of the last 50 steps), ``mixture``
-    (the effective weights) and ``out``."""
+    optimization in this call, ``samples_per_second`` (of every member), ``final_loss`` (mean of the last 50
+    steps), ``losses`` (per step; an ensemble's: its members' mean), ``mixture`` (the effective weights), ``out``
+    and, for an ensemble, ``members``: each member's result."""
 
     out: Path
     start_step: int
@@ -171,6 +189,7 @@ class TrainResult:
     final_loss: float
     mixture: dict
     losses: list[float] = field(default_factory=list)
+    members: tuple[TrainResult, ...] = ()
 
 
 class SettingsMismatch(HandpriorError, ValueError):
@@ -221,6 +240,16 @@ def load_mixture(
     return datasets, report
 
 
+def check_members(config: TrainConfig) -> None:
+    """A new ensemble run refuses a member directory holding a run with other settings (as resuming it would)."""
+    if config.seeds == 1:
+        return
+    for member in config.members():
+        found = read_training_state(member.out)
+        if found is not None:
+            check_resumable(found, member)
+
+
 def train(
     config: TrainConfig,
     datasets: list[LoadedDataset],
@@ -231,7 +260,7 @@ def train(
     """Train (or resume) the run of ``config`` on the loaded ``datasets``.
 
     Args:
-        on_step: called with (completed step, loss) after every step.
+        on_step: called with (completed step, loss; an ensemble's: its members' mean) after every step.
         stop_after: stop after this many steps of this call (saving a checkpoint), as an interruption would; for
             tests.
     """
@@ -241,35 +270,25 @@ def train(
     state = read_training_state(out)
     if state is not None:
         check_resumable(state, config)
-
-    torch.manual_seed(config.seed)
+    else:
+        check_members(config)
     model_config = config.model_config(mixture_instructions(datasets))
-    cameras = model_config.cameras
     normalization = fit_normalization(datasets)
-    model = BuiltinModel(model_config)
-    if state is not None:
-        model.load_state_dict(state["model"])
-    model.to(config.device).train()
-    # fused: one kernel over all parameters, 1.8 ms a step for the W model against 7.6 ms for the per-tensor loop
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=WEIGHT_DECAY, fused=True)
-    start = 0
-    if state is not None:
-        optimizer.load_state_dict(state["optimizer"])  # its tensors follow the parameters' device
-        start = int(state["step"])
-
-    mixture_record = {**mixture, "cameras": list(cameras)}
+    model, optimizer, start = _model_and_optimizer(config, model_config, state)
+    mixture_record = {**mixture, "cameras": list(model_config.cameras)}
     if config.configuration is not None:
         mixture_record["configuration"] = configuration(config.configuration).to_json()
-    sampler = MixtureSampler(
-        [d.episode_lengths for d in datasets], [d["weight"] for d in mixture["datasets"]], config.seed
-    )
-    sampler.draw(start * config.batch_size)  # the stream is independent of how it is split: skip what was used
+    members = config.members()
+    samplers = [MixtureSampler([d.episode_lengths for d in datasets], [d["weight"] for d in mixture["datasets"]],
+                               member.seed) for member in members]
+    for sampler in samplers:
+        sampler.draw(start * config.batch_size)  # the stream is independent of how it is split: skip what was used
     maker = BatchMaker(
         datasets, model_config.cameras, config.chunk, normalization, config.image_size, config.shift, model_config
     )
 
     end = config.steps if stop_after is None else min(config.steps, start + stop_after)
-    losses: list[float] = []
+    losses: list[list[float]] = []
     began = time.perf_counter()
     precision = config.precision_choice()
     numerics = current_numerics(precision)
@@ -277,38 +296,91 @@ def train(
         for step in range(start, end):
             for group in optimizer.param_groups:
                 group["lr"] = learning_rate(step, config)
-            shifts = np.random.default_rng([config.seed, step])
-            losses.append(gradient(maker.make(sampler.draw(config.batch_size), shifts).to(config.device)))
+            batches = [maker.make(sampler.draw(config.batch_size), np.random.default_rng([member.seed, step]))
+                       for sampler, member in zip(samplers, members)]
+            batch = batches[0] if len(batches) == 1 else stack_batches(batches)
+            losses.append(gradient(batch.to(config.device)))
             optimizer.step()
             done = step + 1
             if done % config.checkpoint_every == 0 or done == end:
-                _save(out, model, normalization, mixture_record, optimizer, done, config, numerics)
+                _save(model, normalization, mixture_record, optimizer, done, config, numerics)
             if on_step is not None:
-                on_step(done, losses[-1])
-    seconds = time.perf_counter() - began
-    trained = end - start
-    return TrainResult(
-        out=out,
-        start_step=start,
-        steps=end,
-        seconds=seconds,
-        samples_per_second=trained * config.batch_size / seconds if trained else 0.0,
-        final_loss=float(np.mean(losses[-50:])) if losses else float("nan"),
-        mixture=mixture_record,
-        losses=losses,
-    )
+                on_step(done, float(np.mean(losses[-1])))
+    return _result(config, start, end, time.perf_counter() - began, mixture_record, losses)
+
+
+def _model_and_optimizer(
+    config: TrainConfig, model_config: BuiltinConfig, state: dict | None
+) -> tuple[BuiltinModel | Ensemble, torch.optim.Optimizer, int]:
+    """The model (each member initialised by its seed, or restored from ``state``), its optimizer and the step
+    to start from."""
+    models = [seeded_model(model_config, member.seed) for member in config.members()]
+    model = models[0] if config.seeds == 1 else Ensemble(model_config, models)
+    if state is not None:
+        model.load_state_dict(state["model"])
+    model.to(config.device).train()
+    # fused: one kernel over all parameters, 1.8 ms a step for the W model against 7.6 ms for the per-tensor loop;
+    # over an ensemble's parameters it is K independent AdamWs (elementwise), one call for all of them
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=WEIGHT_DECAY, fused=True)
+    if state is None:
+        return model, optimizer, 0
+    optimizer.load_state_dict(state["optimizer"])  # its tensors follow the parameters' device
+    return model, optimizer, int(state["step"])
+
+
+def _result(
+    config: TrainConfig, start: int, end: int, seconds: float, mixture: dict, losses: list[list[float]]
+) -> TrainResult:
+    """The run's result from its per-step, per-member ``losses``."""
+    per_member = np.array(losses, dtype=float).reshape(len(losses), config.seeds)
+    samples = (end - start) * config.batch_size
+
+    def result(out: Path, column: np.ndarray, members: int, parts: tuple[TrainResult, ...] = ()) -> TrainResult:
+        return TrainResult(
+            out=Path(out), start_step=start, steps=end, seconds=seconds,
+            samples_per_second=samples * members / seconds if samples else 0.0,
+            final_loss=float(np.mean(column[-50:])) if len(column) else float("nan"),
+            mixture=mixture, losses=column.tolist(), members=parts,
+        )
+
+    parts = () if config.seeds == 1 else tuple(
+        result(member.out, per_member[:, k], 1) for k, member in enumerate(config.members()))
+    return result(config.out, per_member.mean(1), config.seeds, parts)
 
 
 def _save(
-    out: Path, model: BuiltinModel, normalization, mixture: dict, optimizer, step: int, config: TrainConfig,
+    model: BuiltinModel | Ensemble, normalization, mixture: dict, optimizer, step: int, config: TrainConfig,
+    numerics: Numerics,
+) -> None:
+    """A single run's checkpoint (:func:`_save_run`); an ensemble's: each member's in its directory, then the
+    ensemble's own training state in ``out``, the one it resumes from (the last write: a crash between the writes
+    leaves it at the previous checkpoint, whose resumption rewrites the members)."""
+    state = optimizer.state_dict()
+    if config.seeds == 1:
+        _save_run(model, normalization, mixture, state, step, config, numerics)
+        return
+    parameters = len(list(model.member(0).parameters()))
+    for k, member in enumerate(config.members()):
+        _save_run(model.member(k), normalization, mixture, member_optimizer_state(state, k, parameters), step,
+                  member, numerics)
+    _save_state(model, state, step, config)
+
+
+def _save_run(
+    model: BuiltinModel, normalization, mixture: dict, optimizer_state: dict, step: int, config: TrainConfig,
     numerics: Numerics,
 ) -> None:
     """The policy files and the numerics they were trained with (:data:`~handprior.numerics.NUMERICS_FILE`: those
     of the process that trained up to this checkpoint), then the training state; the state carries its own copy of
     the weights, so a crash between the writes still resumes consistently."""
+    out = Path(config.out)
     save_checkpoint(out, model, normalization, mixture)
     fileio.write_json(out / NUMERICS_FILE, numerics.to_json())
+    _save_state(model, optimizer_state, step, config)
+
+
+def _save_state(model: BuiltinModel | Ensemble, optimizer_state: dict, step: int, config: TrainConfig) -> None:
     weights = {k: v.detach().cpu() for k, v in model.state_dict().items()}
-    state = {"step": step, "model": weights, "optimizer": optimizer.state_dict(), "settings": config.settings()}
-    with fileio.atomic_path(out / TRAINING_STATE_FILE) as tmp:
+    state = {"step": step, "model": weights, "optimizer": optimizer_state, "settings": config.settings()}
+    with fileio.atomic_path(Path(config.out) / TRAINING_STATE_FILE) as tmp:
         torch.save(state, tmp)
