@@ -144,6 +144,14 @@ class Batch:
         ``None`` for a single model's."""
         return None if self.target.dim() == 3 else self.target.shape[1]
 
+    def member(self, k: int) -> Batch:
+        """Member k's batch of an ensemble's, laid out as a single run's (contiguous: the same kernels run)."""
+        def take(x: torch.Tensor) -> torch.Tensor:
+            return x[:, k].contiguous()
+
+        task = None if self.task is None else take(self.task)
+        return Batch({c: take(x) for c, x in self.images.items()}, take(self.state), take(self.target), task)
+
     def to(self, device: str) -> Batch:
         return self.rows(slice(None), device)
 

@@ -20,12 +20,12 @@ two thirds of a step's CPU time and their work grows with K whatever the layout,
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import torch
 from torch import nn
 
-from handprior.policies.builtin import BuiltinConfig, BuiltinModel, ModelOutput
+from handprior.policies.builtin import BuiltinConfig, BuiltinModel
 from handprior.training.data import Batch
 
 MEMBER_PREFIX = "seed"
@@ -44,9 +44,12 @@ def seeded_model(config: BuiltinConfig, seed: int) -> BuiltinModel:
 
 
 class Ensemble(nn.Module):
-    """K :class:`BuiltinModel` s of one config; member k reads and writes position k of the member axis.
+    """K :class:`BuiltinModel` s of one config, one module for the optimizer, the workers' shared weights and the
+    training state: its ``state_dict`` is ``models.<k>.<name of the single model>``; :meth:`member` is member k.
 
-    Its ``state_dict`` is ``models.<k>.<name of the single model>``; :meth:`member` is member k as a model."""
+    It has no forward pass of its own: :func:`~handprior.training.step.shard_loss` runs each member's forward and
+    backward pass on its position of the batch's member axis in turn, so that only one member's activations are
+    alive at a time, as in a single run (one backward pass over all K members' graphs was no faster)."""
 
     def __init__(self, config: BuiltinConfig, models: Sequence[BuiltinModel]) -> None:
         super().__init__()
@@ -59,20 +62,6 @@ class Ensemble(nn.Module):
 
     def member(self, k: int) -> BuiltinModel:
         return self.models[k]
-
-    def forward(
-        self, images: Mapping[str, torch.Tensor], state: torch.Tensor, task: torch.Tensor | None = None
-    ) -> ModelOutput:
-        """Inputs (B, K, …) as :meth:`BuiltinModel.forward`'s with a member axis; outputs (B, K, …)."""
-        outputs = []
-        for k, model in enumerate(self.models):
-            # contiguous: member k's inputs laid out as a single run's, so it runs the same kernels
-            outputs.append(model(
-                {c: x[:, k].contiguous() for c, x in images.items()}, state[:, k].contiguous(),
-                None if task is None else task[:, k].contiguous(),
-            ))
-        return ModelOutput(*(torch.stack([getattr(o, name) for o in outputs], 1)
-                             for name in ("visual", "token", "chunk")))
 
 
 def build_model(config: BuiltinConfig, members: int | None) -> nn.Module:

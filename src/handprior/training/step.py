@@ -37,7 +37,7 @@ import torch.nn.functional as F
 from handprior.errors import InputError
 from handprior.memory import configure_process_memory
 from handprior.numerics import PRECISIONS, Precision
-from handprior.policies.builtin import BuiltinConfig
+from handprior.policies.builtin import BuiltinConfig, BuiltinModel
 from handprior.threads import make_single_threaded
 from handprior.training.data import Batch
 from handprior.training.ensemble import build_model, members_of
@@ -55,18 +55,19 @@ def shard_bounds(batch_size: int, workers: int) -> list[tuple[int, int]]:
 def shard_loss(model: torch.nn.Module, batch: Batch, elements: int, precision: Precision) -> list[float]:
     """Back-propagate the shard's share of the batch loss (its L1 sum / ``elements``, a member's elements in the
     whole batch) into ``model``'s gradients (replacing them); returns that share, one value per member (one for a
-    single model). An ensemble's loss is the sum of its members': member k's weights get member k's gradient."""
+    single model). An ensemble's members run one after the other, each on its position of the member axis."""
     model.zero_grad(set_to_none=True)
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-        prediction = model(batch.images, batch.state, batch.task).chunk.float()
     if batch.members is None:
-        losses = F.l1_loss(prediction, batch.target, reduction="sum")[None]
-    else:
-        losses = torch.stack([F.l1_loss(prediction[:, k], batch.target[:, k], reduction="sum")
-                              for k in range(batch.members)])
-    losses = losses / elements
-    losses.sum().backward()
-    return losses.tolist()
+        return [_member_loss(model, batch, elements, precision)]
+    return [_member_loss(model.member(k), batch.member(k), elements, precision) for k in range(batch.members)]
+
+
+def _member_loss(model: BuiltinModel, batch: Batch, elements: int, precision: Precision) -> float:
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+        prediction = model(batch.images, batch.state, batch.task).chunk
+    loss = F.l1_loss(prediction.float(), batch.target, reduction="sum") / elements
+    loss.backward()
+    return loss.item()
 
 
 def _flat_views(flat: torch.Tensor, like: list[torch.Tensor]) -> list[torch.Tensor]:
