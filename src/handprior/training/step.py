@@ -119,9 +119,8 @@ class _WorkerProcess:
         self._gradients = _flat_views(self.gradient, list(model.parameters()))
         context = mp.get_context("spawn")
         self._conn, child = context.Pipe()
-        self.process = context.Process(target=_serve, args=(child, model.config, members_of(model), weights, self.gradient,
-                                                          precision),
-                                       name=f"handprior-train-worker-{index}", daemon=True)
+        args = (child, model.config, members_of(model), weights, self.gradient, precision)
+        self.process = context.Process(target=_serve, args=args, name=f"handprior-train-worker-{index}", daemon=True)
         self.process.start()
         child.close()
 
