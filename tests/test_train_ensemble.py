@@ -23,8 +23,11 @@ one worker; not promised, as oneDNN may pick kernels by memory layout)."""
 
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory) -> tuple[str, ...]:
+    """A W and a Z dataset of two instructions: the models are task-conditioned (the CLI test trains on the first
+    alone: not conditioned)."""
     root = tmp_path_factory.mktemp("data")
-    return (f"{write_dataset(root / 'wrist')}:W", f"{write_dataset(root / 'high', cameras='high', seed=1)}:Z")
+    pushing = write_dataset(root / "high", cameras="high", seed=1, task="Push the block.")
+    return (f"{write_dataset(root / 'wrist')}:W", f"{pushing}:Z")
 
 
 def _state(out: Path) -> dict:
@@ -53,7 +56,8 @@ def test_each_member_is_the_single_run_of_its_seed(datasets: tuple[str, ...], tm
         saved, expected = _state(member_result.out), _state(single.out)
         assert saved["settings"] == {**expected["settings"], "out": str(member_result.out)}
         assert saved["step"] == 4 and saved["optimizer"]["param_groups"] == expected["optimizer"]["param_groups"]
-        assert BuiltinPolicy.load(member_result.out).config.cameras == BuiltinPolicy.load(single.out).config.cameras
+        loaded_member = BuiltinPolicy.load(member_result.out).config
+        assert loaded_member == BuiltinPolicy.load(single.out).config and loaded_member.task_conditioned
     assert result.losses == pytest.approx([sum(x) / 3 for x in zip(*(m.losses for m in result.members))])
     for a, b in ((0, 1), (1, 2)):  # own initialisation and data: the members differ
         assert not torch.allclose(members[a]["head.2.weight"], members[b]["head.2.weight"], atol=1e-3)
