@@ -69,6 +69,12 @@ _Representations = Annotated[
         help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations."),
 ]
 
+_EarlyEnd = Annotated[
+    bool, typer.Option("--early-end/--no-early-end",
+        help="End an episode once its apple rests beyond both arms' reach after the decision window (its labels can "
+        "no longer change: docs/rollout_store.md); --no-early-end runs every episode to its last step."),
+]
+
 _RecordVideo = Annotated[
     int, typer.Option("--record-video", min=0, help="Keep H.264 videos of K episodes per cell, plus the first of every failure "
         "stage and every wrong-hand episode (RUN_DIR/videos/; docs/rollout_store.md)."),
@@ -110,6 +116,7 @@ def eval_command(
     retry_failed: _RetryFailed = False,
     no_retry: bool = typer.Option(False, "--no-retry", help="On resume, keep every committed episode, faults included."),
     representations: _Representations = RolloutSettings.representations,
+    early_end: _EarlyEnd = RolloutSettings.end_impossible,
     record_video: _RecordVideo = 0,
     out: Path = typer.Option(..., "--out", help="RUN_DIR; re-running the same command resumes it (checking the "
                              "committed files and re-running damaged and transiently failed episodes)."),
@@ -139,6 +146,7 @@ def eval_command(
             image_size=_image_size(image_size),
             query_timeout_s=query_timeout,
             representations=representations,
+            end_impossible=early_end,
         )
         conditions = (tuple(_split(locations, "--locations")), tuple(_split(mask, "--mask")))
         plan = _plan(specs, poses, select, interventions, conditions, episodes, episode_start, seed, settings)
