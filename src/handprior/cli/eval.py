@@ -69,6 +69,12 @@ _Representations = Annotated[
         help="On baseline episodes, also run each query with zero-filled wrist images and store the policy's representations."),
 ]
 
+_EnvsPerWorker = Annotated[
+    int, typer.Option("--envs-per-worker", help="Episodes each worker steps side by side, with one batched policy "
+        "query per control round (a GR00T server gets one request for all of them). Episodes are identical for "
+        "every value; local backend only."),
+]
+
 _EarlyEnd = Annotated[
     bool, typer.Option("--early-end/--no-early-end",
         help="End an episode once its apple rests beyond both arms' reach after the decision window (its labels can "
@@ -95,11 +101,7 @@ def eval_command(
     mask: str = typer.Option("none", "--mask", help="Conditions: none and/or wrist masks left,right,both (comma-separated)."),
     interventions: _Interventions = None,
     workers: int = typer.Option(0, "--workers", min=0, help="Worker processes (default 0: one per CPU core)."),
-    envs_per_worker: int = typer.Option(
-        1, "--envs-per-worker", help="Episodes each worker steps side by side, with one batched policy query per "
-        "control round (a GR00T server gets one request for all of them). Episodes are identical for every value; "
-        "local backend only."
-    ),
+    envs_per_worker: _EnvsPerWorker = 1,
     backend: str = typer.Option("local", "--backend", help="local (process pool) or ray."),
     ray_address: Optional[str] = typer.Option(
         None, "--ray-address", "--address", help="Ray cluster address (default: start Ray locally; docs/running.md)."
