@@ -58,7 +58,7 @@ def test_a_changed_asset_file_misses(tmp_path, monkeypatch):
     """A copy of Menagerie's G1 with one mesh file's bytes changed has another key; the unchanged copy the same."""
     from handprior.menagerie import robot_xml
 
-    source = robot_xml().parent
+    source = robot_xml().parent.resolve()  # the README's MENAGERIE_ROOT is relative: the links need absolute targets
     copy = tmp_path / "menagerie" / source.name
     for path in source.rglob("*"):
         if path.is_file():
@@ -171,6 +171,8 @@ def test_off_compiles_and_writes_nothing(cache, monkeypatch):
 
 
 def test_a_damaged_entry_is_compiled_again(cache, monkeypatch):
+    if os.environ.get("MENAGERIE_ROOT"):  # the README's is relative to the checkout: keep it valid after the chdir
+        monkeypatch.setenv("MENAGERIE_ROOT", str(Path(os.environ["MENAGERIE_ROOT"]).resolve()))
     monkeypatch.chdir(cache)  # MuJoCo's warning about the bad file goes to ./MUJOCO_LOG.TXT
     config = SceneConfig(image_size=(32, 32))
     path = scene_cache.entry_path(scene_cache.scene_key(config))
