@@ -200,7 +200,9 @@ def test_tiny_demo_with_every_configuration_reports_the_composition(tmp_path):
         mine = [r for r in episodes if r["policy"] in checkpoints and r["condition"] == "none"
                 and r["episode_index"] < study["main_episodes"][1]]
         assert len(mine) == 17 * 3 * len(checkpoints) and {r["status"] for r in mine} <= {"ok", "infeasible_pose"}
-        assert c["groups"]["all"]["success"]["n"] == sum(r["status"] == "ok" for r in mine)
+        # A recipe of several checkpoints shows its first (its findings use them all).
+        assert c["policy"] == checkpoints[0]
+        assert c["groups"]["all"]["success"]["n"] == sum(r["status"] == "ok" for r in mine if r["policy"] == c["policy"])
     assert {f["id"] for f in section["findings"]} == set(COMPOSITION_IDS)
     groups = json.loads((out / "groups" / "groups.json").read_text())
     assert groups["datasets"]["P_sim"]["path"] == str(out / "data" / "diversified")
