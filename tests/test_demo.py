@@ -374,3 +374,30 @@ def test_the_controls_run_in_the_demo_into_their_own_store_and_sizes_files_set_t
     assert FULL.with_overrides({"controls": None}).controls is None
     with pytest.raises(TypeError):
         FULL.with_overrides({"controls": {"teleop_episodes": 1, "train_steps": 5, "episodes": 1, "steps": 3}})
+
+
+def test_the_study_files_paths_hold_for_the_default_relative_demo_directory(tmp_path, monkeypatch):
+    """``demo`` writes DEMO_DIR/study.json with paths relative to DEMO_DIR, which is where ``load_study`` reads
+    them from: with the default ``--out handprior-demo`` (relative) a path spelled from the working directory
+    would point at handprior-demo/handprior-demo/…"""
+    from PIL import Image
+
+    from handprior.demo import FULL, study_recipes
+    from handprior.demo.study_file import StudyInputs, study_document
+    from handprior.report.study import load_study
+
+    monkeypatch.chdir(tmp_path)
+    out = Path("handprior-demo")
+    (out / "poses").mkdir(parents=True)
+    for name in ("pca.png", "poses.png", "augment_poses.png"):
+        Image.new("RGB", (4, 4)).save(out / name)
+    swap_file = out / "poses" / "paper_r3_r5.json"
+    swap_file.write_text("{}")
+    picks = {"biased_pose": "teleop_default", "source_pose": "right_sim", "weakest_pose": "right_real"}
+    doc = study_document(FULL, study_recipes(FULL), StudyInputs(
+        out=out, quick=False, picks=picks, swap={"intervention": "t+swap"}, reverse={}, swap_files=(swap_file,),
+        configurations={}, sham=False))
+    (out / "study.json").write_text(json.dumps(doc))
+    study = load_study(out / "study.json")
+    assert study.poses_png.resolve() == (tmp_path / out / "poses.png").resolve()
+    assert [p.resolve() for p in study.swap_files] == [swap_file.resolve()]

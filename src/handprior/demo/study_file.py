@@ -49,6 +49,11 @@ class StudyInputs:
     """Whether the sham retrain ran (its poses could be demonstrated)."""
 
 
+def _within(path: Path, out: Path) -> str:
+    """``path`` relative to ``out`` (the study file's folder)."""
+    return str(Path(path).relative_to(out))
+
+
 def study_document(sizes: DemoSizes, recipes: dict[str, Recipe], inputs: StudyInputs) -> dict:
     """The study file's content (see the module docstring); ``recipes``: every recipe trained, by name."""
     out, picks = inputs.out, inputs.picks
@@ -60,11 +65,13 @@ def study_document(sizes: DemoSizes, recipes: dict[str, Recipe], inputs: StudyIn
     return {
         "title": "handprior demo" + (" (quick)" if inputs.quick else ""),
         "quick": inputs.quick,
-        "pca_png": str(out / "pca.png"),
-        "pca_json": str(out / "pca.json"),
-        "poses_png": str(out / "poses.png"),
-        "augment_png": str(out / "augment_poses.png"),
-        "swap_files": [str(p) for p in inputs.swap_files],
+        # Paths relative to the study file's folder (DEMO_DIR), as load_study reads them: a relative --out (the
+        # default, handprior-demo) would otherwise be prefixed twice, and the directory stays movable.
+        "pca_png": "pca.png",
+        "pca_json": "pca.json",
+        "poses_png": "poses.png",
+        "augment_png": "augment_poses.png",
+        "swap_files": [_within(p, out) for p in inputs.swap_files],
         "main_episodes": ranges["main"],
         "seeds": {name: list(recipes[name].checkpoints) for name in dict.fromkeys(named) if recipes[name].replicated},
         "diversification": {"before": [POLICY_COUPLED_H, POLICY_COUPLED_W],
@@ -77,7 +84,7 @@ def study_document(sizes: DemoSizes, recipes: dict[str, Recipe], inputs: StudyIn
                  "reverse": inputs.reverse.get("intervention"), "reverse_control": inputs.reverse.get("control"),
                  **ranges["probes"]},
         "wrist_masks": ranges["probes"],
-        "sensitivity": {name: str(out / "sensitivity" / file) for name, file in SENSITIVITY_FILES.items()},
+        "sensitivity": {name: f"sensitivity/{file}" for name, file in SENSITIVITY_FILES.items()},
         **({"composition": {"configurations": dict(inputs.configurations)}} if inputs.configurations else {}),
         "notes": [
             f"sizes: {json.dumps(asdict(sizes))}",
