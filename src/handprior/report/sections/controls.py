@@ -121,7 +121,7 @@ def dose_response_conclusion(rows: list[ControlResult]) -> str:
             + ": the swap test cannot see a learned prior here by its suppression.")
     pairs = f"{swap.n} pair{'s' if swap.n != 1 else ''}" if swap is not None and swap.n is not None else "no pairs"
     arrival = (f"the arrival label the test counts leaves {pairs} in which a hand reached the apple in both arms "
-               f"(at the base pose the {top.base_rate.text()})")
+               f"(at the base pose: {top.base_rate.text()})")
     k, n = top.early.get("base", (0, 0))
     if n and wilson_interval(k, n)[0] >= BIAS_FLOOR:
         after = top.early.get("swap")
