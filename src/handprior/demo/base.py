@@ -16,6 +16,7 @@ from handprior import fileio
 from handprior.demo.controls import ControlsStudy
 from handprior.demo.design import DemoSizes, Recipe, checkpoint_directory, study_recipes
 from handprior.demo_steps import DemoStepFailed, StepRunner
+from handprior.interventions.pose_swap import swap_conditions_on
 from handprior.poses.posefile import load_pose_set
 
 
@@ -135,11 +136,7 @@ class DemoBase:
 
     def _swap_conditions(self, base: str) -> dict:
         """The names of the swap intervention on ``base`` and of its control, from ``poses swap``'s output."""
-        names = {}
-        for pose in load_pose_set(self.out / "poses" / "swaps.json").values():
-            if pose.provenance.get("method") == "swap" and pose.provenance.get("base") == base:
-                names["control" if pose.provenance.get("control") else "intervention"] = pose.name
-        return names
+        return swap_conditions_on(load_pose_set(self.out / "poses" / "swaps.json").values(), base)
 
     def _save_json(self, name: str, doc: dict) -> Path:
         path = self.out / name

@@ -238,14 +238,11 @@ def controls_study_entry(sizes: ControlsSizes, swaps: Path) -> dict:
 
 def swap_conditions(swaps: Path) -> dict[str, str]:
     """The intervention, control, reverse and reverse-control condition names of the controls' swap file."""
+    from handprior.interventions.pose_swap import swap_conditions_on
     from handprior.poses.posefile import load_pose_set
 
-    names = {}
-    for pose in load_pose_set(swaps).values():
-        provenance = pose.provenance
-        if provenance.get("method") != "swap":
-            continue
-        reverse = "reverse_" if provenance.get("base") == SOURCE_POSE else ""
-        names[reverse + ("control" if provenance.get("control") else "intervention")] = pose.name
-    names["reverse"] = names.pop("reverse_intervention", None)
+    poses = list(load_pose_set(swaps).values())
+    reverse = swap_conditions_on(poses, SOURCE_POSE)
+    names = {**swap_conditions_on(poses, BASE_POSE), "reverse": reverse.get("intervention"),
+             "reverse_control": reverse.get("control")}
     return {k: v for k, v in names.items() if v}

@@ -21,7 +21,7 @@ in :mod:`handprior.poses.divergence`.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -140,6 +140,16 @@ def swap_poses(
             values = swapped(into.values, donor.values, plan.joints)
             out.append(Pose(swap_name(into.name, donor.name, plan.joints), values, provenance))
     return out
+
+
+def swap_conditions_on(poses: Iterable[Pose], base: str) -> dict[str, str]:
+    """``{"intervention": name, "control": name}`` of the swaps among ``poses`` (as :func:`swap_poses` wrote them)
+    whose base pose is ``base``; a kind that is not there is left out."""
+    names = {}
+    for pose in poses:
+        if pose.provenance.get("method") == "swap" and pose.provenance.get("base") == base:
+            names["control" if pose.provenance.get("control") else "intervention"] = pose.name
+    return names
 
 
 def _problems(a, b, joints, feasible: Feasibility, both_directions: bool) -> list[str]:
