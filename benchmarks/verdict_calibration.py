@@ -21,11 +21,11 @@ report's own paired test.
     python benchmarks/verdict_calibration.py --merge a.json b.json c.json --write
     python benchmarks/verdict_calibration.py --designs composition --null 300 --seed 1 --write   # merged in
     python benchmarks/verdict_calibration.py --designs composition --write   # only the composition findings
-    python benchmarks/verdict_calibration.py --designs recipe --null 300 --planted 200 --write   # K = 3 seeds
+    python benchmarks/verdict_calibration.py --designs recipe --null 300 --planted 200 --write   # the full demo's K
 
 Three designs: ``demo`` (the demo's main study and probes: every finding but the composition ones),
 ``composition`` (the nine Table II configurations on the 17 poses, ``handprior.report.composition_calibration``:
-the composition findings) and ``recipe`` (K = 3 checkpoints per recipe named as seeds, the weak pose chosen on one
+the composition findings) and ``recipe`` (K checkpoints per recipe, the full demo's K named as seeds, the weak pose chosen on one
 checkpoint, a sham retrain: the recipe findings with the checkpoint as their unit,
 ``handprior.report.recipe_calibration``; stored under ``"recipe"``). ``--write`` with some designs keeps the
 others' rates from the existing file.
@@ -72,6 +72,8 @@ def main() -> None:
     parser.add_argument("--probe", type=int, default=FULL.probe_episodes, help="confirmation episodes per location")
     parser.add_argument("--augment", type=int, default=FULL.augment_eval_episodes,
                         help="augmentation confirmation episodes per location")
+    parser.add_argument("--checkpoints", type=int, default=FULL.seeds,
+                        help="training seeds K per recipe in the recipe design (default: the full demo's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plan-runs", type=int, default=2000, help="simulated runs of the plan check")
     parser.add_argument("--designs", default="demo,composition,recipe",
@@ -86,7 +88,7 @@ def main() -> None:
     if not designs or designs - {"demo", "composition", "recipe"}:
         parser.error(f"--designs {args.designs!r}: choose from demo, composition, recipe")
     started = time.perf_counter()
-    sizes = SimulationSizes(args.main, args.probe, args.augment)
+    sizes = SimulationSizes(args.main, args.probe, args.augment, args.checkpoints)
     if args.merge:
         finish(merge_runs([json.loads(path.read_text()) for path in args.merge]), args.write)
         return

@@ -213,10 +213,11 @@ def test_each_recipe_trains_k_single_seed_checkpoints_and_every_one_is_evaluated
     from handprior.demo.pipeline import A_GROUP_DATA
 
     demo, steps = _recorded_demo(tmp_path, monkeypatch, FULL)
-    assert FULL.seeds == 3
+    k = FULL.seeds
+    assert k >= 3, "the full demo's recipe findings rest on several checkpoints"
     for recipe in A_GROUP_DATA:
         demo._train_side_by_side(demo._recipe_trainings(demo.recipes[recipe], demo._a_group_data(recipe)))
-    seeds = {"coupled_H": 3, "coupled_W": 3, "diversified_W": 3, "diversified_H": 4}
+    seeds = {"coupled_H": k, "coupled_W": k, "diversified_W": k, "diversified_H": k + 1}
     assert len([n for n in steps if n.startswith("train_")]) == sum(seeds.values())
     for recipe, k in seeds.items():
         for s in range(k):
@@ -245,12 +246,13 @@ def test_the_probes_run_on_seed_0_and_the_augmentation_is_compared_on_the_other_
     for recipe, around in (("augment", "right_real"), ("sham", "left_sim")):
         assert _values(steps[f"{recipe}_poses"], "--around") == [around]
         assert _values(steps[f"collect_{recipe}"], "--episodes") == [str(FULL.augment_episodes)], "as many episodes"
-    for s in (1, 2, 3):
+    compared_seeds = range(1, FULL.seeds + 1)
+    for s in compared_seeds:
         assert _values(steps[f"train_augmented_H@seed{s}"], "--dataset")[1] == f"{tmp_path / 'data' / 'augment'}:H"
         assert _values(steps[f"train_sham_H@seed{s}"], "--dataset")[1] == f"{tmp_path / 'data' / 'sham'}:H"
     assert "train_augmented_H@seed0" not in steps
     compared = [p.split("=")[0] for p in _values(steps["eval_augment"], "--policy")]
-    assert compared == [f"{r}@seed{s}" for r in ("diversified_H", "augmented_H", "sham_H") for s in (1, 2, 3)], (
+    assert compared == [f"{r}@seed{s}" for r in ("diversified_H", "augmented_H", "sham_H") for s in compared_seeds], (
         "diversified_H@seed0 chose the pose: it is not compared")
 
 
@@ -258,11 +260,12 @@ def test_seeds_re_allocate_the_evaluation_episodes_across_checkpoints():
     from handprior.demo import FULL, QUICK, study_recipes
     from handprior.demo.design import augmentation_split
 
+    per_cell, per_augment_cell = FULL.eval_episodes * FULL.seeds, FULL.augment_eval_episodes * FULL.seeds
     for k in (1, 2, 3, 5):
         sizes = FULL.with_seeds(k)
         assert sizes.seeds == k and sizes.probe_episodes == FULL.probe_episodes
-        assert 15 <= sizes.eval_episodes * k < 15 + k, "each recipe keeps ~15 episodes per cell"
-        assert 21 <= sizes.augment_eval_episodes * k < 21 + k
+        assert per_cell <= sizes.eval_episodes * k < per_cell + k, "each recipe keeps its episodes per cell"
+        assert per_augment_cell <= sizes.augment_eval_episodes * k < per_augment_cell + k
         recipes = study_recipes(sizes)
         assert len(recipes["diversified_W"].checkpoints) == k and len(recipes["diversified_H"].checkpoints) == k + 1
         selected, compared = augmentation_split(recipes)
@@ -294,11 +297,11 @@ def _study(sizes, configs=(), sham=True):
 def test_the_study_file_names_recipes_their_seeds_and_checkpoint_level_probes():
     from handprior.demo import FULL
 
-    doc = _study(FULL, ("A1", "A2", "B1"))
+    doc, k = _study(FULL, ("A1", "A2", "B1")), FULL.seeds
     assert doc["seeds"] == {
-        **{r: [f"{r}@seed{s}" for s in range(3)] for r in ("coupled_H", "coupled_W", "diversified_W")},
-        "diversified_H": [f"diversified_H@seed{s}" for s in range(4)],
-        "augmented_H": [f"augmented_H@seed{s}" for s in (1, 2, 3)], "sham_H": [f"sham_H@seed{s}" for s in (1, 2, 3)],
+        **{r: [f"{r}@seed{s}" for s in range(k)] for r in ("coupled_H", "coupled_W", "diversified_W")},
+        "diversified_H": [f"diversified_H@seed{s}" for s in range(k + 1)],
+        **{r: [f"{r}@seed{s}" for s in range(1, k + 1)] for r in ("augmented_H", "sham_H")},
     }, "B1 is trained once: its name is its checkpoint"
     assert doc["diversification"] == {"before": ["coupled_H", "coupled_W"], "after": ["diversified_H", "diversified_W"]}
     assert doc["wrist"] == {"before": ["diversified_H"], "after": ["diversified_W"]}
@@ -318,7 +321,7 @@ def test_the_study_file_with_seeds_loads_as_the_report_reads_it(tmp_path):
     path = tmp_path / "study.json"
     path.write_text(json.dumps(_study(FULL, ("A1", "B1"))))
     study = load_study(path)
-    assert study.seeds["diversified_W"] == tuple(f"diversified_W@seed{s}" for s in range(3))
+    assert study.seeds["diversified_W"] == tuple(f"diversified_W@seed{s}" for s in range(FULL.seeds))
     assert study.augmentation.selection_policies == ("diversified_H@seed0",)
     assert study.swap.policy == "diversified_W@seed0"
 
@@ -355,7 +358,7 @@ def test_demo_seeds_option_re_allocates_the_sizes(tmp_path, monkeypatch):
         result = RUNNER.invoke(app, ["demo", *args, "--out", str(tmp_path / f"d{len(seen)}")])
         assert result.exit_code == 0, result.output
         assert seen[-1] == expected
-    assert seen[-1].seeds == 5 and seen[-1].eval_episodes == 3
+    assert seen[-1].seeds == 5 and seen[-1].eval_episodes == -(-FULL.eval_episodes * FULL.seeds // 5)
 
 
 def test_the_controls_run_in_the_demo_into_their_own_store_and_sizes_files_set_them(tmp_path, monkeypatch):

@@ -118,7 +118,7 @@ def test_the_recipe_calibration_design_runs_the_reports_code_and_its_intervals_a
     from handprior.report.calibration import SimulationSizes
     from handprior.report.recipe_calibration import RECIPE_IDS, calibrate_recipes
 
-    result = calibrate_recipes(SimulationSizes(main=6, probe=8, augment=10), 8, 8, seed=4)
+    result = calibrate_recipes(SimulationSizes(main=6, probe=8, augment=10, checkpoints=3), 8, 8, seed=4)
     for world in ("recipe_null", "planted"):
         assert all(n == 0 for n in result["worlds"][world]["disagreements"].values()), world
         assert set(result["worlds"][world]["claim"]) == set(RECIPE_IDS)

@@ -112,18 +112,21 @@ QUICK = DemoSizes(
 seed per recipe, but for diversified_H, which needs a second for the augmentation's selection split)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
-    train_steps=4000, eval_episodes=5, probe_episodes=20, augment_eval_episodes=7, quick_groups=False, seeds=3,
+    train_steps=4000, eval_episodes=4, probe_episodes=20, augment_eval_episodes=6, quick_groups=False, seeds=4,
     controls=ControlsSizes(teleop_episodes=48, train_steps=4000, episodes=20),
 )
-"""The paper's dataset sizes (306 coupled, 304 diversified episodes) with K = 3 training seeds per recipe
-(docs/running.md, "Training seeds"). A recipe's episodes per cell are re-allocated across its checkpoints: 5 per
-checkpoint, 15 per recipe × pose × location (one checkpoint had 14: ``handprior plan`` puts 14 at what detects
-teleop_default's H_prior +0.25 against 0 with 80 % power after Holm over 3 policies, and 4 at what a +15-point
-success difference over 17 poses × 3 sides needs when checkpoints do not differ, so with a between-checkpoint SD
-of ~5 points the episodes are better spent on checkpoints). 20 confirmation episodes per side on the seed-0
-checkpoints detect the both-wrist mask's 60 → 20 % (40 pairs, 28 needed), the same-side mask's 87.5 → 31 % (20
-pairs, 15 needed) and the swap's 87.5 → 0 % (8 needed); 7 per location and compared checkpoint at the augmented
-pose, 21 per recipe (one checkpoint had 20: 30 → 75 % needs 24 pairs)."""
+"""The paper's dataset sizes (306 coupled, 304 diversified episodes) with K = 4 training seeds per recipe
+(docs/running.md, "Training seeds"). K = 4 because ``handprior plan --seeds`` puts the paper's wrist benefit
+(+15.3 points) with a between-checkpoint SD of 5 points out of reach at K = 3 whatever the episodes (a t test on
+3 checkpoint means a side, df 4, has at most 0.797 power), and within reach at K = 4. A recipe's episodes per cell
+are re-allocated across its checkpoints: 4 per checkpoint, 16 per recipe × pose × location (one checkpoint had 14:
+``handprior plan`` puts 14 at what detects teleop_default's H_prior +0.25 against 0 with 80 % power after Holm over
+3 policies, and 4 at what a +15-point success difference over 17 poses × 3 sides needs when checkpoints do not
+differ, so with a between-checkpoint SD of ~5 points the episodes are better spent on checkpoints). 20
+confirmation episodes per side on the seed-0 checkpoints detect the both-wrist mask's 60 → 20 % (40 pairs, 28
+needed), the same-side mask's 87.5 → 31 % (20 pairs, 15 needed) and the swap's 87.5 → 0 % (8 needed); 6 per
+location and compared checkpoint at the augmented pose, 24 per recipe (one checkpoint had 20: 30 → 75 % needs 24
+pairs)."""
 
 
 @dataclass(frozen=True)

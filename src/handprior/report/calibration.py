@@ -54,11 +54,14 @@ PLANTED = "planted"
 class SimulationSizes:
     """Episodes per pose × apple location: ``main`` (left/center/right, every policy and pose; also the selection
     episodes of the probes), ``probe`` (confirmation, left/right, swaps and wrist masks), ``augment``
-    (confirmation, left/center/right, at the augmented pose)."""
+    (confirmation, left/center/right, at the augmented pose); ``checkpoints``, K, the training seeds of each recipe
+    in the recipe design (:mod:`handprior.report.recipe_calibration`; the others simulate one checkpoint each).
+    Episode counts are per checkpoint."""
 
     main: int
     probe: int
     augment: int
+    checkpoints: int = 1
 
 
 class _Episodes:

@@ -31,18 +31,16 @@ from handprior.report.study import Augmentation, Diversification, Study
 RECIPE_IDS = ("diversification", "wrist_benefit", "augmentation", "teleop_default_bias")
 MAIN_RECIPES = ("coupled_H", "diversified_H", "diversified_W")
 AUGMENTED, SHAM = "augmented_H", "sham_H"
-CHECKPOINTS = 3
-"""K, the demo's seeds per configuration."""
 CHECKPOINT_SD_RANGE = (0.04, 0.06)
 PLANTED_CHECKPOINT_SD, POSE_SD, LEAN_SD = 0.05, 0.10, 0.05
 RECIPE_WORLDS = {
-    "recipe_null": NullWorld(None, (), f"K = {CHECKPOINTS} checkpoints per recipe, no recipe effect: success ½, "
+    "recipe_null": NullWorld(None, (), "K checkpoints per recipe, no recipe effect: success ½, "
                              "checkpoint offsets N(0, 4–6 points) overall and N(0, 10 points) per pose, hand lean "
                              "N(0, 0.05)"),
 }
 
 
-def seeds(recipe: str, k: int = CHECKPOINTS) -> tuple[str, ...]:
+def seeds(recipe: str, k: int) -> tuple[str, ...]:
     return tuple(f"{recipe}@seed{s}" for s in range(k))
 
 
@@ -55,12 +53,12 @@ def _recipe_success(planted: bool, rng: np.random.Generator) -> dict:
             "diversified_W": np.minimum(spread + 0.153, 0.98)}
 
 
-def _truth(recipes: dict, planted: bool, rng: np.random.Generator) -> World:
+def _truth(recipes: dict, planted: bool, k: int, rng: np.random.Generator) -> World:
     sd = PLANTED_CHECKPOINT_SD if planted else rng.uniform(*CHECKPOINT_SD_RANGE)
     success, right = {}, {}
     for recipe, rates in recipes.items():
         prior = {"diversified_W": 0.25}.get(recipe, 0.0) if planted else 0.0
-        for checkpoint in seeds(recipe):
+        for checkpoint in seeds(recipe, k):
             offset = rng.normal(0, sd) + rng.normal(0, POSE_SD, len(SIM_POSES))
             lean = rng.normal(0, LEAN_SD)
             for pose, p in zip(SIM_POSES, np.clip(rates + offset, 0.02, 0.98)):
@@ -78,27 +76,27 @@ def simulate_recipe_study(sizes: SimulationSizes, world: str, rng: np.random.Gen
     recipes = _recipe_success(planted, rng)
     main = _Episodes()
     for recipe in MAIN_RECIPES:
-        for checkpoint in seeds(recipe):
+        for checkpoint in seeds(recipe, sizes.checkpoints):
             for pose in SIM_POSES:
                 main.add(checkpoint, pose, "none", every, range(sizes.main))
-    truth = _truth(recipes, planted, rng)
+    truth = _truth(recipes, planted, sizes.checkpoints, rng)
     labels, h = main.draw(truth, rng)
-    chooser = seeds("diversified_H")[0]
+    chooser = seeds("diversified_H", sizes.checkpoints)[0]
     weak = min(SIM_POSES, key=lambda pose: float(np.mean(labels.success[(labels.policy == chooser)
                                                                         & (labels.pose == pose)])))
     base = float(recipes["diversified_H"][SIM_POSES.index(weak)])
     retrained = {SHAM: np.full(len(SIM_POSES), base),
                  AUGMENTED: np.full(len(SIM_POSES), min(base + 0.45, 0.98) if planted else base)}
-    retrained_truth = _truth(retrained, False, rng)
+    retrained_truth = _truth(retrained, False, sizes.checkpoints, rng)
     probes = _Episodes()
     confirm = range(sizes.main, sizes.main + sizes.augment)
     for recipe in retrained:
-        for checkpoint in seeds(recipe):
+        for checkpoint in seeds(recipe, sizes.checkpoints):
             probes.add(checkpoint, weak, "none", every, confirm)
     probe_labels, probe_h = probes.draw(retrained_truth, rng)
     study = Study(
         main_episodes=(0, sizes.main),
-        seeds={r: seeds(r) for r in (*MAIN_RECIPES, AUGMENTED, SHAM)},
+        seeds={r: seeds(r, sizes.checkpoints) for r in (*MAIN_RECIPES, AUGMENTED, SHAM)},
         diversification=Diversification(before=("coupled_H",), after=("diversified_H",)),
         wrist=Diversification(before=("diversified_H",), after=("diversified_W",)),
         augmentation=Augmentation(weak, "diversified_H", AUGMENTED, (0, sizes.main), (confirm.start, confirm.stop),
@@ -111,9 +109,9 @@ def calibrate_recipes(sizes: SimulationSizes, null_studies: int, planted_studies
     """The recipe design's null and planted rates (:func:`~handprior.report.calibration.calibrate`'s form)."""
     result = calibrate(sizes, null_studies, planted_studies, seed, simulate=simulate_recipe_study,
                        findings=study_findings, ids=RECIPE_IDS, worlds=tuple(RECIPE_WORLDS), world_info=RECIPE_WORLDS)
-    result["checkpoints"] = CHECKPOINTS
-    result["design"] = (f"K = {CHECKPOINTS} checkpoints per recipe (coupled_H, diversified_H, diversified_W) on 17 "
+    result["checkpoints"] = sizes.checkpoints
+    result["design"] = (f"K = {sizes.checkpoints} checkpoints per recipe (coupled_H, diversified_H, diversified_W) on 17 "
                         "poses × 3 locations × the main episodes; the weak pose chosen on diversified_H@seed0, "
-                        f"augmented_H and sham_H ({CHECKPOINTS} each) at it on the augmentation episodes "
+                        f"augmented_H and sham_H ({sizes.checkpoints} each) at it on the augmentation episodes "
                         "(handprior.report.recipe_calibration)")
     return result
