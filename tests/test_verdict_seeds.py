@@ -124,3 +124,19 @@ def test_the_recipe_calibration_design_runs_the_reports_code_and_its_intervals_a
         assert set(result["worlds"][world]["claim"]) == set(RECIPE_IDS)
     assert result["planted"]["diversification"] == 1.0  # 5.8 → 63 %: every planted study
     assert result["worlds"]["recipe_null"]["claim"]["diversification"] <= 0.25
+
+
+def test_one_checkpoint_on_either_side_makes_a_one_checkpoint_comparison(tmp_path):
+    """The quick demo trains diversified_H twice (the augmentation's selection split) and the rest once: with one
+    checkpoint on a side no t test on checkpoint means is made (it would have one df and an interval beyond ±100
+    points); the finding compares the first checkpoint of each recipe and says it describes one checkpoint."""
+    world = StoreWorld(success=_success, seeds=2, main=6, confirmation=8)
+    run, study = write_world(tmp_path, world, np.random.default_rng(2))
+    doc = json.loads(study.read_text())
+    doc["seeds"]["A"] = ["A@seed0"]
+    study.write_text(json.dumps(doc))
+    diversification = findings_by_id(report(run, study, tmp_path / "report.html"))["diversification"][0]
+    assert diversification["test_unit"] == "episode" and diversification["recipe"]["k"] == 1
+    assert -1 <= diversification["ci95"][0] <= diversification["ci95"][1] <= 1
+    assert "B@seed1: not in a one-checkpoint comparison" in diversification["text"]
+    assert "describes one checkpoint per recipe" in diversification["text"]

@@ -107,11 +107,16 @@ def recipe_success(e: Episodes, finding: str, before: str, after: str, poses, ep
     left_out = f" (left out: {', '.join(excluded)}, the checkpoints the pose was chosen on)" if excluded else ""
     subject = label or f"{before} → {after}"
     spec = FINDINGS[finding]
-    if len(kb) == len(ka) == 1:
+    if min(len(kb), len(ka)) == 1:
+        # The checkpoint-unit test needs two checkpoints a side (K ≥ 2): with one on either side the finding
+        # describes one checkpoint per recipe, the first of each (the quick demo's diversified_H has a second
+        # only for the augmentation's selection split).
+        unused = (*kb[1:], *ka[1:])
         ev = success_comparison(e, finding, kb[0], ka[0], poses, episodes, direction)
         baseline = float(rates[0]) if math.isfinite(rates[0]) else 0.5
         needed = seeds_needed(n, direction * spec.paper_effect, baseline) if n and spec.paper_effect else None
-        detail = f"{ev.detail}{left_out}. {one_checkpoint_text(needed, 'episodes')}"
+        not_compared = f" ({', '.join(unused)}: not in a one-checkpoint comparison)" if unused else ""
+        detail = f"{ev.detail}{left_out}{not_compared}. {one_checkpoint_text(needed, 'episodes')}"
         return replace(ev, subject=subject, detail=detail, scope=RECIPE,
                        recipe=RecipeDetail(groups, values, 1, "exact McNemar on the episode pairs of one checkpoint "
                                            "per recipe", tuple(seeds), needed_k=needed, excluded=excluded))
