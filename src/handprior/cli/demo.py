@@ -15,7 +15,7 @@ from handprior.demo.design import FULL, MAX_SEEDS, QUICK
 
 @app.command("demo")
 def demo(
-    quick: bool = typer.Option(False, "--quick", help="Small sizes that finish in about 25 minutes on 2 cores (weak policies)."),
+    quick: bool = typer.Option(False, "--quick", help="Small sizes, weak policies: 11–23 minutes on 2 cores, by CPU (README)."),
     out: Path = typer.Option(Path("handprior-demo"), "--out", help="Demo directory; re-running resumes it."),
     workers: int = typer.Option(0, "--workers", min=0, help="Worker processes for collection and evaluation (default: CPU count)."),
     sizes: Path = typer.Option(

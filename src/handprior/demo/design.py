@@ -108,7 +108,7 @@ QUICK = DemoSizes(
     train_steps=1000, eval_episodes=1, probe_episodes=3, augment_eval_episodes=4, seeds=1,
     controls=ControlsSizes(teleop_episodes=8, train_steps=1000, episodes=4),
 )
-"""``demo --quick``: the same pipeline at sizes that finish in about 25 minutes on 2 cores (policies are weak; one
+"""``demo --quick``: the same pipeline at sizes that finish in 11–23 minutes on 2 cores (README; policies are weak; one
 seed per recipe, but for diversified_H, which needs a second for the augmentation's selection split)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
