@@ -112,21 +112,22 @@ QUICK = DemoSizes(
 seed per recipe, but for diversified_H, which needs a second for the augmentation's selection split)."""
 FULL = DemoSizes(
     coupled_episodes=None, diversified_episodes=19, real_episodes=24, augment_episodes=19,
-    train_steps=4000, eval_episodes=4, probe_episodes=20, augment_eval_episodes=6, quick_groups=False, seeds=4,
+    train_steps=4000, eval_episodes=4, probe_episodes=20, augment_eval_episodes=5, quick_groups=False, seeds=5,
     controls=ControlsSizes(teleop_episodes=48, train_steps=4000, episodes=20),
 )
-"""The paper's dataset sizes (306 coupled, 304 diversified episodes) with K = 4 training seeds per recipe
-(docs/running.md, "Training seeds"). K = 4 because ``handprior plan --seeds`` puts the paper's wrist benefit
-(+15.3 points) with a between-checkpoint SD of 5 points out of reach at K = 3 whatever the episodes (a t test on
-3 checkpoint means a side, df 4, has at most 0.797 power), and within reach at K = 4. A recipe's episodes per cell
-are re-allocated across its checkpoints: 4 per checkpoint, 16 per recipe × pose × location (one checkpoint had 14:
-``handprior plan`` puts 14 at what detects teleop_default's H_prior +0.25 against 0 with 80 % power after Holm over
-3 policies, and 4 at what a +15-point success difference over 17 poses × 3 sides needs when checkpoints do not
-differ, so with a between-checkpoint SD of ~5 points the episodes are better spent on checkpoints). 20
-confirmation episodes per side on the seed-0 checkpoints detect the both-wrist mask's 60 → 20 % (40 pairs, 28
-needed), the same-side mask's 87.5 → 31 % (20 pairs, 15 needed) and the swap's 87.5 → 0 % (8 needed); 6 per
-location and compared checkpoint at the augmented pose, 24 per recipe (one checkpoint had 20: 30 → 75 % needs 24
-pairs)."""
+"""The paper's dataset sizes (306 coupled, 304 diversified episodes) with K = 5 training seeds per recipe
+(docs/running.md, "Training seeds"). K = 5 because the recipe design's calibration (``benchmarks/
+verdict_calibration.py --designs recipe``: between-checkpoint SD 5 points, 10 per pose) gives the paper's wrist
+benefit (+15.3 points) 65 % power at K = 3 and 75 % at K = 4 with 4 episodes per checkpoint × cell, and 92 % at
+K = 5 (at K = 3 no number of episodes reaches 80 %: a t test on 3 checkpoint means a side has df 4). A recipe's
+episodes per cell are re-allocated across its checkpoints: 4 per checkpoint, 20 per recipe × pose × location (one
+checkpoint had 14: ``handprior plan`` puts 14 at what detects teleop_default's H_prior +0.25 against 0 with 80 %
+power after Holm over 3 policies, and 4 at what a +15-point success difference over 17 poses × 3 sides needs when
+checkpoints do not differ, so with a between-checkpoint SD of ~5 points the episodes are better spent on
+checkpoints). 20 confirmation episodes per side on the seed-0 checkpoints detect the both-wrist mask's 60 → 20 %
+(40 pairs, 28 needed), the same-side mask's 87.5 → 31 % (20 pairs, 15 needed) and the swap's 87.5 → 0 % (8
+needed); 5 per location and compared checkpoint at the augmented pose, 25 per recipe (one checkpoint had 20: 30 →
+75 % needs 24 pairs)."""
 
 
 @dataclass(frozen=True)
