@@ -97,18 +97,23 @@ def test_plan_trades_seeds_against_episodes_and_simulation_agrees():
 
     _register()
     result = CliRunner().invoke(app, ["plan", "--success-difference", "0.153", "--baseline", "0.615", "--seeds", "5",
-                                      "--json"])
+                                      "--poses", "17", "--json"])
     assert result.exit_code == 0, result.output
     rows = {r["checkpoints"]: r for r in json.loads(result.stdout)["rows"]}
     assert rows[1]["episodes_per_checkpoint"] is None and rows[3]["episodes_per_checkpoint"] is None
     episodes = rows[4]["episodes_per_checkpoint"]
     assert rows[5]["episodes_per_checkpoint"] < episodes
-    # The recipe test at the recommended size, simulated with between-checkpoint SD 5 points: ≈ 80 % power.
+    # The recipe test at the recommended size, simulated with between-checkpoint SD 5 points and 10 per pose over
+    # 17 poses (the plan's defaults): ≈ 80 % power.
     rng = np.random.default_rng(3)
     hits = 0
+
+    def checkpoint_means(rate: float) -> np.ndarray:
+        offsets = rng.normal(0, 0.05, 4) + rng.normal(0, 0.10, (4, 17)).mean(axis=1)
+        return rng.binomial(episodes, np.clip(rate + offsets, 0, 1)) / episodes
+
     for _ in range(1500):
-        after = rng.binomial(episodes, np.clip(0.768 + rng.normal(0, 0.05, 4), 0, 1)) / episodes
-        before = rng.binomial(episodes, np.clip(0.615 + rng.normal(0, 0.05, 4), 0, 1)) / episodes
+        after, before = checkpoint_means(0.768), checkpoint_means(0.615)
         hits += checkpoint_contrast([after, before], [1.0, -1.0]).test.p_value < 0.05
     assert 0.75 <= hits / 1500 <= 0.86
 

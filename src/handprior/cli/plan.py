@@ -15,6 +15,7 @@ from handprior.metrics.power import (
     DEFAULT_ALPHA,
     DEFAULT_BETWEEN_CHECKPOINT_SD,
     DEFAULT_H_SD,
+    DEFAULT_POSE_SD,
     DEFAULT_POWER,
     plan_h,
     plan_seeds,
@@ -48,6 +49,9 @@ def plan(
     between_sd: float = typer.Option(DEFAULT_BETWEEN_CHECKPOINT_SD, "--between-sd", min=0.0, max=1.0,
                                      help="Between-checkpoint SD of a success rate (with --seeds; the report's "
                                      "seeds section measures it)."),
+    pose_sd: float = typer.Option(DEFAULT_POSE_SD, "--pose-sd", min=0.0, max=1.0,
+                                  help="SD of a checkpoint's success at one pose beyond its overall offset (with "
+                                  "--seeds; averaged over --poses)."),
     as_json: bool = typer.Option(False, "--json", help="Print only JSON on stdout."),
 ) -> None:
     """Episodes per pose × apple side needed to detect a success difference D (paired or not) or an H_prior
@@ -62,8 +66,9 @@ def plan(
             err.print("--seeds plans a recipe's success difference: give --success-difference")
             raise typer.Exit(2)
         with input_errors():
-            rows = plan_seeds(success_difference, baseline, seeds, between_sd, level, power)
-        _print_seeds(rows, success_difference, baseline, between_sd, alpha, family, power, as_json)
+            rows = plan_seeds(success_difference, baseline, seeds, between_sd, level, power, pose_sd=pose_sd,
+                              poses=poses)
+        _print_seeds(rows, success_difference, baseline, (between_sd, pose_sd, poses), alpha, family, power, as_json)
         return
     with input_errors():
         if success_difference is not None:
@@ -84,13 +89,16 @@ def plan(
     typer.echo(f"Assumes: {result.assumptions}.")
 
 
-def _print_seeds(rows, difference: float, baseline: float, between_sd: float, alpha: float, family: int,
-                 power: float, as_json: bool) -> None:
+def _print_seeds(rows, difference: float, baseline: float, noise: tuple[float, float, int], alpha: float,
+                 family: int, power: float, as_json: bool) -> None:
+    between_sd, pose_sd, poses = noise
     assumptions = (f"t on K checkpoint means per recipe (df 2K − 2), two-sided α = {alpha:g}"
                    + (f"/{family}" if family > 1 else "") + f"; a checkpoint mean varies by the between-checkpoint "
-                   f"SD {between_sd:g} and by its episodes' binomial noise")
+                   f"SD {between_sd:g}, the per-pose SD {pose_sd:g} over {poses} pose(s) and its episodes' binomial "
+                   "noise")
     doc = {"schema": "handprior.plan_seeds/1", "difference": difference, "baseline": baseline,
-           "between_sd": between_sd, "alpha": alpha, "family": family, "target_power": power,
+           "between_sd": between_sd, "pose_sd": pose_sd, "poses": poses, "alpha": alpha, "family": family,
+           "target_power": power,
            "assumptions": assumptions,
            "rows": [{"checkpoints": r.k, "episodes_per_checkpoint": r.episodes,
                      "episodes_per_recipe": None if r.episodes is None else r.k * r.episodes,

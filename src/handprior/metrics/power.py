@@ -223,17 +223,24 @@ DEFAULT_BETWEEN_CHECKPOINT_SD = 0.05
 findings print the measured one): issue 27 saw checkpoint differences of this size between two trainings that
 differed only in float rounding."""
 
+DEFAULT_POSE_SD = 0.10
+"""SD of a checkpoint's success at one pose beyond its overall offset (10 points, the recipe calibration's world):
+a checkpoint mean over P poses carries pose_sd² / P of it. Leaving it out made ``plan --seeds`` put K = 4 enough for
+the paper's wrist benefit at the full demo's sizes, where the calibration measured 75 % power."""
+
 
 def recipe_power(k: int, episodes: int, difference: float, baseline: float,
-                 between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD, alpha: float = DEFAULT_ALPHA) -> float:
+                 between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD, alpha: float = DEFAULT_ALPHA, *,
+                 pose_sd: float = DEFAULT_POSE_SD, poses: int = 1) -> float:
     """Power of the recipe test (t on K checkpoint means per recipe, df 2K − 2: Student's, which Welch's
     approximates at equal K) for a success difference between two recipes, each checkpoint evaluated on
-    ``episodes`` episodes: a checkpoint mean varies by between_sd² + p̄(1 − p̄)/episodes."""
+    ``episodes`` episodes spread over ``poses`` poses: a checkpoint mean varies by between_sd² + pose_sd²/poses +
+    p̄(1 − p̄)/episodes."""
     from scipy import stats
     if k < 2 or episodes < 1:
         return 0.0
     mean = min(max(baseline + difference / 2, 0.0), 1.0)
-    variance = between_sd**2 + mean * (1 - mean) / episodes
+    variance = between_sd**2 + pose_sd**2 / poses + mean * (1 - mean) / episodes
     df = 2 * k - 2
     ncp = abs(difference) / math.sqrt(2 * variance / k)
     critical = stats.t.ppf(1 - alpha / 2, df)
@@ -253,29 +260,37 @@ class SeedPlan:
 
 
 def plan_seeds(difference: float, baseline: float, max_k: int, between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD,
-               alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER, limit: int = 100_000) -> list[SeedPlan]:
+               alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER, limit: int = 100_000, *,
+               pose_sd: float = DEFAULT_POSE_SD, poses: int = 1) -> list[SeedPlan]:
     """For K = 1 … ``max_k``: the episodes per checkpoint the recipe test needs for ``power`` (bisection on the
     episodes: the power rises with them)."""
     _treatment_rate(baseline, difference)
-    if not (math.isfinite(between_sd) and between_sd >= 0):
-        raise InputError(f"--between-sd {between_sd:g}: the between-checkpoint SD must be a number ≥ 0")
+    for flag, sd in (("--between-sd", between_sd), ("--pose-sd", pose_sd)):
+        if not (math.isfinite(sd) and sd >= 0):
+            raise InputError(f"{flag} {sd:g}: a checkpoint SD must be a number ≥ 0")
+
+    def at(k: int, episodes: int) -> float:
+        return recipe_power(k, episodes, difference, baseline, between_sd, alpha, pose_sd=pose_sd, poses=poses)
+
     out = [SeedPlan(1, None, 0.0)]
     for k in range(2, max_k + 1):
-        if recipe_power(k, limit, difference, baseline, between_sd, alpha) < power:
-            out.append(SeedPlan(k, None, recipe_power(k, limit, difference, baseline, between_sd, alpha)))
+        if at(k, limit) < power:
+            out.append(SeedPlan(k, None, at(k, limit)))
             continue
         lo, hi = 0, limit
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            lo, hi = (lo, mid) if recipe_power(k, mid, difference, baseline, between_sd, alpha) >= power else (mid, hi)
-        out.append(SeedPlan(k, hi, recipe_power(k, hi, difference, baseline, between_sd, alpha)))
+            lo, hi = (lo, mid) if at(k, mid) >= power else (mid, hi)
+        out.append(SeedPlan(k, hi, at(k, hi)))
     return out
 
 
 def seeds_needed(episodes: int, difference: float, baseline: float, between_sd: float = DEFAULT_BETWEEN_CHECKPOINT_SD,
-                 alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER, max_k: int = 50) -> int | None:
+                 alpha: float = DEFAULT_ALPHA, power: float = DEFAULT_POWER, max_k: int = 50, *,
+                 pose_sd: float = DEFAULT_POSE_SD, poses: int = 1) -> int | None:
     """The fewest checkpoints per recipe at which ``episodes`` per checkpoint reach ``power`` (``None``: above
     ``max_k``)."""
     difference = math.copysign(min(abs(difference), 1.0), difference) if difference else difference
     return next((k for k in range(2, max_k + 1)
-                 if recipe_power(k, episodes, difference, baseline, between_sd, alpha) >= power), None)
+                 if recipe_power(k, episodes, difference, baseline, between_sd, alpha, pose_sd=pose_sd,
+                                 poses=poses) >= power), None)

@@ -114,7 +114,8 @@ def recipe_success(e: Episodes, finding: str, before: str, after: str, poses, ep
         unused = (*kb[1:], *ka[1:])
         ev = success_comparison(e, finding, kb[0], ka[0], poses, episodes, direction)
         baseline = float(rates[0]) if math.isfinite(rates[0]) else 0.5
-        needed = seeds_needed(n, direction * spec.paper_effect, baseline) if n and spec.paper_effect else None
+        needed = (seeds_needed(n, direction * spec.paper_effect, baseline, poses=len(poses))
+                  if n and spec.paper_effect else None)
         not_compared = f" ({', '.join(unused)}: not in a one-checkpoint comparison)" if unused else ""
         detail = f"{ev.detail}{left_out}{not_compared}. {one_checkpoint_text(needed, 'episodes')}"
         return replace(ev, subject=subject, detail=detail, scope=RECIPE,
