@@ -40,7 +40,8 @@ def training_steps(steps: int) -> float:
     import torch
     import torch.nn.functional as F
 
-    from handprior.policies.builtin import BuiltinConfig, BuiltinModel
+    from handprior.policies.builtin import BuiltinModel
+    from handprior.policies.builtin_config import BuiltinConfig
     from handprior.vocabulary import CAMERAS
 
     torch.set_num_threads(1)

@@ -31,7 +31,8 @@ import torch.nn.functional as F
 
 from handprior.data.mixture import DatasetEntry
 from handprior.embodiment import DOF
-from handprior.policies.builtin import BuiltinConfig, BuiltinModel, BuiltinPolicy, Normalization
+from handprior.policies.builtin import BuiltinModel, BuiltinPolicy, Normalization
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.training.data import BatchMaker, LoadedDataset
 
 CAMERAS = {"H": ("cam_high",), "W": ("cam_high", "cam_left_wrist", "cam_right_wrist")}

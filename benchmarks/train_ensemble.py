@@ -45,7 +45,8 @@ def cpu_seconds() -> float:
 def child(spec: dict) -> dict:
     """One training process: load, warm up, train ``spec['steps']`` steps of ``spec['seeds']`` seeds."""
     from handprior.data.mixture import DatasetEntry
-    from handprior.training.trainer import TrainConfig, load_mixture, train
+    from handprior.training.train_config import TrainConfig
+    from handprior.training.trainer import load_mixture, train
 
     began = cpu_seconds()
     config = TrainConfig(datasets=(DatasetEntry(Path(spec["dataset"]), "W", True),), out=Path("unused"),

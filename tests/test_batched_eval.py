@@ -84,7 +84,8 @@ def test_episodes_do_not_depend_on_envs_per_worker(pose_file, tmp_path):
 def test_builtin_episodes_and_representations_do_not_depend_on_envs_per_worker(pose_file, tmp_path):
     import torch
 
-    from handprior.policies.builtin import BuiltinConfig, BuiltinModel, Normalization, save_checkpoint
+    from handprior.policies.builtin import BuiltinModel, Normalization, save_checkpoint
+    from handprior.policies.builtin_config import BuiltinConfig
     from handprior.vocabulary import CAMERAS
 
     torch.manual_seed(0)

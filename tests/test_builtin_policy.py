@@ -14,7 +14,6 @@ from handprior.embodiment import DOF
 from handprior.policies.base import RepresentationPolicy
 from handprior.policies.builtin import (
     CONFIG_FILE,
-    BuiltinConfig,
     BuiltinModel,
     BuiltinPolicy,
     Normalization,
@@ -22,6 +21,7 @@ from handprior.policies.builtin import (
     resize_images,
     save_checkpoint,
 )
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.policies.registry import make_policy, parse_policy_spec
 from handprior.training.trainer import load_mixture, train
 

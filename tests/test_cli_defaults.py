@@ -3,7 +3,8 @@ home of its defaults).
 
 The check walks every command of the typer app, so a new command or option is checked too: an option named like
 a shared run parameter (:data:`SHARED`) must belong to a command bound to a config that has it, and every option of
-a bound command whose name is a field of one of its configs must default to that field's default.
+a bound command whose name is a field of one of its configs (or of a config nested in it: ``TrainConfig.policy``)
+must default to that field's default.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ def _configs() -> dict[tuple[str, ...], tuple[type, ...]]:
     from handprior.metrics.cells import MetricParams
     from handprior.sensitivity.openloop import SensitivitySettings
     from handprior.sim.scene import SceneConfig
-    from handprior.training.trainer import TrainConfig
+    from handprior.training.train_config import TrainConfig
 
     return {
         ("eval",): (RolloutSettings,),
@@ -44,13 +45,25 @@ def _configs() -> dict[tuple[str, ...], tuple[type, ...]]:
     }
 
 
+def _field_default(f: dataclasses.Field):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return None if f.default_factory is dataclasses.MISSING else f.default_factory()
+
+
 def _default(config: type, name: str):
-    """The config's default for ``name`` (a field or a class attribute), or ``None`` when it has none."""
+    """The config's default for ``name`` (a field, a field of a config its default nests, or a class attribute),
+    or ``None`` when it has none."""
+    nested = []
     for f in dataclasses.fields(config):
+        value = _field_default(f)
         if f.name == ALIASES.get(name, name):
-            if f.default is not dataclasses.MISSING:
-                return f.default
-            return None if f.default_factory is dataclasses.MISSING else f.default_factory()
+            return value
+        if dataclasses.is_dataclass(value):
+            nested.append(value)
+    for value in nested:
+        if name in {f.name for f in dataclasses.fields(value)}:
+            return getattr(value, name)
     return getattr(config, ALIASES[name], None) if name in ALIASES else None
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import subprocess
 import sys
@@ -24,10 +25,10 @@ from handprior.numerics import (
 from handprior.policies.builtin import (
     MIXTURE_FILE,
     WEIGHTS_FILE,
-    BuiltinConfig,
     BuiltinModel,
     load_checkpoint,
 )
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.training.data import (
     BatchMaker,
     fit_normalization,
@@ -35,10 +36,10 @@ from handprior.training.data import (
     random_shift,
 )
 from handprior.training.step import ShardedStep, shard_bounds
+from handprior.training.train_config import TrainConfig
 from handprior.training.trainer import (
     TRAINING_STATE_FILE,
     SettingsMismatch,
-    TrainConfig,
     load_mixture,
     train,
 )
@@ -80,11 +81,16 @@ def high_dataset(tmp_path_factory) -> Path:
     return write_dataset(tmp_path_factory.mktemp("data") / "high", cameras="high", lengths=(10, 11), seed=1)
 
 
+POLICY_FIELDS = {f.name for f in dataclasses.fields(BuiltinConfig)}
+
+
 def config(out: Path, *specs: str, **overrides) -> TrainConfig:
+    """A tiny run; ``overrides`` may name TrainConfig's fields and its policy's (``chunk=…``)."""
     settings = dict(steps=6, batch_size=8, chunk=4, steps_per_query=2, image_size=IMAGE, checkpoint_every=100,
                     threads=1, seed=3)
     settings.update(overrides)
-    return TrainConfig(datasets=tuple(parse_dataset_args(specs)), out=out, **settings)
+    policy = BuiltinConfig(**{k: settings.pop(k) for k in POLICY_FIELDS & set(settings)})
+    return TrainConfig(datasets=tuple(parse_dataset_args(specs)), out=out, policy=policy, **settings)
 
 
 def weights(out: Path) -> dict[str, torch.Tensor]:
@@ -238,7 +244,7 @@ def test_cli_tiny_run_resumes_and_reports(wrist_dataset: Path, high_dataset: Pat
 def test_two_workers_give_the_one_worker_gradient(wrist_dataset: Path, high_dataset: Path) -> None:
     cfg = config(Path("unused"), f"{wrist_dataset}:W", f"{high_dataset}:Z")
     datasets, _ = load_mixture(cfg)
-    maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.chunk, fit_normalization(datasets), IMAGE, 2)
+    maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.policy.chunk, fit_normalization(datasets), IMAGE, 2)
     # Two steps: the second reuses the worker's shared input buffers, so it must see the second batch.
     batches = [maker.make(np.array([[d, 0, t] for d in (0, 1) for t in frames]), np.random.default_rng(0))
                for frames in (range(5), range(5, 10))]
@@ -260,7 +266,7 @@ def test_two_workers_give_the_one_worker_gradient(wrist_dataset: Path, high_data
 def test_a_dead_gradient_worker_stops_the_step_naming_it(wrist_dataset: Path) -> None:
     cfg = config(Path("unused"), str(wrist_dataset))
     datasets, _ = load_mixture(cfg)
-    maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.chunk, fit_normalization(datasets), IMAGE, 2)
+    maker = BatchMaker(datasets, cfg.model_config().cameras, cfg.policy.chunk, fit_normalization(datasets), IMAGE, 2)
     batch = maker.make(np.array([[0, 0, t] for t in range(6)]), np.random.default_rng(0))
     with ShardedStep(BuiltinModel(cfg.model_config()), 2, "fp32") as step:
         step(batch)

@@ -16,6 +16,8 @@ from handprior import MAX_IMAGE_SIDE
 from handprior.cli import app
 from handprior.cli._common import InputError, err, input_errors, progress
 from handprior.cli._outputs import Input, Output, check_outputs
+from handprior.policies.builtin_config import ACTIVATIONS, BuiltinConfig
+from handprior.training.train_config import TrainConfig
 
 
 @app.command()
@@ -36,20 +38,21 @@ def train(
     sim_ratio: Optional[float] = typer.Option(
         None, "--sim-ratio", help="Share α of the target-task dataset(s); default: the natural ratio by frame count."
     ),
-    steps: int = typer.Option(4000, "--steps", min=1, help="Optimizer steps in total."),
-    batch_size: int = typer.Option(64, "--batch-size", min=1),
-    lr: float = typer.Option(5e-4, "--lr", help="Peak learning rate (warm-up, then cosine decay)."),
-    chunk: int = typer.Option(16, "--chunk", min=1, help="Action rows predicted per query."),
-    steps_per_query: int = typer.Option(8, "--steps-per-query", min=1, help="Rows executed per query at inference."),
+    steps: int = typer.Option(TrainConfig.steps, "--steps", min=1, help="Optimizer steps in total."),
+    batch_size: int = typer.Option(TrainConfig.batch_size, "--batch-size", min=1),
+    lr: float = typer.Option(TrainConfig.lr, "--lr", help="Peak learning rate (warm-up, then cosine decay)."),
+    chunk: int = typer.Option(BuiltinConfig.chunk, "--chunk", min=1, help="Action rows predicted per query."),
+    steps_per_query: int = typer.Option(BuiltinConfig.steps_per_query, "--steps-per-query", min=1, help="Rows executed per query at inference."),
     temporal_ensemble: bool = typer.Option(
-        False, "--temporal-ensemble/--no-temporal-ensemble",
+        BuiltinConfig.temporal_ensemble, "--temporal-ensemble/--no-temporal-ensemble",
         help="At inference, average executed rows with the previous chunk's overlapping rows.",
     ),
-    image_size: int = typer.Option(64, "--image-size", min=16, max=MAX_IMAGE_SIDE, help="Training image side, pixels (multiple of 16)."),
-    shift: int = typer.Option(2, "--shift", min=0, help="Random-shift augmentation, ± pixels."),
-    seed: int = typer.Option(0, "--seed", min=0),
+    image_size: int = typer.Option(BuiltinConfig.image_size, "--image-size", min=16, max=MAX_IMAGE_SIDE,
+                                   help="Training image side, pixels (multiple of 16)."),
+    shift: int = typer.Option(TrainConfig.shift, "--shift", min=0, help="Random-shift augmentation, ± pixels."),
+    seed: int = typer.Option(TrainConfig.seed, "--seed", min=0),
     seeds: int = typer.Option(
-        1, "--seeds", min=1, help="Train K seeds (--seed … --seed+K−1) together into OUT/seed<s>, one checkpoint "
+        TrainConfig.seeds, "--seeds", min=1, help="Train K seeds (--seed … --seed+K−1) together into OUT/seed<s>, one checkpoint "
         "directory each (loadable as builtin:OUT/seed<s>); 1: one checkpoint in OUT.",
     ),
     threads: Optional[int] = typer.Option(
@@ -63,25 +66,23 @@ def train(
         "$HANDPRIOR_PRECISION, when set, replaces that default on any machine."
     ),
     activation: str = typer.Option(
-        "relu", "--activation", help="The CNNs' nonlinearity: relu (the recipe) or gelu (runs begun before "
-        "--activation existed resume only with gelu).",
+        BuiltinConfig.activation, "--activation", help=f"The CNNs' nonlinearity: {' or '.join(ACTIVATIONS)} (relu "
+        "is the recipe; runs begun before --activation existed resume only with gelu).",
     ),
-    checkpoint_every: int = typer.Option(500, "--checkpoint-every", min=1, help="Steps between checkpoints."),
-    device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
+    checkpoint_every: int = typer.Option(TrainConfig.checkpoint_every, "--checkpoint-every", min=1, help="Steps between checkpoints."),
+    device: str = typer.Option(TrainConfig.device, "--device", help="cpu or cuda."),
 ) -> None:
     """Train the built-in vision policy (docs/builtin_policy.md) on expert demonstrations."""
-    from handprior.training.trainer import TrainConfig
-
     with input_errors():
         entries, sim_ratio = _mixture(dataset, config_name, groups, sim_ratio)
         check_outputs([Output("--out", out, "directory")],
                       [*(Input("--dataset", e.path) for e in entries), Input("--groups", groups) if groups else None])
         config = TrainConfig(
             datasets=entries, out=out, sim_ratio=sim_ratio, configuration=config_name and config_name.upper(),
-            steps=steps, batch_size=batch_size, lr=lr, chunk=chunk,
-            steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble, image_size=image_size, shift=shift,
-            seed=seed, seeds=seeds, checkpoint_every=checkpoint_every, threads=threads, device=device,
-            precision=precision, activation=activation,
+            steps=steps, batch_size=batch_size, lr=lr, shift=shift, seed=seed, seeds=seeds,
+            checkpoint_every=checkpoint_every, threads=threads, device=device, precision=precision,
+            policy=BuiltinConfig(chunk=chunk, steps_per_query=steps_per_query, temporal_ensemble=temporal_ensemble,
+                                 image_size=image_size, activation=activation),
         )
         state = _checked_state(config)
         if state is not None:

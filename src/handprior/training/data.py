@@ -15,7 +15,8 @@ import torch
 from handprior.data.lerobot import ACTION, STATE, DatasetError, open_dataset
 from handprior.data.mixture import DatasetEntry
 from handprior.data.v21 import video_key
-from handprior.policies.builtin import BuiltinConfig, Normalization, resize_images
+from handprior.policies.builtin import Normalization, encode_instructions, resize_images
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.vocabulary import CAMERAS, HIGH_CAMERA
 
 
@@ -44,14 +45,6 @@ class LoadedDataset:
     @property
     def episode_lengths(self) -> list[int]:
         return np.diff(self.episode_starts).tolist()
-
-
-def model_cameras(entries: Sequence[DatasetEntry]) -> tuple[str, ...]:
-    """Cameras a model trained on ``entries`` encodes: the head camera alone if every entry is H, else all three
-    (an H entry in such a mixture gets zero wrist images, like Z)."""
-    if all(e.camera_format == "H" for e in entries):
-        return (HIGH_CAMERA,)
-    return CAMERAS
 
 
 def mixture_instructions(datasets: Sequence[LoadedDataset]) -> tuple[str, ...]:
@@ -200,7 +193,7 @@ class BatchMaker:
         self.datasets = list(datasets)
         self._tasks = None
         if model_config is not None and model_config.task_conditioned:
-            encoded = model_config.encode(model_config.instructions)
+            encoded = encode_instructions(model_config, model_config.instructions)
             position = {t: i for i, t in enumerate(model_config.instructions)}
             self._tasks = [encoded[[position[t] for t in d.instructions]] for d in self.datasets]
         self.cameras = tuple(cameras)

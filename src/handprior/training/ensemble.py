@@ -19,23 +19,14 @@ two thirds of a step's CPU time and their work grows with K whatever the layout,
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Sequence
 
 import torch
 from torch import nn
 
-from handprior.policies.builtin import BuiltinConfig, BuiltinModel
+from handprior.policies.builtin import BuiltinModel
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.training.data import Batch
-
-MEMBER_PREFIX = "seed"
-"""A member's checkpoint directory is ``OUT/seed<s>``."""
-
-
-def member_out(out: Path, seed: int) -> Path:
-    """The checkpoint directory of the member with ``seed`` in the ensemble run ``out``."""
-    return Path(out) / f"{MEMBER_PREFIX}{seed}"
-
 
 def seeded_model(config: BuiltinConfig, seed: int) -> BuiltinModel:
     """The initial weights a run with ``seed`` starts from."""

@@ -37,7 +37,8 @@ import torch.nn.functional as F
 from handprior.errors import InputError
 from handprior.memory import configure_process_memory
 from handprior.numerics import PRECISIONS, Precision
-from handprior.policies.builtin import BuiltinConfig, BuiltinModel
+from handprior.policies.builtin import BuiltinModel
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.threads import make_single_threaded
 from handprior.training.data import Batch
 from handprior.training.ensemble import build_model, members_of

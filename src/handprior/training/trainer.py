@@ -12,33 +12,27 @@ on ``(seed, i)`` and the learning rate on ``i``, an interrupted and resumed run 
 an uninterrupted one.
 
 Objective: L1 between the predicted and the demonstrated normalized action chunk. AdamW, linear warm-up then
-cosine decay of the learning rate.
+cosine decay of the learning rate. A run's settings are a :class:`~handprior.training.train_config.TrainConfig`.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import pickle
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 import torch
 
 from handprior.errors import HandpriorError, InputError
 from handprior import fileio
-from handprior.data.mixture import DatasetEntry, MixtureSampler, effective_weights
-from handprior.numerics import NUMERICS_FILE, Numerics, Precision, PrecisionChoice, choose_precision, current_numerics
-from handprior.policies.builtin import (
-    CNN_ACTIVATIONS,
-    BuiltinConfig,
-    BuiltinModel,
-    save_checkpoint,
-    vocabulary_of,
-)
+from handprior.data.mixture import MixtureSampler, effective_weights
+from handprior.numerics import NUMERICS_FILE, Numerics, current_numerics
+from handprior.policies.builtin import BuiltinModel, save_checkpoint
+from handprior.policies.builtin_config import BuiltinConfig
 from handprior.training.configs import configuration
 from handprior.training.data import (
     BatchMaker,
@@ -47,131 +41,14 @@ from handprior.training.data import (
     frame_counts,
     load_dataset,
     mixture_instructions,
-    model_cameras,
 )
-from handprior.training.ensemble import Ensemble, member_optimizer_state, member_out, seeded_model, stack_batches
+from handprior.training.ensemble import Ensemble, member_optimizer_state, seeded_model, stack_batches
 from handprior.training.step import ShardedStep
+from handprior.training.train_config import RESUMABLE_SETTINGS, SETTINGS_BEFORE_THEY_EXISTED, TrainConfig
 
 TRAINING_STATE_FILE = "training_state.pt"
 WARMUP_STEPS = 200
 WEIGHT_DECAY = 1e-4
-RESUMABLE_SETTINGS = ("steps", "checkpoint_every", "threads", "device", "out")
-"""Settings that may differ between an interrupted run and its resumption (all others must match). A larger
-``steps`` continues a finished run; the cosine schedule is then that of the new total from the current step on.
-``out`` is where the checkpoint is now: the same directory spelled otherwise, or moved, is the same run."""
-SETTINGS_BEFORE_THEY_EXISTED = {"precision": "fp32", "activation": "gelu", "seeds": 1}
-"""What a training state saved before a setting existed ran with (such runs resume only with that value)."""
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """One training run.
-
-    Attributes:
-        datasets: the parsed ``--dataset`` entries (the first is the target task).
-        out: the checkpoint directory.
-        sim_ratio: α of the mixture, or ``None`` for the natural ratio.
-        steps: optimizer steps in total (a resumed run continues up to this).
-        batch_size: samples per step.
-        lr: peak learning rate.
-        chunk: action rows predicted per sample.
-        steps_per_query: rows executed per query at inference (stored in the checkpoint).
-        temporal_ensemble: the checkpoint's inference setting (see :class:`BuiltinConfig`).
-        image_size: training image side, pixels.
-        shift: random-shift augmentation, ± pixels.
-        seed: seeds weights, sampler and augmentation.
-        seeds: K, training seeds ``seed … seed + K − 1`` trained together (:meth:`members`); 1 is one run.
-        checkpoint_every: steps between checkpoints.
-        threads: workers, each computing the gradient of 1/threads of the batch with one torch thread
-            (:class:`~handprior.training.step.ShardedStep`); ``None``: one per CPU core.
-        device: ``cpu`` or ``cuda``.
-        precision: ``fp32`` or ``bf16`` (autocast forward pass); ``None``: :func:`~handprior.numerics.choose_precision`
-            decides (``$HANDPRIOR_PRECISION``, else bf16 exactly where the CPU has native bfloat16).
-        activation: the CNNs' nonlinearity (:attr:`~handprior.policies.builtin.BuiltinConfig.activation`).
-        configuration: the Table II configuration the datasets come from (:mod:`handprior.training.configs`),
-            recorded in ``mixture.json``; ``None`` for a mixture given dataset by dataset.
-    """
-
-    datasets: tuple[DatasetEntry, ...]
-    out: Path
-    sim_ratio: float | None = None
-    steps: int = 4000
-    batch_size: int = 64
-    lr: float = 5e-4
-    chunk: int = BuiltinConfig.chunk
-    steps_per_query: int = BuiltinConfig.steps_per_query
-    temporal_ensemble: bool = BuiltinConfig.temporal_ensemble
-    image_size: int = BuiltinConfig.image_size
-    shift: int = 2
-    seed: int = 0
-    seeds: int = 1
-    checkpoint_every: int = 500
-    threads: int | None = None
-    device: str = "cpu"
-    precision: Precision | None = None
-    activation: str = BuiltinConfig.activation
-    configuration: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.device not in ("cpu", "cuda"):
-            raise InputError(f"--device {self.device!r}: use cpu or cuda")
-        self.precision_choice()  # validates --precision and $HANDPRIOR_PRECISION
-        if self.activation not in CNN_ACTIVATIONS:
-            raise InputError(f"--activation {self.activation!r}: use one of {', '.join(CNN_ACTIVATIONS)}")
-        if self.sim_ratio is not None and not 0 <= self.sim_ratio <= 1:
-            raise InputError(f"--sim-ratio {self.sim_ratio}: must lie in [0, 1]")
-        if not (math.isfinite(self.lr) and self.lr > 0):
-            raise InputError(f"--lr {self.lr}: the learning rate must be a positive number")
-        if self.seeds < 1:
-            raise InputError(f"--seeds {self.seeds}: must be ≥ 1")
-        if self.threads is not None and self.threads < 1:
-            raise InputError(f"--threads {self.threads}: must be ≥ 1")
-        self.model_config()  # validates image size, chunk and steps per query before any data is loaded
-
-    def model_config(self, instructions: Sequence[str] = ()) -> BuiltinConfig:
-        """The checkpoint's architecture and inference settings for this run; ``instructions`` (the mixture's,
-        :func:`~handprior.training.data.mixture_instructions`) make it task-conditioned if there are two or more."""
-        cameras = model_cameras(self.datasets)
-        conditioned = tuple(instructions) if len(set(instructions)) > 1 else ()
-        return BuiltinConfig(
-            cameras=cameras,
-            zero_wrist_ok=len(cameras) > 1 and any(e.camera_format != "W" for e in self.datasets),
-            image_size=self.image_size,
-            chunk=self.chunk,
-            steps_per_query=self.steps_per_query,
-            temporal_ensemble=self.temporal_ensemble,
-            activation=self.activation,
-            vocabulary=vocabulary_of(conditioned),
-            instructions=conditioned,
-        )
-
-    def precision_choice(self) -> PrecisionChoice:
-        """The precision this run trains at, and why (:func:`~handprior.numerics.choose_precision`)."""
-        return choose_precision(self.precision, self.device)
-
-    def settings(self) -> dict:
-        """JSON-ready settings (saved in the training state, compared on resume: a run resumes at the precision
-        it began with)."""
-        data = asdict(self)
-        data["precision"] = self.precision_choice().precision
-        data["datasets"] = [f"{e.path.resolve()}:{e.camera_format}" for e in self.datasets]
-        data["out"] = str(self.out)
-        return data
-
-    def members(self) -> tuple[TrainConfig, ...]:
-        """The single runs this run trains: itself, or with ``seeds`` > 1 one per seed ``s`` into
-        ``out/seed<s>`` (:func:`~handprior.training.ensemble.member_out`), each the run ``--seed s`` would be."""
-        if self.seeds == 1:
-            return (self,)
-        return tuple(replace(self, seed=s, seeds=1, out=member_out(self.out, s))
-                     for s in range(self.seed, self.seed + self.seeds))
-
-    @property
-    def workers(self) -> int:
-        """Gradient workers: ``threads``, else one per CPU core (one on CUDA)."""
-        if self.device == "cuda":
-            return 1
-        return self.threads if self.threads is not None else max(1, os.cpu_count() or 1)
 
 
 @dataclass
@@ -235,7 +112,7 @@ def load_mixture(
     config: TrainConfig, on_episode: Callable[[], None] | None = None
 ) -> tuple[list[LoadedDataset], dict]:
     """The datasets in memory and the mixture report (:func:`effective_weights`)."""
-    datasets = [load_dataset(entry, config.image_size, on_episode) for entry in config.datasets]
+    datasets = [load_dataset(entry, config.policy.image_size, on_episode) for entry in config.datasets]
     report = effective_weights(config.datasets, frame_counts(datasets), config.sim_ratio)
     return datasets, report
 
@@ -283,9 +160,8 @@ def train(
                                member.seed) for member in members]
     for sampler in samplers:
         sampler.draw(start * config.batch_size)  # the stream is independent of how it is split: skip what was used
-    maker = BatchMaker(
-        datasets, model_config.cameras, config.chunk, normalization, config.image_size, config.shift, model_config
-    )
+    maker = BatchMaker(datasets, model_config.cameras, model_config.chunk, normalization, model_config.image_size,
+                       config.shift, model_config)
 
     end = config.steps if stop_after is None else min(config.steps, start + stop_after)
     losses: list[list[float]] = []
