@@ -2,7 +2,9 @@
 
 Studies in five null worlds that look like real policies (:mod:`handprior.report.calibration_worlds`: mirror,
 side-asymmetric bimodal H, an H shift without a hand shift, the wrong hand at the floor, checkpoint random
-effects) and in the planted world (the paper's effect sizes) of the demo's design go through
+effects) and in the planted world (the paper's effect sizes, checkpoints differing with an SD of 5 points) of the
+demo's design — K checkpoints per recipe (the full demo's K = 4 by default), the probes on the seed-0
+checkpoints, the augmentation compared on seeds 1..K with a sham retrain — go through
 :func:`handprior.report.findings.study_findings` — the code ``handprior report`` runs — without figures
 (:mod:`handprior.report.calibration`). Printed per world and finding id: the share of studies in which some
 instance claims an effect (null: ≤ 5 % for every id the world has no effect for, ≤ 7 % with Monte-Carlo error),
@@ -13,22 +15,18 @@ report's own paired test.
 
     nice -n 10 python benchmarks/verdict_calibration.py            # the full demo's sizes, 100 studies per world
     python benchmarks/verdict_calibration.py --write               # also update the report's calibration table
-    python benchmarks/verdict_calibration.py --null 20 --planted 20 --main 4 --probe 6 --augment 6
-    # side by side on a busy machine, then one table:
-    python benchmarks/verdict_calibration.py --designs demo --worlds mirror,asymmetric --planted 0 --seed 1 > a.json
-    python benchmarks/verdict_calibration.py --designs demo --worlds h_shift,floor --planted 0 --seed 2 > b.json
-    python benchmarks/verdict_calibration.py --designs demo --worlds checkpoint --seed 3 > c.json
-    python benchmarks/verdict_calibration.py --merge a.json b.json c.json --write
+    python benchmarks/verdict_calibration.py --null 20 --planted 10 --designs demo   # a quick look
+    python benchmarks/verdict_calibration.py --checkpoints 1 --main 14 --augment 20  # one checkpoint per recipe
+    # side by side on a busy machine, then one table (the planted studies in one of the runs only):
+    python benchmarks/verdict_calibration.py --designs demo --worlds mirror,asymmetric,h_shift --planted 0 --seed 1 > a.json
+    python benchmarks/verdict_calibration.py --designs demo --worlds floor,checkpoint --seed 2 > b.json
+    python benchmarks/verdict_calibration.py --merge a.json b.json --write
     python benchmarks/verdict_calibration.py --designs composition --null 300 --seed 1 --write   # merged in
-    python benchmarks/verdict_calibration.py --designs composition --write   # only the composition findings
-    python benchmarks/verdict_calibration.py --designs recipe --null 300 --planted 200 --write   # the full demo's K
 
-Three designs: ``demo`` (the demo's main study and probes: every finding but the composition ones),
-``composition`` (the nine Table II configurations on the 17 poses, ``handprior.report.composition_calibration``:
-the composition findings) and ``recipe`` (K checkpoints per recipe, the full demo's K named as seeds, the weak pose chosen on one
-checkpoint, a sham retrain: the recipe findings with the checkpoint as their unit,
-``handprior.report.recipe_calibration``; stored under ``"recipe"``). ``--write`` with some designs keeps the
-others' rates from the existing file.
+Two designs: ``demo`` (the demo's main study, probes and augmentation: every finding but the composition ones,
+the recipe findings with the checkpoint as their unit at K ≥ 2) and ``composition`` (the nine Table II
+configurations on the 17 poses, one checkpoint each, ``handprior.report.composition_calibration``: the composition
+findings). ``--write`` with one design keeps the other's rates from the existing file.
 """
 
 from __future__ import annotations
@@ -48,7 +46,6 @@ from handprior.metrics.significance import paired_proportions
 from handprior.report.calibration import MONTE_CARLO_LIMIT, SimulationSizes, calibrate, null_claim_rate
 from handprior.report.calibration_worlds import NULL_WORLDS
 from handprior.report.composition_calibration import COMPOSITION_IDS, calibrate_composition
-from handprior.report.recipe_calibration import calibrate_recipes
 from handprior.report.verdict_sections import CALIBRATION_FILE
 
 
@@ -73,11 +70,10 @@ def main() -> None:
     parser.add_argument("--augment", type=int, default=FULL.augment_eval_episodes,
                         help="augmentation confirmation episodes per location")
     parser.add_argument("--checkpoints", type=int, default=FULL.seeds,
-                        help="training seeds K per recipe in the recipe design (default: the full demo's)")
+                        help="training seeds K per A-group recipe (default: the full demo's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plan-runs", type=int, default=2000, help="simulated runs of the plan check")
-    parser.add_argument("--designs", default="demo,composition,recipe",
-                        help="demo, composition, recipe (comma-separated)")
+    parser.add_argument("--designs", default="demo,composition", help="demo, composition (comma-separated)")
     parser.add_argument("--worlds", default=",".join(NULL_WORLDS), help="null worlds of the demo design (comma-separated)")
     parser.add_argument("--merge", nargs="+", type=Path, default=(), metavar="JSON",
                         help="instead of simulating, merge the outputs of runs over disjoint worlds (e.g. run side by "
@@ -85,8 +81,10 @@ def main() -> None:
     parser.add_argument("--write", action="store_true", help=f"write the result to {CALIBRATION_FILE}")
     args = parser.parse_args()
     designs = {d.strip() for d in args.designs.split(",")}
-    if not designs or designs - {"demo", "composition", "recipe"}:
-        parser.error(f"--designs {args.designs!r}: choose from demo, composition, recipe")
+    if not designs or designs - {"demo", "composition"}:
+        parser.error(f"--designs {args.designs!r}: choose from demo, composition")
+    if args.checkpoints < 1:
+        parser.error(f"--checkpoints {args.checkpoints}: give at least 1 checkpoint per recipe")
     started = time.perf_counter()
     sizes = SimulationSizes(args.main, args.probe, args.augment, args.checkpoints)
     if args.merge:
@@ -102,15 +100,12 @@ def main() -> None:
         result = json.loads(CALIBRATION_FILE.read_text())  # the demo design's measured rates, kept
     if "composition" in designs:
         merge_composition(result, calibrate_composition(sizes, args.null, args.planted, args.seed))
-    if "recipe" in designs:
-        result["recipe"] = calibrate_recipes(sizes, args.null, args.planted, args.seed)
     measured = {"created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                 "seconds": round(time.perf_counter() - started, 1)}
     # When and how long: for the demo design at the top level, for the composition design in its own entry.
     result.update(measured if "demo" in designs else {})
-    for design in ("composition", "recipe"):
-        if design in designs:
-            result[design].update(measured if designs == {design} else {})
+    if "composition" in designs:
+        result["composition"].update(measured if designs == {"composition"} else {})
     finish(result, args.write)
 
 
@@ -129,22 +124,27 @@ def finish(result: dict, write: bool) -> None:
 
 
 def merge_runs(results: list[dict]) -> dict:
-    """One result from runs over disjoint worlds (the demo design's; a composition run's worlds, planted rates and
-    sizes are merged as :func:`merge_composition` does). The planted rates come from the run that simulated some
-    planted studies (one run only)."""
+    """One result from runs over disjoint worlds (the demo design's, at the same sizes; a composition run's worlds,
+    planted rates and sizes are merged as :func:`merge_composition` does). The planted rates come from the run
+    that simulated some planted studies (one run only)."""
     composition = [r for r in results if set(r["planted"]) <= set(COMPOSITION_IDS)]
     demo = [r for r in results if r not in composition]
-    out = {**demo[0], "worlds": {}, "planted": {}}
+    if len({json.dumps(r["sizes"], sort_keys=True) for r in demo}) > 1:
+        sys.exit("--merge: the demo-design runs have different sizes: " + "; ".join(json.dumps(r["sizes"]) for r in demo))
+    planted = [r for r in demo if r["planted_studies"]]
+    if len(planted) > 1:
+        sys.exit("--merge: more than one run simulated planted studies (give --planted 0 to all but one)")
+    checkpoints = demo[0]["sizes"].get("checkpoints", 1)
+    out = {**demo[0], "worlds": {}, "planted": {}, "by_subject": {}, "planted_studies": 0,
+           "null_studies": max(r["null_studies"] for r in demo), "seconds": round(sum(r.get("seconds", 0) for r in demo), 1)}
     for r in demo:
         out["worlds"].update({w: e for w, e in r["worlds"].items() if w != "planted" or r["planted_studies"]})
+    for r in planted:
+        out["planted"], out["by_subject"], out["planted_studies"] = r["planted"], r["by_subject"], r["planted_studies"]
     for world, entry in out["worlds"].items():  # which ids have an effect in a world: the worlds' definitions
-        entry["effects"] = list(NULL_WORLDS[world].effects) if world in NULL_WORLDS else entry["effects"]
+        entry["effects"] = list(NULL_WORLDS[world].effects_at(checkpoints)) if world in NULL_WORLDS else entry["effects"]
         for key in ("claim", "not_testable", "absent"):  # the demo design never produces a composition finding
             entry[key] = {i: (None if i in COMPOSITION_IDS else v) for i, v in entry.get(key, {}).items()}
-        if r["planted_studies"]:
-            out["planted"], out["by_subject"], out["planted_studies"] = r["planted"], r["by_subject"], r["planted_studies"]
-        out["null_studies"] = max(out["null_studies"], r["null_studies"])
-        out["seconds"] = round(max(out.get("seconds", 0), r.get("seconds", 0)), 1)
     for r in composition:
         merge_composition(out, dict(r))
     return out
@@ -167,14 +167,13 @@ def merge_composition(result: dict, composition: dict) -> None:
 def calibration_failures(result: dict) -> list[str]:
     """Null claim rates above the Monte-Carlo limit, and intervals that disagree with their p."""
     out = []
-    for design in (result, *([result["recipe"]] if result.get("recipe") else [])):
-        for world, entry in design["worlds"].items():
-            for finding_id in entry["claim"]:
-                null = null_claim_rate(design, world, finding_id)
-                if world != "planted" and null is not None and null > MONTE_CARLO_LIMIT:
-                    out.append(f"{world}: {finding_id} claims in {null:.1%} of null studies")
-            out += [f"{world}: {n} {finding_id} finding(s) whose interval disagrees with p"
-                    for finding_id, n in entry["disagreements"].items() if n]
+    for world, entry in result["worlds"].items():
+        for finding_id in entry["claim"]:
+            null = null_claim_rate(result, world, finding_id)
+            if world != "planted" and null is not None and null > MONTE_CARLO_LIMIT:
+                out.append(f"{world}: {finding_id} claims in {null:.1%} of null studies")
+        out += [f"{world}: {n} {finding_id} finding(s) whose interval disagrees with p"
+                for finding_id, n in entry["disagreements"].items() if n]
     return out
 
 

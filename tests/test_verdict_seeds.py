@@ -113,14 +113,35 @@ def test_plan_trades_seeds_against_episodes_and_simulation_agrees():
     assert 0.75 <= hits / 1500 <= 0.86
 
 
-def test_the_recipe_calibration_design_runs_the_reports_code_and_its_intervals_agree():
-    """A small version of ``verdict_calibration.py --designs recipe`` (the full one: report/calibration.json)."""
-    from handprior.report.calibration import SimulationSizes
-    from handprior.report.recipe_calibration import RECIPE_IDS, calibrate_recipes
+def test_the_calibrations_demo_design_has_k_checkpoints_per_recipe_as_the_demo_trains_them():
+    """The demo design at K = 3 (the full demo: K = 4, ``verdict_calibration.py``): the demo's checkpoints and study
+    keys, the recipe findings over K checkpoints, every interval agreeing with its p."""
+    from handprior.demo import FULL, QUICK
+    from handprior.demo.design import augmentation_split, study_recipes
+    from handprior.report.calibration import SimulationSizes, calibrate, design_checkpoints, simulate_study
+    from handprior.report.findings import study_findings
 
-    result = calibrate_recipes(SimulationSizes(main=6, probe=8, augment=10, checkpoints=3), 8, 8, seed=4)
-    for world in ("recipe_null", "planted"):
-        assert all(n == 0 for n in result["worlds"][world]["disagreements"].values()), world
-        assert set(result["worlds"][world]["claim"]) == set(RECIPE_IDS)
+    for sizes in (FULL, QUICK, FULL.with_seeds(1), FULL.with_seeds(3)):
+        demo = {name: recipe.checkpoints for name, recipe in study_recipes(sizes).items()}
+        assert design_checkpoints(sizes.seeds) == demo, sizes.seeds
+    labels, h, study = simulate_study(SimulationSizes(main=3, probe=6, augment=4, checkpoints=3), "planted",
+                                      np.random.default_rng(2))
+    recipes = study_recipes(FULL.with_seeds(3))
+    selected, compared = augmentation_split(recipes)
+    assert study.augmentation.selection_policies == selected and study.augmentation.sham == "sham_H"
+    assert study.swap.policy == "diversified_W@seed0" and dict(study.seeds) == {
+        name: recipe.checkpoints for name, recipe in recipes.items()}
+    at_weak = np.isin(labels.policy, compared) & (labels.pose == study.augmentation.pose) & (labels.episode_index >= 3)
+    assert set(labels.policy[at_weak].tolist()) == set(compared), "the augmentation's comparison: seeds 1..K"
+    by_id = {}
+    for f in study_findings(labels, h, study, with_mde=False):
+        by_id.setdefault(f.id, []).append(f)
+    assert len(by_id["pose_dependence"]) == 4 * 3 + 1, "one instance per main checkpoint (diversified_H: K + 1)"
+    assert all(f.recipe.k == 3 for f in by_id["wrist_benefit"] + by_id["augmentation"])
+    result = calibrate(SimulationSizes(main=3, probe=6, augment=4, checkpoints=3), 4, 4, seed=4)
+    for world, entry in result["worlds"].items():
+        assert not any(entry["disagreements"].values()), (world, entry["disagreements"])
+    assert result["worlds"]["checkpoint"]["effects"] == ["pose_dependence", "pose_policy_interaction",
+                                                         "residual_bias", "auxiliary_natural_ratio",
+                                                         "sim_ratio_reweighting", "wrist_zero_fill"]
     assert result["planted"]["diversification"] == 1.0  # 5.8 → 63 %: every planted study
-    assert result["worlds"]["recipe_null"]["claim"]["diversification"] <= 0.25

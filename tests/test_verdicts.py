@@ -134,6 +134,17 @@ def test_omnibus_tests_see_a_spread_and_not_its_absence():
     assert interaction_test(np.array([[10, 20], [12, 22], [9, 19]]), np.full((3, 2), 30)).p_value > 0.2
 
 
+def test_the_interaction_tests_level_holds_at_a_few_episodes_per_cell():
+    """17 poses × 17 checkpoints × 12 episodes (the full demo's main table), no interaction: the χ² reference of
+    the residual sum of squares claimed in ~7 % of tables at rates ½ (measured over 1000: 6.8 %); the parametric
+    bootstrap keeps 5 %, also beside rates near the floor (coupled policies at 5.8 %)."""
+    rng = np.random.default_rng(4)
+    n = np.full((17, 17), 12)
+    for rates in (np.full((17, 17), 0.5), np.column_stack([np.full((17, 8), 0.058), np.full((17, 9), 0.6)])):
+        rejected = [interaction_test(rng.binomial(12, rates), n, n_boot=199).p_value < 0.05 for _ in range(200)]
+        assert np.mean(rejected) <= 0.09, rates[0, :3]
+
+
 def test_the_verdict_rule():
     spec = FINDINGS["diversification"]  # paper: after − before > 0, margin 15 points
     assert decide(spec, 0.3, 0.01, (0.2, 0.4)) == SUPPORTED
@@ -164,7 +175,9 @@ def test_calibration_worlds_keep_every_interval_consistent_and_null_claims_rare(
     floor = result["worlds"]["floor"]
     for finding_id in ("swap_intervention", "swap_contrast", "swap_reverse", "wrist_mask_same_side"):
         assert floor["not_testable"][finding_id] == 1.0 and floor["absent"][finding_id] == 0.0, finding_id
-    assert result["planted"]["diversification"] >= 0.8, "5.8 % → 63 % is found even at these sizes"
+    # K = 1: coupled_W → diversified_W compares one checkpoint each (exact McNemar), found even at these sizes;
+    # coupled_H → diversified_H has diversified_H's two checkpoints (seed 0 chooses the weak pose): a t test, df 1.
+    assert result["by_subject"]["diversification: coupled_W"] >= 0.8, "5.8 % → 78 % is found even at these sizes"
 
 
 # --- a rollout store written by hand (docs/rollout_store.md, tests/stores.py) -------------------------------------

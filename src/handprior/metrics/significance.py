@@ -17,7 +17,8 @@ exactly when its 95 % interval excludes 0.
 * :func:`homogeneity_permutation_test` — do success rates differ between groups (poses)? χ² statistic, p from
   permutations within blocks (episodes that share a seed), so it is exact whatever the counts.
 * :func:`interaction_test` — does the pose effect differ between policies? Weighted two-way additive fit of the
-  variance-stabilised (Anscombe arcsine) rates; the residual χ² with (P−1)(S−1) degrees of freedom.
+  variance-stabilised (Anscombe arcsine) rates; its residual sum of squares, p by a parametric bootstrap from the
+  additive fit (the χ² reference is anti-conservative at a few episodes per cell).
 * :func:`holm` — Holm's step-down adjusted p-values.
 """
 
@@ -307,28 +308,63 @@ def anscombe_arcsine(k, n) -> np.ndarray:
     return np.arcsin(np.sqrt((k + 0.375) / (n + 0.75)))
 
 
-def interaction_test(k: np.ndarray, n: np.ndarray) -> TestResult:
+INTERACTION_RESAMPLES = 999
+INTERACTION_SEED = 0
+
+
+def interaction_test(k: np.ndarray, n: np.ndarray, n_boot: int = INTERACTION_RESAMPLES,
+                     seed: int = INTERACTION_SEED) -> TestResult:
     """Row × column interaction of a (rows, columns) table of rates k/n (e.g. poses × policies), every cell filled.
 
     The rates are variance-stabilised (:func:`anscombe_arcsine`), fitted by weighted least squares with row and
-    column effects only (weights 4n + 2); the weighted residual sum of squares is χ² with (R−1)(C−1) degrees of
-    freedom when the column effect is the same in every row. ``estimate``: the root-mean-square residual, converted
-    back to rate units at the pooled rate.
+    column effects only (weights 4n + 2); the statistic is the weighted residual sum of squares. Its χ² reference
+    with (R−1)(C−1) degrees of freedom assumes each transformed rate's variance is 1 / (4n + 2); at a few episodes
+    per cell (the demo's 12 per checkpoint × pose, 17 checkpoints) the true variance of the discrete transform at
+    rates near ½ is larger, and the χ² test claims in ~7 % of null tables (measured: tests/test_verdicts.py). So p
+    comes from a parametric bootstrap of the same statistic under the null model: B tables drawn cell by cell as
+    Binomial(n, p̂), p̂ the rate whose transformed count has the additive fit's value as its expectation
+    (:func:`_rate_with_mean_transform`), p = (1 + #{T* ≥ T}) / (1 + B). The
+    cells are drawn independently; episodes that share a seed across the columns (same pose, location and index)
+    are positively correlated in a real study, which shrinks the interaction's variance, so this errs
+    conservative. ``estimate``: the root-mean-square residual, converted back to rate units at the pooled rate;
+    ``df``: (R−1)(C−1) (for the MDE's χ² approximation). Omnibus: no signed effect, no interval.
     """
     k, n = np.asarray(k, dtype=np.float64), np.asarray(n, dtype=np.float64)
     rows, cols = k.shape
     df = (rows - 1) * (cols - 1)
     if df < 1 or np.any(n < 1):
         return TestResult(math.nan, None, None, math.nan, int(n.sum()), df=max(df, 0))
-    y, w = anscombe_arcsine(k, n).ravel(), (4 * n + 2).ravel()
+    w = (4 * n + 2).ravel()
     design = np.hstack([np.kron(np.eye(rows), np.ones((cols, 1))), np.kron(np.ones((rows, 1)), np.eye(cols))[:, 1:]])
     root = np.sqrt(w)
-    beta, *_ = np.linalg.lstsq(design * root[:, None], y * root, rcond=None)
-    residual = y - design @ beta
+    # The weights depend on n only, so one residual-maker matrix serves the observed and every resampled table.
+    hat = design @ np.linalg.pinv(design * root[:, None]) * root[None, :]
+    residual_maker = np.eye(len(w)) - hat
+    y = anscombe_arcsine(k, n).ravel()
+    residual = residual_maker @ y
     statistic = float(np.sum(w * residual**2))
+    flat_n = n.ravel()
+    p_null = _rate_with_mean_transform(hat @ y, flat_n)
+    drawn = np.random.default_rng(seed).binomial(flat_n.astype(np.int64), p_null, size=(int(n_boot), len(w)))
+    replicates = np.sum(w * (anscombe_arcsine(drawn, flat_n) @ residual_maker.T) ** 2, axis=1)
+    p = (1 + int(np.sum(replicates >= statistic - 1e-9))) / (1 + int(n_boot))
     pooled = float(k.sum() / n.sum())
     rms = float(np.sqrt(np.mean(residual**2))) * 2 * math.sqrt(max(pooled * (1 - pooled), 1e-12))
-    return TestResult(rms, None, None, float(stats.chi2.sf(statistic, df)), int(n.sum()), df=df)
+    return TestResult(rms, None, None, p, int(n.sum()), df=df)
+
+
+def _rate_with_mean_transform(target: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Per cell, the rate p at which E[anscombe_arcsine(K, n)], K ~ Binomial(n, p), equals ``target`` (clipped to
+    the transform's range). Not sin²(target): the transform's mean is biased at a few episodes (at n = 12 and
+    p = 0.058, sin² of the mean transform is ≈ 0.07), and a bootstrap from a biased rate has the wrong spread."""
+    grid = np.linspace(0.0, 1.0, 2001)
+    out = np.empty(len(target))
+    for size in np.unique(n):
+        counts = np.arange(int(size) + 1)
+        mean = stats.binom.pmf(counts[None, :], int(size), grid[:, None]) @ anscombe_arcsine(counts, size)
+        at = n == size
+        out[at] = np.interp(target[at], mean, grid)
+    return out
 
 
 @dataclass(frozen=True)

@@ -1,16 +1,20 @@
 """Calibration of the verdicts by simulation: null and planted studies through the report's own findings code.
 
-A simulated study has the demo's design (:data:`SIM_POLICIES` on :data:`SIM_POSES` × apple left/center/right,
-then probes at poses chosen from those main episodes and tested on fresh confirmation episodes) and produces the
-per-episode arrays the report reads — :class:`~handprior.metrics.cells.EpisodeLabels`, HandPriorScore H and a
+A simulated study has the demo's design (``handprior.demo``: :func:`design_checkpoints`, :func:`simulate_study`):
+K = ``sizes.checkpoints`` checkpoints (``<recipe>@seed<s>``, listed in the study's ``seeds``) of each A-group recipe
+— coupled_H, coupled_W, diversified_W seeds 0..K−1, diversified_H seeds 0..K — on :data:`SIM_POSES` × apple
+left/center/right × ``sizes.main`` episodes each; the probes' poses chosen on those main episodes of the seed-0
+checkpoints, the swaps and wrist masks run on diversified_W's seed-0 checkpoint on fresh confirmation episodes,
+and the augmentation at diversified_H@seed0's weakest pose: augmented_H and a sham retrain sham_H, seeds 1..K,
+with diversified_H's seeds 1..K (trained apart from the choice) on fresh episodes. It produces the per-episode
+arrays the report reads — :class:`~handprior.metrics.cells.EpisodeLabels`, HandPriorScore H and a
 :class:`~handprior.report.study.Study` — which :func:`~handprior.report.findings.study_findings` judges exactly as
 in ``handprior report``. Only the figures are skipped.
 
-The truths are :mod:`handprior.report.calibration_worlds`'s: five null worlds that look like real policies
-(side-asymmetric bimodal H, an H shift without a hand shift, the wrong hand at the floor, checkpoint random
-effects) and the planted world of the paper's effect sizes. Per world and id the calibration counts the studies in
-which some instance claims an effect, and checks that every tested finding's 95 % interval agrees with its p
-(0 outside it exactly when p < 0.05) and that no claim's interval holds 0.
+The truths are :mod:`handprior.report.calibration_worlds`'s: a recipe's checkpoints share its truth, and the
+``checkpoint`` and planted worlds add each checkpoint's random effects. Per world and id the calibration counts
+the studies in which some instance claims an effect, and checks that every tested finding's 95 % interval agrees
+with its p (0 outside it exactly when p < 0.05) and that no claim's interval holds 0.
 """
 
 from __future__ import annotations
@@ -24,14 +28,18 @@ from handprior.metrics.cells import EpisodeLabels
 from handprior.report.calibration_worlds import (
     AUGMENTED,
     COUPLED,
+    COUPLED_W,
     DIVERSE_H,
     DIVERSE_W,
     NULL_WORLDS,
-    SIM_POLICIES,
+    SEED_MARK,
+    SHAM,
     SIM_POSES,
+    SIM_RECIPES,
     World,
     planted_world,
     probe_effects,
+    recipe_of,
 )
 from handprior.report.findings import study_findings
 from handprior.report.preconditions import choose_bias_pose
@@ -54,9 +62,9 @@ PLANTED = "planted"
 class SimulationSizes:
     """Episodes per pose × apple location: ``main`` (left/center/right, every policy and pose; also the selection
     episodes of the probes), ``probe`` (confirmation, left/right, swaps and wrist masks), ``augment``
-    (confirmation, left/center/right, at the augmented pose); ``checkpoints``, K, the training seeds of each recipe
-    in the recipe design (:mod:`handprior.report.recipe_calibration`; the others simulate one checkpoint each).
-    Episode counts are per checkpoint."""
+    (confirmation, left/center/right, at the augmented pose); ``checkpoints``, K, the training seeds of each
+    A-group recipe (:func:`design_checkpoints`; the composition design trains one per configuration). Episode
+    counts are per checkpoint, as ``handprior.demo.DemoSizes``'s."""
 
     main: int
     probe: int
@@ -82,7 +90,7 @@ class _Episodes:
         r = np.array([truth.p_right(k[0], k[1], k[2], k[3]) for k in keys])
         success = (rng.random(len(keys)) < p).astype(np.float64)
         is_right = rng.random(len(keys)) < r
-        shift = np.array([truth.h_shift.get((k[0], k[1]), 0.0) for k in keys])
+        shift = np.array([truth.shift(k[0], k[1]) for k in keys])
         active = np.where(is_right, truth.h_modes[1], -truth.h_modes[0])
         h = np.clip(active + shift + rng.normal(0, truth.h_noise, len(keys)), -1, 1)
         hand = np.where(is_right, "right", "left")
@@ -99,38 +107,59 @@ def draw_world(name: str, rng: np.random.Generator) -> World:
     return planted_world(rng) if name == PLANTED else NULL_WORLDS[name].draw(rng)
 
 
+def design_checkpoints(k: int) -> dict[str, tuple[str, ...]]:
+    """Each recipe's checkpoints at K = ``k``, as the demo trains them (``handprior.demo.design.study_recipes``,
+    which the report may not import; tests/test_verdicts.py checks the two agree): coupled_H, coupled_W and
+    diversified_W seeds 0..K−1, diversified_H seeds 0..K (seed 0 chooses the weak pose), augmented_H and sham_H
+    seeds 1..K. A recipe trained with seed 0 alone is its own checkpoint; the others' are ``<recipe>@seed<s>``."""
+    seeds = {recipe: tuple(range(k)) for recipe in (COUPLED, COUPLED_W, DIVERSE_W)}
+    seeds[DIVERSE_H] = tuple(range(k + 1))
+    seeds[AUGMENTED] = seeds[SHAM] = tuple(range(1, k + 1))
+    return {recipe: (recipe,) if s == (0,) else tuple(f"{recipe}{SEED_MARK}{i}" for i in s)
+            for recipe, s in seeds.items()}
+
+
 def simulate_study(sizes: SimulationSizes, world: str, rng: np.random.Generator) -> tuple[EpisodeLabels, np.ndarray,
                                                                                           Study]:
     """One study in ``world``: the main evaluation, the picks made on it, the probes on fresh episode indices."""
     lateral, every = ("left", "right"), ("left", "center", "right")
     main = range(sizes.main)
+    checkpoints = design_checkpoints(sizes.checkpoints)
     # The picks are made on the main episodes before any probe runs; the planted probe effects act at the picked
     # poses (where the study intervenes), so the probes are drawn after the picks.
     selection = _Episodes()
-    for policy in SIM_POLICIES:
+    for checkpoint in (c for recipe in SIM_RECIPES for c in checkpoints[recipe]):
         for pose in SIM_POSES:
-            selection.add(policy, pose, "none", every, main)
-    truth = draw_world(world, rng)
+            selection.add(checkpoint, pose, "none", every, main)
+    truth = draw_world(world, rng).with_checkpoints([c for cs in checkpoints.values() for c in cs], rng)
     labels, h = selection.draw(truth, rng)
-    biased, bias_hand, weak = _picks(labels)
+    w_policy, h_policy = checkpoints[DIVERSE_W][0], checkpoints[DIVERSE_H][0]
+    biased, bias_hand, weak = _picks(labels, h, w_policy, h_policy)
+    # The demo's source is the nearest pose (in joints) without the bias; the simulation has no joint geometry,
+    # so it takes the paper's source, right_sim.
     source = "right_sim" if biased != "right_sim" else "left_sim"
     if world == PLANTED:
         truth = probe_effects(truth, biased, bias_hand, source, weak)
     probes = _Episodes()
     confirm, augment = range(sizes.main, sizes.main + sizes.probe), range(sizes.main, sizes.main + sizes.augment)
     for condition in ("none", f"{biased}+swap", f"{biased}+control", *WRIST_MASK_CONDITIONS):
-        probes.add(DIVERSE_W, biased, condition, lateral, confirm)
+        probes.add(w_policy, biased, condition, lateral, confirm)
     for condition in ("none", f"{source}+swap", f"{source}+control"):
-        probes.add(DIVERSE_W, source, condition, lateral, confirm)
-    probes.add(DIVERSE_H, weak, "none", every, augment)
-    probes.add(AUGMENTED, weak, "none", every, range(sizes.main + sizes.augment))
+        probes.add(w_policy, source, condition, lateral, confirm)
+    compared = tuple(c for c in checkpoints[DIVERSE_H] if c != h_policy)
+    for checkpoint in compared:
+        probes.add(checkpoint, weak, "none", every, augment)
+    for checkpoint in (*checkpoints[AUGMENTED], *checkpoints[SHAM]):
+        probes.add(checkpoint, weak, "none", every, range(sizes.main + sizes.augment))
     probe_labels, probe_h = probes.draw(truth, rng)
     study = Study(
         main_episodes=(0, sizes.main),
-        diversification=Diversification(before=(COUPLED,), after=(DIVERSE_H,)),
+        seeds={recipe: members for recipe, members in checkpoints.items() if members != (recipe,)},
+        diversification=Diversification(before=(COUPLED, COUPLED_W), after=(DIVERSE_H, DIVERSE_W)),
         wrist=Diversification(before=(DIVERSE_H,), after=(DIVERSE_W,)),
-        augmentation=Augmentation(weak, DIVERSE_H, AUGMENTED, (0, sizes.main), (augment.start, augment.stop)),
-        swap=Swap(intervention=f"{biased}+swap", control=f"{biased}+control", policy=DIVERSE_W, base=biased,
+        augmentation=Augmentation(weak, DIVERSE_H, AUGMENTED, (0, sizes.main), (augment.start, augment.stop),
+                                  sham=SHAM, selection_policies=(h_policy,)),
+        swap=Swap(intervention=f"{biased}+swap", control=f"{biased}+control", policy=w_policy, base=biased,
                   source=source, reverse=f"{source}+swap", reverse_control=f"{source}+control",
                   selection_episodes=(0, sizes.main), confirmation_episodes=(confirm.start, confirm.stop)),
         wrist_masks=WristMasks((0, sizes.main), (confirm.start, confirm.stop)),
@@ -138,23 +167,29 @@ def simulate_study(sizes: SimulationSizes, world: str, rng: np.random.Generator)
     return EpisodeLabels.concatenate([labels, probe_labels]), np.concatenate([h, probe_h]), study
 
 
-def _picks(labels: EpisodeLabels) -> tuple[str, str, str]:
-    """The demo's picks on the main episodes: the W policy's pose and hand of the strongest wrong-hand use (by
-    behaviour: :func:`~handprior.report.preconditions.choose_bias_pose`), the H policy's lowest success."""
-    biased, rate = choose_bias_pose(labels, DIVERSE_W)
-    success = {pose: float(np.mean(labels.success[(labels.policy == DIVERSE_H) & (labels.pose == pose)]))
-               for pose in SIM_POSES}
-    return biased, MEASURES[rate.measure][0], min(SIM_POSES, key=success.get)
+def _picks(labels: EpisodeLabels, h: np.ndarray, w_policy: str, h_policy: str) -> tuple[str, str, str]:
+    """The demo's picks on the main episodes (``handprior.demo.probes.choose_probes``): ``w_policy``'s pose and
+    hand of the strongest wrong-hand use (by behaviour: :func:`~handprior.report.preconditions.choose_bias_pose`),
+    ``h_policy``'s lowest success, ties to the larger |H_prior|, then to the name."""
+    biased, rate = choose_bias_pose(labels, w_policy)
+
+    def weakness(pose: str) -> tuple[float, float, str]:
+        at = (labels.policy == h_policy) & (labels.pose == pose)
+        sides = [h[at & (labels.apple_location == side)].mean() for side in ("left", "right")]
+        return float(labels.success[at].mean()), -abs(float(np.mean(sides))), pose
+
+    return biased, MEASURES[rate.measure][0], min(SIM_POSES, key=weakness)
 
 
 PLANTED_SUBJECTS = {
     "pose_dependence": (DIVERSE_H, DIVERSE_W),
-    "residual_bias": (DIVERSE_H, DIVERSE_W, COUPLED),
+    "residual_bias": SIM_RECIPES,
     "teleop_default_bias": (DIVERSE_W,),
-    "target_responsiveness": SIM_POLICIES,
+    "target_responsiveness": SIM_RECIPES,
 }
-"""Where an id has several instances, the ones with a planted effect (``teleop_default_bias``: the W policy's
-+0.25, the paper's A2; the H policies' +0.12 is listed apart in ``by_subject``)."""
+"""Where an id has several instances, the recipes whose instances (their checkpoints') have a planted effect
+(``teleop_default_bias``: diversified_W's +0.25, the paper's A2; the H policies' +0.12 is listed apart in
+``by_subject``)."""
 
 
 @dataclass
@@ -209,7 +244,7 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
                 tally.absent[finding_id] += 1
             for f in judged:
                 tally.disagreements[f.id] += _disagrees(f)
-                policy = f.subject.split(" ")[0]
+                policy = recipe_of(f.subject.split(" ")[0])
                 if world == PLANTED:
                     for key in (f"{f.id}: {policy}", f.id):
                         if key == f.id and policy not in PLANTED_SUBJECTS.get(f.id, (policy,)):
@@ -225,7 +260,7 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
     return {
         "sizes": asdict(sizes), "null_studies": null_studies, "planted_studies": planted_studies, "seed": seed,
         "worlds": {w: {"description": world_info[w].description if w in world_info else "",
-                       "effects": list(world_info[w].effects) if w in world_info else [],
+                       "effects": list(world_info[w].effects_at(sizes.checkpoints)) if w in world_info else [],
                        "claim": share(tallies[w], tallies[w].claim),
                        "not_testable": share(tallies[w], tallies[w].not_testable),
                        "absent": share(tallies[w], tallies[w].absent),

@@ -190,7 +190,7 @@ def pose_policy_interaction(e: Episodes) -> list[Evidence]:
             k[i, j], n[i, j] = e.labels.success[chosen].sum(), chosen.sum()
     result = interaction_test(k, n)
     detail = (f"{len(common)} poses × {len(policies)} policies ({', '.join(policies)}): RMS interaction "
-              f"{100 * result.estimate:.1f} points over {result.n} episodes (χ², {result.df:g} df)")
+              f"{100 * result.estimate:.1f} points over {result.n} episodes (parametric bootstrap of the residual χ², {result.df:g} df)")
     pooled = float(k.sum() / n.sum())
     return [Evidence("pose_policy_interaction", "all policies", [result], detail,
                      mde=partial(interaction_mde, float(np.sum(4 * n + 2)), int(result.df), pooled))]

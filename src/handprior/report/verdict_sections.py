@@ -121,8 +121,13 @@ def calibration_table(calibration: dict) -> str:
             continue
         floor = calibration["worlds"].get("floor", {}).get("not_testable", {}).get(finding_id)
         rows.append([finding_id, *cells, _pct(floor), _pct(planted)])
+    checkpoints = calibration.get("sizes", {}).get("checkpoints")
+    design = ("" if checkpoints is None else f" of the demo's design with {checkpoints} checkpoint"
+              f"{'s' if checkpoints != 1 else ''} per recipe (the recipe findings' unit when there are two or more; "
+              "planted checkpoints differ with an SD of 5 points)")
     caption = (f"Calibration, measured: {calibration['null_studies']} studies per null world and "
-               f"{calibration['planted_studies']} planted studies at sizes {json.dumps(calibration['sizes'])} "
+               f"{calibration['planted_studies']} planted studies{design}, sizes per checkpoint "
+               f"{json.dumps(calibration['sizes'])} "
                f"({calibration.get('created', '')}). Null: the share of studies in which some instance of the id "
                "claims an effect (≤ 5 % is the design; in parentheses: the world contains that effect, e.g. two "
                "checkpoints that differ by their training draw); floor: the share not testable where the wrong "
@@ -134,23 +139,7 @@ def calibration_table(calibration: dict) -> str:
                     f"own design, {design.get('design', '')} ({design.get('created', '')}).")
     table = html.table(["id", *(f"null: {w}" for w in worlds), "floor: not testable", "planted: supported"], rows,
                        caption, keys=1)
-    return table + recipe_calibration_table(calibration.get("recipe"))
-
-
-def recipe_calibration_table(recipe: dict | None) -> str:
-    """The recipe findings with replicated training (K checkpoints per recipe, the checkpoint as their unit):
-    null claim rates and planted power."""
-    if not recipe:
-        return ""
-    worlds = [w for w in recipe["worlds"] if w != PLANTED]
-    rows = [[i, *(_pct(recipe["worlds"][w]["claim"].get(i)) for w in worlds), _pct(recipe["planted"].get(i))]
-            for i in recipe["planted"]]
-    caption = (f"Recipe findings with replicated training, measured: {recipe['null_studies']} null and "
-               f"{recipe['planted_studies']} planted studies, {recipe.get('design', '')}, sizes "
-               f"{json.dumps(recipe['sizes'])} ({recipe.get('created', '')}). Null: "
-               + "; ".join(recipe["worlds"][w].get("description", "") for w in worlds)
-               + "; planted: the paper's recipe effects with a between-checkpoint SD of 5 points.")
-    return html.table(["id", *(f"null: {w}" for w in worlds), "planted: supported"], rows, caption, keys=1)
+    return table
 
 
 def _pct(x) -> str:
