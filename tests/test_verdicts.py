@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from handprior.cli import _register, app
 from handprior.metrics.significance import (
+    contrast_bootstrap_test,
     contrast_test,
     holm,
     homogeneity_permutation_test,
@@ -121,6 +122,22 @@ def test_contrast_test_with_two_groups_is_welchs_t():
     assert math.isnan(contrast_test([x, y[:1]], [1, -1]).p_value), "one value gives no variance"
 
 
+def test_the_contrast_bootstrap_keeps_its_level_in_the_tail_at_a_few_bimodal_episodes():
+    """H_target at one pose with 4 episodes a side (a retrained checkpoint at the weak pose), H bimodal at ±0.35:
+    Welch's t claims at p < 0.002 — the Holm level of a family of 25 — in 0.8 % of null draws (4 times its level:
+    one side's episodes in one mode, the other's in the other); the bootstrap-t of the same statistic keeps it."""
+    rng = np.random.default_rng(3)
+
+    def bimodal(n: int) -> np.ndarray:
+        return np.where(rng.random(n) < 0.5, 0.35, -0.35) + rng.normal(0, 0.15, n)
+
+    p = np.array([contrast_bootstrap_test([bimodal(4), bimodal(4)], [-0.5, 0.5]).p_value for _ in range(3000)])
+    assert np.mean(p < 0.05) <= 0.06 and np.mean(p < 0.002) <= 0.005
+    many = [bimodal(14) for _ in range(6)]  # more groups and episodes: the bootstrap's p is Welch's
+    assert contrast_bootstrap_test(many, [1, -1] * 3).p_value == pytest.approx(contrast_test(many, [1, -1] * 3).p_value,
+                                                                             abs=0.03)
+
+
 def test_omnibus_tests_see_a_spread_and_not_its_absence():
     rng = np.random.default_rng(1)
     group = np.repeat(np.arange(8), 30)
@@ -130,7 +147,7 @@ def test_omnibus_tests_see_a_spread_and_not_its_absence():
     assert homogeneity_permutation_test(spread, group, block).p_value < 0.01
     assert homogeneity_permutation_test(flat, group, block).p_value > 0.05
     k = np.array([[5, 25], [25, 5], [15, 15]])
-    assert interaction_test(k, np.full(k.shape, 30)).p_value < 0.001
+    assert interaction_test(k, np.full(k.shape, 30)).p_value < 0.002, "no resample reaches it: p = 1 / (1 + B)"
     assert interaction_test(np.array([[10, 20], [12, 22], [9, 19]]), np.full((3, 2), 30)).p_value > 0.2
 
 

@@ -9,10 +9,11 @@ exactly when its 95 % interval excludes 0.
 
 * :func:`paired_proportions` — matched binary outcomes (success, a hand's attempt): exact McNemar p and the exact
   interval of the paired difference that agrees with it.
-* :func:`contrast_test` — Σ c_g · mean_g of independent groups (H_target and its mean over poses): Welch's t with
-  the Welch–Satterthwaite degrees of freedom.
-* :func:`mirror_bootstrap_test` — H_prior of a cell: the mean, its symmetric bootstrap-t p and the intervals
-  that invert that test.
+* :func:`contrast_test` — Σ c_g · mean_g of independent groups: Welch's t with the Welch–Satterthwaite degrees of
+  freedom.
+* :func:`contrast_bootstrap_test` — Σ c_g · mean_g of independent groups with few, bimodal values (H_target over
+  poses): Welch's studentised contrast, its bootstrap-t p and the intervals that invert that test;
+  :func:`mirror_bootstrap_test`, H_prior of a cell, is its (½, ½) contrast.
 * :func:`interval_from_p` — the test-based interval of an estimate whose p and se come from different variances.
 * :func:`homogeneity_permutation_test` — do success rates differ between groups (poses)? χ² statistic, p from
   permutations within blocks (episodes that share a seed), so it is exact whatever the counts.
@@ -182,32 +183,52 @@ def _resampled_mean_and_variance(values: np.ndarray, seed: int, n_boot: int) -> 
 
 def mirror_bootstrap_test(left, right, n_boot: int = MIRROR_RESAMPLES, seed: int = MIRROR_SEED) -> TestResult:
     """H_prior = ½ mean(left) + ½ mean(right) against 0, where ``left`` / ``right`` are the per-episode H of the
-    left- and right-target episodes of one cell.
+    left- and right-target episodes of one cell: :func:`contrast_bootstrap_test` with coefficients (½, ½).
 
-    The statistic is the one the finding reports, the mean, studentised by Welch's standard error: t = H_prior /
-    se. Its null distribution is the symmetric bootstrap-t: each side is resampled within itself (B draws), and
-    t* = (H_prior* − H_prior) / se* — the spread of the mean under the sides' own shapes, whatever they are
-    (bimodal by the arm that moves, with modes at 0.79 vs 0.77). p = (1 + #{|t*| ≥ |t|}) / (1 + B). A test that
-    pools left-target H with minus right-target H (a permutation or rank test of the mirror null) conditions on
-    the pooled values and so also sees that small gap between the modes — a difference of shape, not of mean.
-    Resamples whose se* collapses (a side resampled into one mode) give large |t*|, which keeps the test
-    conservative far in the tail (measured: :mod:`tests.test_verdicts`). The intervals are H_prior ± q · se, q the
-    bootstrap critical |t*| at that level: 0 lies in the 95 % interval exactly when p ≥ 0.05, and the 90 %
-    interval is the equivalence test's.
+    A test that pools left-target H with minus right-target H (a permutation or rank test of the mirror null)
+    conditions on the pooled values and so also sees the small gap between the arms' modes (0.79 vs 0.77) — a
+    difference of shape, not of mean; the bootstrap-t resamples each side within itself. A cell whose left H and
+    minus right H all lie within :data:`H_RESOLUTION` of each other is a mirror (p = 1).
     """
     left, right = np.asarray(left, dtype=np.float64), np.asarray(right, dtype=np.float64)
     left, right = left[np.isfinite(left)], right[np.isfinite(right)]
-    welch = contrast_test([left, right], [0.5, 0.5])
+    if len(left) >= 2 and len(right) >= 2 and np.ptp(np.concatenate([left, -right])) <= H_RESOLUTION:
+        welch = contrast_test([left, right], [0.5, 0.5])
+        return TestResult(welch.estimate, welch.ci95, welch.ci90, 1.0, welch.n, welch.se, welch.df)
+    return contrast_bootstrap_test([left, right], [0.5, 0.5], n_boot, seed)
+
+
+def contrast_bootstrap_test(groups: list[np.ndarray], coefficients, n_boot: int = MIRROR_RESAMPLES,
+                            seed: int = MIRROR_SEED) -> TestResult:
+    """L = Σ c_g · mean(groups[g]) against 0, the groups independent (H_prior of a cell, H_target over poses).
+
+    The statistic is the one the finding reports, L, studentised by Welch's standard error: t = L / se (NaN
+    values dropped; a group of fewer than two values makes the result NaN). Its null distribution is the
+    bootstrap-t: each group is resampled within itself (B draws, group g with seed ``seed + g``), and
+    t* = (L* − L) / se* — the spread of L under the groups' own shapes, whatever they are (bimodal by the arm that
+    moves). Welch's t distribution assumes near-normal group means, which a few bimodal episodes are not: when the
+    left-target episodes of a pose all fall in one arm's mode and the right-target ones in the other's, a group's
+    variance collapses and |t| is large under the null (measured: target_responsiveness claimed in 9 % of mirror
+    studies of the full demo's design, 5.5 % from the one-pose checkpoints at 4 episodes a side). Resamples whose
+    se* collapses give large |t*| as well, which keeps the bootstrap conservative far in the tail (measured:
+    :mod:`tests.test_verdicts`). p = (1 + #{|t*| ≥ |t|}) / (1 + B). The intervals are L ± q · se, q the bootstrap
+    critical |t*| at that level: 0 lies in the 95 % interval exactly when p ≥ 0.05, and the 90 % interval is the
+    equivalence test's.
+    """
+    values = [np.asarray(g, dtype=np.float64) for g in groups]
+    values = [v[np.isfinite(v)] for v in values]
+    c = np.asarray(coefficients, dtype=np.float64)
+    welch = contrast_test(values, c)
     if not math.isfinite(welch.p_value):
         return welch
-    if np.ptp(np.concatenate([left, -right])) <= H_RESOLUTION:
-        return TestResult(welch.estimate, welch.ci95, welch.ci90, 1.0, welch.n, welch.se, welch.df)
-    n1, n2 = len(left), len(right)
-    mean1, var1 = _resampled_mean_and_variance(left, int(seed), int(n_boot))
-    mean2, var2 = _resampled_mean_and_variance(right, int(seed) + 1, int(n_boot))
     estimate, se = welch.estimate, welch.se
-    shift = (mean1 + mean2) / 2 - estimate
-    se_star = np.sqrt(var1 / n1 + var2 / n2) / 2
+    shift = np.zeros(int(n_boot))
+    variance = np.zeros(int(n_boot))
+    for g, (v, weight) in enumerate(zip(values, c)):
+        mean, var = _resampled_mean_and_variance(v, int(seed) + g, int(n_boot))
+        shift += weight * (mean - v.mean())
+        variance += weight**2 * var / len(v)
+    se_star = np.sqrt(variance)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_star = np.where(se_star > 0, shift / se_star, np.where(np.abs(shift) > 1e-12, np.inf, 0.0))
         t_obs = abs(estimate) / se if se > 0 else (math.inf if estimate != 0 else 0.0)

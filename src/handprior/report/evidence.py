@@ -21,7 +21,7 @@ from handprior.metrics.hand_modes import activity_bias_without_hand_bias
 from handprior.metrics.power import contrast_mde, interaction_mde, omnibus_mde, paired_mde
 from handprior.metrics.significance import (
     TestResult,
-    contrast_test,
+    contrast_bootstrap_test,
     homogeneity_permutation_test,
     interaction_test,
     mirror_bootstrap_test,
@@ -251,20 +251,21 @@ def activity_caveat(e: Episodes, policy: str, pose: str, result: TestResult) -> 
 
 
 def target_responsiveness(e: Episodes) -> list[Evidence]:
+    """H_target = mean over poses of ½ (μ_right-target − μ_left-target) per policy, over the poses with episodes on
+    both sides; the bootstrap-t of that contrast (:func:`~handprior.metrics.significance.contrast_bootstrap_test`:
+    a pose's few episodes a side are bimodal in H)."""
     out = []
     for policy in e.policies():
-        groups, weights = [], []
-        poses = [s for s in e.poses(policy) if all(len(_h_at(e, policy, s, side, e.main)) for side in
-                                                   ("left", "right"))]
-        for pose in poses:
-            for side, sign in (("left", -1.0), ("right", 1.0)):
-                groups.append(_h_at(e, policy, pose, side, e.main))
-                weights.append(sign / (2 * len(poses)))
-        if not poses:
+        sides = {pose: (_h_at(e, policy, pose, "left", e.main), _h_at(e, policy, pose, "right", e.main))
+                 for pose in e.poses(policy)}
+        sides = {pose: pair for pose, pair in sides.items() if len(pair[0]) and len(pair[1])}
+        if not sides:
             continue
-        result = contrast_test(groups, weights)
+        groups = [group for pair in sides.values() for group in pair]
+        weights = [sign / (2 * len(sides)) for _ in sides for sign in (-1.0, 1.0)]
+        result = contrast_bootstrap_test(groups, weights)
         out.append(Evidence("target_responsiveness", policy, [result],
-                            f"{policy}: H_target over {len(poses)} poses = {signed_text(result)}",
+                            f"{policy}: H_target over {len(sides)} poses = {signed_text(result)}",
                             mde=_contrast_mde(result)))
     return out
 
