@@ -96,8 +96,9 @@ def test_nothing_is_claimed_where_nothing_matters_and_the_arms_differ(tmp_path):
             claimed_findings += len(claimed)
             tested_findings += sum(f["verdict"] != NOT_TESTABLE for f in findings)
     assert stores["residual_bias"] == stores["teleop_default_bias"] == 0, stores
-    # pose_policy_interaction claims in 2 of these 8 stores: its χ² claims in 8 % of null studies in every
-    # calibration world (report/calibration.json), above the 5 % design — an open miss, asserted as measured.
+    # pose_policy_interaction claimed in 2 of these 8 stores when its p came from the χ² reference, which is
+    # anti-conservative at a few episodes per cell; its p now comes from a parametric bootstrap of the same statistic
+    # (metrics.significance.interaction_test). The bound is the one measured before that change.
     assert stores.pop("pose_policy_interaction") <= 2
     assert all(n <= 1 for n in stores.values()), stores
     assert claimed_findings <= 0.1 * tested_findings, (claimed_findings, tested_findings, stores)
