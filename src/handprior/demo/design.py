@@ -116,8 +116,8 @@ FULL = DemoSizes(
     controls=ControlsSizes(teleop_episodes=48, train_steps=4000, episodes=20),
 )
 """The paper's dataset sizes (306 coupled, 304 diversified episodes) with K = 5 training seeds per recipe
-(docs/running.md, "Training seeds"). K = 5 because the recipe design's calibration (``benchmarks/
-verdict_calibration.py --designs recipe``: between-checkpoint SD 5 points, 10 per pose) gives the paper's wrist
+(docs/running.md, "Training seeds"). K = 5 because the calibration of the recipe findings (``benchmarks/
+verdict_calibration.py``: between-checkpoint SD 5 points, 10 per pose) gives the paper's wrist
 benefit (+15.3 points) 65 % power at K = 3 and 75 % at K = 4 with 4 episodes per checkpoint × cell, and 92 % at
 K = 5 (at K = 3 no number of episodes reaches 80 %: a t test on 3 checkpoint means a side has df 4). A recipe's
 episodes per cell are re-allocated across its checkpoints: 4 per checkpoint, 20 per recipe × pose × location (one
