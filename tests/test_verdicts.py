@@ -412,3 +412,16 @@ def test_the_families_and_the_sigma_pool_are_fixed_by_the_design():
     assert sorted(set(policy[pool])) == ["A", "B", "B2"], "B2 is named by the diversification"
     augmented = Study(main_episodes=(0, 2), augmentation=Augmentation(pose="p", before="B", after="B2"))
     assert sorted(set(policy[reference_pool(labels, augmented, outside)])) == ["A", "B"]
+
+
+def test_a_calibration_measured_on_another_design_says_its_rates_are_not_this_codes():
+    """The stored table (report/calibration.json) carries the design version it was measured on; the report's
+    caption says so when the code's tests or design have moved on since."""
+    from handprior.report.calibration import DESIGN_VERSION, SimulationSizes, calibrate
+    from handprior.report.verdict_sections import calibration_table
+
+    result = calibrate(SimulationSizes(main=2, probe=4, augment=4), null_studies=1, planted_studies=1, seed=1)
+    assert result["design_version"] == DESIGN_VERSION
+    assert "Not this code&#x27;s rates" not in calibration_table(result)
+    older = {k: v for k, v in result.items() if k != "design_version"}
+    assert "Not this code&#x27;s rates: measured on an earlier design and tests (version 1" in calibration_table(older)

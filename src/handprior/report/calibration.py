@@ -258,7 +258,7 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
 
     planted = tallies[PLANTED]
     return {
-        "sizes": asdict(sizes), "null_studies": null_studies, "planted_studies": planted_studies, "seed": seed,
+        "design_version": DESIGN_VERSION, "sizes": asdict(sizes), "null_studies": null_studies, "planted_studies": planted_studies, "seed": seed,
         "worlds": {w: {"description": world_info[w].description if w in world_info else "",
                        "effects": list(world_info[w].effects_at(sizes.checkpoints)) if w in world_info else [],
                        "claim": share(tallies[w], tallies[w].claim),
@@ -280,6 +280,12 @@ def null_claim_rate(result: dict, world: str, finding_id: str) -> float | None:
         return None
     return entry["claim"].get(finding_id)
 
+
+DESIGN_VERSION = 2
+"""The version of the calibrated design and tests, stored with every calibration (``design_version``): raise it
+when a test, a world or the simulated design changes, so a stored table measured on another one says so in the
+report instead of passing for this code's. 2: K checkpoints per recipe as the full demo trains them, the
+interaction's parametric-bootstrap p, H_target's bootstrap-t (1, unversioned: one checkpoint per recipe)."""
 
 MONTE_CARLO_LIMIT = 0.07
 """A null claim rate above this fails the calibration (5 % plus the Monte-Carlo error of ~200 studies)."""

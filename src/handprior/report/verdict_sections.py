@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 
 from handprior.report import html
-from handprior.report.calibration import PLANTED
+from handprior.report.calibration import DESIGN_VERSION, PLANTED
 from handprior.report.verdicts import (
     ABSENT,
     ALPHA,
@@ -133,6 +133,11 @@ def calibration_table(calibration: dict) -> str:
                "checkpoints that differ by their training draw); floor: the share not testable where the wrong "
                "hand is at the floor; planted: the share of planted instances supported. Worlds: "
                + "; ".join(f"{w}: {calibration['worlds'][w].get('description', '')}" for w in worlds) + ".")
+    version = calibration.get("design_version", 1)
+    if version != DESIGN_VERSION:
+        caption = (f"Not this code's rates: measured on an earlier design and tests (version {version}; this code's "
+                   f"is {DESIGN_VERSION}, handprior.report.calibration.DESIGN_VERSION); benchmarks/"
+                   "verdict_calibration.py --write measures them again. " + caption)
     if calibration.get("composition"):
         design = calibration["composition"]
         caption += (f" Composition findings: {design['null_studies']} + {design['planted_studies']} studies of their "
