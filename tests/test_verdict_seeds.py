@@ -166,3 +166,24 @@ def test_one_checkpoint_on_either_side_makes_a_one_checkpoint_comparison(tmp_pat
     assert -1 <= diversification["ci95"][0] <= diversification["ci95"][1] <= 1
     assert "B@seed1: not in a one-checkpoint comparison" in diversification["text"]
     assert "describes one checkpoint per recipe" in diversification["text"]
+
+
+def test_seed_pairs_never_put_a_checkpoint_in_two_pairs_unless_its_recipe_has_one():
+    from handprior.report.recipes import seed_pairs
+
+    h = tuple(f"H@seed{s}" for s in range(6))  # the full demo's diversified_H: K + 1
+    w = tuple(f"W@seed{s}" for s in range(5))
+    assert seed_pairs(h, w) == [(f"H@seed{s}", f"W@seed{s}") for s in range(5)]
+    assert seed_pairs(("C",), w) == [("C", x) for x in w], "one checkpoint against each of the other's"
+
+
+def test_a_claim_states_its_size_as_a_positive_fraction_of_the_papers_in_the_papers_direction():
+    from handprior.report.findings import _size_text
+    from handprior.report.verdicts import CONTRADICTED, FINDINGS
+
+    swap = FINDINGS["swap_intervention"]  # the paper's 7/8 → 0/4: a negative effect
+    assert swap.direction < 0
+    assert f"The effect is {-1.0 / -abs(swap.paper_effect):.0%} of the paper's" in _size_text(SUPPORTED, swap, -1.0)
+    assert "in the other direction" in _size_text(CONTRADICTED, swap, 0.5)
+    assert "The effect is 50% of the paper's" in _size_text(SUPPORTED, FINDINGS["augmentation"],
+                                                              0.5 * FINDINGS["augmentation"].paper_effect)

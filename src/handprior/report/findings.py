@@ -186,7 +186,8 @@ def _size_text(verdict: str, spec, estimate: float) -> str:
     target = spec.paper_effect
     if verdict not in (SUPPORTED, CONTRADICTED) or not target or not math.isfinite(estimate):
         return ""
-    fraction = estimate / target if spec.direction else abs(estimate) / target
+    # The paper's effect is stored as a size; its sign is the finding's direction (a swap's effect is negative).
+    fraction = estimate / math.copysign(abs(target), spec.direction) if spec.direction else abs(estimate) / abs(target)
     size = (f" The effect is {fraction:.0%} of the paper's ({_effect(target, spec.unit)})"
             if spec.direction == 0 or verdict == SUPPORTED else
             f" The effect is {abs(fraction):.0%} of the paper's size ({_effect(target, spec.unit)}), in the other "

@@ -45,8 +45,12 @@ from handprior.report.verdicts import FINDINGS, decide
 
 
 def seed_pairs(before: tuple[str, ...], after: tuple[str, ...]) -> list[tuple[str, str]]:
-    """Seed i's checkpoints: by position in the seeds lists, a recipe of one checkpoint reused."""
-    return [(before[i % len(before)], after[i % len(after)]) for i in range(max(len(before), len(after)))]
+    """Seed i's checkpoints, by position in the seeds lists: a recipe of one checkpoint is reused against each of
+    the other's; otherwise as many pairs as the shorter list has (the full demo's diversified_H has one seed more
+    than diversified_W: wrapping round would put diversified_W@seed0 in two pairs)."""
+    if min(len(before), len(after)) == 1:
+        return [(before[i % len(before)], after[i % len(after)]) for i in range(max(len(before), len(after)))]
+    return list(zip(before, after))
 
 
 def seed_effect(finding: str, label: str, test: TestResult) -> SeedEffect:
