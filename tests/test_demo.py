@@ -137,15 +137,39 @@ def test_steps_side_by_side_run_together_record_their_output_and_resume(tmp_path
     assert lines == ["[done] a", "[done] b"], "a finished step is not run again"
 
 
-def test_a_failed_step_side_by_side_lets_the_running_one_finish_and_starts_no_other(tmp_path):
+class _ScriptedProcess:
+    """A step's process whose ``poll()`` follows a script per step name (the step's log file names it), so the
+    side-by-side scheduler's rules are tested without hoping one real command outlasts another: under load
+    ``eval --help`` could end before ``runs check`` failed, free its lane and start the next step."""
+
+    scripts = {"bad": [1], "slow": [None, None, 0], "later": [0]}
+    started: list[str] = []
+
+    def __init__(self, command, stdout, stderr):
+        self.name = Path(stdout.name).stem
+        self.started.append(self.name)
+        self.script = list(self.scripts[self.name])
+        if self.name == "bad":
+            stdout.write(b"no such run\n")
+
+    def poll(self):
+        return self.script.pop(0) if len(self.script) > 1 else self.script[0]
+
+
+def test_a_failed_step_side_by_side_lets_the_running_one_finish_and_starts_no_other(tmp_path, monkeypatch):
+    import handprior.demo_steps as demo_steps
     from handprior.demo import QUICK, Demo, DemoStepFailed
 
+    monkeypatch.setattr(demo_steps.subprocess, "Popen", _ScriptedProcess)
+    monkeypatch.setattr(demo_steps, "SIDE_BY_SIDE_POLL_S", 0.0)
+    _ScriptedProcess.started = []
     demo = Demo(tmp_path, QUICK, quick=True, workers=2, log=lambda line: None)
     steps = [("bad", ["runs", "check", tmp_path / "no-such-run"]), ("slow", ["eval", "--help"]),
              ("later", ["runs", "--help"])]
-    with pytest.raises(DemoStepFailed, match=r"step 'bad' failed \(exit [1-9]\).*no-such-run") as failure:
+    with pytest.raises(DemoStepFailed, match=r"step 'bad' failed \(exit 1\).*no-such-run") as failure:
         demo._steps_side_by_side(steps, lanes=2)
-    assert str(tmp_path / "logs" / "bad.log") in str(failure.value)
+    assert str(tmp_path / "logs" / "bad.log") in str(failure.value) and "no such run" in str(failure.value)
+    assert _ScriptedProcess.started == ["bad", "slow"], "no step starts after one failed"
     assert (tmp_path / ".steps" / "slow.done").exists(), "the step running beside it finished"
     assert not (tmp_path / ".steps" / "bad.done").exists() and not (tmp_path / "logs" / "later.log").exists()
 
