@@ -118,3 +118,22 @@ def test_on_a_null_store_nothing_is_supported_and_the_needed_n_is_given(null):
     verdicts = [findings[("pose_dependence", policy)]["verdict"] for policy in ("A1", "A2", "B1")]
     assert SUPPORTED not in verdicts and INCONCLUSIVE in verdicts, "4 episodes per side cannot tell"
     assert len(re.findall(r"needs n ≈ \d+", html_part)) >= verdicts.count(INCONCLUSIVE)
+
+
+def test_the_diagnosis_line_speaks_per_recipe_not_per_checkpoint():
+    """With K training seeds the line names each recipe's pose once ("3 of 5 checkpoints"), most shared first, and
+    at most HEADLINE_ITEMS statements (the full demo's 31 checkpoints had filled the first screen)."""
+    from handprior.report import html
+    from handprior.report.sections.glance import HEADLINE_ITEMS, _headline
+
+    weak = {"pose": "pose03", "success": {"rate": 0.0}, "cause": "activity bias without a hand bias"}
+    policies = [{"policy": f"H@seed{s}", "weak_poses": [weak] if s < 3 else [], "biases": []} for s in range(5)]
+    policies += [{"policy": "W@seed0", "weak_poses": [{**weak, "pose": f"pose{i:02d}"} for i in range(12)],
+                  "biases": [{"pose": "teleop_default", "cause": "hand prior"}]}]
+    diagnosis = html.Section("diagnosis", "Diagnosis", "", {"policies": policies})
+    line = _headline(diagnosis, lambda policy: policy.split("@")[0])
+    assert line.count("H (3 of 5 checkpoints) fails at pose03") == 1 and "H@seed" not in line
+    assert line.index("W fails at pose00") < line.index("H (3 of 5") < line.index("W fails at pose01"), (
+        "each recipe named before any gets its second statement")
+    assert line.count(" fails at ") + line.count(": hand prior") == HEADLINE_ITEMS
+    assert f"and {13 + 1 - HEADLINE_ITEMS} more statements" in line

@@ -4,6 +4,8 @@ filterable by verdict and policy (inline script, no server); a click on a row op
 
 from __future__ import annotations
 
+import itertools
+
 from handprior.report import html
 from handprior.report.context import Context
 from handprior.report.finding_index import (
@@ -30,7 +32,7 @@ def section(c: Context) -> html.Section:
     body = html.paragraph("One row per finding, grouped by the paper's question; click a row for its text (test, "
                           "p, adjusted p, what n would decide it). Effects of rates are in points; MDE: the smallest "
                           "effect the test detects with 80 % power at its n.", "note")
-    headline = _headline(c.built.get("diagnosis"))
+    headline = _headline(c.built.get("diagnosis"), c.study.recipe_of)
     body = (f'<p class="headline">{headline}</p>' if headline else "") + body
     body += _filters(findings, policies)
     body += _table(findings, policies)
@@ -42,17 +44,46 @@ def section(c: Context) -> html.Section:
     return html.Section("glance", TITLE, body, {"rows": rows})
 
 
-def _headline(diagnosis: html.Section | None) -> str:
-    """One line from the diagnosis: where each policy fails and why, its hand priors (or that nothing is)."""
+HEADLINE_ITEMS = 8
+"""At most this many statements in the diagnosis line (the Diagnosis section has them all)."""
+
+
+def _headline(diagnosis: html.Section | None, recipe_of=lambda policy: policy) -> str:
+    """One line from the diagnosis: where each recipe fails and why, its hand priors (or that nothing is). A
+    recipe's checkpoints are one statement per pose and cause ("3 of 5 checkpoints"), so K training seeds do not
+    multiply the line; each recipe's most shared statements first, the recipes in turn, at most
+    :data:`HEADLINE_ITEMS`."""
     if diagnosis is None or not diagnosis.available:
         return ""
-    parts = []
+    members: dict[str, set] = {}
+    statements: dict[tuple, list] = {}
     for d in diagnosis.data["policies"]:
+        recipe = recipe_of(d["policy"])
+        members.setdefault(recipe, set()).add(d["policy"])
         for w in d["weak_poses"]:
-            parts.append(f"{d['policy']} fails at {w['pose']} ({100 * w['success']['rate']:.0f} %; {w['cause']}"
-                         + (f", failures stop at {w['failure_stage']}" if w.get("failure_stage") else "") + ")")
-        parts += [f"{d['policy']}: {b['cause']} at {b['pose']}" for b in d["biases"]]
-    text = "; ".join(parts) + "." if parts else "Nothing is supported: no pose-dependent failure, no hand bias."
+            statements.setdefault((recipe, "weak", w["pose"], w["cause"]), []).append(w["success"]["rate"])
+        for b in d["biases"]:
+            statements.setdefault((recipe, "bias", b["pose"], b["cause"]), []).append(None)
+    if not statements:
+        text = "Nothing is supported: no pose-dependent failure, no hand bias."
+        return f'<b>Diagnosis</b>: {html.escape(text)} <a href="#diagnosis">Why, and what to do next</a>.'
+    by_recipe: dict[str, list] = {}
+    for item in sorted(statements.items(), key=lambda item: -len(item[1]) / len(members[item[0][0]])):
+        by_recipe.setdefault(item[0][0], []).append(item)
+    # Round robin over the recipes, so every recipe with a statement is named before any gets its second.
+    ranked = [item for rank in itertools.zip_longest(*by_recipe.values()) for item in rank if item is not None]
+    parts = []
+    for (recipe, kind, pose, cause), rates in ranked[:HEADLINE_ITEMS]:
+        k, of = len(rates), len(members[recipe])
+        who = recipe if of == 1 else f"{recipe} ({k} of {of} checkpoints)"
+        if kind == "bias":
+            parts.append(f"{who}: {cause} at {pose}")
+            continue
+        rate = (f"{100 * min(rates):.0f}–{100 * max(rates):.0f} %" if len(set(rates)) > 1
+                else f"{100 * rates[0]:.0f} %")
+        parts.append(f"{who} fails at {pose} ({rate}; {cause})")
+    more = len(ranked) - HEADLINE_ITEMS
+    text = "; ".join(parts) + (f"; and {more} more statements." if more > 0 else ".")
     return f'<b>Diagnosis</b>: {html.escape(text)} <a href="#diagnosis">Why, and what to do next</a>.'
 
 
