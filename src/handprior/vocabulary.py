@@ -138,3 +138,7 @@ MIXTURE_FILE = "mixture.json"
 TABLE2_CONFIGURATIONS = ("A1", "A2", "B1", "B2", "B3", "C1", "C2", "D", "E")
 """The IDs of the paper's nine training configurations, in Table II order (their mixtures:
 ``handprior.training.configs``; the report's composition section and findings compare them by these IDs)."""
+
+SEED_MARK = "@seed"
+"""A replicated recipe's checkpoint is ``<recipe>@seed<s>`` (``diversified_W@seed0``; the demo stores it in
+``policies/<recipe>/seed<s>``): the demo names its checkpoints so and the calibration simulates them so."""

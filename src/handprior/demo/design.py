@@ -14,6 +14,7 @@ from pathlib import Path
 
 from handprior.demo.controls import ControlsSizes
 from handprior.errors import InputError
+from handprior.vocabulary import SEED_MARK
 
 POLICY_COUPLED_H = "coupled_H"
 POLICY_COUPLED_W = "coupled_W"
@@ -31,9 +32,6 @@ SENSITIVITY_FILES = {"open_loop": "open_loop.json", "risk": "risk.json", "sweep"
 """The pose-sensitivity results under ``DEMO_DIR/sensitivity`` that the report reads (study.json: sensitivity)."""
 MAX_SEEDS = 100
 """The most training seeds per recipe ``demo --seeds`` takes: each seed is a whole training (a bound against typos)."""
-SEED_MARK = "@seed"
-"""A replicated recipe's checkpoint is ``<recipe>@seed<s>`` (``diversified_W@seed0``), stored in
-``policies/<recipe>/seed<s>``."""
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,6 @@ from handprior.report.calibration_worlds import (
     DIVERSE_H,
     DIVERSE_W,
     NULL_WORLDS,
-    SEED_MARK,
     SHAM,
     SIM_POSES,
     SIM_RECIPES,
@@ -52,7 +51,7 @@ from handprior.report.study import (
     WristMasks,
 )
 from handprior.report.verdicts import ABSENT, ALPHA, CLAIMS, NOT_TESTABLE, SUPPORTED, TESTED
-from handprior.vocabulary import WRIST_MASK_CONDITIONS
+from handprior.vocabulary import SEED_MARK, WRIST_MASK_CONDITIONS
 
 PLANTED = "planted"
 """The world of the paper's effects (:func:`~handprior.report.calibration_worlds.planted_world`)."""
@@ -258,7 +257,8 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
 
     planted = tallies[PLANTED]
     return {
-        "design_version": DESIGN_VERSION, "sizes": asdict(sizes), "null_studies": null_studies, "planted_studies": planted_studies, "seed": seed,
+        "design_version": DESIGN_VERSION, "sizes": asdict(sizes), "null_studies": null_studies,
+        "planted_studies": planted_studies, "seed": seed,
         "worlds": {w: {"description": world_info[w].description if w in world_info else "",
                        "effects": list(world_info[w].effects_at(sizes.checkpoints)) if w in world_info else [],
                        "claim": share(tallies[w], tallies[w].claim),

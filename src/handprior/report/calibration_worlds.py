@@ -41,14 +41,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from handprior.report.evidence import MASK_CONDITION, PAPER_BIAS_POSE
+from handprior.vocabulary import SEED_MARK
 
 COUPLED, COUPLED_W, DIVERSE_H, DIVERSE_W = "coupled_H", "coupled_W", "diversified_H", "diversified_W"
 AUGMENTED, SHAM = "augmented_H", "sham_H"
 SIM_RECIPES = (COUPLED, COUPLED_W, DIVERSE_H, DIVERSE_W)
 """The recipes of the main evaluation (the demo's A group); augmented_H and sham_H run only at the augmented
 pose."""
-SEED_MARK = "@seed"
-"""A replicated recipe's checkpoint is ``<recipe>@seed<s>`` (as ``handprior.demo.design`` names them)."""
 
 
 def recipe_of(policy: str) -> str:
