@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -82,11 +83,25 @@ def test_ctrl_c_in_a_command_is_one_line(monkeypatch):
     assert ran.code == 130 and ran.lines == [INTERRUPTED], ran.stderr
 
 
+@contextmanager
+def _ctrl_c_as_at_a_terminal():
+    """Children started inside get Ctrl-C's default action, as under a terminal. A shell without job control
+    starts a background command (``pytest … &``, a CI step) with SIGINT ignored, and an ignored signal stays
+    ignored through exec, so a child would never see the Ctrl-C these tests send (it slept on, silent, exit 0).
+    A handler installed here is reset to the default by exec."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def test_ctrl_c_while_the_command_line_starts_is_one_line():
     """SIGINT after ``handprior.cli`` is imported but before any command runs (the first 0.7 s of a real start)."""
     code = "import handprior.cli, os, signal, time; os.kill(os.getpid(), signal.SIGINT); time.sleep(30)"
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                          env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
+    with _ctrl_c_as_at_a_terminal():
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                              env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
     assert done.stderr.strip() == INTERRUPTED, done.stderr
     assert done.returncode in (130, -signal.SIGINT)
 
@@ -102,7 +117,8 @@ def test_a_pool_worker_ignores_ctrl_c_so_only_the_parent_speaks():
     spawn = multiprocessing.get_context("spawn")
     ready, stop = spawn.Event(), spawn.Event()
     worker = spawn.Process(target=_serve_deaf_to_ctrl_c, args=(_until_stopped, ready, stop))
-    worker.start()
+    with _ctrl_c_as_at_a_terminal():
+        worker.start()
     try:
         assert ready.wait(60)
         os.kill(worker.pid, signal.SIGINT)
