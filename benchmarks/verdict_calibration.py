@@ -11,7 +11,8 @@ instance claims an effect (null: ≤ 5 % for every id the world has no effect fo
 is not testable, and the findings whose 95 % interval disagrees with their p; per id the share of planted
 instances ``supported``. The run fails (exit 1) when a null rate exceeds 7 % or an interval disagrees. Also the
 check of ``handprior plan``: a paired success difference of 0.30 at the n it recommends, simulated with the
-report's own paired test.
+report's own paired test; and the level of the recipe test alone at the augmentation's sizes (K + K checkpoints,
+3 × ``--augment`` episodes each), over 200,000 runs: the yardstick for a recipe cell above 5 %.
 
     nice -n 10 python benchmarks/verdict_calibration.py            # the full demo's sizes, 100 studies per world
     python benchmarks/verdict_calibration.py --write               # also update the report's calibration table
@@ -42,6 +43,7 @@ import numpy as np
 
 from handprior.demo import FULL
 from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER, paired_sample_size
+from handprior.metrics.replicates import checkpoint_contrast
 from handprior.metrics.significance import paired_proportions
 from handprior.report.calibration import MONTE_CARLO_LIMIT, SimulationSizes, calibrate, null_claim_rate
 from handprior.report.calibration_worlds import NULL_WORLDS
@@ -61,6 +63,28 @@ def plan_check(difference: float, baseline: float, runs: int, seed: int) -> dict
             "runs": runs, "detected": detected / runs}
 
 
+def recipe_level_check(checkpoints: int, episodes: int, runs: int, seed: int) -> dict:
+    """The level of the recipe test alone (the report's :func:`~handprior.metrics.replicates.checkpoint_contrast`,
+    a Student t on K + K checkpoint means), as the augmentation uses it: ``episodes`` shared episodes per checkpoint
+    at one pose, success ½ everywhere, no checkpoint effect. Many more runs than the studies above can afford, so
+    a null cell of the augmentation above 5 % can be told from Monte-Carlo error."""
+    rng = np.random.default_rng(seed)
+    rates = rng.binomial(episodes, 0.5, (runs, 2, checkpoints)) / episodes
+    noise = rates * (1 - rates) / episodes
+    claimed = sum(checkpoint_contrast([r[1], r[0]], [1.0, -1.0], [v[1], v[0]]).test.p_value < DEFAULT_ALPHA
+                  for r, v in zip(rates, noise))
+    return {"checkpoints_per_recipe": checkpoints, "episodes_per_checkpoint": episodes, "success": 0.5,
+            "runs": runs, "claimed": claimed / runs}
+
+
+def with_level_check(result: dict, runs: int, seed: int) -> dict:
+    """``result`` with the recipe test's level check at its sizes (a demo design of K ≥ 2), unless it has one."""
+    sizes = result["sizes"]
+    if sizes.get("checkpoints", 1) >= 2 and "recipe_level_check" not in result:
+        result["recipe_level_check"] = recipe_level_check(sizes["checkpoints"], 3 * sizes["augment"], runs, seed)
+    return result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--null", type=int, default=100, help="studies per null world")
@@ -73,6 +97,8 @@ def main() -> None:
                         help="training seeds K per A-group recipe (default: the full demo's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--plan-runs", type=int, default=2000, help="simulated runs of the plan check")
+    parser.add_argument("--level-runs", type=int, default=200_000,
+                        help="simulated runs of the recipe test's level check")
     parser.add_argument("--designs", default="demo,composition", help="demo, composition (comma-separated)")
     parser.add_argument("--worlds", default=",".join(NULL_WORLDS), help="null worlds of the demo design (comma-separated)")
     parser.add_argument("--merge", nargs="+", type=Path, default=(), metavar="JSON",
@@ -88,7 +114,8 @@ def main() -> None:
     started = time.perf_counter()
     sizes = SimulationSizes(args.main, args.probe, args.augment, args.checkpoints)
     if args.merge:
-        finish(merge_runs([json.loads(path.read_text()) for path in args.merge]), args.write)
+        merged = merge_runs([json.loads(path.read_text()) for path in args.merge])
+        finish(with_level_check(merged, args.level_runs, args.seed), args.write)
         return
     if "demo" in designs:
         worlds = tuple(w.strip() for w in args.worlds.split(",") if w.strip())
@@ -96,6 +123,7 @@ def main() -> None:
             parser.error(f"--worlds {args.worlds!r}: choose from {', '.join(NULL_WORLDS)}")
         result = calibrate(sizes, args.null, args.planted, args.seed, worlds=worlds)
         result["plan_check"] = plan_check(0.30, 0.35, args.plan_runs, args.seed)
+        with_level_check(result, args.level_runs, args.seed)
     else:
         result = json.loads(CALIBRATION_FILE.read_text())  # the demo design's measured rates, kept
     if "composition" in designs:

@@ -5,6 +5,7 @@ the study file's seeds / sham / selection keys are checked with errors that name
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -62,6 +63,16 @@ def test_the_checkpoint_contrast_agrees_with_its_interval_and_predicts_a_new_run
     one_side = checkpoint_contrast([np.array([0.6]), np.array([0.5, 0.52, 0.48])], [1.0, -1.0])
     assert one_side.test.df == 2 and "pooled variance" in one_side.method
     assert permutation_floor(3, 3) == pytest.approx(0.1) and permutation_floor(2, 2) == pytest.approx(1 / 3)
+
+
+def test_the_checkpoint_contrast_keeps_its_level_on_binomial_checkpoint_means():
+    """The augmentation's sizes (5 + 5 checkpoints, 15 shared episodes each, success ½): discrete, bounded means,
+    where a t test could drift. 20,000 null runs: the claim rate is within 3.2 SEs of 5 % (the full check, 200,000
+    runs, is benchmarks/verdict_calibration.py's ``recipe_level_check``: 5.1 %)."""
+    rng = np.random.default_rng(11)
+    rates = rng.binomial(15, 0.5, (20_000, 2, 5)) / 15
+    claimed = np.mean([checkpoint_contrast([r[1], r[0]], [1.0, -1.0]).test.p_value < 0.05 for r in rates])
+    assert abs(claimed - 0.05) < 3.2 * math.sqrt(0.05 * 0.95 / len(rates)), claimed
 
 
 def _study(tmp_path, **doc) -> str:

@@ -425,3 +425,7 @@ def test_a_calibration_measured_on_another_design_says_its_rates_are_not_this_co
     assert "Not this code&#x27;s rates" not in calibration_table(result)
     older = {k: v for k, v in result.items() if k != "design_version"}
     assert "Not this code&#x27;s rates: measured on an earlier design and tests (version 1" in calibration_table(older)
+    level = {"checkpoints_per_recipe": 5, "episodes_per_checkpoint": 15, "success": 0.5, "runs": 200_000,
+             "claimed": 0.051}
+    assert ("The recipe test alone (Student t on 5 + 5 checkpoint means of 15 episodes, the augmentation&#x27;s "
+            "sizes, success ½) claims in 5.1% of 200,000 runs") in calibration_table({**result, "recipe_level_check": level})

@@ -142,6 +142,12 @@ def calibration_table(calibration: dict) -> str:
         design = calibration["composition"]
         caption += (f" Composition findings: {design['null_studies']} + {design['planted_studies']} studies of their "
                     f"own design, {design.get('design', '')} ({design.get('created', '')}).")
+    level = calibration.get("recipe_level_check")
+    if level:
+        caption += (f" The recipe test alone (Student t on {level['checkpoints_per_recipe']} + "
+                    f"{level['checkpoints_per_recipe']} checkpoint means of {level['episodes_per_checkpoint']} "
+                    f"episodes, the augmentation's sizes, success ½) claims in {_pct(level['claimed'])} of "
+                    f"{level['runs']:,} runs: a recipe cell's distance from that is the table's Monte-Carlo error.")
     table = html.table(["id", *(f"null: {w}" for w in worlds), "floor: not testable", "planted: supported"], rows,
                        caption, keys=1)
     return table
