@@ -19,10 +19,11 @@ report's own paired test; and the level of the recipe test alone at the augmenta
     python benchmarks/verdict_calibration.py --null 20 --planted 10 --designs demo   # a quick look
     python benchmarks/verdict_calibration.py --checkpoints 1 --main 14 --augment 20  # one checkpoint per recipe
     # side by side on a busy machine, then one table (the planted studies in one of the runs only):
-    python benchmarks/verdict_calibration.py --designs demo --worlds mirror,asymmetric,h_shift --planted 0 --seed 1 > a.json
-    python benchmarks/verdict_calibration.py --designs demo --worlds floor,checkpoint --seed 2 > b.json
-    python benchmarks/verdict_calibration.py --merge a.json b.json --write
-    python benchmarks/verdict_calibration.py --designs composition --null 300 --seed 1 --write   # merged in
+    python benchmarks/verdict_calibration.py --designs demo --worlds mirror,asymmetric --null 600 --planted 0 --seed 11 > a.json
+    python benchmarks/verdict_calibration.py --designs demo --worlds h_shift,floor --null 600 --planted 0 --seed 12 > b.json
+    python benchmarks/verdict_calibration.py --designs demo --worlds checkpoint --null 600 --planted 300 --seed 13 > c.json
+    python benchmarks/verdict_calibration.py --merge a.json b.json c.json --write
+    python benchmarks/verdict_calibration.py --designs composition --null 300 --planted 100 --seed 3 --write   # merged in
 
 Two designs: ``demo`` (the demo's main study, probes and augmentation: every finding but the composition ones,
 the recipe findings with the checkpoint as their unit at K ≥ 2) and ``composition`` (the nine Table II
