@@ -46,6 +46,9 @@ def test_seeds_make_the_checkpoint_the_unit_of_the_recipe_findings(tmp_path):
         assert f["scope"] == "checkpoint" and f["subject"].startswith("C@seed0")
     rows = {(r["id"], r["subject"]): r for r in doc["sections"]["glance"]["rows"]}
     assert rows[("diversification", "A → B")]["test_unit"] == "checkpoint"
+    assert rows[("diversification", "A → B")]["policies"] == [*(f"A@seed{s}" for s in range(3)),
+                                                              *(f"B@seed{s}" for s in range(3))], \
+        "the glance's policy filter finds a recipe finding by any checkpoint it compared"
     seeds = doc["sections"]["seeds"]
     assert seeds["available"] and {r["id"] for r in seeds["findings"]} >= {"diversification", "wrist_benefit"}
     page = (tmp_path / "report.html").read_text()

@@ -57,9 +57,12 @@ _SEPARATORS = re.compile(r"\s*(?:→|,|\(|\)|\s)\s*")
 
 
 def policies_named(f: Finding, known: list[str]) -> list[str]:
-    """The policies of ``known`` that the finding's subject names (``A1 → A2``, ``A2 at teleop_default``)."""
+    """The policies of ``known`` that the finding's subject names (``A1 → A2``, ``A2 at teleop_default``), and for
+    a recipe finding the checkpoints it compared (its subject names recipes: ``coupled_H → diversified_H``)."""
     head = f.subject.split(" at ")[0]
     tokens = set(_SEPARATORS.split(head))
+    if f.recipe is not None:
+        tokens |= {c for _, members in f.recipe.groups for c in members}
     return [p for p in known if p in tokens or p == head]
 
 
