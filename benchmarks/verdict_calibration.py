@@ -44,12 +44,18 @@ import numpy as np
 
 from handprior.demo import FULL
 from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER, paired_sample_size
-from handprior.metrics.replicates import checkpoint_contrast
 from handprior.metrics.significance import paired_proportions
-from handprior.report.calibration import MONTE_CARLO_LIMIT, SimulationSizes, calibrate, null_claim_rate
+from handprior.report.calibration import (
+    MONTE_CARLO_LIMIT,
+    SimulationSizes,
+    calibrate,
+    null_claim_rate,
+    recipe_test_level,
+)
 from handprior.report.calibration_worlds import NULL_WORLDS
 from handprior.report.composition_calibration import COMPOSITION_IDS, calibrate_composition
 from handprior.report.verdict_sections import CALIBRATION_FILE
+from handprior.vocabulary import APPLE_LOCATIONS
 
 
 def plan_check(difference: float, baseline: float, runs: int, seed: int) -> dict:
@@ -64,25 +70,12 @@ def plan_check(difference: float, baseline: float, runs: int, seed: int) -> dict
             "runs": runs, "detected": detected / runs}
 
 
-def recipe_level_check(checkpoints: int, episodes: int, runs: int, seed: int) -> dict:
-    """The level of the recipe test alone (the report's :func:`~handprior.metrics.replicates.checkpoint_contrast`,
-    a Student t on K + K checkpoint means), as the augmentation uses it: ``episodes`` shared episodes per checkpoint
-    at one pose, success ½ everywhere, no checkpoint effect. Many more runs than the studies above can afford, so
-    a null cell of the augmentation above 5 % can be told from Monte-Carlo error."""
-    rng = np.random.default_rng(seed)
-    rates = rng.binomial(episodes, 0.5, (runs, 2, checkpoints)) / episodes
-    noise = rates * (1 - rates) / episodes
-    claimed = sum(checkpoint_contrast([r[1], r[0]], [1.0, -1.0], [v[1], v[0]]).test.p_value < DEFAULT_ALPHA
-                  for r, v in zip(rates, noise))
-    return {"checkpoints_per_recipe": checkpoints, "episodes_per_checkpoint": episodes, "success": 0.5,
-            "runs": runs, "claimed": claimed / runs}
-
-
 def with_level_check(result: dict, runs: int, seed: int) -> dict:
     """``result`` with the recipe test's level check at its sizes (a demo design of K ≥ 2), unless it has one."""
     sizes = result["sizes"]
     if sizes.get("checkpoints", 1) >= 2 and "recipe_level_check" not in result:
-        result["recipe_level_check"] = recipe_level_check(sizes["checkpoints"], 3 * sizes["augment"], runs, seed)
+        episodes = len(APPLE_LOCATIONS) * sizes["augment"]  # the augmented pose's shared keys per checkpoint
+        result["recipe_level_check"] = recipe_test_level(sizes["checkpoints"], episodes, runs, seed)
     return result
 
 

@@ -12,6 +12,7 @@ import pytest
 from stores import StoreWorld, findings_by_id, report, write_world
 
 from handprior.metrics.replicates import checkpoint_contrast, permutation_floor
+from handprior.report.calibration import recipe_test_level
 from handprior.report.study import StudyError, load_study
 from handprior.report.verdicts import SUPPORTED
 
@@ -71,11 +72,10 @@ def test_the_checkpoint_contrast_agrees_with_its_interval_and_predicts_a_new_run
 def test_the_checkpoint_contrast_keeps_its_level_on_binomial_checkpoint_means():
     """The augmentation's sizes (5 + 5 checkpoints, 15 shared episodes each, success ½): discrete, bounded means,
     where a t test could drift. 20,000 null runs: the claim rate is within 3.2 SEs of 5 % (the full check, 200,000
-    runs, is benchmarks/verdict_calibration.py's ``recipe_level_check``: 5.1 %)."""
-    rng = np.random.default_rng(11)
-    rates = rng.binomial(15, 0.5, (20_000, 2, 5)) / 15
-    claimed = np.mean([checkpoint_contrast([r[1], r[0]], [1.0, -1.0]).test.p_value < 0.05 for r in rates])
-    assert abs(claimed - 0.05) < 3.2 * math.sqrt(0.05 * 0.95 / len(rates)), claimed
+    runs, is benchmarks/verdict_calibration.py's ``recipe_level_check``: 5.0 %)."""
+    runs = 20_000
+    claimed = recipe_test_level(checkpoints=5, episodes=15, runs=runs, seed=11)["claimed"]
+    assert abs(claimed - 0.05) < 3.2 * math.sqrt(0.05 * 0.95 / runs), claimed
 
 
 def _study(tmp_path, **doc) -> str:

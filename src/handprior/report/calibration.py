@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from handprior.metrics.cells import EpisodeLabels
+from handprior.metrics.replicates import checkpoint_contrast
 from handprior.report.calibration_worlds import (
     AUGMENTED,
     COUPLED,
@@ -51,7 +52,7 @@ from handprior.report.study import (
     WristMasks,
 )
 from handprior.report.verdicts import ABSENT, ALPHA, CLAIMS, NOT_TESTABLE, SUPPORTED, TESTED
-from handprior.vocabulary import SEED_MARK, WRIST_MASK_CONDITIONS
+from handprior.vocabulary import APPLE_LOCATIONS, LATERAL_LOCATIONS, SEED_MARK, WRIST_MASK_CONDITIONS
 
 PLANTED = "planted"
 """The world of the paper's effects (:func:`~handprior.report.calibration_worlds.planted_world`)."""
@@ -121,7 +122,7 @@ def design_checkpoints(k: int) -> dict[str, tuple[str, ...]]:
 def simulate_study(sizes: SimulationSizes, world: str, rng: np.random.Generator) -> tuple[EpisodeLabels, np.ndarray,
                                                                                           Study]:
     """One study in ``world``: the main evaluation, the picks made on it, the probes on fresh episode indices."""
-    lateral, every = ("left", "right"), ("left", "center", "right")
+    lateral, every = LATERAL_LOCATIONS, APPLE_LOCATIONS
     main = range(sizes.main)
     checkpoints = design_checkpoints(sizes.checkpoints)
     # The picks are made on the main episodes before any probe runs; the planted probe effects act at the picked
@@ -270,6 +271,18 @@ def calibrate(sizes: SimulationSizes, null_studies: int, planted_studies: int, s
                         else None) for i in ids},
         "by_subject": {k: v[0] / v[1] for k, v in sorted(planted.supported.items()) if ":" in k and v[1]},
     }
+
+
+def recipe_test_level(checkpoints: int, episodes: int, runs: int, seed: int) -> dict:
+    """The level of the recipe test alone (:func:`~handprior.metrics.replicates.checkpoint_contrast`, a Student t
+    on K + K checkpoint means) as the augmentation uses it: ``episodes`` shared episodes per checkpoint at one
+    pose, success ½ everywhere, no checkpoint effect. Cheap enough for many more runs than the studies of
+    :func:`calibrate`, so a recipe cell above 5 % can be told from Monte-Carlo error (``claimed``: the share of
+    runs with p < α)."""
+    rates = np.random.default_rng(seed).binomial(episodes, 0.5, (runs, 2, checkpoints)) / episodes
+    claimed = sum(checkpoint_contrast([after, before], [1.0, -1.0]).test.p_value < ALPHA for before, after in rates)
+    return {"checkpoints_per_recipe": checkpoints, "episodes_per_checkpoint": episodes, "success": 0.5,
+            "runs": runs, "claimed": claimed / runs}
 
 
 def null_claim_rate(result: dict, world: str, finding_id: str) -> float | None:
