@@ -51,8 +51,7 @@ HEADLINE_ITEMS = 8
 def _headline(diagnosis: html.Section | None, recipe_of=lambda policy: policy) -> str:
     """One line from the diagnosis: where each recipe fails and why, its hand priors (or that nothing is). A
     recipe's checkpoints are one statement per pose and cause ("3 of 5 checkpoints"), so K training seeds do not
-    multiply the line; each recipe's most shared statements first, the recipes in turn, at most
-    :data:`HEADLINE_ITEMS`."""
+    multiply the line (:func:`_statements_text` orders and bounds them)."""
     if diagnosis is None or not diagnosis.available:
         return ""
     members: dict[str, set] = {}
@@ -64,9 +63,14 @@ def _headline(diagnosis: html.Section | None, recipe_of=lambda policy: policy) -
             statements.setdefault((recipe, "weak", w["pose"], w["cause"]), []).append(w["success"]["rate"])
         for b in d["biases"]:
             statements.setdefault((recipe, "bias", b["pose"], b["cause"]), []).append(None)
-    if not statements:
-        text = "Nothing is supported: no pose-dependent failure, no hand bias."
-        return f'<b>Diagnosis</b>: {html.escape(text)} <a href="#diagnosis">Why, and what to do next</a>.'
+    text = _statements_text(statements, members) if statements else \
+        "Nothing is supported: no pose-dependent failure, no hand bias."
+    return f'<b>Diagnosis</b>: {html.escape(text)} <a href="#diagnosis">Why, and what to do next</a>.'
+
+
+def _statements_text(statements: dict[tuple, list], members: dict[str, set]) -> str:
+    """The diagnosis line's statements: each recipe's most shared first, the recipes in turn, at most
+    :data:`HEADLINE_ITEMS`."""
     by_recipe: dict[str, list] = {}
     for item in sorted(statements.items(), key=lambda item: -len(item[1]) / len(members[item[0][0]])):
         by_recipe.setdefault(item[0][0], []).append(item)
@@ -83,8 +87,7 @@ def _headline(diagnosis: html.Section | None, recipe_of=lambda policy: policy) -
                 else f"{100 * rates[0]:.0f} %")
         parts.append(f"{who} fails at {pose} ({rate}; {cause})")
     more = len(ranked) - HEADLINE_ITEMS
-    text = "; ".join(parts) + (f"; and {more} more statements." if more > 0 else ".")
-    return f'<b>Diagnosis</b>: {html.escape(text)} <a href="#diagnosis">Why, and what to do next</a>.'
+    return "; ".join(parts) + (f"; and {more} more statements." if more > 0 else ".")
 
 
 def _filters(findings: list[Finding], policies: list[str]) -> str:
