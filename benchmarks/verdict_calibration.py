@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from handprior import fileio
 from handprior.demo import FULL
 from handprior.metrics.power import DEFAULT_ALPHA, DEFAULT_POWER, paired_sample_size
 from handprior.metrics.significance import paired_proportions
@@ -139,7 +140,7 @@ def finish(result: dict, write: bool) -> None:
     for failure in failures:
         print(failure, file=sys.stderr)
     if write:
-        CALIBRATION_FILE.write_text(text + "\n")
+        fileio.write_text(CALIBRATION_FILE, text + "\n")  # the shipped table: never left half-written
         print(f"wrote {CALIBRATION_FILE}", file=sys.stderr)
     if failures:
         sys.exit(1)
